@@ -1,0 +1,73 @@
+"""The ``swarm`` command."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from swarm import __version__
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line message and exit code 2 on bad usage."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+        raise SystemExit(2)
+
+
+def _fail(message: str) -> int:
+    sys.stderr.write(f"swarm: error: {message}\n")
+    return 2
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="swarm", description="Leader-follower formation control: simulate, run, analyse.")
+    p.add_argument("--version", action="version", version=f"swarm {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    s = sub.add_parser("sim", help="run a formation in the in-process deterministic simulator")
+    s.add_argument("config", type=Path, help="formation config (TOML)")
+    s.add_argument("--json", action="store_true", help="print the metrics document on stdout")
+    s.add_argument("--out", type=Path, help="write metrics.json and plots into this directory")
+    s.add_argument("--duration", type=float, help="override the config's duration, s")
+    s.add_argument("--rate", type=float, help="override the config's control rate, Hz")
+    s.add_argument("--seed", type=int, help="override the config's seed")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(func=_cmd_sim)
+    return p
+
+
+def _cmd_sim(args: argparse.Namespace) -> int:
+    from swarm.config import ConfigError, load_config, with_overrides
+    from swarm.sim.run import print_summary, run_sim
+
+    try:
+        config = with_overrides(load_config(args.config), duration=args.duration,
+                                rate=args.rate, seed=args.seed)
+    except ConfigError as exc:
+        return _fail(str(exc))
+    if args.out is not None and args.out.exists() and not args.out.is_dir():
+        return _fail(f"--out {args.out}: exists and is not a directory")
+    trace, doc = run_sim(config, progress=not (args.quiet or args.json), out=args.out)
+    if args.json:
+        sys.stdout.write(json.dumps(doc, indent=2) + "\n")
+    else:
+        print_summary(doc)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``swarm`` console script; returns the exit code."""
+    args = _parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        sys.stderr.write("swarm: interrupted\n")
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

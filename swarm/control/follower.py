@@ -1,0 +1,141 @@
+"""One control tick of a follower: sense, estimate, control, saturate.
+
+The simulator and the robot process both call :meth:`LPhiFollower.tick` or
+:meth:`LLFollower.tick` once per control period; nothing else decides a follower's inputs.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from swarm.control.ll import LL, OK, LeaderLink
+from swarm.control.relative import Relative, Target
+from swarm.control.saturation import saturate
+from swarm.estimation.base import BearingEstimator
+from swarm.model.angles import wrap
+from swarm.model.geometry import l_phi, theta12
+from swarm.model.unicycle import Pose
+
+
+class LeaderView(NamedTuple):
+    """A leader as a follower sees it at a tick: pose (m, m, rad), inputs (m/s, rad/s)."""
+
+    pose: Pose
+    v: float
+    w: float
+
+
+class Limits(NamedTuple):
+    """Input limits: ``v_max`` (m/s), ``w_max`` (rad/s), and the saturation mode."""
+
+    v_max: float = math.inf
+    w_max: float = math.inf
+    mode: str = "curvature"
+
+
+class Command(NamedTuple):
+    """What a follower decided at one tick, with what it believed.
+
+    Attributes
+    ----------
+    v, w : float
+        Applied (saturated) inputs, m/s and rad/s.
+    v_cmd, w_cmd : float
+        Inputs the law asked for before saturation.
+    saturated : bool
+        Whether a limit was active.
+    errors : (float, float)
+        Perceived formation errors: ``(l - l_d, wrap(phi - phi_d))`` for ``l-phi`` (m, rad) or
+        ``(l13 - l13_d, l23 - l23_d)`` for ``l-l`` (m, m), from measurements or estimates.
+    estimate : (float, float) or None
+        Estimated ``(l, phi)`` when an observer runs.
+    status : str
+        ``"ok"``, or why the command is degraded (e.g. ``"near-singular"``).
+    """
+
+    v: float
+    w: float
+    v_cmd: float
+    w_cmd: float
+    saturated: bool
+    errors: tuple[float, float]
+    estimate: tuple[float, float] | None
+    status: str
+
+
+class LPhiFollower:
+    """An ``l-phi`` follower's brain.
+
+    Parameters
+    ----------
+    law : callable
+        ``law(Relative, Target) -> (v, w)``: IOL, Linearized or LQR.
+    target : Target
+        Desired ``(l_d, phi_d)``.
+    estimator : BearingEstimator or None
+        Bearing estimator; ``None`` when the bearing is measured.
+    range_noise_std : float
+        Standard deviation of the range measurement, m; one draw per tick from ``rng``.
+    limits : Limits
+        Input limits.
+    rng : numpy.random.Generator
+        Noise source (seeded by the caller for determinism).
+    """
+
+    def __init__(
+        self, law, target: Target, estimator: BearingEstimator | None = None,
+        range_noise_std: float = 0.0, limits: Limits = Limits(),
+        rng: np.random.Generator | None = None,
+    ) -> None:
+        self.law, self.target, self.estimator = law, target, estimator
+        self.noise_std, self.limits = range_noise_std, limits
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+
+    def tick(self, own: Pose, leader: LeaderView) -> Command:
+        """Inputs for this control period from the follower's pose and its view of the leader."""
+        l, phi = l_phi(leader.pose, own)
+        th12 = theta12(leader.pose, own)
+        z = l + self.noise_std * self.rng.standard_normal() if self.noise_std > 0 else l
+        estimate = None
+        if self.estimator is not None:
+            l, phi = estimate = self.estimator.update(z, th12, leader.v, leader.w)
+        else:
+            l = z
+        rel = Relative(l, phi, th12, leader.v, leader.w)
+        v_cmd, w_cmd = self.law(rel, self.target)
+        v, w, sat = saturate(v_cmd, w_cmd, *self.limits)
+        if self.estimator is not None:
+            self.estimator.applied(v, w)
+        status = OK if math.isfinite(v_cmd) and math.isfinite(w_cmd) else "non-finite-command"
+        errors = (l - self.target.l, wrap(phi - self.target.phi))
+        return Command(v, w, v_cmd, w_cmd, sat, errors, estimate, status)
+
+
+class LLFollower:
+    """An ``l-l`` follower's brain: keeps distances ``targets = (l13_d, l23_d)`` (m)."""
+
+    def __init__(
+        self, law: LL, targets: tuple[float, float], range_noise_std: float = 0.0,
+        limits: Limits = Limits(), rng: np.random.Generator | None = None,
+    ) -> None:
+        self.law, self.targets = law, targets
+        self.noise_std, self.limits = range_noise_std, limits
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+
+    def _link(self, own: Pose, leader: LeaderView) -> LeaderLink:
+        l, phi = l_phi(leader.pose, own)
+        if self.noise_std > 0:
+            l += self.noise_std * self.rng.standard_normal()
+        gamma = theta12(leader.pose, own) + phi
+        return LeaderLink(l, phi, gamma, leader.v, leader.w)
+
+    def tick(self, own: Pose, leaders: tuple[LeaderView, LeaderView]) -> Command:
+        """Inputs for this control period from the follower's pose and its two leaders."""
+        a, b = self._link(own, leaders[0]), self._link(own, leaders[1])
+        v_cmd, w_cmd, status = self.law(a, b, *self.targets)
+        v, w, sat = saturate(v_cmd, w_cmd, *self.limits)
+        errors = (a.l - self.targets[0], b.l - self.targets[1])
+        return Command(v, w, v_cmd, w_cmd, sat, errors, None, status)

@@ -1,0 +1,54 @@
+"""Input-output linearization for ``l-phi`` (Desai and Kumar; paper Eqs. 6-7, sign corrected).
+
+The outputs are driven along the target dynamics (DESIGN.md, ERRATUM on the paper's signs)
+
+    l'   = k1 (l_d - l)
+    phi' = k2 (phi_d - phi)
+
+Eq. 3 reads ``[l', phi']^T = f0 + G u`` with
+
+    f0 = [-v1 cos(phi) - w1 d sin(phi),  (v1 sin(phi) - w1 d cos(phi)) / l - w1]
+    G  = [[cos g, d sin g], [-sin g / l, d cos g / l]],   g = gamma = theta12 + phi,
+
+and ``det G = d / l``, so ``G^{-1} = [[cos g, -l sin g], [sin g / d, l cos g / d]]``. Writing
+the law through this inverse avoids any division by ``cos(gamma)``: it is singular only at
+``d = 0`` or ``l = 0``.
+"""
+
+from __future__ import annotations
+
+import math
+
+from swarm.control.relative import Relative, Target
+from swarm.model.angles import wrap
+
+
+def invert_l_phi(rel: Relative, ldot: float, phidot: float, d: float) -> tuple[float, float]:
+    """Follower inputs ``(v2, w2)`` (m/s, rad/s) that give the rates ``(l', phi')`` in Eq. 3."""
+    l, phi, th12, v1, w1 = rel
+    r1 = ldot + v1 * math.cos(phi) + w1 * d * math.sin(phi)
+    r2 = phidot - (v1 * math.sin(phi) - w1 * d * math.cos(phi)) / l + w1
+    g = th12 + phi
+    cg, sg = math.cos(g), math.sin(g)
+    return cg * r1 - l * sg * r2, (sg * r1 + l * cg * r2) / d
+
+
+class IOL:
+    """Input-output linearizing ``l-phi`` controller.
+
+    Parameters
+    ----------
+    k1, k2 : float
+        Convergence rates of the distance and bearing errors, 1/s. With exact measurements and
+        no input limits the errors decay as ``exp(-k1 t)`` and ``exp(-k2 t)``.
+    d : float
+        Offset of the controlled point, m.
+    """
+
+    def __init__(self, k1: float, k2: float, d: float) -> None:
+        self.k1, self.k2, self.d = k1, k2, d
+
+    def __call__(self, rel: Relative, target: Target) -> tuple[float, float]:
+        e1 = rel.l - target.l
+        e2 = wrap(rel.phi - target.phi)
+        return invert_l_phi(rel, -self.k1 * e1, -self.k2 * e2, self.d)

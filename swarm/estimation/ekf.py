@@ -1,0 +1,112 @@
+"""Extended Kalman filter of ``(l, phi)`` from range, on the nonlinear model (Eq. 3).
+
+State ``x = [l, phi]`` (m, rad); measurement ``z = l + n``, ``n ~ N(0, R)``, ``H = [1, 0]``.
+
+Prediction over one control period ``dt`` with the inputs held (leader ``(v1, w1)``, follower
+``(v2, w2)``, and ``theta12`` at the start of the period) is exact: the pair is placed in the
+leader's frame, both robots are stepped with the closed-form kinematics of
+:func:`swarm.model.unicycle.step`, and ``(l, phi)`` is read back. The covariance uses the
+Jacobian of Eq. 3, ``F = I + dt J`` with
+
+    J = [[0, N], [-N / l^2, -l' / l]],   N = v1 sin(phi) - w1 d cos(phi) - v2 sin(g) + w2 d cos(g),
+
+and ``Q = diag(q_l, q_phi) dt``. Built on filterpy's ``ExtendedKalmanFilter``; ``predict()``
+then ``update()`` (its ``predict_update`` has a known Jacobian bug). The first estimate is
+``(l_meas(0), phi_d)`` with covariance ``diag(p0)``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+
+from swarm.model.angles import wrap
+from swarm.model.geometry import l_phi, l_phi_rates, relative_step_inputs
+from swarm.model.unicycle import step
+
+_H = np.array([[1.0, 0.0]])
+
+
+def propagate(
+    l: float, phi: float, th12: float, v1: float, w1: float, v2: float, w2: float,
+    dt: float, d: float,
+) -> tuple[float, float, float]:
+    """Exact ``(l, phi, theta12)`` after ``dt`` s with both robots' inputs held."""
+    leader, follower = relative_step_inputs(l, phi, th12)
+    leader = step(leader, v1, w1, dt, d)
+    follower = step(follower, v2, w2, dt, d)
+    l1, phi1 = l_phi(leader, follower)
+    return l1, phi1, wrap(leader[2] - follower[2])
+
+
+class _PairEKF(ExtendedKalmanFilter):
+    """filterpy's EKF with the exact nonlinear state propagation of :func:`propagate`."""
+
+    def predict_x(self, u: np.ndarray) -> None:  # noqa: D102 - filterpy's hook
+        th12, v1, w1, v2, w2, dt, d = u
+        l1, phi1, _ = propagate(self.x[0, 0], self.x[1, 0], th12, v1, w1, v2, w2, dt, d)
+        self.x = np.array([[l1], [phi1]])
+
+
+class EKF:
+    """Range-only EKF of the ``l-phi`` state.
+
+    Parameters
+    ----------
+    q : (float, float)
+        Process-noise spectral densities of ``l`` (m^2/s) and ``phi`` (rad^2/s).
+    p0 : (float, float)
+        Initial variances of ``l`` (m^2) and ``phi`` (rad^2).
+    r : float
+        Range-noise variance, m^2 (a small floor is used when it is 0).
+    phi0 : float
+        Initial bearing estimate, rad (the desired bearing ``phi_d`` when nothing is known).
+    d, dt : float
+        Offset of the controlled point (m) and control period (s).
+    """
+
+    def __init__(
+        self, q: tuple[float, float], p0: tuple[float, float], r: float, phi0: float,
+        d: float, dt: float,
+    ) -> None:
+        self.d, self.dt, self.phi0 = d, dt, phi0
+        self.kf = _PairEKF(dim_x=2, dim_z=1)
+        self.kf.Q = np.diag(q) * dt
+        self.kf.R = np.array([[max(r, 1e-9)]])
+        self.kf.P = np.diag(p0).astype(float)
+        self._started = False
+        self._held: tuple[float, float, float] | None = None  # theta12, v1, w1
+        self._u = (0.0, 0.0)
+
+    def update(self, z: float, theta12: float, v1: float, w1: float) -> tuple[float, float]:
+        """Predict over the last period (if any), then correct with the range ``z`` (m)."""
+        kf = self.kf
+        if not self._started:
+            kf.x = np.array([[z], [self.phi0]])
+            self._started = True
+        else:
+            assert self._held is not None
+            th12, hv1, hw1 = self._held
+            l, phi = kf.x[0, 0], kf.x[1, 0]
+            ldot, _ = l_phi_rates(l, phi, th12, hv1, hw1, *self._u, self.d)
+            g = th12 + phi
+            n = (hv1 * math.sin(phi) - hw1 * self.d * math.cos(phi)
+                 - self._u[0] * math.sin(g) + self._u[1] * self.d * math.cos(g))
+            jac = np.array([[0.0, n], [-n / (l * l), -ldot / l]])
+            kf.F = np.eye(2) + self.dt * jac
+            kf.predict(u=np.array([th12, hv1, hw1, *self._u, self.dt, self.d]))
+            kf.update(np.array([[z]]), lambda x: _H, lambda x: x[:1])
+            kf.x[1, 0] = wrap(kf.x[1, 0])
+        self._held = (theta12, v1, w1)
+        return float(kf.x[0, 0]), float(kf.x[1, 0])
+
+    def applied(self, v2: float, w2: float) -> None:
+        """Record the inputs held over the coming period (m/s, rad/s)."""
+        self._u = (v2, w2)
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """Current 2x2 covariance of ``(l, phi)``."""
+        return self.kf.P.copy()

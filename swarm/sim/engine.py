@@ -1,0 +1,155 @@
+"""The in-process, deterministic simulator.
+
+Every robot is stepped with the exact zero-order-hold kinematics at the config's control
+rate. Within a tick, robots are visited leaders first (topological order of the follow graph):
+a leader evaluates its profile, a follower calls its brain's ``tick`` with the current true
+poses and the inputs its leaders chose at this same tick. Then all robots integrate over the
+period. Noise comes from one generator per robot, seeded from ``(seed, robot index)``, so a
+run is repeatable and adding a robot leaves the others' noise unchanged.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from swarm import config as cfg
+from swarm.control.factory import build_follower
+from swarm.control.follower import LeaderView, LLFollower
+from swarm.model.angles import wrap
+from swarm.model.geometry import l_phi
+from swarm.model.unicycle import Pose, step
+
+
+@dataclass
+class LinkTrace:
+    """Per-tick record of one follower's formation link (true errors from true states)."""
+
+    follower: str
+    leaders: list[str]
+    scheme: str
+    errors: np.ndarray  # (K, 2): true errors, m and rad (l-phi) or m and m (l-l)
+    est_errors: np.ndarray | None  # (K, 2): estimate minus truth of (l, phi), or None
+    saturated: np.ndarray  # (K,) bool
+    status: list[str] = field(default_factory=list)  # status per tick
+
+
+@dataclass
+class Trace:
+    """A whole simulated run, tick by tick."""
+
+    name: str
+    duration: float
+    d: float
+    t: np.ndarray  # (K,) s
+    poses: dict[str, np.ndarray]  # id -> (K, 3)
+    inputs: dict[str, np.ndarray]  # id -> (K, 2) applied (v, w)
+    links: list[LinkTrace]
+    targets: dict[str, tuple[float, float]]
+    diverged: bool = False
+
+
+def _true_errors(config: cfg.Config, robot: cfg.Robot, poses: dict[str, Pose]) -> tuple:
+    f = robot.follow
+    own = poses[robot.id]
+    if isinstance(f, cfg.LPhi):
+        l, phi = l_phi(poses[f.leader], own)
+        return l - f.l, wrap(phi - f.phi), l, phi
+    la, _ = l_phi(poses[f.leaders[0]], own)
+    lb, _ = l_phi(poses[f.leaders[1]], own)
+    return la - f.l[0], lb - f.l[1], la, lb
+
+
+def simulate(
+    config: cfg.Config, progress: Callable[[float], None] | None = None
+) -> Trace:
+    """Run ``config`` for its duration and return the trace.
+
+    The run stops early, with ``diverged`` set, at the first tick where an error is not finite
+    or a distance error exceeds ten times its target (DESIGN.md section 5).
+
+    Parameters
+    ----------
+    config : Config
+        The formation.
+    progress : callable, optional
+        Called now and then with the fraction of the run done.
+    """
+    dt, d = config.dt, config.d
+    order = [config.robot(rid) for rid in config.topological_order()]
+    index = {r.id: i for i, r in enumerate(config.robots)}
+    brains = {
+        r.id: build_follower(r, d, dt, np.random.default_rng([config.seed, index[r.id]]))
+        for r in order if r.follow is not None
+    }
+    profiles = {r.id: r.profile() for r in order if r.leader is not None}
+    leaders = {r.id: config.leaders_of(r) for r in order}
+    n_ticks = int(round(config.duration * config.rate)) + 1
+    poses = {r.id: Pose(*r.pose) for r in order}
+    pose_log = {r.id: np.empty((n_ticks, 3)) for r in order}
+    input_log = {r.id: np.empty((n_ticks, 2)) for r in order}
+    followers = [r for r in order if r.follow is not None]
+    err_log = {r.id: np.empty((n_ticks, 2)) for r in followers}
+    est_log = {r.id: np.full((n_ticks, 2), np.nan) for r in followers}
+    sat_log = {r.id: np.zeros(n_ticks, dtype=bool) for r in followers}
+    status_log: dict[str, list[str]] = {r.id: [] for r in followers}
+    targets = {r.id: _target(r) for r in followers}
+    has_est = {r.id: isinstance(r.observer, (cfg.Luenberger, cfg.EKF)) for r in followers}
+    is_ll = {r.id: isinstance(r.follow, cfg.LL) for r in followers}
+    diverged = False
+    k = 0
+    every = max(1, n_ticks // 100)
+    for k in range(n_ticks):
+        t = k * dt
+        u: dict[str, tuple[float, float]] = {}
+        for r in order:
+            rid = r.id
+            if rid in profiles:
+                u[rid] = profiles[rid](t)
+                continue
+            views = [LeaderView(poses[lid], *u[lid]) for lid in leaders[rid]]
+            brain = brains[rid]
+            cmd = brain.tick(poses[rid], tuple(views) if isinstance(brain, LLFollower) else views[0])
+            u[rid] = (cmd.v, cmd.w)
+            e0, e1, q0, q1 = _true_errors(config, r, poses)
+            err_log[rid][k] = (e0, e1)
+            if cmd.estimate is not None:
+                est_log[rid][k] = (cmd.estimate[0] - q0, wrap(cmd.estimate[1] - q1))
+            sat_log[rid][k] = cmd.saturated
+            status_log[rid].append(cmd.status)
+            if not (np.isfinite(e0) and np.isfinite(e1)) or abs(e0) > 10 * targets[rid][0] or (
+                is_ll[rid] and abs(e1) > 10 * targets[rid][1]
+            ):
+                diverged = True
+        for r in order:
+            pose_log[r.id][k] = poses[r.id]
+            input_log[r.id][k] = u[r.id]
+        if diverged:
+            break
+        if k < n_ticks - 1:
+            for r in order:
+                poses[r.id] = step(poses[r.id], *u[r.id], dt, d)
+        if progress is not None and k % every == 0:
+            progress(k / (n_ticks - 1) if n_ticks > 1 else 1.0)
+    n = k + 1
+    links = [
+        LinkTrace(
+            r.id, leaders[r.id], "l-l" if is_ll[r.id] else "l-phi", err_log[r.id][:n],
+            est_log[r.id][:n] if has_est[r.id] else None, sat_log[r.id][:n], status_log[r.id],
+        )
+        for r in config.followers()
+    ]
+    if progress is not None:
+        progress(1.0)
+    return Trace(
+        config.name, config.duration, d, np.arange(n) * dt,
+        {rid: a[:n] for rid, a in pose_log.items()}, {rid: a[:n] for rid, a in input_log.items()},
+        links, targets, diverged,
+    )
+
+
+def _target(robot: cfg.Robot) -> tuple[float, float]:
+    f = robot.follow
+    return (f.l, f.phi) if isinstance(f, cfg.LPhi) else (f.l[0], f.l[1])

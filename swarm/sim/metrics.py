@@ -1,0 +1,120 @@
+"""The metrics document of DESIGN.md section 5, from per-tick true errors.
+
+Pure numpy over arrays, shared by the simulator and by the analysis of recordings.
+
+Conventions
+-----------
+- Errors are ``[l - l_d, wrap(phi - phi_d)]`` (m, rad) for ``l-phi`` and
+  ``[l13 - l13_d, l23 - l23_d]`` (m, m) for ``l-l``, one row per control tick.
+- ``settle_time``: the earliest tick time after which every later tick has each error within
+  tolerance (0.05 m for distances, 0.05 rad for angles); ``None`` if the last tick is outside.
+- ``rms_tail``: RMS over ticks with ``t >= duration - 10`` (the second half if
+  ``duration < 20``); ``est_rms_tail`` likewise for estimate minus truth of ``[l, phi]``.
+- ``max_abs``: largest absolute error over all ticks; ``final``: errors at the last tick.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+DIST_TOL = 0.05  # m
+ANGLE_TOL = 0.05  # rad
+
+
+def tolerances(scheme: str) -> np.ndarray:
+    """Per-component tolerance for a link's errors: (m, rad) for l-phi, (m, m) for l-l."""
+    return np.array([DIST_TOL, ANGLE_TOL if scheme == "l-phi" else DIST_TOL])
+
+
+def tail_mask(t: np.ndarray, duration: float) -> np.ndarray:
+    """Ticks in the metrics tail: ``t >= duration - 10``, or the second half if shorter than 20 s."""
+    start = duration - 10.0 if duration >= 20.0 else duration / 2.0
+    return t >= start - 1e-9
+
+
+def settle_time(t: np.ndarray, errors: np.ndarray, tol: np.ndarray) -> float | None:
+    """Earliest tick time after which all later ticks are within ``tol``; ``None`` if never."""
+    if len(t) == 0:
+        return None
+    outside = np.any(~(np.abs(errors) <= tol), axis=1)  # NaN counts as outside
+    if not outside.any():
+        return float(t[0])
+    last = int(np.flatnonzero(outside)[-1])
+    return None if last == len(t) - 1 else float(t[last + 1])
+
+
+def _rms(x: np.ndarray) -> list[float]:
+    if len(x) == 0:
+        return [float("nan"), float("nan")]
+    return [float(v) for v in np.sqrt(np.mean(np.square(x), axis=0))]
+
+
+def link_metrics(
+    t: np.ndarray, errors: np.ndarray, scheme: str, duration: float,
+    est_errors: np.ndarray | None = None,
+) -> dict[str, Any]:
+    """Metrics of one link (without its identity fields), all plain Python numbers.
+
+    Ticks whose errors are not finite (a diverged run's last tick) are left out; the document's
+    ``diverged`` flag reports them. When a run ended before the tail window (it diverged), the
+    tail is taken over the last 10 s (or half) of what ran.
+    """
+    finite = np.all(np.isfinite(errors), axis=1)
+    t, errors = t[finite], errors[finite]
+    if est_errors is not None:
+        est_errors = est_errors[finite]
+    tail = tail_mask(t, duration)
+    if len(t) and not tail.any():
+        tail = tail_mask(t, float(t[-1]))
+    est = None
+    if est_errors is not None:
+        ok = tail & np.all(np.isfinite(est_errors), axis=1)
+        est = _rms(est_errors[ok])
+    return {
+        "settle_time": settle_time(t, errors, tolerances(scheme)),
+        "rms_tail": _rms(errors[tail]),
+        "max_abs": [float(v) for v in np.max(np.abs(errors), axis=0)] if len(errors) else [0.0, 0.0],
+        "final": [float(v) for v in errors[-1]] if len(errors) else [0.0, 0.0],
+        "est_rms_tail": est,
+    }
+
+
+def is_diverged(errors: np.ndarray, scheme: str, targets: tuple[float, float]) -> bool:
+    """True if an error is not finite or a distance error exceeds ten times its target."""
+    if not np.all(np.isfinite(errors)):
+        return True
+    if np.any(np.abs(errors[:, 0]) > 10 * targets[0]):
+        return True
+    return scheme == "l-l" and bool(np.any(np.abs(errors[:, 1]) > 10 * targets[1]))
+
+
+def document(name: str, duration: float, diverged: bool, links: list[dict]) -> dict[str, Any]:
+    """Assemble the metrics document; non-finite numbers become ``None``-free finite JSON.
+
+    A run that diverged keeps its numbers up to the divergence, which are finite by
+    construction; any non-finite number left is replaced by ``1e300`` so the document stays
+    valid JSON with ``diverged`` telling why.
+    """
+
+    def clean(v):
+        if isinstance(v, float) and not np.isfinite(v):
+            return 1e300
+        if isinstance(v, list):
+            return [clean(x) for x in v]
+        return v
+
+    out_links = [{k: clean(v) for k, v in link.items()} for link in links]
+    return {"name": name, "duration": float(duration), "diverged": bool(diverged),
+            "links": out_links}
+
+
+def trace_document(trace) -> dict[str, Any]:
+    """The metrics document of a simulator :class:`~swarm.sim.engine.Trace`."""
+    links = []
+    for link in trace.links:
+        m = link_metrics(trace.t, link.errors, link.scheme, trace.duration, link.est_errors)
+        links.append({"follower": link.follower, "leaders": list(link.leaders),
+                      "scheme": link.scheme, **m})
+    return document(trace.name, trace.duration, trace.diverged, links)

@@ -1,0 +1,63 @@
+"""``swarm sim``: run the simulator with progress, write outputs, print a summary."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
+
+from swarm import config as cfg
+from swarm.sim.engine import Trace, simulate
+from swarm.sim.metrics import trace_document
+
+
+def run_sim(
+    config: cfg.Config, progress: bool = False, out: Path | None = None
+) -> tuple[Trace, dict[str, Any]]:
+    """Simulate ``config``; with ``out``, write ``metrics.json`` and plots there."""
+    if progress:
+        with Progress(
+            TextColumn(f"sim {config.name}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
+            TimeRemainingColumn(), console=Console(stderr=True), transient=True,
+        ) as bar:
+            task = bar.add_task("sim", total=1.0)
+            trace = simulate(config, progress=lambda f: bar.update(task, completed=f))
+    else:
+        trace = simulate(config)
+    doc = trace_document(trace)
+    if out is not None:
+        from swarm.analysis.plots import plot_trace
+
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "metrics.json").write_text(json.dumps(doc, indent=2) + "\n")
+        plot_trace(trace, out)
+    return trace, doc
+
+
+def _fmt_pair(p: list[float] | None, units: tuple[str, str]) -> str:
+    if p is None:
+        return "-"
+    return f"{p[0]:.4f} {units[0]}, {p[1]:.4f} {units[1]}"
+
+
+def print_summary(doc: dict[str, Any], console: Console | None = None) -> None:
+    """A table of the metrics document, one row per link."""
+    console = console or Console()
+    title = f"{doc['name']}: {doc['duration']:g} s" + ("  [bold red]DIVERGED[/]" if doc["diverged"] else "")
+    table = Table(title=title)
+    for col in ("follower", "leaders", "scheme", "settle (s)", "tail RMS", "max |e|", "est tail RMS"):
+        table.add_column(col)
+    for link in doc["links"]:
+        units = ("m", "rad") if link["scheme"] == "l-phi" else ("m", "m")
+        st = link["settle_time"]
+        table.add_row(
+            link["follower"], ",".join(link["leaders"]), link["scheme"],
+            "[red]not settled[/]" if st is None else f"{st:.2f}",
+            _fmt_pair(link["rms_tail"], units), _fmt_pair(link["max_abs"], units),
+            _fmt_pair(link["est_rms_tail"], ("m", "rad")),
+        )
+    console.print(table)
