@@ -24,7 +24,9 @@ def _fail(message: str) -> int:
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="swarm", description="Leader-follower formation control: simulate, run, analyse.")
+    p = _Parser(
+        prog="swarm", description="Leader-follower formation control: simulate, run, analyse."
+    )
     p.add_argument("--version", action="version", version=f"swarm {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
@@ -45,8 +47,9 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     from swarm.sim.run import print_summary, run_sim
 
     try:
-        config = with_overrides(load_config(args.config), duration=args.duration,
-                                rate=args.rate, seed=args.seed)
+        config = with_overrides(
+            load_config(args.config), duration=args.duration, rate=args.rate, seed=args.seed
+        )
     except ConfigError as exc:
         return _fail(str(exc))
     if args.out is not None and args.out.exists() and not args.out.is_dir():

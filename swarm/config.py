@@ -36,10 +36,33 @@ from swarm.model.expr import ExprError
 from swarm.model.profile import LeaderProfile
 
 __all__ = [
-    "DEFAULT_CONTROLLER", "DEFAULT_LIMITS", "DEFAULT_LINK", "DEFAULT_OBSERVER", "DEFAULT_SENSOR",
-    "EKF", "IOL", "LL", "LQR", "Config", "ConfigError", "Controller", "GilbertElliott", "LPhi",
-    "Leader", "Limits", "Linearized", "Link", "Luenberger", "NoObserver", "Observer", "Robot",
-    "Sensor", "load_config", "parse_config",
+    "DEFAULT_CONTROLLER",
+    "DEFAULT_LIMITS",
+    "DEFAULT_LINK",
+    "DEFAULT_OBSERVER",
+    "DEFAULT_SENSOR",
+    "EKF",
+    "IOL",
+    "LL",
+    "LQR",
+    "Config",
+    "ConfigError",
+    "Controller",
+    "GilbertElliott",
+    "LPhi",
+    "Leader",
+    "Limits",
+    "Linearized",
+    "Link",
+    "Luenberger",
+    "NoObserver",
+    "Observer",
+    "Robot",
+    "Sensor",
+    "load_config",
+    "parse_config",
+    "with_overrides",
+    "with_robot",
 ]
 
 Pos = Annotated[float, msgspec.Meta(gt=0)]
@@ -61,16 +84,19 @@ class _S(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
 
 class IOL(_S, tag_field="kind", tag="iol"):
     """Input-output linearization (Desai/Kumar); gains ``k = (k1, k2)``, 1/s, both > 0."""
+
     k: tuple[Pos, Pos] = (2.0, 2.0)
 
 
 class Linearized(_S, tag_field="kind", tag="linearized"):
     """The paper's linearization-based law; gain schedule ``k1 = a cos g0``, ``a`` 1/s > 0."""
+
     a: Pos = 10.0
 
 
 class LQR(_S, tag_field="kind", tag="lqr"):
     """Scheduled LQR on the linearized ``(A, B)``; diagonal weights ``q`` (state), ``r`` (input)."""
+
     q: tuple[Pos, Pos] = (400.0, 400.0)
     r: tuple[Pos, Pos] = (1.0, 0.01)
     discrete: bool = True
@@ -82,23 +108,27 @@ class NoObserver(_S, tag_field="kind", tag="none"):
 
 class Luenberger(_S, tag_field="kind", tag="luenberger"):
     """The paper's Luenberger observer; ``h1`` 1/s > 0 (``h2 = omega1 / l_d``)."""
+
     h1: Pos = 10.0
 
 
 class EKF(_S, tag_field="kind", tag="ekf"):
-    """EKF on Eq. 3: process noise ``q`` (m^2, rad^2 per step, >= 0) and initial variances
+    """EKF on Eq. 3: process-noise densities ``q`` (m^2/s, rad^2/s, >= 0) and initial variances
     ``p0`` (m^2, rad^2, > 0) of ``(l, phi)``."""
-    q: tuple[NonNeg, NonNeg] = (1e-4, 1e-4)
+
+    q: tuple[NonNeg, NonNeg] = (1e-5, 1e-5)
     p0: tuple[Pos, Pos] = (0.2, 1.0)
 
 
 class Sensor(_S):
     """Range sensor; ``range_noise_var`` (m^2) of Gaussian noise drawn once per control step."""
+
     range_noise_var: NonNeg = 0.0
 
 
 class Limits(_S):
     """Input bounds ``v_max`` (m/s), ``omega_max`` (rad/s), may be ``inf``; saturation mode."""
+
     v_max: Pos = math.inf
     omega_max: Pos = math.inf
     saturation: Literal["curvature", "clip"] = "curvature"
@@ -107,6 +137,7 @@ class Limits(_S):
 class GilbertElliott(_S):
     """Bursty loss: per-sample transition probabilities good->bad ``p_gb``, bad->good ``p_bg``,
     and the loss probability in each state."""
+
     p_gb: Prob
     p_bg: Prob
     loss_good: Prob = 0.0
@@ -117,6 +148,7 @@ class Link(_S):
     """The path leader data takes to this follower: ``latency``, ``jitter`` (s; jitter's
     distribution is swarm.net's), i.i.d. ``loss`` probability or a ``burst`` model (not both),
     whether to ``predict`` the leader forward to now, and ``stale_after`` (s) without data."""
+
     latency: NonNeg = 0.0
     jitter: NonNeg = 0.0
     loss: Prob = 0.0
@@ -128,6 +160,7 @@ class Link(_S):
 class Leader(_S):
     """Leader profile: ``v`` (m/s) of ``t``, ``omega`` (rad/s) of ``t`` and ``v``; a number is a
     constant."""
+
     v: str | float
     omega: str | float = "0"
 
@@ -138,6 +171,7 @@ class Leader(_S):
 
 class LPhi(_S, tag_field="scheme", tag="l-phi"):
     """Keep distance ``l`` (m, > 0) and bearing ``phi`` (rad) to robot ``leader``."""
+
     leader: str
     l: Pos
     phi: float
@@ -145,6 +179,7 @@ class LPhi(_S, tag_field="scheme", tag="l-phi"):
 
 class LL(_S, tag_field="scheme", tag="l-l"):
     """Keep distances ``l = (l1, l2)`` (m, > 0) to the two robots ``leaders``."""
+
     leaders: tuple[str, str]
     l: tuple[Pos, Pos]
 
@@ -157,6 +192,7 @@ _FOLLOWER_KEYS = ("controller", "observer", "sensor", "limits", "link")
 class Robot(_S):
     """One robot: ``id`` (``[A-Za-z0-9_-]+``), initial ``pose = (x m, y m, theta rad)`` of its
     reference point, exactly one of ``leader`` / ``follow``, and follower settings."""
+
     id: Ident
     pose: tuple[float, float, float]
     leader: Leader | None = None
@@ -180,6 +216,7 @@ class Robot(_S):
 
 class Config(_S):
     """A formation: ``duration`` (s), control ``rate`` (Hz), offset ``d`` (m), RNG ``seed``."""
+
     name: Annotated[str, msgspec.Meta(pattern=r"^[A-Za-z0-9_.-]+$")]
     duration: Pos
     rate: Pos
@@ -232,8 +269,13 @@ DEFAULT_OBSERVER = NoObserver()
 DEFAULT_SENSOR = Sensor()
 DEFAULT_LIMITS = Limits()
 DEFAULT_LINK = Link()
-_DEFAULTS = dict(zip(_FOLLOWER_KEYS, (DEFAULT_CONTROLLER, DEFAULT_OBSERVER, DEFAULT_SENSOR,
-                                      DEFAULT_LIMITS, DEFAULT_LINK)))
+_DEFAULTS = dict(
+    zip(
+        _FOLLOWER_KEYS,
+        (DEFAULT_CONTROLLER, DEFAULT_OBSERVER, DEFAULT_SENSOR, DEFAULT_LIMITS, DEFAULT_LINK),
+        strict=True,
+    )
+)
 
 
 @functools.lru_cache(maxsize=256)
@@ -295,9 +337,15 @@ def _check(cfg: Config) -> Config:
     for i, r in enumerate(cfg.robots):
         _check_robot(cfg, r, f"robots[{i}]", first)
     _check_cycles(cfg, first)
-    filled = [r if r.leader else msgspec.structs.replace(r, **{
-        k: _DEFAULTS[k] if getattr(r, k) is None else getattr(r, k) for k in _FOLLOWER_KEYS})
-        for r in cfg.robots]
+    filled = [
+        r
+        if r.leader
+        else msgspec.structs.replace(
+            r,
+            **{k: _DEFAULTS[k] if getattr(r, k) is None else getattr(r, k) for k in _FOLLOWER_KEYS},
+        )
+        for r in cfg.robots
+    ]
     return msgspec.structs.replace(cfg, robots=filled)
 
 
@@ -310,23 +358,33 @@ def _check_robot(cfg: Config, r: Robot, at: str, ids: dict[str, int]) -> None:
             raise _Bad(f"{at}.leader.{exc.key or 'v'}", str(exc)) from None
         return
     f = r.follow
-    keys = [f"{at}.follow.leader"] if isinstance(f, LPhi) else [
-        f"{at}.follow.leaders[{j}]" for j in range(2)]
-    for key, lid in zip(keys, _leaders(r)):
+    keys = (
+        [f"{at}.follow.leader"]
+        if isinstance(f, LPhi)
+        else [f"{at}.follow.leaders[{j}]" for j in range(2)]
+    )
+    for key, lid in zip(keys, _leaders(r), strict=True):
         if lid == r.id:
             raise _Bad(key, f"robot {r.id!r} cannot follow itself")
         if lid not in ids:
             raise _Bad(key, f"unknown robot id {lid!r} (known: {', '.join(ids)})")
     if isinstance(f, LL):
         if f.leaders[0] == f.leaders[1]:
-            raise _Bad(f"{at}.follow.leaders",
-                       f"the two leaders must differ, got {f.leaders[0]!r} twice")
+            raise _Bad(
+                f"{at}.follow.leaders", f"the two leaders must differ, got {f.leaders[0]!r} twice"
+            )
         if r.controller is not None and not isinstance(r.controller, IOL):
-            raise _Bad(f"{at}.controller.kind", f"{r.controller.__struct_config__.tag!r} is "
-                       "not defined for l-l followers (only 'iol')")
+            raise _Bad(
+                f"{at}.controller.kind",
+                f"{r.controller.__struct_config__.tag!r} is "
+                "not defined for l-l followers (only 'iol')",
+            )
         if r.observer is not None and not isinstance(r.observer, NoObserver):
-            raise _Bad(f"{at}.observer.kind", "observers are for the unmeasured bearing of "
-                       "l-phi; an l-l follower takes only 'none'")
+            raise _Bad(
+                f"{at}.observer.kind",
+                "observers are for the unmeasured bearing of "
+                "l-phi; an l-l follower takes only 'none'",
+            )
     if r.link is not None and r.link.burst is not None and r.link.loss != 0:
         raise _Bad(f"{at}.link.loss", "set either loss or burst, not both")
 
@@ -347,11 +405,13 @@ def _check_cycles(cfg: Config, index: dict[str, int]) -> None:
     while rid not in walk:  # every robot left over has a leader left over: walk until a repeat
         walk.append(rid)
         rid = next(lid for lid in _leaders(cfg.robots[index[rid]]) if lid in left)
-    cyc = walk[walk.index(rid):]
+    cyc = walk[walk.index(rid) :]
     k = min(range(len(cyc)), key=lambda j: index[cyc[j]])
     cyc = cyc[k:] + cyc[:k]
-    raise _Bad(f"robots[{index[cyc[0]]}].follow",
-               f"follow graph has a cycle: {' -> '.join(cyc + [cyc[0]])}")
+    raise _Bad(
+        f"robots[{index[cyc[0]]}].follow",
+        f"follow graph has a cycle: {' -> '.join(cyc + [cyc[0]])}",
+    )
 
 
 def _check_finite(obj: Any, at: str) -> None:
@@ -370,7 +430,9 @@ def _check_finite(obj: Any, at: str) -> None:
 
 
 def with_overrides(
-    cfg: Config, duration: float | None = None, rate: float | None = None,
+    cfg: Config,
+    duration: float | None = None,
+    rate: float | None = None,
     seed: int | None = None,
 ) -> Config:
     """``cfg`` with command-line overrides of ``duration`` (s), ``rate`` (Hz) and ``seed``.
@@ -386,8 +448,9 @@ def with_overrides(
         if value is None:
             continue
         if not ok(value):
-            raise ConfigError(f"{flag}: must be {'>= 0' if key == 'seed' else 'finite and > 0'}, "
-                              f"got {value!r}")
+            raise ConfigError(
+                f"{flag}: must be {'>= 0' if key == 'seed' else 'finite and > 0'}, got {value!r}"
+            )
         changes[key] = value
     if not changes:
         return cfg
@@ -395,3 +458,17 @@ def with_overrides(
         return _check(msgspec.structs.replace(cfg, **changes))
     except _Bad as bad:
         raise ConfigError(f"overrides {changes}: {bad.key}: {bad.what}") from None
+
+
+def with_robot(cfg: Config, robot_id: str, **changes: Any) -> Config:
+    """``cfg`` with fields of robot ``robot_id`` replaced (e.g. ``controller=LQR()``), re-validated.
+
+    Raises :class:`ConfigError` naming the robot when the result is not a valid config.
+    """
+    robots = [msgspec.structs.replace(r, **changes) if r.id == robot_id else r for r in cfg.robots]
+    if not any(r.id == robot_id for r in cfg.robots):
+        raise ConfigError(f"with_robot: no robot {robot_id!r}")
+    try:
+        return _check(msgspec.structs.replace(cfg, robots=robots))
+    except _Bad as bad:
+        raise ConfigError(f"with_robot({robot_id!r}): {bad.key}: {bad.what}") from None

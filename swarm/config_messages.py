@@ -15,10 +15,13 @@ from typing import Annotated, Any, Literal, Union
 
 import msgspec
 
+
 def translate(message: str, raw: Any, root: Any) -> str:
     msg, _, where = message.partition(" - at `")
-    segs: list = [int(x[1:-1]) if x[0] == "[" else x
-                  for x in re.findall(r"\[\d+\]|[^.\[\]]+", where.rstrip("`").removeprefix("$"))]
+    segs: list = [
+        int(x[1:-1]) if x[0] == "[" else x
+        for x in re.findall(r"\[\d+\]|[^.\[\]]+", where.rstrip("`").removeprefix("$"))
+    ]
     tp, got = _type_at(segs, raw, root), _value_at(segs, raw)
     m = re.match(r"Object (contains unknown|missing required) field `(.+)`$", msg)
     if m:
@@ -57,8 +60,11 @@ def _split(tp: Any) -> tuple[Any, list, tuple]:
     while typing.get_origin(tp) is Annotated:
         tp, *extra = typing.get_args(tp)
         meta += extra
-    members = (tuple(a for a in typing.get_args(tp) if a is not type(None))
-               if typing.get_origin(tp) in (Union, types.UnionType) else (tp,))
+    members = (
+        tuple(a for a in typing.get_args(tp) if a is not type(None))
+        if typing.get_origin(tp) in (Union, types.UnionType)
+        else (tp,)
+    )
     return (members[0] if len(members) == 1 else tp), meta, members
 
 
@@ -107,16 +113,24 @@ def _describe(tp: Any) -> str | None:
     if origin in (list, tuple):
         inner = _describe(args[0]) if args else None
         text = f"an array of {len(args)} " if origin is tuple else "an array of "
-        text += ("tables" if inner in (None, "a table") else f"{inner}s" if " " not in inner
-                 else f"({inner})")
+        text += (
+            "tables"
+            if inner in (None, "a table")
+            else f"{inner}s"
+            if " " not in inner
+            else f"({inner})"
+        )
     elif base in names:
         text = names[base]
     else:
         return None
     for m in meta:
         lo = f"> {m.gt:g}" if m.gt is not None else f">= {m.ge:g}" if m.ge is not None else ""
-        text += f" in [{m.ge:g}, {m.le:g}]" if m.ge is not None and m.le is not None else (
-            f" {lo}" if lo else "")
+        text += (
+            f" in [{m.ge:g}, {m.le:g}]"
+            if m.ge is not None and m.le is not None
+            else (f" {lo}" if lo else "")
+        )
         text += f" matching {m.pattern.strip('^$')}" if m.pattern else ""
     return text
 

@@ -33,8 +33,16 @@ def plot_trajectories(trace, path: Path, snapshots: int = 7, ax=None) -> None:
         ax.plot(p[0, 0], p[0, 1], "o", color=c, ms=4)
         scale = 0.25
         for k in marks:
-            ax.arrow(p[k, 0], p[k, 1], scale * np.cos(p[k, 2]), scale * np.sin(p[k, 2]),
-                     color=c, width=0.01, head_width=0.08, length_includes_head=True)
+            ax.arrow(
+                p[k, 0],
+                p[k, 1],
+                scale * np.cos(p[k, 2]),
+                scale * np.sin(p[k, 2]),
+                color=c,
+                width=0.01,
+                head_width=0.08,
+                length_includes_head=True,
+            )
     for link in trace.links:
         f = trace.poses[link.follower]
         for lid in link.leaders:
@@ -63,9 +71,14 @@ def plot_errors(trace, path: Path) -> None:
         axes[1].plot(t, link.errors[:, 1], lw=1, label=lbl)
     schemes = {link.scheme for link in trace.links}
     axes[0].set_ylabel("l - l_d (m)")
-    axes[1].set_ylabel("phi - phi_d (rad)" if schemes == {"l-phi"} else
-                       "2nd error: phi - phi_d (rad) or l23 - l23_d (m)")
-    for ax, tol in zip(axes, (DIST_TOL, ANGLE_TOL if schemes == {"l-phi"} else DIST_TOL)):
+    axes[1].set_ylabel(
+        "phi - phi_d (rad)"
+        if schemes == {"l-phi"}
+        else "2nd error: phi - phi_d (rad) or l23 - l23_d (m)"
+    )
+    for ax, tol in zip(
+        axes, (DIST_TOL, ANGLE_TOL if schemes == {"l-phi"} else DIST_TOL), strict=True
+    ):
         ax.axhspan(-tol, tol, color="g", alpha=0.1, lw=0)
         ax.axhline(0, color="k", lw=0.5)
         ax.grid(True, alpha=0.3)
@@ -87,11 +100,17 @@ def plot_estimates(trace, path: Path) -> bool:
         ld, phid = trace.targets[link.follower]
         t = trace.t[: len(link.errors)]
         true_l, true_phi = link.errors[:, 0] + ld, link.errors[:, 1] + phid
-        axes[0].plot(t, true_l + link.est_errors[:, 0], lw=0.8, alpha=0.8,
-                     label=f"{link.follower}: estimate")
+        axes[0].plot(
+            t, true_l + link.est_errors[:, 0], lw=0.8, alpha=0.8, label=f"{link.follower}: estimate"
+        )
         axes[0].plot(t, true_l, lw=1.4, color="k", label=f"{link.follower}: truth")
-        axes[1].plot(t, true_phi + link.est_errors[:, 1], lw=0.8, alpha=0.8,
-                     label=f"{link.follower}: estimate")
+        axes[1].plot(
+            t,
+            true_phi + link.est_errors[:, 1],
+            lw=0.8,
+            alpha=0.8,
+            label=f"{link.follower}: estimate",
+        )
         axes[1].plot(t, true_phi, lw=1.4, color="k", label=f"{link.follower}: truth")
     axes[0].set_ylabel("l (m)")
     axes[1].set_ylabel("phi (rad)")
@@ -128,10 +147,57 @@ def plot_inputs(trace, path: Path) -> None:
 def plot_trace(trace, out: Path) -> list[Path]:
     """Write every plot of ``trace`` into ``out``; returns the files written."""
     out.mkdir(parents=True, exist_ok=True)
-    files = [out / "trajectories.png", out / "errors.png", out / "inputs.png"]
-    plot_trajectories(trace, files[0])
-    plot_errors(trace, files[1])
-    plot_inputs(trace, files[2])
+    files = [out / "overview.png", out / "trajectories.png", out / "errors.png", out / "inputs.png"]
+    plot_overview(trace, files[0])
+    plot_trajectories(trace, files[1])
+    plot_errors(trace, files[2])
+    plot_inputs(trace, files[3])
     if plot_estimates(trace, out / "estimates.png"):
         files.append(out / "estimates.png")
     return files
+
+
+def plot_overview(trace, path: Path, title: str | None = None) -> None:
+    """One figure in the layout of the paper's Figs. 5-7: trajectories, both errors over time,
+    and (with an observer) the bearing estimate against the truth, else the applied inputs."""
+    fig = plt.figure(figsize=(11, 7.5))
+    grid = fig.add_gridspec(2, 2)
+    plot_trajectories(trace, path, ax=fig.add_subplot(grid[:, 0]))
+    ax1, ax2 = fig.add_subplot(grid[0, 1]), fig.add_subplot(grid[1, 1])
+    est = [k for k in trace.links if k.est_errors is not None]
+    for link in trace.links:
+        t = trace.t[: len(link.errors)]
+        lbl = f"{link.follower} <- {','.join(link.leaders)}"
+        ax1.plot(t, link.errors[:, 0], lw=1, label=f"{lbl}: l - l_d (m)")
+        if not est:
+            second = "phi - phi_d (rad)" if link.scheme == "l-phi" else "l2 - l2_d (m)"
+            ax1.plot(t, link.errors[:, 1], lw=1, label=f"{lbl}: {second}")
+    ax1.axhline(0, color="k", lw=0.5)
+    ax1.set_ylabel("error (m or rad)")
+    ax1.set_title("formation errors")
+    if est:
+        for link in est:
+            t = trace.t[: len(link.errors)]
+            phid = trace.targets[link.follower][1]
+            true_phi = link.errors[:, 1] + phid
+            ax1.plot(t, link.errors[:, 1], lw=1, label=f"{link.follower}: phi - phi_d")
+            ax2.plot(t, true_phi + link.est_errors[:, 1], lw=0.8, label="phi estimate")
+            ax2.plot(t, true_phi, lw=1.4, color="k", label="phi truth")
+        ax2.set_ylabel("phi (rad)")
+        ax2.set_title("bearing: estimate against truth")
+    else:
+        for rid, u in trace.inputs.items():
+            if any(k.follower == rid for k in trace.links):
+                t = trace.t[: len(u)]
+                ax2.plot(t, u[:, 0], lw=0.9, label=f"{rid}: v (m/s)")
+                ax2.plot(t, u[:, 1], lw=0.9, label=f"{rid}: omega (rad/s)")
+        ax2.set_ylabel("input")
+        ax2.set_title("follower inputs")
+    for ax in (ax1, ax2):
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    ax2.set_xlabel("t (s)")
+    fig.suptitle(title or trace.name)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

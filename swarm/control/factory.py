@@ -13,7 +13,6 @@ from swarm.control.linearized import Linearized
 from swarm.control.ll import LL
 from swarm.control.lqr import LQR
 from swarm.control.relative import Target
-from swarm.estimation.ekf import EKF
 from swarm.estimation.luenberger import Luenberger
 
 DEFAULT_CONTROLLER = cfg.IOL()
@@ -35,6 +34,8 @@ def _estimator(o: cfg.Observer | None, target: Target, noise_var: float, d: floa
     if isinstance(o, cfg.Luenberger):
         return Luenberger(o.h1, target, d, dt)
     if isinstance(o, cfg.EKF):
+        from swarm.estimation.ekf import EKF  # deferred: filterpy is slow to import
+
         return EKF(o.q, o.p0, noise_var, target.phi, d, dt)
     raise TypeError(f"unknown observer {o!r}")
 
@@ -53,10 +54,14 @@ def build_follower(
     if isinstance(follow, cfg.LPhi):
         target = Target(follow.l, follow.phi)
         return LPhiFollower(
-            _law(controller, d, dt), target,
+            _law(controller, d, dt),
+            target,
             _estimator(robot.observer, target, noise_var, d, dt),
-            math.sqrt(noise_var), limits, rng,
+            math.sqrt(noise_var),
+            limits,
+            rng,
         )
     assert isinstance(controller, cfg.IOL), "config validation admits only iol for l-l"
-    return LLFollower(LL(controller.k[0], controller.k[1], d), follow.l, math.sqrt(noise_var),
-                      limits, rng)
+    return LLFollower(
+        LL(controller.k[0], controller.k[1], d), follow.l, math.sqrt(noise_var), limits, rng
+    )

@@ -66,6 +66,9 @@ class Command(NamedTuple):
     status: str
 
 
+NO_LIMITS = Limits()
+
+
 class LPhiFollower:
     """An ``l-phi`` follower's brain.
 
@@ -86,8 +89,12 @@ class LPhiFollower:
     """
 
     def __init__(
-        self, law, target: Target, estimator: BearingEstimator | None = None,
-        range_noise_std: float = 0.0, limits: Limits = Limits(),
+        self,
+        law,
+        target: Target,
+        estimator: BearingEstimator | None = None,
+        range_noise_std: float = 0.0,
+        limits: Limits = NO_LIMITS,
         rng: np.random.Generator | None = None,
     ) -> None:
         self.law, self.target, self.estimator = law, target, estimator
@@ -118,8 +125,12 @@ class LLFollower:
     """An ``l-l`` follower's brain: keeps distances ``targets = (l13_d, l23_d)`` (m)."""
 
     def __init__(
-        self, law: LL, targets: tuple[float, float], range_noise_std: float = 0.0,
-        limits: Limits = Limits(), rng: np.random.Generator | None = None,
+        self,
+        law: LL,
+        targets: tuple[float, float],
+        range_noise_std: float = 0.0,
+        limits: Limits = NO_LIMITS,
+        rng: np.random.Generator | None = None,
     ) -> None:
         self.law, self.targets = law, targets
         self.noise_std, self.limits = range_noise_std, limits

@@ -33,8 +33,6 @@ from scipy.linalg import solve_continuous_are, solve_discrete_are
 from swarm.control.linearized import errors, feedforward, linearization
 from swarm.control.relative import Relative, Target
 
-_I4 = np.eye(4)
-
 
 def zoh(w1: float, ld: float, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact ZOH sampling ``(Ad, Bd)`` of ``e' = A e + B u`` with ``A = [[0, ld w1], [-w1/ld, 0]]``.
@@ -53,20 +51,60 @@ def zoh(w1: float, ld: float, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.
     return ad, integral @ b
 
 
+def _stable(a11: float, a12: float, a21: float, a22: float) -> bool:
+    """Jury test: both eigenvalues of the 2x2 matrix strictly inside the unit circle."""
+    tr, det = a11 + a22, a11 * a22 - a12 * a21
+    return abs(det) < 1.0 and abs(tr) < 1.0 + det
+
+
 def _hewer(
     ad: np.ndarray, bd: np.ndarray, q: np.ndarray, r: np.ndarray, k: np.ndarray, iters: int = 8
 ) -> np.ndarray | None:
-    """Refine a stabilising gain ``k`` to the DARE optimum; ``None`` if it does not settle."""
+    """Refine a stabilising gain ``k`` to the DARE optimum; ``None`` if it does not settle.
+
+    Written out for 2x2 in plain floats: numpy's per-call overhead would dominate.
+    """
+    a11, a12, a21, a22 = ad.ravel().tolist()
+    b11, b12, b21, b22 = bd.ravel().tolist()
+    q1, q2, r1, r2 = q[0, 0], q[1, 1], r[0, 0], r[1, 1]
+    k11, k12, k21, k22 = k.ravel().tolist()
     for _ in range(iters):
-        acl = ad - bd @ k
-        if np.max(np.abs(np.linalg.eigvals(acl))) >= 1.0:
+        # Closed loop Acl = Ad - Bd K.
+        c11 = a11 - (b11 * k11 + b12 * k21)
+        c12 = a12 - (b11 * k12 + b12 * k22)
+        c21 = a21 - (b21 * k11 + b22 * k21)
+        c22 = a22 - (b21 * k12 + b22 * k22)
+        if not _stable(c11, c12, c21, c22):
             return None
-        w = q + k.T @ r @ k
-        p = np.linalg.solve(_I4 - np.kron(acl.T, acl.T), w.reshape(4)).reshape(2, 2)
-        k_new = np.linalg.solve(r + bd.T @ p @ bd, bd.T @ p @ ad)
-        if np.max(np.abs(k_new - k)) <= 1e-9 * (1.0 + np.max(np.abs(k_new))):
-            return k_new
-        k = k_new
+        # W = Q + K^T R K; solve P = Acl^T P Acl + W for symmetric P = [[p, s], [s, u]].
+        w11 = q1 + r1 * k11 * k11 + r2 * k21 * k21
+        w12 = r1 * k11 * k12 + r2 * k21 * k22
+        w22 = q2 + r1 * k12 * k12 + r2 * k22 * k22
+        m = np.array(
+            [
+                [1.0 - c11 * c11, -2.0 * c11 * c21, -c21 * c21],
+                [-c11 * c12, 1.0 - (c11 * c22 + c12 * c21), -c21 * c22],
+                [-c12 * c12, -2.0 * c12 * c22, 1.0 - c22 * c22],
+            ]
+        )
+        p, s, u = np.linalg.solve(m, np.array([w11, w12, w22])).tolist()
+        # K = (R + Bd^T P Bd)^{-1} Bd^T P Ad.
+        pb11, pb12 = p * b11 + s * b21, p * b12 + s * b22  # P Bd
+        pb21, pb22 = s * b11 + u * b21, s * b12 + u * b22
+        g11 = r1 + b11 * pb11 + b21 * pb21  # R + Bd^T P Bd
+        g12 = b11 * pb12 + b21 * pb22
+        g22 = r2 + b12 * pb12 + b22 * pb22
+        pa11, pa12 = p * a11 + s * a21, p * a12 + s * a22  # P Ad
+        pa21, pa22 = s * a11 + u * a21, s * a12 + u * a22
+        h11, h12 = b11 * pa11 + b21 * pa21, b11 * pa12 + b21 * pa22  # Bd^T P Ad
+        h21, h22 = b12 * pa11 + b22 * pa21, b12 * pa12 + b22 * pa22
+        det = g11 * g22 - g12 * g12
+        n11, n12 = (g22 * h11 - g12 * h21) / det, (g22 * h12 - g12 * h22) / det
+        n21, n22 = (g11 * h21 - g12 * h11) / det, (g11 * h22 - g12 * h12) / det
+        change = max(abs(n11 - k11), abs(n12 - k12), abs(n21 - k21), abs(n22 - k22))
+        k11, k12, k21, k22 = n11, n12, n21, n22
+        if change <= 1e-9 * (1.0 + max(abs(n11), abs(n12), abs(n21), abs(n22))):
+            return np.array([[k11, k12], [k21, k22]])
     return None
 
 

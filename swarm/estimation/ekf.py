@@ -30,8 +30,15 @@ _H = np.array([[1.0, 0.0]])
 
 
 def propagate(
-    l: float, phi: float, th12: float, v1: float, w1: float, v2: float, w2: float,
-    dt: float, d: float,
+    l: float,
+    phi: float,
+    th12: float,
+    v1: float,
+    w1: float,
+    v2: float,
+    w2: float,
+    dt: float,
+    d: float,
 ) -> tuple[float, float, float]:
     """Exact ``(l, phi, theta12)`` after ``dt`` s with both robots' inputs held."""
     leader, follower = relative_step_inputs(l, phi, th12)
@@ -68,8 +75,13 @@ class EKF:
     """
 
     def __init__(
-        self, q: tuple[float, float], p0: tuple[float, float], r: float, phi0: float,
-        d: float, dt: float,
+        self,
+        q: tuple[float, float],
+        p0: tuple[float, float],
+        r: float,
+        phi0: float,
+        d: float,
+        dt: float,
     ) -> None:
         self.d, self.dt, self.phi0 = d, dt, phi0
         self.kf = _PairEKF(dim_x=2, dim_z=1)
@@ -92,8 +104,12 @@ class EKF:
             l, phi = kf.x[0, 0], kf.x[1, 0]
             ldot, _ = l_phi_rates(l, phi, th12, hv1, hw1, *self._u, self.d)
             g = th12 + phi
-            n = (hv1 * math.sin(phi) - hw1 * self.d * math.cos(phi)
-                 - self._u[0] * math.sin(g) + self._u[1] * self.d * math.cos(g))
+            n = (
+                hv1 * math.sin(phi)
+                - hw1 * self.d * math.cos(phi)
+                - self._u[0] * math.sin(g)
+                + self._u[1] * self.d * math.cos(g)
+            )
             jac = np.array([[0.0, n], [-n / (l * l), -ldot / l]])
             kf.F = np.eye(2) + self.dt * jac
             kf.predict(u=np.array([th12, hv1, hw1, *self._u, self.dt, self.d]))

@@ -63,16 +63,35 @@ class Luenberger:
         v_ss, w_ss = feedforward(Relative(0.0, 0.0, th12, v1, w1), self.target, self.d)
         self._u0 = np.array([v2 - v_ss, w2 - w_ss])
 
-    def _propagate(
-        self, e: np.ndarray, y: float, th12: float, v1: float, w1: float
-    ) -> np.ndarray:
+    def _propagate(self, e: np.ndarray, y: float, th12: float, v1: float, w1: float) -> np.ndarray:
         a, b = linearization(Relative(0.0, 0.0, th12, v1, w1), self.target, self.d)
         h = np.array([self.h1, w1 / self.target.l])
         f = a.copy()
         f[:, 0] -= h  # A - H C with C = [1, 0]
         g = np.column_stack([b, h])  # inputs [u0; y]
-        block = np.zeros((5, 5))
-        block[:2, :2] = f
-        block[:2, 2:] = g
-        phi = expm(block * self.dt)
-        return phi[:2, :2] @ e + phi[:2, 2:] @ np.array([self._u0[0], self._u0[1], y])
+        phi, gamma = zoh_pair(f, g, self.dt)
+        return phi @ e + gamma @ np.array([self._u0[0], self._u0[1], y])
+
+
+def zoh_pair(f: np.ndarray, g: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(expm(F dt), integral_0^dt expm(F s) ds G)``: exact ZOH sampling of ``x' = F x + G u``.
+
+    Summed as the power series of the augmented matrix ``[[F, G], [0, 0]] dt``, which converges
+    fast here (``|F dt| <= h1 dt``, a tenth or less at the rates used) and costs far less than
+    scipy's general ``expm``; larger ``|F dt|`` falls back to ``expm``.
+    """
+    n, m = g.shape
+    block = np.zeros((n + m, n + m))
+    block[:n, :n] = f * dt
+    block[:n, n:] = g * dt
+    if np.abs(block).sum(axis=1).max() > 0.5:
+        full = expm(block)
+    else:
+        full = np.eye(n + m)
+        term = np.eye(n + m)
+        for k in range(1, 30):
+            term = term @ block / k
+            full = full + term
+            if np.abs(term).max() < 1e-17:
+                break
+    return full[:n, :n], full[:n, n:]

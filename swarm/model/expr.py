@@ -25,8 +25,15 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["ALLOWED_FUNCTIONS", "CONSTANTS", "MAX_DEPTH", "MAX_LENGTH", "Expr", "ExprError",
-           "compile_expr"]
+__all__ = [
+    "ALLOWED_FUNCTIONS",
+    "CONSTANTS",
+    "MAX_DEPTH",
+    "MAX_LENGTH",
+    "Expr",
+    "ExprError",
+    "compile_expr",
+]
 
 MAX_LENGTH = 1000
 """Longest accepted expression text, characters."""
@@ -46,27 +53,58 @@ def _max(*args: Any) -> Any:
 
 # name -> (implementation, minimum arity, maximum arity or None for unbounded)
 _FUNCTIONS: dict[str, tuple[Callable[..., Any], int, int | None]] = {
-    "sin": (np.sin, 1, 1), "cos": (np.cos, 1, 1), "tan": (np.tan, 1, 1),
-    "exp": (np.exp, 1, 1), "sqrt": (np.sqrt, 1, 1), "abs": (np.abs, 1, 1),
-    "min": (_min, 2, None), "max": (_max, 2, None),
+    "sin": (np.sin, 1, 1),
+    "cos": (np.cos, 1, 1),
+    "tan": (np.tan, 1, 1),
+    "exp": (np.exp, 1, 1),
+    "sqrt": (np.sqrt, 1, 1),
+    "abs": (np.abs, 1, 1),
+    "min": (_min, 2, None),
+    "max": (_max, 2, None),
 }
 ALLOWED_FUNCTIONS: tuple[str, ...] = tuple(_FUNCTIONS)
 
 _BINOPS: dict[type, tuple[str, Callable[[Any, Any], Any]]] = {
-    ast.Add: ("+", np.add), ast.Sub: ("-", np.subtract), ast.Mult: ("*", np.multiply),
-    ast.Div: ("/", np.true_divide), ast.Pow: ("**", np.power), ast.Mod: ("%", np.mod),
+    ast.Add: ("+", np.add),
+    ast.Sub: ("-", np.subtract),
+    ast.Mult: ("*", np.multiply),
+    ast.Div: ("/", np.true_divide),
+    ast.Pow: ("**", np.power),
+    ast.Mod: ("%", np.mod),
 }
-_OTHER_BINOPS = {ast.FloorDiv: "//", ast.MatMult: "@", ast.LShift: "<<", ast.RShift: ">>",
-                 ast.BitOr: "|", ast.BitXor: "^", ast.BitAnd: "&"}
+_OTHER_BINOPS = {
+    ast.FloorDiv: "//",
+    ast.MatMult: "@",
+    ast.LShift: "<<",
+    ast.RShift: ">>",
+    ast.BitOr: "|",
+    ast.BitXor: "^",
+    ast.BitAnd: "&",
+}
 _UNARY_NAMES = {ast.Not: "not", ast.Invert: "~"}
 _NODE_NAMES = {
-    "Attribute": "attribute access", "Subscript": "subscript", "Lambda": "lambda",
-    "Compare": "comparison", "BoolOp": "boolean operator", "IfExp": "conditional expression",
-    "Tuple": "tuple", "List": "list", "Dict": "dict", "Set": "set", "Starred": "starred argument",
-    "ListComp": "comprehension", "SetComp": "comprehension", "DictComp": "comprehension",
-    "GeneratorExp": "generator expression", "NamedExpr": "assignment expression",
-    "JoinedStr": "f-string", "FormattedValue": "f-string", "Await": "await", "Yield": "yield",
-    "YieldFrom": "yield", "Slice": "slice",
+    "Attribute": "attribute access",
+    "Subscript": "subscript",
+    "Lambda": "lambda",
+    "Compare": "comparison",
+    "BoolOp": "boolean operator",
+    "IfExp": "conditional expression",
+    "Tuple": "tuple",
+    "List": "list",
+    "Dict": "dict",
+    "Set": "set",
+    "Starred": "starred argument",
+    "ListComp": "comprehension",
+    "SetComp": "comprehension",
+    "DictComp": "comprehension",
+    "GeneratorExp": "generator expression",
+    "NamedExpr": "assignment expression",
+    "JoinedStr": "f-string",
+    "FormattedValue": "f-string",
+    "Await": "await",
+    "Yield": "yield",
+    "YieldFrom": "yield",
+    "Slice": "slice",
 }
 
 Node = Callable[[dict[str, Any]], Any]
@@ -114,8 +152,9 @@ class Expr:
         """
         missing = self.names.difference(env)
         if missing:
-            raise TypeError(f"expression {_quote(self.text)} needs values for "
-                            f"{', '.join(sorted(missing))}")
+            raise TypeError(
+                f"expression {_quote(self.text)} needs values for {', '.join(sorted(missing))}"
+            )
         values = {k: np.asarray(env[k], dtype=float) for k in self.names}
         values = {k: (v[()] if v.ndim == 0 else v) for k, v in values.items()}
         try:
@@ -237,13 +276,11 @@ class _Builder:
         if not isinstance(node.func, ast.Name):
             if isinstance(node.func, ast.Attribute):
                 raise ExprError(f"attribute access is not allowed ('.{node.func.attr}')")
-            raise ExprError("only calls of named functions are allowed "
-                            f"({', '.join(_FUNCTIONS)})")
+            raise ExprError(f"only calls of named functions are allowed ({', '.join(_FUNCTIONS)})")
         name = node.func.id
         if name not in _FUNCTIONS:
             if name in self.names or name in CONSTANTS:
-                raise ExprError(f"{name!r} is not a function "
-                                f"(functions: {', '.join(_FUNCTIONS)})")
+                raise ExprError(f"{name!r} is not a function (functions: {', '.join(_FUNCTIONS)})")
             raise ExprError(f"name {name!r} is not allowed (allowed: {self.allowed})")
         if node.keywords:
             raise ExprError(f"keyword arguments are not allowed in {name}(...)")

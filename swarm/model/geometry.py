@@ -20,7 +20,10 @@ from swarm.model.unicycle import Pose
 
 
 def l_phi(leader: Pose, follower: Pose) -> tuple[float, float]:
-    """Distance ``l`` (m) and bearing ``phi`` (rad, in (-pi, pi]) of ``follower`` from ``leader``."""
+    """Distance ``l`` (m) and bearing ``phi`` (rad, in (-pi, pi]) of ``follower`` from ``leader``.
+
+    Both poses in the same world frame; the result does not depend on that frame.
+    """
     dx = leader[0] - follower[0]
     dy = leader[1] - follower[1]
     return math.hypot(dx, dy), wrap(math.pi - leader[2] + math.atan2(dy, dx))
@@ -49,7 +52,10 @@ def l_phi_rates(
 
 
 def place_follower(leader: Pose, l: float, phi: float, theta: float) -> Pose:
-    """The follower pose at distance ``l`` and bearing ``phi`` from ``leader``, heading ``theta``."""
+    """Pose at distance ``l`` (m) and bearing ``phi`` (rad) from ``leader``, heading ``theta``.
+
+    Inverse of :func:`l_phi`.
+    """
     a = leader[2] + phi
     return Pose(leader[0] + l * math.cos(a), leader[1] + l * math.sin(a), wrap(theta))
 

@@ -91,5 +91,4 @@ def _finite(value, expr: Expr, key: str, t):
     else:
         i = int(np.flatnonzero(~np.ravel(ok))[0])
         bad_t, bad = float(np.ravel(t)[i]), float(np.ravel(value)[i])
-    raise ExprError(f"{key} = {expr.text!r} is not finite at t = {bad_t:g} s (got {bad})",
-                    key=key)
+    raise ExprError(f"{key} = {expr.text!r} is not finite at t = {bad_t:g} s (got {bad})", key=key)

@@ -10,6 +10,7 @@ run is repeatable and adding a robot leaves the others' noise unchanged.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -17,7 +18,7 @@ import numpy as np
 
 from swarm import config as cfg
 from swarm.control.factory import build_follower
-from swarm.control.follower import LeaderView, LLFollower
+from swarm.control.follower import LeaderView
 from swarm.model.angles import wrap
 from swarm.model.geometry import l_phi
 from swarm.model.unicycle import Pose, step
@@ -51,7 +52,7 @@ class Trace:
     diverged: bool = False
 
 
-def _true_errors(config: cfg.Config, robot: cfg.Robot, poses: dict[str, Pose]) -> tuple:
+def _true_errors(robot: cfg.Robot, poses: dict[str, Pose]) -> tuple:
     f = robot.follow
     own = poses[robot.id]
     if isinstance(f, cfg.LPhi):
@@ -62,9 +63,7 @@ def _true_errors(config: cfg.Config, robot: cfg.Robot, poses: dict[str, Pose]) -
     return la - f.l[0], lb - f.l[1], la, lb
 
 
-def simulate(
-    config: cfg.Config, progress: Callable[[float], None] | None = None
-) -> Trace:
+def simulate(config: cfg.Config, progress: Callable[[float], None] | None = None) -> Trace:
     """Run ``config`` for its duration and return the trace.
 
     The run stops early, with ``diverged`` set, at the first tick where an error is not finite
@@ -82,24 +81,26 @@ def simulate(
     index = {r.id: i for i, r in enumerate(config.robots)}
     brains = {
         r.id: build_follower(r, d, dt, np.random.default_rng([config.seed, index[r.id]]))
-        for r in order if r.follow is not None
+        for r in order
+        if r.follow is not None
     }
     profiles = {r.id: r.profile() for r in order if r.leader is not None}
     leaders = {r.id: config.leaders_of(r) for r in order}
     n_ticks = int(round(config.duration * config.rate)) + 1
     poses = {r.id: Pose(*r.pose) for r in order}
-    pose_log = {r.id: np.empty((n_ticks, 3)) for r in order}
-    input_log = {r.id: np.empty((n_ticks, 2)) for r in order}
     followers = [r for r in order if r.follow is not None]
-    err_log = {r.id: np.empty((n_ticks, 2)) for r in followers}
-    est_log = {r.id: np.full((n_ticks, 2), np.nan) for r in followers}
-    sat_log = {r.id: np.zeros(n_ticks, dtype=bool) for r in followers}
+    # Per-tick records as Python lists (far cheaper to append than numpy element writes).
+    pose_log: dict[str, list] = {r.id: [] for r in order}
+    input_log: dict[str, list] = {r.id: [] for r in order}
+    err_log: dict[str, list] = {r.id: [] for r in followers}
+    est_log: dict[str, list] = {r.id: [] for r in followers}
+    sat_log: dict[str, list] = {r.id: [] for r in followers}
     status_log: dict[str, list[str]] = {r.id: [] for r in followers}
     targets = {r.id: _target(r) for r in followers}
     has_est = {r.id: isinstance(r.observer, (cfg.Luenberger, cfg.EKF)) for r in followers}
     is_ll = {r.id: isinstance(r.follow, cfg.LL) for r in followers}
+    nan2 = (math.nan, math.nan)
     diverged = False
-    k = 0
     every = max(1, n_ticks // 100)
     for k in range(n_ticks):
         t = k * dt
@@ -111,21 +112,23 @@ def simulate(
                 continue
             views = [LeaderView(poses[lid], *u[lid]) for lid in leaders[rid]]
             brain = brains[rid]
-            cmd = brain.tick(poses[rid], tuple(views) if isinstance(brain, LLFollower) else views[0])
+            cmd = brain.tick(poses[rid], (views[0], views[1]) if is_ll[rid] else views[0])
             u[rid] = (cmd.v, cmd.w)
-            e0, e1, q0, q1 = _true_errors(config, r, poses)
-            err_log[rid][k] = (e0, e1)
-            if cmd.estimate is not None:
-                est_log[rid][k] = (cmd.estimate[0] - q0, wrap(cmd.estimate[1] - q1))
-            sat_log[rid][k] = cmd.saturated
+            e0, e1, q0, q1 = _true_errors(r, poses)
+            err_log[rid].append((e0, e1))
+            est = cmd.estimate
+            est_log[rid].append((est[0] - q0, wrap(est[1] - q1)) if est is not None else nan2)
+            sat_log[rid].append(cmd.saturated)
             status_log[rid].append(cmd.status)
-            if not (np.isfinite(e0) and np.isfinite(e1)) or abs(e0) > 10 * targets[rid][0] or (
-                is_ll[rid] and abs(e1) > 10 * targets[rid][1]
+            if (
+                not (math.isfinite(e0) and math.isfinite(e1))
+                or abs(e0) > 10 * targets[rid][0]
+                or (is_ll[rid] and abs(e1) > 10 * targets[rid][1])
             ):
                 diverged = True
         for r in order:
-            pose_log[r.id][k] = poses[r.id]
-            input_log[r.id][k] = u[r.id]
+            pose_log[r.id].append(poses[r.id])
+            input_log[r.id].append(u[r.id])
         if diverged:
             break
         if k < n_ticks - 1:
@@ -133,20 +136,31 @@ def simulate(
                 poses[r.id] = step(poses[r.id], *u[r.id], dt, d)
         if progress is not None and k % every == 0:
             progress(k / (n_ticks - 1) if n_ticks > 1 else 1.0)
-    n = k + 1
+    n = len(pose_log[order[0].id])
     links = [
         LinkTrace(
-            r.id, leaders[r.id], "l-l" if is_ll[r.id] else "l-phi", err_log[r.id][:n],
-            est_log[r.id][:n] if has_est[r.id] else None, sat_log[r.id][:n], status_log[r.id],
+            r.id,
+            leaders[r.id],
+            "l-l" if is_ll[r.id] else "l-phi",
+            np.array(err_log[r.id], dtype=float).reshape(n, 2),
+            np.array(est_log[r.id], dtype=float).reshape(n, 2) if has_est[r.id] else None,
+            np.array(sat_log[r.id], dtype=bool),
+            status_log[r.id],
         )
         for r in config.followers()
     ]
     if progress is not None:
         progress(1.0)
     return Trace(
-        config.name, config.duration, d, np.arange(n) * dt,
-        {rid: a[:n] for rid, a in pose_log.items()}, {rid: a[:n] for rid, a in input_log.items()},
-        links, targets, diverged,
+        config.name,
+        config.duration,
+        d,
+        np.arange(n) * dt,
+        {rid: np.array(a, dtype=float).reshape(n, 3) for rid, a in pose_log.items()},
+        {rid: np.array(a, dtype=float).reshape(n, 2) for rid, a in input_log.items()},
+        links,
+        targets,
+        diverged,
     )
 
 

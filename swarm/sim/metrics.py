@@ -29,7 +29,7 @@ def tolerances(scheme: str) -> np.ndarray:
 
 
 def tail_mask(t: np.ndarray, duration: float) -> np.ndarray:
-    """Ticks in the metrics tail: ``t >= duration - 10``, or the second half if shorter than 20 s."""
+    """Mask of the tail ticks: ``t >= duration - 10`` s, or the second half if ``duration < 20``."""
     start = duration - 10.0 if duration >= 20.0 else duration / 2.0
     return t >= start - 1e-9
 
@@ -52,7 +52,10 @@ def _rms(x: np.ndarray) -> list[float]:
 
 
 def link_metrics(
-    t: np.ndarray, errors: np.ndarray, scheme: str, duration: float,
+    t: np.ndarray,
+    errors: np.ndarray,
+    scheme: str,
+    duration: float,
     est_errors: np.ndarray | None = None,
 ) -> dict[str, Any]:
     """Metrics of one link (without its identity fields), all plain Python numbers.
@@ -75,7 +78,9 @@ def link_metrics(
     return {
         "settle_time": settle_time(t, errors, tolerances(scheme)),
         "rms_tail": _rms(errors[tail]),
-        "max_abs": [float(v) for v in np.max(np.abs(errors), axis=0)] if len(errors) else [0.0, 0.0],
+        "max_abs": [float(v) for v in np.max(np.abs(errors), axis=0)]
+        if len(errors)
+        else [0.0, 0.0],
         "final": [float(v) for v in errors[-1]] if len(errors) else [0.0, 0.0],
         "est_rms_tail": est,
     }
@@ -106,8 +111,12 @@ def document(name: str, duration: float, diverged: bool, links: list[dict]) -> d
         return v
 
     out_links = [{k: clean(v) for k, v in link.items()} for link in links]
-    return {"name": name, "duration": float(duration), "diverged": bool(diverged),
-            "links": out_links}
+    return {
+        "name": name,
+        "duration": float(duration),
+        "diverged": bool(diverged),
+        "links": out_links,
+    }
 
 
 def trace_document(trace) -> dict[str, Any]:
@@ -115,6 +124,7 @@ def trace_document(trace) -> dict[str, Any]:
     links = []
     for link in trace.links:
         m = link_metrics(trace.t, link.errors, link.scheme, trace.duration, link.est_errors)
-        links.append({"follower": link.follower, "leaders": list(link.leaders),
-                      "scheme": link.scheme, **m})
+        links.append(
+            {"follower": link.follower, "leaders": list(link.leaders), "scheme": link.scheme, **m}
+        )
     return document(trace.name, trace.duration, trace.diverged, links)

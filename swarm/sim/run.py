@@ -21,8 +21,12 @@ def run_sim(
     """Simulate ``config``; with ``out``, write ``metrics.json`` and plots there."""
     if progress:
         with Progress(
-            TextColumn(f"sim {config.name}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
-            TimeRemainingColumn(), console=Console(stderr=True), transient=True,
+            TextColumn(f"sim {config.name}"),
+            BarColumn(),
+            TextColumn("{task.percentage:>3.0f}%"),
+            TimeRemainingColumn(),
+            console=Console(stderr=True),
+            transient=True,
         ) as bar:
             task = bar.add_task("sim", total=1.0)
             trace = simulate(config, progress=lambda f: bar.update(task, completed=f))
@@ -47,17 +51,30 @@ def _fmt_pair(p: list[float] | None, units: tuple[str, str]) -> str:
 def print_summary(doc: dict[str, Any], console: Console | None = None) -> None:
     """A table of the metrics document, one row per link."""
     console = console or Console()
-    title = f"{doc['name']}: {doc['duration']:g} s" + ("  [bold red]DIVERGED[/]" if doc["diverged"] else "")
+    title = f"{doc['name']}: {doc['duration']:g} s" + (
+        "  [bold red]DIVERGED[/]" if doc["diverged"] else ""
+    )
     table = Table(title=title)
-    for col in ("follower", "leaders", "scheme", "settle (s)", "tail RMS", "max |e|", "est tail RMS"):
+    for col in (
+        "follower",
+        "leaders",
+        "scheme",
+        "settle (s)",
+        "tail RMS",
+        "max |e|",
+        "est tail RMS",
+    ):
         table.add_column(col)
     for link in doc["links"]:
         units = ("m", "rad") if link["scheme"] == "l-phi" else ("m", "m")
         st = link["settle_time"]
         table.add_row(
-            link["follower"], ",".join(link["leaders"]), link["scheme"],
+            link["follower"],
+            ",".join(link["leaders"]),
+            link["scheme"],
             "[red]not settled[/]" if st is None else f"{st:.2f}",
-            _fmt_pair(link["rms_tail"], units), _fmt_pair(link["max_abs"], units),
+            _fmt_pair(link["rms_tail"], units),
+            _fmt_pair(link["max_abs"], units),
             _fmt_pair(link["est_rms_tail"], ("m", "rad")),
         )
     console.print(table)

@@ -1,0 +1,31 @@
+"""Shared test helpers."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SCHEMA = ROOT.parent / "shared" / "contracts" / "metrics.schema.json"
+LOCAL_SCHEMA = ROOT / "docs" / "metrics.schema.json"
+
+
+def run_swarm(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    """Run the ``swarm`` command as a user would, in a fresh interpreter."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.run(
+        [sys.executable, "-m", "swarm", *args], capture_output=True, text=True,
+        timeout=timeout, cwd=ROOT, env=env,
+    )
+
+
+@pytest.fixture(scope="session")
+def metrics_schema() -> dict:
+    """The metrics document's JSON schema (the shared contract, or the repository's copy)."""
+    path = SCHEMA if SCHEMA.exists() else LOCAL_SCHEMA
+    return json.loads(path.read_text())

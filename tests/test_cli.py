@@ -1,0 +1,153 @@
+"""The ``swarm sim`` command end to end: output contract, determinism, bad input."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import jsonschema
+import pytest
+
+from swarm.cli import main
+from tests.conftest import ROOT, run_swarm
+
+GOOD = """
+name = "t"
+duration = 4.0
+rate = 100.0
+d = 0.1
+seed = 3
+
+[[robots]]
+id = "r1"
+pose = [0.0, 0.0, 0.0]
+[robots.leader]
+v = "0.5"
+omega = "0.1*sin(t)"
+
+[[robots]]
+id = "r2"
+pose = [-1.2, 0.1, 0.0]
+[robots.follow]
+scheme = "l-phi"
+leader = "r1"
+l = 1.0
+phi = 3.0
+[robots.observer]
+kind = "ekf"
+[robots.sensor]
+range_noise_var = 0.01
+"""
+
+
+def write(tmp_path: Path, text: str, name: str = "c.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_json_document_matches_schema_and_is_deterministic(tmp_path, metrics_schema):
+    cfg = write(tmp_path, GOOD)
+    a = run_swarm("sim", str(cfg), "--json")
+    b = run_swarm("sim", str(cfg), "--json")
+    assert a.returncode == 0, a.stderr
+    doc = json.loads(a.stdout)
+    jsonschema.validate(doc, metrics_schema)
+    assert a.stdout == b.stdout  # same seed, same bytes
+    c = run_swarm("sim", str(cfg), "--json", "--seed", "4")
+    assert json.loads(c.stdout)["links"][0]["rms_tail"] != doc["links"][0]["rms_tail"]
+    link = doc["links"][0]
+    assert link["follower"] == "r2" and link["leaders"] == ["r1"] and link["scheme"] == "l-phi"
+    assert link["est_rms_tail"] is not None
+
+
+def test_out_writes_metrics_and_plots(tmp_path):
+    out = tmp_path / "run"
+    r = run_swarm("sim", str(ROOT / "configs/chain5.toml"), "--out", str(out), "--duration",
+                  "5", "--quiet")
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((out / "metrics.json").read_text())
+    assert [k["follower"] for k in doc["links"]] == ["r2", "r3", "r4", "r5"]
+    for name in ("overview.png", "trajectories.png", "errors.png", "inputs.png"):
+        data = (out / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+    assert "chain5" in r.stdout  # the summary table
+
+
+BAD = {
+    "unknown top-level key": ("colour = 'red'\n" + GOOD, "colour"),
+    "unknown nested key": (GOOD.replace('omega = "0.1*sin(t)"', 'omega = "0"\nw = 1'),
+                           "robots[0].leader.w"),
+    "wrong type": (GOOD.replace("rate = 100.0", 'rate = "fast"'), "rate"),
+    "missing leader field": (GOOD.replace('leader = "r1"\n', ""), "robots[1].follow"),
+    "unknown leader": (GOOD.replace('leader = "r1"', 'leader = "r9"'), "robots[1].follow.leader"),
+    "self leader": (GOOD.replace('leader = "r1"', 'leader = "r2"'), "robots[1].follow.leader"),
+    "unsafe expression": (GOOD.replace('v = "0.5"', 'v = "__import__(\'os\').system(\'true\')"'),
+                          "robots[0].leader.v"),
+    "attribute expression": (GOOD.replace('v = "0.5"', 'v = "t.real"'), "robots[0].leader.v"),
+    "malformed expression": (GOOD.replace('v = "0.5"', 'v = "sin("'), "robots[0].leader.v"),
+    "zero rate": (GOOD.replace("rate = 100.0", "rate = 0.0"), "rate"),
+    "negative d": (GOOD.replace("d = 0.1", "d = -0.1"), "d"),
+    "nan pose": (GOOD.replace("pose = [-1.2, 0.1, 0.0]", "pose = [nan, 0.1, 0.0]"),
+                 "robots[1].pose"),
+    "toml syntax": (GOOD.replace("rate = 100.0", "rate = = 1"), "line"),
+}
+
+
+def in_process(capsys, *args: str) -> tuple[int, str, str]:
+    """Run ``swarm`` in this process: exit code, stdout, stderr."""
+    try:
+        code = main(list(args))
+    except SystemExit as exc:
+        code = exc.code
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_config_exits_2_with_one_line_naming_file_and_key(tmp_path, capsys, case):
+    text, key = BAD[case]
+    cfg = write(tmp_path, text, name="bad.toml")
+    code, out, err = in_process(capsys, "sim", str(cfg), "--json")
+    assert code == 2
+    assert out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert "bad.toml" in lines[0] and key in lines[0], lines[0]
+
+
+def test_bad_config_from_a_real_process(tmp_path):
+    cfg = write(tmp_path, BAD["unsafe expression"][0], name="bad.toml")
+    r = run_swarm("sim", str(cfg))
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert "bad.toml" in r.stderr and "robots[0].leader.v" in r.stderr
+
+
+def test_cycle_in_follow_graph(tmp_path, capsys):
+    text = GOOD.replace('[robots.leader]\nv = "0.5"\nomega = "0.1*sin(t)"',
+                        '[robots.follow]\nscheme = "l-phi"\nleader = "r2"\nl = 1.0\nphi = 3.0')
+    code, _, err = in_process(capsys, "sim", str(write(tmp_path, text, "cyc.toml")))
+    assert code == 2
+    assert "cyc.toml" in err and "cycle" in err and len(err.splitlines()) == 1
+
+
+@pytest.mark.parametrize("args", [["sim"], ["sim", "nope.toml"], ["frobnicate"],
+                                  ["sim", "configs/chain5.toml", "--rate", "-5"]])
+def test_bad_usage_exits_2_with_one_line(capsys, args):
+    code, _, err = in_process(capsys, *args)
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1, err
+
+
+def test_diverged_run_still_gives_valid_finite_json(tmp_path, metrics_schema):
+    # The paper's law at 50 Hz leaves its region of attraction on Exp 2 (docs/reproduction.md).
+    r = run_swarm("sim", str(ROOT / "configs/paper/exp2.toml"), "--json", "--rate", "50")
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)
+    jsonschema.validate(doc, metrics_schema)
+    assert doc["diverged"] is True
+    link = doc["links"][0]
+    assert link["settle_time"] is None
+    assert all(math.isfinite(x) for x in link["rms_tail"] + link["max_abs"] + link["final"])
