@@ -39,7 +39,38 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, help="override the config's seed")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=_cmd_sim)
+
+    from swarm.node import cli as robot_cli
+
+    robot_cli.add_parser(sub)
+
+    from swarm.record import cli as record_cli
+
+    record_cli.add_parser(sub)
+
+    la = sub.add_parser("launch", help="run a formation as real processes over Zenoh")
+    la.add_argument("config", type=Path, help="formation config (TOML)")
+    la.add_argument("--duration", type=float, help="override the config's duration, s")
+    la.add_argument("--out", type=Path, help="output directory (default out/<name>)")
+    la.add_argument("--no-live", action="store_true", help="no live status display")
+    la.set_defaults(func=_cmd_launch)
     return p
+
+
+def _cmd_launch(args: argparse.Namespace) -> int:
+    from swarm.config import ConfigError, load_config, with_overrides
+    from swarm.node.launch import launch
+
+    try:
+        config = with_overrides(load_config(args.config), duration=args.duration)
+    except ConfigError as exc:
+        return _fail(str(exc))
+    out = args.out or Path("out") / config.name
+    try:
+        launch(config, args.config, out, live=not args.no_live)
+    except RuntimeError as exc:
+        return _fail(str(exc))
+    return 0
 
 
 def _cmd_sim(args: argparse.Namespace) -> int:
@@ -66,7 +97,8 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``swarm`` console script; returns the exit code."""
     args = _parser().parse_args(argv)
     try:
-        return args.func(args)
+        code = args.func(args)
+        return code if isinstance(code, int) else 0
     except KeyboardInterrupt:
         sys.stderr.write("swarm: interrupted\n")
         return 130

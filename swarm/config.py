@@ -127,11 +127,15 @@ class Sensor(_S):
 
 
 class Limits(_S):
-    """Input bounds ``v_max`` (m/s), ``omega_max`` (rad/s), may be ``inf``; saturation mode."""
+    """Input bounds ``v_max`` (m/s), ``omega_max`` (rad/s), may be ``inf``; saturation mode;
+    and the decelerations used to brake to a stop when leader data is stale or lost:
+    ``brake_decel`` (m/s^2) and ``brake_alpha`` (rad/s^2)."""
 
     v_max: Pos = math.inf
     omega_max: Pos = math.inf
     saturation: Literal["curvature", "clip"] = "curvature"
+    brake_decel: Pos = 2.0
+    brake_alpha: Pos = 8.0
 
 
 class GilbertElliott(_S):

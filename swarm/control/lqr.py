@@ -43,7 +43,8 @@ def zoh(w1: float, ld: float, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.
     th = w1 * dt
     c, s = math.cos(th), math.sin(th)
     if abs(th) > 1e-9:
-        i_c, i_s = s / w1, (1.0 - c) / w1
+        # 2 sin^2(th/2) is 1 - cos(th) without the cancellation at small th.
+        i_c, i_s = s / w1, 2.0 * math.sin(0.5 * th) ** 2 / w1
     else:
         i_c, i_s = dt, 0.5 * w1 * dt * dt
     ad = np.array([[c, ld * s], [-s / ld, c]])

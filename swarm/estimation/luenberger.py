@@ -58,7 +58,8 @@ class Luenberger:
 
     def applied(self, v2: float, w2: float) -> None:
         """Record the applied inputs; the observer uses their feedback part ``u - u_ss``."""
-        assert self._held is not None, "applied() before update()"
+        if self._held is None:  # nothing estimated yet: nothing to propagate
+            return
         _, th12, v1, w1 = self._held
         v_ss, w_ss = feedforward(Relative(0.0, 0.0, th12, v1, w1), self.target, self.d)
         self._u0 = np.array([v2 - v_ss, w2 - w_ss])

@@ -1,0 +1,420 @@
+"""Emulated network impairment of one directed leader -> follower link.
+
+The robot process receives leader samples in a Zenoh callback thread, which must never sleep.
+It hands every arriving sample to :meth:`Impairment.offer`, which decides whether the sample is
+lost and, if not, schedules its delivery ``delay`` seconds later. The robot's control loop (a
+different thread) calls :meth:`Impairment.due` once per tick and gets the samples whose delivery
+time has come. Both methods are thread-safe and never block on anything but a short lock.
+
+Models
+------
+Loss (per offered sample, before any delay is drawn):
+
+* :class:`Bernoulli` -- i.i.d. loss with probability ``p``.
+* :class:`GilbertElliott` -- a two-state (good / bad) Markov chain advanced once per offered
+  sample; see the class for the exact order of the transition and the loss draw.
+
+Delay (per sample that is not lost)::
+
+    delay = max(0, latency + jitter * Z),   Z ~ N(0, 1)
+
+``latency`` (s) is the mean one-way delay and ``jitter`` (s) the standard deviation of a
+Gaussian perturbation of it, clipped at zero (a draw below zero becomes zero, so
+``P(delay == 0) = Phi(-latency / jitter)``; negligible when ``latency >> jitter``). Every sample
+gets an independent delay, so jitter *can reorder samples*, as Linux ``netem`` does with its
+default time-ordered queue. :meth:`Impairment.due` returns samples in delivery-time order, not
+in offer order; consumers must use the samples' own stamps / sequence numbers.
+
+Time
+----
+``now`` is whatever clock the caller uses (``time.monotonic()``, simulated time, ...), in
+seconds; ``offer`` and ``due`` of one :class:`Impairment` must use the same clock.
+
+Repeatability
+-------------
+All randomness comes from the :class:`numpy.random.Generator` passed in. The same generator
+state and the same sequence of ``offer`` / ``due`` calls (with the same ``now`` values) give the
+same losses and delivery times. Per offered sample the draws are, in this order: the loss
+model's (Bernoulli: one uniform; Gilbert-Elliott: two uniforms, transition then loss), then,
+only if the sample is not lost and ``jitter > 0``, one standard normal. A zero-jitter, loss-free
+link consumes no random numbers at all. :func:`link_rng` gives each directed link its own
+independent stream.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import math
+import threading
+from typing import TYPE_CHECKING, Any, NamedTuple, Protocol, runtime_checkable
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from swarm.config import Link
+
+__all__ = [
+    "DEFAULT_MAX_PENDING",
+    "LINK_RNG_TAG",
+    "Bernoulli",
+    "GilbertElliott",
+    "Impairment",
+    "ImpairmentStats",
+    "LossModel",
+    "link_rng",
+]
+
+DEFAULT_MAX_PENDING = 10_000
+"""Default bound on the number of samples waiting for delivery in one :class:`Impairment`."""
+
+LINK_RNG_TAG = 0x11AC
+"""Last word of the :class:`numpy.random.SeedSequence` entropy of :func:`link_rng`; it keeps
+link streams apart from other streams seeded with ``[seed, index, ...]``."""
+
+
+def _prob(name: str, value: float) -> float:
+    value = float(value)
+    if not 0.0 <= value <= 1.0:  # also rejects NaN
+        raise ValueError(f"{name} must be a probability in [0, 1], got {value!r}")
+    return value
+
+
+def _nonneg(name: str, value: float) -> float:
+    value = float(value)
+    if not (value >= 0.0 and math.isfinite(value)):
+        raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
+    return value
+
+
+def link_rng(seed: int, robot_index: int, leader_index: int) -> np.random.Generator:
+    """The random stream of the directed link ``leader -> robot``.
+
+    Parameters
+    ----------
+    seed : int
+        The run's seed (``Config.seed``), >= 0.
+    robot_index : int
+        Index (>= 0) of the receiving robot (the follower) in the config's robot list.
+    leader_index : int
+        Index (>= 0) of the sending robot (the leader) in the config's robot list.
+
+    Returns
+    -------
+    numpy.random.Generator
+        ``default_rng(SeedSequence([seed, robot_index, leader_index, LINK_RNG_TAG]))``: every
+        directed link gets its own stream, statistically independent of the others and of
+        streams seeded ``[seed, index]`` (e.g. the sensors'), and the same for every run with
+        the same seed.
+    """
+    words = (seed, robot_index, leader_index)
+    if any(int(w) != w or w < 0 for w in words):
+        raise ValueError(f"seed and indices must be integers >= 0, got {words!r}")
+    entropy = [int(seed), int(robot_index), int(leader_index), LINK_RNG_TAG]
+    return np.random.default_rng(np.random.SeedSequence(entropy))
+
+
+@runtime_checkable
+class LossModel(Protocol):
+    """A per-sample loss process: :meth:`lost` is called once per offered sample."""
+
+    def lost(self) -> bool:
+        """Whether the sample now being offered is lost (advances the model's state)."""
+        ...
+
+
+class Bernoulli:
+    """I.i.d. loss: every sample is lost with probability ``p``, independently.
+
+    Parameters
+    ----------
+    p : float
+        Loss probability in [0, 1].
+    rng : numpy.random.Generator
+        Source of randomness; one uniform draw per call of :meth:`lost`.
+    """
+
+    __slots__ = ("p", "rng")
+
+    def __init__(self, p: float, rng: np.random.Generator) -> None:
+        self.p = _prob("p", p)
+        self.rng = rng
+
+    def lost(self) -> bool:
+        """Draw one uniform ``u``; the sample is lost iff ``u < p``."""
+        return bool(self.rng.random() < self.p)
+
+    def __repr__(self) -> str:
+        return f"Bernoulli(p={self.p!r})"
+
+
+class GilbertElliott:
+    """Bursty loss: the Gilbert-Elliott two-state Markov chain.
+
+    The chain has a good state G and a bad state B and starts in G. It is advanced once per
+    offered sample, in this order:
+
+    1. **transition**: from G go to B with probability ``p_gb``; from B go to G with probability
+       ``p_bg`` (one uniform draw);
+    2. **loss**: the sample is lost with probability ``loss_good`` in G or ``loss_bad`` in B,
+       using the state *after* the transition (one uniform draw).
+
+    So even the first sample may fall in B. Two uniforms are drawn per sample whatever the
+    parameters, so the stream's consumption does not depend on the state.
+
+    With ``loss_good = 0`` and ``loss_bad = 1`` (the Gilbert model) losses come in runs whose
+    length is geometric with mean :attr:`mean_burst` = ``1 / p_bg`` samples.
+
+    Parameters
+    ----------
+    p_gb : float
+        Per-sample transition probability good -> bad, in [0, 1].
+    p_bg : float
+        Per-sample transition probability bad -> good, in [0, 1].
+    loss_good : float
+        Loss probability in the good state, in [0, 1].
+    loss_bad : float
+        Loss probability in the bad state, in [0, 1].
+    rng : numpy.random.Generator
+        Source of randomness.
+    """
+
+    __slots__ = ("p_gb", "p_bg", "loss_good", "loss_bad", "rng", "bad")
+
+    def __init__(
+        self, p_gb: float, p_bg: float, loss_good: float, loss_bad: float,
+        rng: np.random.Generator,
+    ) -> None:
+        self.p_gb = _prob("p_gb", p_gb)
+        self.p_bg = _prob("p_bg", p_bg)
+        self.loss_good = _prob("loss_good", loss_good)
+        self.loss_bad = _prob("loss_bad", loss_bad)
+        self.rng = rng
+        self.bad = False
+        """Whether the chain is in the bad state (after the last :meth:`lost`)."""
+
+    @property
+    def stationary_bad(self) -> float:
+        """Long-run fraction of samples in the bad state, ``pi_b = p_gb / (p_gb + p_bg)``.
+
+        ``0`` if ``p_gb = p_bg = 0`` (the chain then never leaves its initial good state).
+        """
+        total = self.p_gb + self.p_bg
+        return self.p_gb / total if total > 0 else 0.0
+
+    @property
+    def stationary_loss(self) -> float:
+        """Long-run loss probability ``pi_g * loss_good + pi_b * loss_bad`` (per sample)."""
+        pi_b = self.stationary_bad
+        return (1.0 - pi_b) * self.loss_good + pi_b * self.loss_bad
+
+    @property
+    def mean_burst(self) -> float:
+        """Mean number of consecutive samples spent in the bad state, ``1 / p_bg``.
+
+        ``inf`` if ``p_bg = 0``. Equals the mean loss-run length when ``loss_good = 0`` and
+        ``loss_bad = 1``.
+        """
+        return 1.0 / self.p_bg if self.p_bg > 0 else math.inf
+
+    def lost(self) -> bool:
+        """Advance the chain one sample, then draw the loss in the new state."""
+        u_transition = self.rng.random()
+        u_loss = self.rng.random()
+        if self.bad:
+            if u_transition < self.p_bg:
+                self.bad = False
+        elif u_transition < self.p_gb:
+            self.bad = True
+        return bool(u_loss < (self.loss_bad if self.bad else self.loss_good))
+
+    def __repr__(self) -> str:
+        return (
+            f"GilbertElliott(p_gb={self.p_gb!r}, p_bg={self.p_bg!r}, "
+            f"loss_good={self.loss_good!r}, loss_bad={self.loss_bad!r})"
+        )
+
+
+class ImpairmentStats(NamedTuple):
+    """A consistent snapshot of an :class:`Impairment`'s counters (numbers of samples).
+
+    ``offered == dropped + delivered + pending`` always holds; ``overflow`` is the part of
+    ``dropped`` refused because the queue was full.
+    """
+
+    offered: int
+    dropped: int
+    delivered: int
+    pending: int
+    overflow: int
+
+
+class Impairment:
+    """Loss and delay of one directed link, as a thread-safe delivery queue.
+
+    ``offer`` (network thread) applies the loss model and schedules each surviving sample at
+    ``now + delay`` with ``delay = max(0, latency + jitter * N(0, 1))`` (s); ``due`` (control
+    thread) pops the samples whose delivery time is ``<= now``. See the module docstring for the
+    models, reordering, and the order in which random numbers are drawn.
+
+    Parameters
+    ----------
+    latency : float
+        Mean one-way delay (s), >= 0.
+    jitter : float
+        Standard deviation (s), >= 0, of the Gaussian delay perturbation; the delay is clipped
+        at zero. Independent per sample, so samples can be reordered.
+    loss_model : LossModel or None
+        Loss process consulted once per offered sample (under the lock); ``None`` = no loss.
+    rng : numpy.random.Generator
+        Source of the jitter draws (it may be the generator the loss model uses too).
+    max_pending : int
+        Bound on the queue. A sample that survives the loss model while ``max_pending`` samples
+        are already waiting is refused: ``offer`` returns ``False`` and the sample counts in
+        ``dropped`` and ``overflow``. Refusing the newest keeps the already scheduled delivery
+        times intact; at realistic rates the bound is never reached.
+
+    Attributes
+    ----------
+    offered, dropped, delivered, overflow : int
+        Counters (samples) since construction; ``pending`` is the queue length. Use
+        :meth:`stats` for a consistent snapshot of all of them.
+    """
+
+    def __init__(
+        self,
+        latency: float,
+        jitter: float,
+        loss_model: LossModel | None,
+        rng: np.random.Generator,
+        max_pending: int = DEFAULT_MAX_PENDING,
+    ) -> None:
+        self.latency = _nonneg("latency", latency)
+        self.jitter = _nonneg("jitter", jitter)
+        if int(max_pending) != max_pending or max_pending < 1:
+            raise ValueError(f"max_pending must be an integer >= 1, got {max_pending!r}")
+        self.max_pending = int(max_pending)
+        self.loss_model = loss_model
+        self.rng = rng
+        self._lock = threading.Lock()
+        self._heap: list[tuple[float, int, Any]] = []
+        self._seq = itertools.count()  # tie-break: equal delivery times keep offer order
+        self.offered = 0
+        self.dropped = 0
+        self.delivered = 0
+        self.overflow = 0
+
+    @classmethod
+    def from_link(
+        cls, link: Link, rng: np.random.Generator, max_pending: int = DEFAULT_MAX_PENDING,
+    ) -> Impairment:
+        """The impairment described by a follower's ``[robots.link]``.
+
+        ``link.burst`` set -> :class:`GilbertElliott`; else ``link.loss > 0`` ->
+        :class:`Bernoulli`; else no loss model. ``link.predict`` and ``link.stale_after`` are the
+        receiver's business and are ignored here. The ideal link (all zero, no burst) delivers
+        every sample at the ``now`` it was offered and draws no random numbers.
+
+        Parameters
+        ----------
+        link : swarm.config.Link
+            The link settings (latency and jitter in s).
+        rng : numpy.random.Generator
+            The link's stream, e.g. from :func:`link_rng`; shared by the loss model and jitter.
+        max_pending : int
+            See :class:`Impairment`.
+        """
+        from swarm.config import Link  # pure module; imported here to keep this one light
+
+        if not isinstance(link, Link):
+            raise TypeError(f"expected swarm.config.Link, got {type(link).__name__}")
+        loss_model: LossModel | None
+        if link.burst is not None:
+            if link.loss != 0:
+                raise ValueError("set either loss or burst, not both")
+            b = link.burst
+            loss_model = GilbertElliott(b.p_gb, b.p_bg, b.loss_good, b.loss_bad, rng)
+        elif link.loss > 0:
+            loss_model = Bernoulli(link.loss, rng)
+        else:
+            loss_model = None
+        return cls(link.latency, link.jitter, loss_model, rng, max_pending=max_pending)
+
+    @property
+    def pending(self) -> int:
+        """Number of samples scheduled and not yet returned by :meth:`due`."""
+        with self._lock:
+            return len(self._heap)
+
+    def stats(self) -> ImpairmentStats:
+        """All counters, read atomically."""
+        with self._lock:
+            return ImpairmentStats(
+                self.offered, self.dropped, self.delivered, len(self._heap), self.overflow,
+            )
+
+    def _delay(self) -> float:
+        if self.jitter == 0.0:
+            return self.latency
+        return max(0.0, self.latency + self.jitter * float(self.rng.standard_normal()))
+
+    def offer(self, item: Any, now: float) -> bool:
+        """Offer a sample that arrived at ``now`` (s); never blocks beyond a short lock.
+
+        Returns
+        -------
+        bool
+            ``False`` if the sample is lost (loss model) or refused (queue full); ``True`` if it
+            is scheduled for delivery at ``now + delay``.
+        """
+        with self._lock:
+            self.offered += 1
+            if self.loss_model is not None and self.loss_model.lost():
+                self.dropped += 1
+                return False
+            if len(self._heap) >= self.max_pending:
+                self.dropped += 1
+                self.overflow += 1
+                return False
+            at = now + self._delay()
+            heapq.heappush(self._heap, (at, next(self._seq), item))
+            return True
+
+    def due(self, now: float) -> list:
+        """Remove and return the samples whose delivery time is ``<= now`` (s).
+
+        Returns
+        -------
+        list
+            The items, ordered by delivery time (offer order among equal times); empty if none
+            is due.
+        """
+        out = []
+        with self._lock:
+            heap = self._heap
+            while heap and heap[0][0] <= now:
+                out.append(heapq.heappop(heap)[2])
+            self.delivered += len(out)
+        return out
+
+    def due_timed(self, now: float) -> list[tuple[float, Any]]:
+        """Like :meth:`due`, but return ``(delivery_time, item)`` pairs (time in s)."""
+        out = []
+        with self._lock:
+            heap = self._heap
+            while heap and heap[0][0] <= now:
+                at, _, item = heapq.heappop(heap)
+                out.append((at, item))
+            self.delivered += len(out)
+        return out
+
+    def next_due(self) -> float | None:
+        """Delivery time (s) of the earliest pending sample, or ``None`` if none is pending."""
+        with self._lock:
+            return self._heap[0][0] if self._heap else None
+
+    def __repr__(self) -> str:
+        return (
+            f"Impairment(latency={self.latency!r}, jitter={self.jitter!r}, "
+            f"loss_model={self.loss_model!r}, pending={len(self._heap)})"
+        )

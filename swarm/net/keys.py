@@ -1,0 +1,47 @@
+"""Zenoh key expressions of a formation (DESIGN.md section 5)."""
+
+from __future__ import annotations
+
+PREFIX = "swarm"
+
+
+def state_key(formation: str, robot: str) -> str:
+    """``swarm/<formation>/<robot>/state``: pose, velocity, stamp, sequence."""
+    return f"{PREFIX}/{formation}/{robot}/state"
+
+
+def telemetry_key(formation: str, robot: str) -> str:
+    """``swarm/<formation>/<robot>/telemetry``: errors, estimates, inputs, link statistics."""
+    return f"{PREFIX}/{formation}/{robot}/telemetry"
+
+
+def alive_key(formation: str, robot: str) -> str:
+    """``swarm/<formation>/<robot>/alive``: the robot's liveliness token."""
+    return f"{PREFIX}/{formation}/{robot}/alive"
+
+
+def formation_glob(formation: str) -> str:
+    """Everything a formation publishes: ``swarm/<formation>/**``."""
+    return f"{PREFIX}/{formation}/**"
+
+
+def parse(key: str) -> tuple[str, str, str] | None:
+    """``(formation, robot, kind)`` of a formation key, or ``None`` if it is not one."""
+    parts = key.split("/")
+    if len(parts) != 4 or parts[0] != PREFIX or not all(parts[1:]):
+        return None
+    return parts[1], parts[2], parts[3]
+
+
+def start_key(formation: str) -> str:
+    """``swarm/<formation>/start``: the run's epoch, sent once every robot is alive.
+
+    Robot ids cannot contain ``.`` (config rule), so the ``.recorder`` and ``start`` chunks
+    here and below never clash with a robot's keys.
+    """
+    return f"{PREFIX}/{formation}/start"
+
+
+def recorder_alive_key(formation: str) -> str:
+    """``swarm/<formation>/.recorder/alive``: the recorder's liveliness token."""
+    return f"{PREFIX}/{formation}/.recorder/alive"

@@ -1,0 +1,265 @@
+"""``swarm launch``: a whole formation as real processes on this machine.
+
+An embedded Zenoh router (this process, no external binary) listens on a free loopback port;
+one ``swarm robot`` process per robot and one ``swarm record`` process connect to it as
+clients. Once every robot and the recorder hold their liveliness tokens, the launcher sends
+the run's epoch on ``swarm/<formation>/start`` (repeated until the run is under way), shows a
+live status, and at the end stops everything, reads the recording back and writes
+``summary.json`` and plots.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import zenoh
+from rich.console import Console, Group
+from rich.live import Live
+from rich.progress import BarColumn, Progress, TextColumn
+from rich.table import Table
+
+from swarm import config as cfg
+from swarm.net import keys
+from swarm.net.messages import Start, Telemetry, WireError, decode_telemetry, encode
+from swarm.net.session import StopFlag, free_port, open_session, zenoh_config
+
+
+@dataclass
+class Child:
+    """A process the launcher started."""
+
+    name: str
+    proc: subprocess.Popen
+    log: Path
+    exit_note: str | None = None
+
+
+@dataclass
+class Board:
+    """What the live status shows: newest telemetry per follower, liveliness, deaths."""
+
+    telemetry: dict[str, Telemetry] = field(default_factory=dict)
+    alive: set[str] = field(default_factory=set)
+    recorder_alive: bool = False
+    events: list[str] = field(default_factory=list)
+
+
+def _spawn(name: str, args: list[str], logs: Path) -> Child:
+    log = logs / f"{name}.log"
+    env = dict(os.environ, SWARM_WATCH_PARENT="1", PYTHONUNBUFFERED="1")
+    handle = log.open("wb")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "swarm", *args], stdout=handle, stderr=subprocess.STDOUT,
+        stdin=subprocess.DEVNULL, env=env,
+    )
+    handle.close()
+    return Child(name, proc, log)
+
+
+def _status_table(config: cfg.Config, board: Board, children: list[Child]) -> Table:
+    table = Table(title=f"swarm launch: {config.name}", expand=False)
+    for col in ("robot", "status", "e1", "e2", "loop Hz", "missed", "leader age (ms)",
+                "drops", "rejected"):
+        table.add_column(col, justify="left" if col in ("robot", "status") else "right")
+    procs = {c.name: c for c in children}
+    for r in config.robots:
+        child = procs.get(r.id)
+        dead = child is not None and child.proc.poll() is not None
+        tel = board.telemetry.get(r.id)
+        if r.follow is None or tel is None:
+            status = "[red]exited[/]" if dead else ("leader" if r.follow is None else "waiting")
+            table.add_row(r.id, status, "", "", "", "", "", "", "")
+            continue
+        e = tel.errors or (float("nan"), float("nan"))
+        ages = [s.age for s in tel.links.values() if s.age is not None]
+        status = tel.status if not dead else "[red]exited[/]"
+        if tel.status.startswith(("stale", "lost")):
+            status = f"[yellow]{tel.status}[/]"
+        table.add_row(
+            r.id, status, f"{e[0]:+.3f}", f"{e[1]:+.3f}", f"{tel.loop_hz:.1f}", str(tel.missed),
+            f"{1000 * max(ages):.0f}" if ages else "-",
+            str(sum(s.dropped for s in tel.links.values())),
+            str(sum(s.rejected for s in tel.links.values())),
+        )
+    return table
+
+
+def launch(
+    config: cfg.Config, config_path: Path, out: Path, duration: float | None = None,
+    console: Console | None = None, live: bool = True, ready_timeout: float = 60.0,
+) -> dict:
+    """Run ``config`` as processes; write ``out/run.mcap``, ``out/summary.json`` and plots.
+
+    Returns the metrics document. Raises ``RuntimeError`` if the processes do not come up.
+    """
+    console = console or Console(stderr=True)
+    config = cfg.with_overrides(config, duration=duration)
+    duration = config.duration
+    out.mkdir(parents=True, exist_ok=True)
+    logs = out / "logs"
+    logs.mkdir(exist_ok=True)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    stop = StopFlag()
+    board = Board()
+    children: list[Child] = []
+    formation = config.name
+
+    def on_telemetry(sample: zenoh.Sample) -> None:
+        parsed = keys.parse(str(sample.key_expr))
+        if parsed is None:
+            return
+        try:
+            board.telemetry[parsed[1]] = decode_telemetry(
+                sample.payload.to_bytes(), formation, parsed[1])
+        except WireError:
+            pass
+
+    run_end = [float("inf")]  # epoch + duration once started: tokens leave normally after it
+
+    def on_alive(sample: zenoh.Sample) -> None:
+        parsed = keys.parse(str(sample.key_expr))
+        if parsed is None:
+            return
+        rid = parsed[1]
+        if rid == ".recorder":
+            board.recorder_alive = sample.kind == zenoh.SampleKind.PUT
+        elif sample.kind == zenoh.SampleKind.PUT:
+            board.alive.add(rid)
+        else:
+            board.alive.discard(rid)
+            t = time.time() - (run_end[0] - duration)
+            if time.time() < run_end[0] - 0.2:
+                board.events.append(f"t={t:.2f} s: {rid} lost its liveliness token")
+
+    with open_session(zenoh_config("router", listen=[endpoint])) as router:
+        subs = [
+            router.declare_subscriber(f"{keys.PREFIX}/{formation}/*/telemetry", on_telemetry),
+            router.liveliness().declare_subscriber(f"{keys.PREFIX}/{formation}/**", on_alive,
+                                                   history=True),
+        ]
+        try:
+            children.append(_spawn("recorder", [
+                "record", "--formation", formation, "--connect", endpoint,
+                "--out", str(out / "run.mcap"), "--config", str(config_path),
+            ], logs))
+            for r in config.robots:
+                children.append(_spawn(r.id, [
+                    "robot", str(config_path), "--id", r.id, "--connect", endpoint,
+                    "--duration", repr(duration),
+                ], logs))
+            _wait_ready(config, board, children, ready_timeout, stop, console)
+            epoch = time.time() + 0.5
+            run_end[0] = epoch + duration
+            start = encode(Start(formation, epoch))
+            _run_live(config, board, children, router, start, epoch, duration, stop,
+                      console, live)
+        finally:
+            _stop_all(children, board)
+            for s in subs:
+                s.undeclare()
+    doc = _summarize(config, out, board, children, console)
+    return doc
+
+
+def _wait_ready(config, board, children, timeout, stop, console) -> None:
+    ids = {r.id for r in config.robots}
+    t0 = time.monotonic()
+    with console.status("starting robots and recorder..."):
+        while not (ids <= board.alive and board.recorder_alive):
+            if stop.is_set():
+                raise KeyboardInterrupt
+            dead = [c for c in children if c.proc.poll() is not None]
+            if dead:
+                tail = dead[0].log.read_text(errors="replace").strip().splitlines()[-3:]
+                raise RuntimeError(f"{dead[0].name} exited during start-up: " + " | ".join(tail))
+            if time.monotonic() - t0 > timeout:
+                missing = sorted(ids - board.alive) + ([] if board.recorder_alive else ["recorder"])
+                raise RuntimeError(f"not alive after {timeout:g} s: {', '.join(missing)}")
+            time.sleep(0.05)
+
+
+def _run_live(config, board, children, router, start, epoch, duration, stop, console, live):
+    progress = Progress(TextColumn("run time"), BarColumn(), TextColumn("{task.completed:.1f} / "
+                                                                        "{task.total:.1f} s"))
+    task = progress.add_task("run", total=duration)
+    robots = [c for c in children if c.name != "recorder"]
+    with Live(console=console, refresh_per_second=4, transient=False, auto_refresh=False) as view:
+        while True:
+            t = time.time() - epoch
+            if t < 1.0:
+                router.put(keys.start_key(config.name), start)
+            for c in children:
+                code = c.proc.poll()
+                if code is not None and c.exit_note is None:
+                    c.exit_note = _describe_exit(code)
+                    if not (code == 0 and t >= duration - 0.5):
+                        board.events.append(f"t={max(t, 0):.2f} s: {c.name} {c.exit_note}")
+            if all(c.proc.poll() is not None for c in robots) or stop.is_set():
+                break
+            if t > duration + 15.0:
+                board.events.append("robots did not finish in time; stopping them")
+                break
+            progress.update(task, completed=min(max(t, 0.0), duration))
+            if live:
+                view.update(Group(_status_table(config, board, children), progress,
+                                  *board.events[-5:]), refresh=True)
+            time.sleep(0.05)
+        if live:
+            view.update(Group(_status_table(config, board, children), progress,
+                              *board.events[-5:]), refresh=True)
+
+
+def _describe_exit(code: int) -> str:
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return "exited normally" if code == 0 else f"exited with code {code}"
+
+
+def _stop_all(children: list[Child], board: Board) -> None:
+    """Robots first (SIGINT, then SIGKILL), then the recorder, so it records to the end."""
+    order = [c for c in children if c.name != "recorder"] + [
+        c for c in children if c.name == "recorder"]
+    for group in (order[:-1], order[-1:]):
+        for c in group:
+            if c.proc.poll() is None:
+                c.proc.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + 10.0
+        for c in group:
+            try:
+                c.proc.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                c.proc.kill()
+                c.proc.wait(5)
+                board.events.append(f"{c.name} did not stop on SIGINT; killed")
+            if c.exit_note is None:
+                c.exit_note = _describe_exit(c.proc.returncode)
+
+
+def _summarize(config, out: Path, board: Board, children: list[Child], console) -> dict:
+    from swarm.analysis.recording import analyze_recording
+    from swarm.sim.run import print_summary
+
+    doc, trace = analyze_recording(out / "run.mcap", config)
+    (out / "summary.json").write_text(json.dumps(doc, indent=2) + "\n")
+    from swarm.analysis.plots import plot_trace
+
+    plot_trace(trace, out)
+    report = {
+        "processes": {c.name: c.exit_note for c in children},
+        "events": board.events,
+    }
+    (out / "processes.json").write_text(json.dumps(report, indent=2) + "\n")
+    print_summary(doc, Console())
+    for e in board.events:
+        console.print(f"[yellow]{e}[/]")
+    return doc

@@ -1,0 +1,229 @@
+"""The robot process: one robot's loop, its clock, its role (leader or follower).
+
+Each tick at run time ``t`` (``k / rate`` on the shared epoch, monotonic clock):
+
+1. integrate the robot's own model over the time since the last tick with the inputs held
+   (exact zero-order hold, :func:`swarm.model.unicycle.step`);
+2. leader: evaluate the profile at ``t``. Follower: pull the newest delivered sample of each
+   leader, predict it forward to ``t`` (unless ``predict = false``) and call the same brain
+   the simulator calls (:meth:`swarm.control.follower.LPhiFollower.tick` and friends); with
+   stale or lost leader data, brake to a stop within the limits instead;
+3. publish the state (and, for a follower, the telemetry).
+
+Ticks that start more than one period late are skipped and counted as missed deadlines; the
+model is still integrated over the real elapsed time, so the physics stays in real time.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import zenoh
+
+from swarm import config as cfg
+from swarm.control.factory import build_follower
+from swarm.control.follower import LeaderView, LLFollower
+from swarm.estimation.prediction import predict_pose
+from swarm.model.unicycle import Pose, step
+from swarm.net import keys
+from swarm.net.impairment import Impairment, link_rng
+from swarm.net.messages import State, Telemetry, WireError, decode_start, encode
+from swarm.net.session import StopFlag
+from swarm.node.clock import RunClock
+from swarm.node.inbox import LeaderInbox
+
+
+@dataclass
+class LoopStats:
+    """How the loop keeps time: ticks run, deadlines missed, measured rate (Hz)."""
+
+    ticks: int = 0
+    missed: int = 0
+    rate: float = 0.0
+
+
+class RobotNode:
+    """One robot on a Zenoh session.
+
+    Parameters
+    ----------
+    config : Config
+        The formation.
+    robot_id : str
+        Which robot this process is.
+    session : zenoh.Session
+        An open session (closed by the caller).
+    clock : RunClock
+        The run's clock.
+    stop : StopFlag
+        Ends the loop when set.
+    duration : float, optional
+        Run time (s) at which the loop ends; the config's duration by default.
+    """
+
+    def __init__(
+        self, config: cfg.Config, robot_id: str, session: zenoh.Session, clock: RunClock,
+        stop: StopFlag, duration: float | None = None,
+    ) -> None:
+        self.config, self.session, self.clock, self.stop = config, session, clock, stop
+        self.robot = config.robot(robot_id)
+        self.formation = config.name
+        self.duration = config.duration if duration is None else duration
+        self.dt, self.d = config.dt, config.d
+        self.pose = Pose(*self.robot.pose)
+        self.u = (0.0, 0.0)
+        self.seq = 0
+        self.loop = LoopStats()
+        index = [r.id for r in config.robots].index(robot_id)
+        self.profile = self.robot.profile() if self.robot.leader is not None else None
+        self.brain = None
+        self.inboxes: list[LeaderInbox] = []
+        self.status = "waiting"
+        self._declared: list = []
+        if self.robot.follow is not None:
+            self.brain = build_follower(
+                self.robot, self.d, self.dt, np.random.default_rng([config.seed, index])
+            )
+            for j, lid in enumerate(config.leaders_of(self.robot)):
+                imp = Impairment.from_link(self.robot.link, link_rng(config.seed, index, j))
+                self.inboxes.append(LeaderInbox(self.formation, lid, imp, clock))
+        self._state_pub = session.declare_publisher(keys.state_key(self.formation, robot_id))
+        self._telemetry_pub = (
+            session.declare_publisher(keys.telemetry_key(self.formation, robot_id))
+            if self.brain is not None else None
+        )
+
+    def _on_start(self, sample: zenoh.Sample) -> None:
+        try:
+            self.clock.start(decode_start(sample.payload.to_bytes(), self.formation).epoch)
+        except WireError:
+            pass  # a malformed start signal is ignored; the launcher repeats the real one
+
+    def _subscribe(self) -> None:
+        if not self.clock.started:
+            self._declared.append(self.session.declare_subscriber(
+                keys.start_key(self.formation), self._on_start))
+        for box in self.inboxes:
+            self._declared.append(self.session.declare_subscriber(
+                keys.state_key(self.formation, box.leader),
+                lambda s, box=box: box.on_payload(s.payload.to_bytes()),
+            ))
+            self._declared.append(self.session.liveliness().declare_subscriber(
+                keys.alive_key(self.formation, box.leader),
+                lambda s, box=box: box.on_liveliness(s.kind == zenoh.SampleKind.PUT),
+                history=True,
+            ))
+        # Declared last: once others see this robot alive, its subscribers already exist.
+        self._declared.append(
+            self.session.liveliness().declare_token(keys.alive_key(self.formation, self.robot.id))
+        )
+
+    def run(self, start_timeout: float | None = None) -> LoopStats:
+        """Run the loop until the duration is reached or ``stop`` is set.
+
+        Without an epoch, first wait (at most ``start_timeout`` s, if given) for the start
+        signal on ``swarm/<formation>/start``; ``TimeoutError`` if it does not come.
+        """
+        self._subscribe()
+        try:
+            waited = 0.0
+            while not self.clock.started and not self.stop.is_set():
+                self.stop.wait(0.01)
+                waited += 0.01
+                if start_timeout is not None and waited > start_timeout:
+                    raise TimeoutError(f"no start signal on {keys.start_key(self.formation)}")
+            self.clock.sleep_until(0.0, self.stop)
+            k, t_prev = 0, 0.0
+            while not self.stop.is_set():
+                t = self.clock.now()
+                behind = int(t / self.dt) - k  # whole periods already gone past slot k
+                if behind >= 1:
+                    self.loop.missed += behind
+                    k += behind
+                if t > self.duration + 1e-9:
+                    break
+                self.pose = step(self.pose, *self.u, t - t_prev, self.d)
+                self.tick(t)
+                self._rate(t - t_prev)
+                t_prev = t
+                k += 1
+                self.clock.sleep_until(k * self.dt, self.stop)
+        finally:
+            for entity in reversed(self._declared):
+                try:
+                    entity.undeclare()
+                except Exception:  # session may already be closing  # noqa: BLE001
+                    pass
+        return self.loop
+
+    def _rate(self, period: float) -> None:
+        self.loop.ticks += 1
+        if period > 0:
+            inst = 1.0 / period
+            self.loop.rate = inst if self.loop.rate == 0 else 0.95 * self.loop.rate + 0.05 * inst
+
+    # -- one control tick ---------------------------------------------------------------
+    def tick(self, t: float) -> None:
+        """Decide this tick's inputs and publish the state (and telemetry)."""
+        cmd = None
+        if self.profile is not None:
+            self.u = self.profile(t)
+        else:
+            cmd = self._follow(t)
+        self._state_pub.put(encode(State(
+            self.formation, self.robot.id, self.seq, t, *self.pose, *self.u)))
+        if self._telemetry_pub is not None:
+            self._telemetry_pub.put(encode(self._telemetry(t, cmd)))
+        self.seq += 1
+
+    def _follow(self, t: float):
+        views, trouble = [], None
+        for box in self.inboxes:
+            newest = box.pull(t)
+            if box.alive is False:
+                trouble = trouble or f"lost:{box.leader}"
+            elif newest is None:
+                trouble = trouble or "waiting"
+            elif t - newest.state.t > self.robot.link.stale_after:
+                trouble = trouble or f"stale:{box.leader}"
+            if newest is not None:
+                s = newest.state
+                pose = Pose(s.x, s.y, s.theta)
+                if self.robot.link.predict:
+                    pose = predict_pose(pose, s.v, s.omega, t - s.t, self.d)
+                views.append(LeaderView(pose, s.v, s.omega))
+        if trouble is not None:
+            self.status = trouble
+            self.u = self._brake()
+            return None
+        brain = self.brain
+        cmd = brain.tick(self.pose, (views[0], views[1]) if isinstance(brain, LLFollower)
+                         else views[0])
+        self.u = (cmd.v, cmd.w)
+        self.status = cmd.status
+        return cmd
+
+    def _brake(self) -> tuple[float, float]:
+        """Inputs one period closer to standstill, at the configured decelerations."""
+        lim = self.robot.limits
+        v, w = self.u
+        dv, dw = lim.brake_decel * self.dt, lim.brake_alpha * self.dt
+        v = math.copysign(max(0.0, abs(v) - dv), v)
+        w = math.copysign(max(0.0, abs(w) - dw), w)
+        if self.brain is not None and getattr(self.brain, "estimator", None) is not None:
+            self.brain.estimator.applied(v, w)
+        return v, w
+
+    def _telemetry(self, t: float, cmd) -> Telemetry:
+        links = {box.leader: box.stats(t) for box in self.inboxes}
+        if cmd is None:
+            return Telemetry(self.formation, self.robot.id, self.seq, t, self.status, None, None,
+                             self.u, self.u, False, links, self.loop.rate, self.loop.missed)
+        return Telemetry(
+            self.formation, self.robot.id, self.seq, t, self.status,
+            tuple(cmd.errors), None if cmd.estimate is None else tuple(cmd.estimate),
+            (cmd.v_cmd, cmd.w_cmd) if math.isfinite(cmd.v_cmd + cmd.w_cmd) else (0.0, 0.0),
+            self.u, cmd.saturated, links, self.loop.rate, self.loop.missed,
+        )

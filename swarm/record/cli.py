@@ -1,0 +1,140 @@
+"""``swarm record``: record a formation's Zenoh traffic into an MCAP file.
+
+    swarm record --formation NAME --connect tcp/127.0.0.1:7447 [--mode client|peer]
+                 [--zenoh-config FILE] --out run.mcap [--epoch-ns N] [--duration S]
+                 [--config CONFIG.toml]
+
+Ends on SIGINT/SIGTERM or after ``--duration``, finishing the file (summary and footer), exit
+code 0. Bad usage: one-line message, exit 2. The router cannot be reached: exit 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+import threading
+from pathlib import Path
+
+_NAME = re.compile(r"^[A-Za-z0-9_.\-]+$")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line message and exit code 2 on bad usage."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+        raise SystemExit(2)
+
+
+def _add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--formation", required=True, help="formation name (swarm/<NAME>/**)")
+    p.add_argument(
+        "--connect", action="append", default=[], metavar="ENDPOINT",
+        help="Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)",
+    )
+    p.add_argument("--mode", choices=("client", "peer"), default="client", help="Zenoh mode")
+    p.add_argument("--zenoh-config", type=Path, metavar="FILE", help="Zenoh JSON5 config file")
+    p.add_argument("--out", type=Path, required=True, help="output MCAP file")
+    p.add_argument(
+        "--epoch-ns", type=int, default=0, metavar="N",
+        help="run epoch, ns since the Unix epoch (message stamps count from it); default 0",
+    )
+    p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    p.add_argument(
+        "--config", type=Path, metavar="FILE",
+        help="the run's config file, stored in the recording's metadata",
+    )
+    p.add_argument(
+        "--flush-every", type=float, default=0.5, metavar="S",
+        help="at most this much data is lost if the recorder is killed (default 0.5 s)",
+    )
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Register ``record`` on the ``swarm`` command's subparsers (sets ``func``)."""
+    p = subparsers.add_parser(
+        "record", help="record a formation's Zenoh traffic into an MCAP file",
+        description="Record swarm/<formation>/** and its liveliness tokens into an MCAP file.",
+    )
+    _add_arguments(p)
+    p.set_defaults(func=run)
+    return p
+
+
+def _fail(message: str, code: int = 2) -> int:
+    sys.stderr.write(f"swarm record: error: {message}\n")
+    return code
+
+
+def run(args: argparse.Namespace) -> int:
+    """Execute ``swarm record`` from parsed arguments; returns the exit code."""
+    if not _NAME.match(args.formation):
+        return _fail(f"--formation {args.formation!r}: use letters, digits, '_', '-', '.'")
+    if args.duration is not None and not args.duration > 0:
+        return _fail(f"--duration must be > 0, got {args.duration}")
+    if not args.flush_every > 0:
+        return _fail(f"--flush-every must be > 0, got {args.flush_every}")
+    if args.zenoh_config is not None and not args.zenoh_config.is_file():
+        return _fail(f"--zenoh-config {args.zenoh_config}: no such file")
+    if args.out.is_dir():
+        return _fail(f"--out {args.out}: is a directory")
+    if not args.out.parent.is_dir():
+        return _fail(f"--out {args.out}: directory {args.out.parent} does not exist")
+    config_text = None
+    if args.config is not None:
+        try:
+            config_text = args.config.read_text()
+        except (OSError, UnicodeDecodeError) as exc:
+            return _fail(f"--config {args.config}: {exc}")
+
+    from swarm.net.session import StopFlag, open_session, zenoh_config
+    from swarm.record.recorder import record
+
+    stop = StopFlag()
+    try:
+        conf = zenoh_config(
+            mode=args.mode, connect=args.connect,
+            config_file=str(args.zenoh_config) if args.zenoh_config else None,
+        )
+    except Exception as exc:  # noqa: BLE001 - zenoh raises its own error types
+        return _fail(f"zenoh config: {exc}")
+    timer = None
+    if args.duration is not None:
+        timer = threading.Timer(args.duration, stop.set)
+        timer.daemon = True
+    try:
+        with open_session(conf) as session:
+            if timer is not None:
+                timer.start()
+            stats = record(
+                session, args.formation, args.out, stop, config_text=config_text,
+                flush_every=args.flush_every, epoch_ns=args.epoch_ns,
+            )
+    except OSError as exc:
+        return _fail(f"--out {args.out}: {exc}", 1)
+    except Exception as exc:  # noqa: BLE001 - zenoh.ZError when no router answers
+        if type(exc).__module__.startswith("zenoh") or "zenoh" in type(exc).__name__.lower():
+            return _fail(f"zenoh: {exc}", 1)
+        raise
+    finally:
+        if timer is not None:
+            timer.cancel()
+    per_topic = ", ".join(f"{t}: {n}" for t, n in sorted(stats.counts.items())) or "nothing"
+    sys.stdout.write(
+        f"swarm record: {stats.total} messages in {stats.duration:.1f} s to {args.out} "
+        f"({per_topic}; rejected {stats.rejected}"
+        + (f", overflow {stats.overflow}" if stats.overflow else "") + ")\n"
+    )
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``swarm record`` as a standalone command."""
+    p = _Parser(prog="swarm record", description=__doc__.splitlines()[0])
+    _add_arguments(p)
+    return run(p.parse_args(argv))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,249 @@
+"""The recorder: everything a formation publishes over Zenoh, into one MCAP file.
+
+Zenoh callbacks only stamp the sample (``time.time_ns()`` at receipt) and enqueue it without
+blocking; the calling thread drains the queue, decodes with the strict wire decoders and writes
+JSON messages through :class:`~swarm.record.writer.RunWriter`:
+
+- ``swarm/<f>/<robot>/state`` -> channel of the same topic, schema ``swarm.State``;
+- ``swarm/<f>/<robot>/telemetry`` -> schema ``swarm.Telemetry``;
+- liveliness tokens ``swarm/<f>/<robot>/alive`` appearing / vanishing, and payloads that fail
+  to decode -> ``swarm.Event`` on ``swarm/<f>/events``.
+
+Log time is the receive time (ns since the Unix epoch, made non-decreasing in file order);
+publish time is ``epoch_ns + t * 1e9`` from the sender's stamp ``t`` (events: receive time).
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import msgspec
+import zenoh
+
+from swarm.net import keys
+from swarm.net.messages import WireError, decode_start, decode_state, decode_telemetry
+from swarm.net.session import StopFlag
+from swarm.record import schemas
+from swarm.record.writer import RunWriter
+
+log = logging.getLogger("swarm.record")
+
+DETAIL_MAX = 200
+_DATA, _ALIVE, _GONE = 0, 1, 2
+
+
+def events_topic(formation: str) -> str:
+    """``swarm/<formation>/events``: the recorder's own event channel."""
+    return f"{keys.PREFIX}/{formation}/events"
+
+
+def alive_glob(formation: str) -> str:
+    """``swarm/<formation>/*/alive``: every robot's liveliness token."""
+    return f"{keys.PREFIX}/{formation}/*/alive"
+
+
+@dataclass
+class RecordStats:
+    """What :func:`record` wrote.
+
+    ``counts``: messages written per topic (the events topic included); ``rejected``: payloads
+    refused by the wire decoders (each also an ``"rejected"`` event); ``events``: events
+    written; ``ignored``: samples on formation keys that are neither state nor telemetry (not
+    recorded); ``overflow``: samples lost because the receive queue was full.
+    """
+
+    path: str
+    counts: dict[str, int] = field(default_factory=dict)
+    rejected: int = 0
+    events: int = 0
+    ignored: dict[str, int] = field(default_factory=dict)
+    overflow: int = 0
+    duration: float = 0.0
+
+    @property
+    def total(self) -> int:
+        """Messages written, all topics."""
+        return sum(self.counts.values())
+
+
+class _Inbox:
+    """The non-blocking hand-off from Zenoh's threads to the recording thread."""
+
+    def __init__(self, capacity: int) -> None:
+        self.queue: queue.Queue[tuple[int, int, str, bytes]] = queue.Queue(maxsize=capacity)
+        self._lock = threading.Lock()
+        self.overflow = 0
+
+    def _put(self, kind: int, key: str, payload: bytes) -> None:
+        # Stamp and enqueue under one short lock so that queue order is receive-time order.
+        with self._lock:
+            try:
+                self.queue.put_nowait((time.time_ns(), kind, key, payload))
+            except queue.Full:
+                self.overflow += 1
+
+    def on_sample(self, sample: zenoh.Sample) -> None:
+        if sample.kind != zenoh.SampleKind.PUT:
+            return
+        self._put(_DATA, str(sample.key_expr), sample.payload.to_bytes())
+
+    def on_liveliness(self, sample: zenoh.Sample) -> None:
+        kind = _ALIVE if sample.kind == zenoh.SampleKind.PUT else _GONE
+        self._put(kind, str(sample.key_expr), b"")
+
+
+class _Sink:
+    """Decodes queued samples and writes them."""
+
+    def __init__(
+        self, writer: RunWriter, formation: str, epoch_ns: int, stats: RecordStats,
+        config_text: str | None = None,
+    ):
+        self.writer = writer
+        self.config_text = config_text
+        self.formation = formation
+        self.epoch_ns = int(epoch_ns)
+        self.stats = stats
+        self.events = events_topic(formation)
+        self._last_log = 0
+        self._warned: set[str] = set()
+
+    def _event(self, log_ns: int, robot: str, event: str, detail: str = "") -> None:
+        ev = {
+            "t": (log_ns - self.epoch_ns) / 1e9, "robot": robot, "event": event,
+            "detail": detail[:DETAIL_MAX],
+        }
+        self.writer.write(self.events, schemas.EVENT, ev, log_ns, log_ns)
+        self.stats.events += 1
+
+    def _start(self, payload: bytes) -> None:
+        """The run's start signal: adopt its epoch (once) and record it in the metadata."""
+        try:
+            start = decode_start(payload, self.formation)
+        except WireError:
+            self.stats.rejected += 1
+            return
+        epoch_ns = int(round(start.epoch * 1e9))
+        if epoch_ns != self.epoch_ns:
+            self.epoch_ns = epoch_ns
+            self.writer.write_meta(self.formation, self.config_text, epoch_ns)
+
+    def handle(self, recv_ns: int, kind: int, key: str, payload: bytes) -> None:
+        log_ns = self._last_log = max(recv_ns, self._last_log)
+        parsed = keys.parse(key)
+        if kind != _DATA:
+            robot = parsed[1] if parsed is not None else key
+            if key != keys.recorder_alive_key(self.formation):  # not our own token
+                self._event(log_ns, robot, "alive" if kind == _ALIVE else "gone")
+            return
+        if key == keys.start_key(self.formation):
+            self._start(payload)
+            return
+        if parsed is None or parsed[0] != self.formation or parsed[2] not in (
+            "state", "telemetry"
+        ):
+            self.stats.ignored[key] = self.stats.ignored.get(key, 0) + 1
+            return
+        _, robot, what = parsed
+        try:
+            if what == "state":
+                msg: Any = decode_state(payload, self.formation, robot)
+                name = schemas.STATE
+            else:
+                msg = decode_telemetry(payload, self.formation, robot)
+                name = schemas.TELEMETRY
+        except WireError as exc:
+            self.stats.rejected += 1
+            reason = str(exc)
+            if key not in self._warned:
+                self._warned.add(key)
+                log.warning("rejected payload on %s: %s", key, reason[:DETAIL_MAX])
+            self._event(log_ns, robot, "rejected", f"{what}: {reason}")
+            return
+        publish_ns = self.epoch_ns + round(msg.t * 1e9)
+        self.writer.write(key, name, msgspec.to_builtins(msg), log_ns, publish_ns)
+
+
+def record(
+    session: zenoh.Session, formation: str, path: str | Path, stop: StopFlag,
+    config_text: str | None = None, flush_every: float = 0.5, epoch_ns: int = 0,
+    *, capacity: int = 100_000,
+) -> RecordStats:
+    """Record ``swarm/<formation>/**`` and its liveliness tokens into the MCAP file ``path``.
+
+    Runs until ``stop`` is set, then undeclares its subscribers, writes what was still queued
+    and closes the file (summary and footer). Undecodable payloads are counted and recorded as
+    events, never raised. At most ``flush_every`` s of data is lost if the process is killed.
+
+    Parameters
+    ----------
+    session : zenoh.Session
+        An open session (the caller closes it).
+    formation : str
+        Formation name (the second chunk of every key).
+    path : str or Path
+        Output MCAP file.
+    stop : StopFlag
+        Ends the recording when set.
+    config_text : str, optional
+        The run's config, stored in the ``swarm/<formation>/meta`` metadata record.
+    flush_every : float
+        Durability bound, s.
+    epoch_ns : int
+        The run epoch (ns since the Unix epoch) that message stamps ``t`` count from.
+    capacity : int
+        Receive queue size; samples beyond it are counted in ``overflow`` and dropped.
+    """
+    t0 = time.monotonic()
+    stats = RecordStats(path=str(path))
+    inbox = _Inbox(capacity)
+    tick = min(0.05, flush_every / 10)
+    with RunWriter(path, flush_every=flush_every) as writer:
+        writer.write_meta(formation, config_text, epoch_ns)
+        sink = _Sink(writer, formation, epoch_ns, stats, config_text)
+
+        def drain(timeout: float | None, batch: int | None = 1000) -> None:
+            """Handle queued samples: wait up to ``timeout`` for the first, then at most
+            ``batch`` (all if None) without waiting."""
+            try:
+                item = inbox.queue.get(timeout=timeout) if timeout else inbox.queue.get_nowait()
+            except queue.Empty:
+                return
+            n = 0
+            while True:
+                sink.handle(*item)
+                n += 1
+                if batch is not None and n >= batch:
+                    return
+                try:
+                    item = inbox.queue.get_nowait()
+                except queue.Empty:
+                    return
+
+        sub = session.declare_subscriber(keys.formation_glob(formation), inbox.on_sample)
+        try:
+            live = session.liveliness().declare_subscriber(
+                alive_glob(formation), inbox.on_liveliness, history=True,
+            )
+            # Declared once subscribed: whoever waits for the recorder may start the run.
+            token = session.liveliness().declare_token(keys.recorder_alive_key(formation))
+            try:
+                while not stop.is_set():
+                    drain(tick)
+                    writer.poll()
+            finally:
+                token.undeclare()
+                live.undeclare()
+        finally:
+            sub.undeclare()
+        drain(None, batch=None)
+        stats.counts = dict(writer.counts)
+    stats.overflow = inbox.overflow
+    stats.duration = time.monotonic() - t0
+    return stats

@@ -1,0 +1,246 @@
+"""Robots on real Zenoh sessions inside one test process (a router session plus one client
+session per robot on loopback): convergence, hostile input, stale and lost leaders."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import msgspec
+import numpy as np
+import pytest
+
+from swarm import config as cfg
+from swarm.net import keys
+from swarm.net.messages import State, Telemetry, decode_telemetry, encode
+from swarm.net.session import StopFlag, free_port, open_session, zenoh_config
+from swarm.node.clock import RunClock
+from swarm.node.robot import RobotNode
+from tests.conftest import ROOT
+
+PAIR = """
+name = "pair"
+duration = {duration}
+rate = 100.0
+d = 0.1
+seed = 1
+
+[[robots]]
+id = "r1"
+pose = [0.0, 0.0, 0.0]
+[robots.leader]
+v = "0.6"
+omega = "0.2*sin(0.5*t)"
+
+[[robots]]
+id = "r2"
+pose = [-1.3, 0.4, 0.3]
+[robots.follow]
+scheme = "l-phi"
+leader = "r1"
+l = 1.0
+phi = 2.6
+[robots.link]
+stale_after = 0.3
+"""
+
+
+class Swarm:
+    """A router session and robots in threads, each robot with its own client session."""
+
+    def __init__(self, config: cfg.Config, epoch_in: float = 0.8) -> None:
+        self.config = config
+        self.endpoint = f"tcp/127.0.0.1:{free_port()}"
+        self.clock = RunClock(time.time() + epoch_in)
+        self.stops = {r.id: StopFlag(install=False) for r in config.robots}
+        self.threads: list[threading.Thread] = []
+        self.telemetry: dict[str, list[Telemetry]] = {r.id: [] for r in config.robots}
+        self.errors: list[BaseException] = []
+
+    def __enter__(self) -> "Swarm":
+        self._router_cm = open_session(zenoh_config("router", listen=[self.endpoint]))
+        self.router = self._router_cm.__enter__()
+        self._sub = self.router.declare_subscriber(
+            f"swarm/{self.config.name}/*/telemetry", self._on_telemetry)
+        return self
+
+    def _on_telemetry(self, sample) -> None:
+        rid = keys.parse(str(sample.key_expr))[1]
+        self.telemetry[rid].append(decode_telemetry(sample.payload.to_bytes(),
+                                                    self.config.name, rid))
+
+    def client(self):
+        return open_session(zenoh_config("client", connect=[self.endpoint]))
+
+    def start(self, rid: str, hold_session: threading.Event | None = None) -> None:
+        def body() -> None:
+            try:
+                with self.client() as s:
+                    RobotNode(self.config, rid, s, self.clock, self.stops[rid]).run()
+                    if hold_session is not None:
+                        hold_session.wait(30)  # keep the session (and token) after the loop
+            except BaseException as exc:  # noqa: BLE001 - reported by the test
+                self.errors.append(exc)
+
+        th = threading.Thread(target=body, name=rid, daemon=True)
+        th.start()
+        self.threads.append(th)
+
+    def join(self, timeout: float = 60) -> None:
+        for th in self.threads:
+            th.join(timeout)
+            assert not th.is_alive(), f"{th.name} did not finish"
+        assert not self.errors, self.errors
+
+    def __exit__(self, *exc) -> None:
+        for s in self.stops.values():
+            s.set()
+        for th in self.threads:
+            th.join(10)
+        self._sub.undeclare()
+        self._router_cm.__exit__(*exc)
+
+
+def pair(duration: float = 8.0, **link: object) -> cfg.Config:
+    c = cfg.parse_config(PAIR.format(duration=duration), "pair.toml")
+    if link:
+        c = cfg.with_robot(c, "r2", link=cfg.Link(**{"stale_after": 0.3, **link}))
+    return c
+
+
+def tail_errors(tel: list[Telemetry], since: float) -> np.ndarray:
+    return np.array([m.errors for m in tel if m.t >= since and m.errors is not None])
+
+
+def test_leader_and_follower_converge_over_zenoh():
+    with Swarm(pair()) as sw:
+        sw.start("r1")
+        sw.start("r2")
+        sw.join()
+        tel = sw.telemetry["r2"]
+    assert len(tel) > 700  # ~100 Hz over 8 s
+    e = tail_errors(tel, 5.0)
+    assert np.max(np.abs(e[:, 0])) < 0.02 and np.max(np.abs(e[:, 1])) < 0.02
+    last = tel[-1]
+    assert last.status == "ok" and last.links["r1"].rejected == 0
+    assert last.links["r1"].delivered >= 0.95 * last.links["r1"].received
+
+
+def test_hostile_publisher_is_counted_and_ignored():
+    c = pair(duration=8.0)
+    rng = np.random.default_rng(7)
+    sent = {"bad": 0}
+    with Swarm(c) as sw:
+        sw.start("r1")
+        sw.start("r2")
+        with sw.client() as evil:
+            pub = evil.declare_publisher(keys.state_key(c.name, "r1"))
+            time.sleep(1.2)
+            good = State(c.name, "r1", 10**9, 1.0, 5.0, 5.0, 0.0, 0.0, 0.0)
+            payloads = [
+                rng.bytes(40),  # random bytes
+                b"",
+                encode(msgspec.structs.replace(good, x=math.nan)),  # NaN state
+                encode(msgspec.structs.replace(good, robot="r9")),  # spoofed robot id
+                encode(msgspec.structs.replace(good, formation="other")),
+                msgspec.msgpack.encode({"formation": c.name, "robot": "r1"}),  # wrong schema
+                msgspec.msgpack.encode([1, 2, 3]),
+                encode(msgspec.structs.replace(good, seq=0)),  # goes back in sequence
+            ]
+            for _ in range(25):
+                for p in payloads:
+                    pub.put(p)
+                    sent["bad"] += 1
+                time.sleep(0.1)
+            pub.undeclare()
+        sw.join()
+        tel = sw.telemetry["r2"]
+    link = tel[-1].links["r1"]
+    assert link.rejected == sent["bad"]
+    e = tail_errors(tel, 5.0)
+    assert np.max(np.abs(e)) < 0.02  # kept its formation throughout the attack's aftermath
+    assert all(m.status in ("ok", "waiting") for m in tel)
+
+
+def test_stale_leader_makes_follower_brake_then_resume():
+    """A leader that keeps its token but stops publishing (frozen) for a while, then resumes.
+
+    The leader here is a plain session publishing r1's states on r1's key and holding r1's
+    token, so the test decides when it freezes.
+    """
+    c = pair(duration=7.0)
+    with Swarm(c) as sw:
+        sw.start("r2")
+        with sw.client() as s:
+            token = s.liveliness().declare_token(keys.alive_key(c.name, "r1"))
+            pub = s.declare_publisher(keys.state_key(c.name, "r1"))
+            seq, pose = 0, (0.0, 0.0, 0.0)
+            sw.clock.sleep_until(0.0)
+            while (t := sw.clock.now()) < 6.5:
+                frozen = 2.0 <= t < 4.0
+                if not frozen:
+                    x = 0.6 * t
+                    pub.put(encode(State(c.name, "r1", seq, t, x, 0.0, 0.0, 0.6, 0.0)))
+                    seq += 1
+                time.sleep(0.01)
+            sw.join()
+            token.undeclare()
+            pub.undeclare()
+        tel = sw.telemetry["r2"]
+    stale = [m for m in tel if m.status == "stale:r1" and m.t < 4.1]  # the freeze
+    assert stale, "follower never reported stale leader data"
+    assert 2.3 <= stale[0].t <= 2.45  # stale_after = 0.3 s after the last sample
+    assert stale[0].links["r1"].age > 0.3
+    speeds = [abs(m.applied[0]) for m in stale]
+    assert all(b <= a + 1e-12 for a, b in zip(speeds, speeds[1:], strict=False))
+    assert speeds[-1] == 0.0  # braked to a stop within its limits
+    resumed = [m for m in tel if 4.1 < m.t < 6.5]
+    assert resumed and all(m.status == "ok" for m in resumed)
+
+
+def test_lost_leader_token_is_noticed_within_0_2_s():
+    c = pair(duration=6.0)
+    with Swarm(c) as sw:
+        sw.start("r1")
+        sw.start("r2")
+        time.sleep(0.8 + 2.0)
+        t_kill = sw.clock.now()
+        sw.stops["r1"].set()  # ends the leader's loop and closes its session: token gone
+        time.sleep(1.0)
+        tel = list(sw.telemetry["r2"])
+        sw.join()
+    lost = [m for m in tel if m.status == "lost:r1"]
+    assert lost, [m.status for m in tel[-5:]]
+    assert lost[0].t - t_kill < 0.2
+
+
+def test_predict_flag_reaches_the_follower():
+    c = pair(duration=1.0, predict=False, latency=0.05)
+    assert c.robot("r2").link.predict is False
+    assert c.robot("r2").link.latency == 0.05
+
+
+def test_chain5_runs_over_zenoh_like_the_simulator():
+    c = cfg.with_overrides(cfg.load_config(ROOT / "configs/chain5.toml"), duration=6.0)
+    with Swarm(c, epoch_in=1.5) as sw:
+        for r in c.robots:
+            sw.start(r.id)
+        sw.join()
+        tel = sw.telemetry
+    for r in c.followers():
+        assert tel[r.id][-1].status == "ok", (r.id, tel[r.id][-1].status)
+        e = tail_errors(tel[r.id], 4.0)
+        assert np.max(np.abs(e)) < 0.05, r.id
+
+
+@pytest.mark.parametrize("latency", [0.1])
+def test_injected_latency_shows_in_link_age(latency):
+    c = pair(duration=4.0, latency=latency)
+    with Swarm(c) as sw:
+        sw.start("r1")
+        sw.start("r2")
+        sw.join()
+        tel = sw.telemetry["r2"]
+    ages = [m.links["r1"].age for m in tel if m.t > 1.0]
+    assert latency <= np.median(ages) <= latency + 0.03
