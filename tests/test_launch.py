@@ -1,0 +1,213 @@
+"""``swarm launch`` as a user runs it: real processes, an embedded router, faults injected
+with real signals, and the recording read back."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from swarm.record.reader import read_run
+from tests.conftest import ROOT
+
+TRIO = """
+name = "trio"
+duration = {duration}
+rate = 100.0
+d = 0.1
+seed = 2
+
+[[robots]]
+id = "r1"
+pose = [0.0, 0.0, 0.0]
+[robots.leader]
+v = "0.5"
+omega = "0.15*sin(0.4*t)"
+
+[[robots]]
+id = "r2"
+pose = [-1.2, -0.3, 0.0]
+[robots.follow]
+scheme = "l-phi"
+leader = "r1"
+l = 1.0
+phi = 3.0
+[robots.link]
+stale_after = 0.3
+
+[[robots]]
+id = "r3"
+pose = [-2.3, -0.5, 0.1]
+[robots.follow]
+scheme = "l-phi"
+leader = "r2"
+l = 1.0
+phi = 3.0
+[robots.link]
+stale_after = 0.3
+"""
+
+
+def _procs() -> dict[int, tuple[int, str]]:
+    """pid -> (parent pid, command line) of every process, from /proc."""
+    out = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            stat = Path(f"/proc/{entry}/stat").read_text()
+            cmd = Path(f"/proc/{entry}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        ppid = int(stat.rsplit(")", 1)[1].split()[1])
+        out[int(entry)] = (ppid, cmd)
+    return out
+
+
+def _child(parent: int, needle: str, timeout: float = 30.0) -> int:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        for pid, (ppid, cmd) in _procs().items():
+            if ppid == parent and needle in cmd:
+                return pid
+        time.sleep(0.05)
+    raise AssertionError(f"no child of {parent} running {needle!r}")
+
+
+def _mentioning(text: str) -> list[int]:
+    return [pid for pid, (_, cmd) in _procs().items() if text in cmd and pid != os.getpid()]
+
+
+def _launch(tmp_path: Path, duration: float, out: Path) -> subprocess.Popen:
+    cfg = tmp_path / "trio.toml"
+    cfg.write_text(TRIO.format(duration=duration))
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.Popen(
+        [sys.executable, "-m", "swarm", "launch", str(cfg), "--out", str(out), "--no-live"],
+        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=True,  # its own process group, as a terminal's foreground job
+    )
+
+
+def _wait_started(out: Path, timeout: float = 60.0) -> None:
+    """Until the recorder has written states (the run is under way)."""
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        mcap = out / "run.mcap"
+        if mcap.exists() and mcap.stat().st_size > 20_000:
+            return
+        time.sleep(0.1)
+    raise AssertionError("run did not start")
+
+
+def _status_times(run, robot: str, status: str) -> np.ndarray:
+    return np.array([m["t"] for m in run.telemetry.get(robot, []) if m["status"] == status])
+
+
+def test_launch_of_three_robots_records_and_converges(tmp_path, metrics_schema):
+    import jsonschema
+
+    out = tmp_path / "run"
+    p = _launch(tmp_path, 6.0, out)
+    stdout, stderr = p.communicate(timeout=120)
+    assert p.returncode == 0, stderr
+    run = read_run(out / "run.mcap")
+    assert not run.truncated
+    for rid in ("r1", "r2", "r3"):
+        t = run.states[rid].t
+        assert len(t) >= 0.95 * 6.0 * 100, (rid, len(t))
+        rate = (len(t) - 1) / (t[-1] - t[0])
+        assert 97.0 <= rate <= 101.0, (rid, rate)
+        assert np.all(np.diff(run.states[rid].seq) == 1)
+    doc = json.loads((out / "summary.json").read_text())
+    jsonschema.validate(doc, metrics_schema)
+    assert not doc["diverged"]
+    for link in doc["links"]:
+        assert link["settle_time"] is not None and link["settle_time"] < 4.0, link
+    procs = json.loads((out / "processes.json").read_text())["processes"]
+    assert set(procs.values()) == {"exited normally"}
+    assert "trio" in stdout  # the summary table
+    for png in ("overview.png", "errors.png", "trajectories.png"):
+        assert (out / png).stat().st_size > 10_000
+
+
+def test_kill_9_follower_then_its_follower_stops_and_the_rest_go_on(tmp_path):
+    out = tmp_path / "run"
+    p = _launch(tmp_path, 8.0, out)
+    try:
+        _wait_started(out)
+        time.sleep(2.0)
+        victim = _child(p.pid, "--id r2")
+        os.kill(victim, signal.SIGKILL)
+        killed_at = time.time()
+        stdout, stderr = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    assert p.returncode == 0, stderr
+    run = read_run(out / "run.mcap")
+    t_kill = killed_at - run.epoch_ns / 1e9
+    lost = _status_times(run, "r3", "lost:r2")
+    assert len(lost) and lost[0] - t_kill < 0.2, (lost[:1], t_kill)
+    after = [m for m in run.telemetry["r3"] if m["t"] > t_kill + 1.5]
+    assert after and all(m["applied"] == [0.0, 0.0] for m in after)  # stopped safely
+    # The leader and the recorder kept going to the end.
+    assert run.states["r1"].t[-1] > 7.5
+    assert run.states["r3"].t[-1] > 7.5
+    assert run.states["r2"].t[-1] < t_kill + 0.05
+    procs = json.loads((out / "processes.json").read_text())
+    assert procs["processes"]["r2"] == "killed by SIGKILL"
+    assert any("r2" in e and "SIGKILL" in e for e in procs["events"])
+    assert (out / "summary.json").exists()
+    assert "r2" in stderr and "SIGKILL" in stderr
+
+
+def test_sigstop_leader_makes_its_follower_brake(tmp_path):
+    out = tmp_path / "run"
+    p = _launch(tmp_path, 7.0, out)
+    try:
+        _wait_started(out)
+        time.sleep(2.0)
+        leader = _child(p.pid, "--id r1")
+        os.kill(leader, signal.SIGSTOP)
+        stopped_at = time.time()
+        time.sleep(1.5)
+        os.kill(leader, signal.SIGCONT)
+        stdout, stderr = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    assert p.returncode == 0, stderr
+    run = read_run(out / "run.mcap")
+    t_stop = stopped_at - run.epoch_ns / 1e9
+    stale = [m for m in run.telemetry["r2"] if m["status"] == "stale:r1"]
+    assert stale, "r2 never saw stale leader data"
+    assert 0.25 <= stale[0]["t"] - t_stop <= 0.45  # stale_after = 0.3 s
+    speeds = [abs(m["applied"][0]) for m in stale if m["t"] < t_stop + 1.5]
+    assert speeds[-1] == 0.0  # braked to a stop
+
+
+def test_ctrl_c_on_launch_leaves_no_process_behind(tmp_path):
+    out = tmp_path / "run"
+    p = _launch(tmp_path, 30.0, out)
+    marker = str(tmp_path / "trio.toml")
+    try:
+        _wait_started(out)
+        assert len(_mentioning(marker)) >= 4  # launch + three robots
+        os.killpg(p.pid, signal.SIGINT)  # what Ctrl-C in a terminal does
+        p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    time.sleep(0.5)
+    assert _mentioning(marker) == []
+    assert _mentioning(str(out / "run.mcap")) == []  # the recorder too
+    run = read_run(out / "run.mcap")
+    assert not run.truncated  # the recorder finished its file cleanly
