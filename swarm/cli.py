@@ -33,7 +33,8 @@ def _parser() -> argparse.ArgumentParser:
     s = sub.add_parser("sim", help="run a formation in the in-process deterministic simulator")
     s.add_argument("config", type=Path, help="formation config (TOML)")
     s.add_argument("--json", action="store_true", help="print the metrics document on stdout")
-    s.add_argument("--out", type=Path, help="write metrics.json and plots into this directory")
+    s.add_argument("--out", type=Path,
+                   help="write run.mcap (as a distributed run records), metrics.json and plots")
     s.add_argument("--duration", type=float, help="override the config's duration, s")
     s.add_argument("--rate", type=float, help="override the config's control rate, Hz")
     s.add_argument("--seed", type=int, help="override the config's seed")
@@ -75,6 +76,7 @@ def _cmd_launch(args: argparse.Namespace) -> int:
 
 def _cmd_sim(args: argparse.Namespace) -> int:
     from swarm.config import ConfigError, load_config, with_overrides
+    from swarm.sim.engine import simulate
     from swarm.sim.run import print_summary, run_sim
 
     try:
@@ -85,7 +87,18 @@ def _cmd_sim(args: argparse.Namespace) -> int:
         return _fail(str(exc))
     if args.out is not None and args.out.exists() and not args.out.is_dir():
         return _fail(f"--out {args.out}: exists and is not a directory")
-    trace, doc = run_sim(config, progress=not (args.quiet or args.json), out=args.out)
+    runner = simulate
+    if args.out is not None:
+        from swarm.record.simrun import record_simulation
+
+        args.out.mkdir(parents=True, exist_ok=True)
+        text = args.config.read_text()
+
+        def runner(c, progress=None):
+            return record_simulation(c, args.out / "run.mcap", text, progress=progress)
+
+    trace, doc = run_sim(config, progress=not (args.quiet or args.json), out=args.out,
+                         runner=runner)
     if args.json:
         sys.stdout.write(json.dumps(doc, indent=2) + "\n")
     else:

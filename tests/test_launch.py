@@ -12,7 +12,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from swarm.record.reader import read_run
 from tests.conftest import ROOT

@@ -58,7 +58,7 @@ class Swarm:
         self.telemetry: dict[str, list[Telemetry]] = {r.id: [] for r in config.robots}
         self.errors: list[BaseException] = []
 
-    def __enter__(self) -> "Swarm":
+    def __enter__(self) -> Swarm:
         self._router_cm = open_session(zenoh_config("router", listen=[self.endpoint]))
         self.router = self._router_cm.__enter__()
         self._sub = self.router.declare_subscriber(
@@ -175,7 +175,7 @@ def test_stale_leader_makes_follower_brake_then_resume():
         with sw.client() as s:
             token = s.liveliness().declare_token(keys.alive_key(c.name, "r1"))
             pub = s.declare_publisher(keys.state_key(c.name, "r1"))
-            seq, pose = 0, (0.0, 0.0, 0.0)
+            seq = 0
             sw.clock.sleep_until(0.0)
             while (t := sw.clock.now()) < 6.5:
                 frozen = 2.0 <= t < 4.0

@@ -19,6 +19,8 @@ from swarm.model.angles import wrap
 from swarm.model.geometry import l_phi, theta12
 from swarm.model.unicycle import Pose
 
+MIN_RANGE = 0.05  # m: smallest range a follower acts on (see swarm.estimation.ekf)
+
 
 class LeaderView(NamedTuple):
     """A leader as a follower sees it at a tick: pose (m, m, rad), inputs (m/s, rad/s)."""
@@ -106,6 +108,8 @@ class LPhiFollower:
         l, phi = l_phi(leader.pose, own)
         th12 = theta12(leader.pose, own)
         z = l + self.noise_std * self.rng.standard_normal() if self.noise_std > 0 else l
+        # A range sensor reports no less than zero, and the l-phi laws divide by l.
+        z = max(z, MIN_RANGE)
         estimate = None
         if self.estimator is not None:
             l, phi = estimate = self.estimator.update(z, th12, leader.v, leader.w)

@@ -12,7 +12,9 @@ Jacobian of Eq. 3, ``F = I + dt J`` with
 
 and ``Q = diag(q_l, q_phi) dt``. Built on filterpy's ``ExtendedKalmanFilter``; ``predict()``
 then ``update()`` (its ``predict_update`` has a known Jacobian bug). The first estimate is
-``(l_meas(0), phi_d)`` with covariance ``diag(p0)``.
+``(l_meas(0), phi_d)`` with covariance ``diag(p0)``; the range estimate is kept at or above
+``MIN_RANGE`` (a noisy first range can be negative, and a negative ``l`` would reflect the
+state to ``(|l|, phi - pi)`` at the first propagation).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from swarm.model.geometry import l_phi, l_phi_rates, relative_step_inputs
 from swarm.model.unicycle import step
 
 _H = np.array([[1.0, 0.0]])
+MIN_RANGE = 0.05  # m: the estimate never goes below this, however noisy the range
 
 
 def propagate(
@@ -96,7 +99,7 @@ class EKF:
         """Predict over the last period (if any), then correct with the range ``z`` (m)."""
         kf = self.kf
         if not self._started:
-            kf.x = np.array([[z], [self.phi0]])
+            kf.x = np.array([[max(z, MIN_RANGE)], [self.phi0]])
             self._started = True
         else:
             assert self._held is not None
@@ -114,6 +117,7 @@ class EKF:
             kf.F = np.eye(2) + self.dt * jac
             kf.predict(u=np.array([th12, hv1, hw1, *self._u, self.dt, self.d]))
             kf.update(np.array([[z]]), lambda x: _H, lambda x: x[:1])
+            kf.x[0, 0] = max(kf.x[0, 0], MIN_RANGE)
             kf.x[1, 0] = wrap(kf.x[1, 0])
         self._held = (theta12, v1, w1)
         return float(kf.x[0, 0]), float(kf.x[1, 0])

@@ -4,10 +4,10 @@ Each tick at run time ``t`` (``k / rate`` on the shared epoch, monotonic clock):
 
 1. integrate the robot's own model over the time since the last tick with the inputs held
    (exact zero-order hold, :func:`swarm.model.unicycle.step`);
-2. leader: evaluate the profile at ``t``. Follower: pull the newest delivered sample of each
-   leader, predict it forward to ``t`` (unless ``predict = false``) and call the same brain
-   the simulator calls (:meth:`swarm.control.follower.LPhiFollower.tick` and friends); with
-   stale or lost leader data, brake to a stop within the limits instead;
+2. decide the inputs: :meth:`swarm.node.role.LeaderRole.tick` (profile of ``t``) or
+   :meth:`swarm.node.role.FollowerRole.tick` (newest leader data, predicted to ``t``, into
+   the follower's brain; braking when the data is stale or the leader is gone), the same
+   code the simulator runs;
 3. publish the state (and, for a follower, the telemetry).
 
 Ticks that start more than one period late are skipped and counted as missed deadlines; the
@@ -16,23 +16,17 @@ model is still integrated over the real elapsed time, so the physics stays in re
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
-import numpy as np
 import zenoh
 
 from swarm import config as cfg
-from swarm.control.factory import build_follower
-from swarm.control.follower import LeaderView, LLFollower
-from swarm.estimation.prediction import predict_pose
 from swarm.model.unicycle import Pose, step
 from swarm.net import keys
-from swarm.net.impairment import Impairment, link_rng
-from swarm.net.messages import State, Telemetry, WireError, decode_start, encode
+from swarm.net.messages import State, WireError, decode_start, encode
 from swarm.net.session import StopFlag
 from swarm.node.clock import RunClock
-from swarm.node.inbox import LeaderInbox
+from swarm.node.role import FollowerRole, LeaderRole, telemetry
 
 
 @dataclass
@@ -76,23 +70,16 @@ class RobotNode:
         self.u = (0.0, 0.0)
         self.seq = 0
         self.loop = LoopStats()
-        index = [r.id for r in config.robots].index(robot_id)
-        self.profile = self.robot.profile() if self.robot.leader is not None else None
-        self.brain = None
-        self.inboxes: list[LeaderInbox] = []
-        self.status = "waiting"
+        self.role: LeaderRole | FollowerRole = (
+            LeaderRole(self.robot) if self.robot.leader is not None
+            else FollowerRole(config, self.robot, clock)
+        )
+        self.inboxes = getattr(self.role, "inboxes", [])
         self._declared: list = []
-        if self.robot.follow is not None:
-            self.brain = build_follower(
-                self.robot, self.d, self.dt, np.random.default_rng([config.seed, index])
-            )
-            for j, lid in enumerate(config.leaders_of(self.robot)):
-                imp = Impairment.from_link(self.robot.link, link_rng(config.seed, index, j))
-                self.inboxes.append(LeaderInbox(self.formation, lid, imp, clock))
         self._state_pub = session.declare_publisher(keys.state_key(self.formation, robot_id))
         self._telemetry_pub = (
             session.declare_publisher(keys.telemetry_key(self.formation, robot_id))
-            if self.brain is not None else None
+            if self.robot.follow is not None else None
         )
 
     def _on_start(self, sample: zenoh.Sample) -> None:
@@ -166,64 +153,13 @@ class RobotNode:
 
     # -- one control tick ---------------------------------------------------------------
     def tick(self, t: float) -> None:
-        """Decide this tick's inputs and publish the state (and telemetry)."""
-        cmd = None
-        if self.profile is not None:
-            self.u = self.profile(t)
-        else:
-            cmd = self._follow(t)
+        """Decide this tick's inputs (the role's job) and publish state and telemetry."""
+        decision = self.role.tick(t, self.pose)
+        self.u = decision.u
         self._state_pub.put(encode(State(
             self.formation, self.robot.id, self.seq, t, *self.pose, *self.u)))
         if self._telemetry_pub is not None:
-            self._telemetry_pub.put(encode(self._telemetry(t, cmd)))
+            self._telemetry_pub.put(encode(telemetry(
+                self.formation, self.robot.id, self.seq, t, decision, self.inboxes,
+                self.loop.rate, self.loop.missed)))
         self.seq += 1
-
-    def _follow(self, t: float):
-        views, trouble = [], None
-        for box in self.inboxes:
-            newest = box.pull(t)
-            if box.alive is False:
-                trouble = trouble or f"lost:{box.leader}"
-            elif newest is None:
-                trouble = trouble or "waiting"
-            elif t - newest.state.t > self.robot.link.stale_after:
-                trouble = trouble or f"stale:{box.leader}"
-            if newest is not None:
-                s = newest.state
-                pose = Pose(s.x, s.y, s.theta)
-                if self.robot.link.predict:
-                    pose = predict_pose(pose, s.v, s.omega, t - s.t, self.d)
-                views.append(LeaderView(pose, s.v, s.omega))
-        if trouble is not None:
-            self.status = trouble
-            self.u = self._brake()
-            return None
-        brain = self.brain
-        cmd = brain.tick(self.pose, (views[0], views[1]) if isinstance(brain, LLFollower)
-                         else views[0])
-        self.u = (cmd.v, cmd.w)
-        self.status = cmd.status
-        return cmd
-
-    def _brake(self) -> tuple[float, float]:
-        """Inputs one period closer to standstill, at the configured decelerations."""
-        lim = self.robot.limits
-        v, w = self.u
-        dv, dw = lim.brake_decel * self.dt, lim.brake_alpha * self.dt
-        v = math.copysign(max(0.0, abs(v) - dv), v)
-        w = math.copysign(max(0.0, abs(w) - dw), w)
-        if self.brain is not None and getattr(self.brain, "estimator", None) is not None:
-            self.brain.estimator.applied(v, w)
-        return v, w
-
-    def _telemetry(self, t: float, cmd) -> Telemetry:
-        links = {box.leader: box.stats(t) for box in self.inboxes}
-        if cmd is None:
-            return Telemetry(self.formation, self.robot.id, self.seq, t, self.status, None, None,
-                             self.u, self.u, False, links, self.loop.rate, self.loop.missed)
-        return Telemetry(
-            self.formation, self.robot.id, self.seq, t, self.status,
-            tuple(cmd.errors), None if cmd.estimate is None else tuple(cmd.estimate),
-            (cmd.v_cmd, cmd.w_cmd) if math.isfinite(cmd.v_cmd + cmd.w_cmd) else (0.0, 0.0),
-            self.u, cmd.saturated, links, self.loop.rate, self.loop.missed,
-        )

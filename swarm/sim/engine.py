@@ -1,11 +1,15 @@
 """The in-process, deterministic simulator.
 
 Every robot is stepped with the exact zero-order-hold kinematics at the config's control
-rate. Within a tick, robots are visited leaders first (topological order of the follow graph):
-a leader evaluates its profile, a follower calls its brain's ``tick`` with the current true
-poses and the inputs its leaders chose at this same tick. Then all robots integrate over the
-period. Noise comes from one generator per robot, seeded from ``(seed, robot index)``, so a
-run is repeatable and adding a robot leaves the others' noise unchanged.
+rate. Within a tick, robots are visited leaders first (topological order of the follow graph)
+and each runs the same role code as a robot process (:mod:`swarm.node.role`): a leader
+evaluates its profile; its state, stamped with this tick, goes into the inbox each follower
+keeps for it, which applies the follower's ``[robots.link]`` (latency, jitter, loss) on
+simulated time; a follower takes the newest delivered data (on an ideal link, this tick's),
+predicts it forward and calls its brain. Then all robots integrate over the period. Noise
+comes from one generator per robot (sensor) and one per directed link, seeded from the config
+seed and the robots' indices, so a run is repeatable and adding a robot leaves the others'
+noise unchanged.
 """
 
 from __future__ import annotations
@@ -17,11 +21,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from swarm import config as cfg
-from swarm.control.factory import build_follower
-from swarm.control.follower import LeaderView
 from swarm.model.angles import wrap
 from swarm.model.geometry import l_phi
 from swarm.model.unicycle import Pose, step
+from swarm.net.messages import State, Telemetry
+from swarm.node.role import FollowerRole, LeaderRole, telemetry
 
 
 @dataclass
@@ -63,7 +67,10 @@ def _true_errors(robot: cfg.Robot, poses: dict[str, Pose]) -> tuple:
     return la - f.l[0], lb - f.l[1], la, lb
 
 
-def simulate(config: cfg.Config, progress: Callable[[float], None] | None = None) -> Trace:
+def simulate(
+    config: cfg.Config, progress: Callable[[float], None] | None = None,
+    sink: Callable[[State | Telemetry], None] | None = None,
+) -> Trace:
     """Run ``config`` for its duration and return the trace.
 
     The run stops early, with ``diverged`` set, at the first tick where an error is not finite
@@ -75,17 +82,21 @@ def simulate(config: cfg.Config, progress: Callable[[float], None] | None = None
         The formation.
     progress : callable, optional
         Called now and then with the fraction of the run done.
+    sink : callable, optional
+        Called with every robot's :class:`State` and every follower's :class:`Telemetry` of
+        every tick, the messages a distributed run publishes (for recording).
     """
     dt, d = config.dt, config.d
     order = [config.robot(rid) for rid in config.topological_order()]
-    index = {r.id: i for i, r in enumerate(config.robots)}
-    brains = {
-        r.id: build_follower(r, d, dt, np.random.default_rng([config.seed, index[r.id]]))
-        for r in order
-        if r.follow is not None
-    }
-    profiles = {r.id: r.profile() for r in order if r.leader is not None}
-    leaders = {r.id: config.leaders_of(r) for r in order}
+    clock = _SimClock()
+    roles = {r.id: LeaderRole(r) if r.leader is not None else FollowerRole(config, r, clock)
+             for r in order}
+    # Each leader's state goes into the inbox its followers keep for it (latency, jitter and
+    # loss applied there, on simulated time).
+    outlets: dict[str, list] = {r.id: [] for r in order}
+    for role in roles.values():
+        for box in getattr(role, "inboxes", []):
+            outlets[box.leader].append(box)
     n_ticks = int(round(config.duration * config.rate)) + 1
     poses = {r.id: Pose(*r.pose) for r in order}
     followers = [r for r in order if r.follow is not None]
@@ -103,23 +114,30 @@ def simulate(config: cfg.Config, progress: Callable[[float], None] | None = None
     diverged = False
     every = max(1, n_ticks // 100)
     for k in range(n_ticks):
-        t = k * dt
+        t = clock.t = k * dt
         u: dict[str, tuple[float, float]] = {}
         for r in order:
             rid = r.id
-            if rid in profiles:
-                u[rid] = profiles[rid](t)
+            decision = roles[rid].tick(t, poses[rid])
+            u[rid] = decision.u
+            if outlets[rid] or sink is not None:
+                msg = State(config.name, rid, k, t, *poses[rid], *decision.u)
+                for box in outlets[rid]:
+                    box.offer_state(msg, t)
+                if sink is not None:
+                    sink(msg)
+            if r.follow is None:
                 continue
-            views = [LeaderView(poses[lid], *u[lid]) for lid in leaders[rid]]
-            brain = brains[rid]
-            cmd = brain.tick(poses[rid], (views[0], views[1]) if is_ll[rid] else views[0])
-            u[rid] = (cmd.v, cmd.w)
+            if sink is not None:
+                sink(telemetry(config.name, rid, k, t, decision, roles[rid].inboxes,
+                               config.rate, 0))
+            cmd = decision.command
             e0, e1, q0, q1 = _true_errors(r, poses)
             err_log[rid].append((e0, e1))
-            est = cmd.estimate
+            est = None if cmd is None else cmd.estimate
             est_log[rid].append((est[0] - q0, wrap(est[1] - q1)) if est is not None else nan2)
-            sat_log[rid].append(cmd.saturated)
-            status_log[rid].append(cmd.status)
+            sat_log[rid].append(cmd is not None and cmd.saturated)
+            status_log[rid].append(decision.status)
             if (
                 not (math.isfinite(e0) and math.isfinite(e1))
                 or abs(e0) > 10 * targets[rid][0]
@@ -140,7 +158,7 @@ def simulate(config: cfg.Config, progress: Callable[[float], None] | None = None
     links = [
         LinkTrace(
             r.id,
-            leaders[r.id],
+            config.leaders_of(r),
             "l-l" if is_ll[r.id] else "l-phi",
             np.array(err_log[r.id], dtype=float).reshape(n, 2),
             np.array(est_log[r.id], dtype=float).reshape(n, 2) if has_est[r.id] else None,
@@ -162,6 +180,15 @@ def simulate(config: cfg.Config, progress: Callable[[float], None] | None = None
         targets,
         diverged,
     )
+
+
+class _SimClock:
+    """Simulated run time, read by the inboxes when they stamp arrivals."""
+
+    t = 0.0
+
+    def now(self) -> float:
+        return self.t
 
 
 def _target(robot: cfg.Robot) -> tuple[float, float]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -16,9 +17,14 @@ from swarm.sim.metrics import trace_document
 
 
 def run_sim(
-    config: cfg.Config, progress: bool = False, out: Path | None = None
+    config: cfg.Config, progress: bool = False, out: Path | None = None,
+    runner: Callable[..., Trace] = simulate,
 ) -> tuple[Trace, dict[str, Any]]:
-    """Simulate ``config``; with ``out``, write ``metrics.json`` and plots there."""
+    """Simulate ``config`` with ``runner``; with ``out``, write ``metrics.json`` and plots.
+
+    ``runner(config, progress=callback)`` is :func:`swarm.sim.engine.simulate` or a wrapper
+    of it (the command line passes one that also records the run to MCAP).
+    """
     if progress:
         with Progress(
             TextColumn(f"sim {config.name}"),
@@ -29,9 +35,9 @@ def run_sim(
             transient=True,
         ) as bar:
             task = bar.add_task("sim", total=1.0)
-            trace = simulate(config, progress=lambda f: bar.update(task, completed=f))
+            trace = runner(config, progress=lambda f: bar.update(task, completed=f))
     else:
-        trace = simulate(config)
+        trace = runner(config)
     doc = trace_document(trace)
     if out is not None:
         from swarm.analysis.plots import plot_trace

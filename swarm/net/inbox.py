@@ -2,7 +2,8 @@
 
 The Zenoh callback thread only decodes, validates and hands the sample to the link's
 impairment queue (:class:`swarm.net.impairment.Impairment`); the robot's loop pulls what is
-due each tick. Nothing here sleeps in a Zenoh callback.
+due each tick. Nothing here sleeps in a Zenoh callback, and nothing here imports Zenoh: the
+simulator feeds the same inbox with :meth:`LeaderInbox.offer_state` on simulated time.
 """
 
 from __future__ import annotations
@@ -51,6 +52,15 @@ class LeaderInbox:
             if not self._guard.admit(msg.seq):
                 self.rejected += 1
                 self.last_reject = f"sequence {msg.seq} does not advance"
+                return
+            self.received += 1
+        self.impairment.offer(Received(msg, now), now)
+
+    def offer_state(self, msg: State, now: float) -> None:
+        """Hand over an already validated state (the in-process simulator's path)."""
+        with self._lock:
+            if not self._guard.admit(msg.seq):
+                self.rejected += 1
                 return
             self.received += 1
         self.impairment.offer(Received(msg, now), now)
