@@ -49,6 +49,10 @@ def _parser() -> argparse.ArgumentParser:
 
     record_cli.add_parser(sub)
 
+    from swarm.analysis import cli as analysis_cli
+
+    analysis_cli.add_parser(sub)
+
     la = sub.add_parser("launch", help="run a formation as real processes over Zenoh")
     la.add_argument("config", type=Path, help="formation config (TOML)")
     la.add_argument("--duration", type=float, help="override the config's duration, s")

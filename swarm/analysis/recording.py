@@ -13,7 +13,6 @@ so the metrics document and the plots come from the same code as for ``swarm sim
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 
@@ -22,7 +21,6 @@ from swarm.model.angles import wrap
 from swarm.model.geometry import l_phi
 from swarm.model.unicycle import Pose, step
 from swarm.sim.engine import LinkTrace, Trace
-from swarm.sim.metrics import trace_document
 
 
 def _hold_index(stamps: np.ndarray, grid: np.ndarray) -> np.ndarray:
@@ -134,23 +132,3 @@ def run_trace(run, config: cfg.Config, gap: float | None = None) -> Trace:
         links.append(LinkTrace(r.id, config.leaders_of(r), scheme, errors,
                                _estimate_errors(r, run, d, gap, grid), sat, status))
     return Trace(config.name, config.duration, d, grid, poses, inputs, links, targets, diverged)
-
-
-def analyze_recording(path: Path, config: cfg.Config | None = None) -> tuple[dict, Trace]:
-    """Metrics document and trace of the recording at ``path``.
-
-    The formation config is the one recorded in the file unless ``config`` is given.
-    """
-    from swarm.record.reader import read_run
-
-    run = read_run(path)
-    if config is None:
-        if not run.config_text:
-            raise ValueError(f"{path}: no formation config recorded; pass one")
-        config = cfg.parse_config(run.config_text, f"{path} (recorded config)")
-    ends = [s.t[-1] for s in run.states.values() if len(s.t)]
-    if ends and max(ends) < config.duration - config.dt:
-        # A shorter run than configured (launched with --duration): its own end is the duration.
-        config = cfg.with_overrides(config, duration=round(max(ends) / config.dt) * config.dt)
-    trace = run_trace(run, config)
-    return trace_document(trace), trace

@@ -85,4 +85,5 @@ class LeaderInbox:
             received=self.received, rejected=self.rejected, dropped=self.impairment.dropped,
             delivered=self.delivered, age=None if n is None else now - n.state.t,
             latency=None if n is None else n.received - n.state.t,
+            seq=None if n is None else n.state.seq,
         )

@@ -40,7 +40,8 @@ class LinkStats(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     validation; ``dropped``: lost by the injected impairment; ``delivered``: handed to the
     follower's loop; ``age``: age (s) of the newest delivered leader sample at this tick
     (injected delay and tick phase included), or ``None`` before the first one; ``latency``:
-    network latency (s) of that sample, its receive time minus its stamp.
+    network latency (s) of that sample, its receive time minus its stamp; ``seq``: that
+    sample's sequence number (a change from one tick to the next marks a delivery).
     """
 
     received: Count = 0
@@ -49,6 +50,7 @@ class LinkStats(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     delivered: Count = 0
     age: float | None = None
     latency: float | None = None
+    seq: int | None = None
 
 
 class Telemetry(msgspec.Struct, frozen=True, forbid_unknown_fields=True):

@@ -246,20 +246,16 @@ def _stop_all(children: list[Child], board: Board) -> None:
 
 
 def _summarize(config, out: Path, board: Board, children: list[Child], console) -> dict:
-    from swarm.analysis.recording import analyze_recording
+    """Analyse the recording like ``swarm analyze --out`` and add the processes' fates."""
+    from swarm.analysis.analyze import analyze
     from swarm.sim.run import print_summary
 
-    doc, trace = analyze_recording(out / "run.mcap", config)
-    (out / "summary.json").write_text(json.dumps(doc, indent=2) + "\n")
-    from swarm.analysis.plots import plot_trace
-
-    plot_trace(trace, out)
-    report = {
-        "processes": {c.name: c.exit_note for c in children},
-        "events": board.events,
-    }
+    report = {"processes": {c.name: c.exit_note for c in children}, "events": board.events}
     (out / "processes.json").write_text(json.dumps(report, indent=2) + "\n")
-    print_summary(doc, Console())
+    result = analyze(out / "run.mcap", config, out=out, console=console)
+    print_summary(result.doc, Console())
+    for note in result.notes:
+        console.print(f"[yellow]note:[/] {note}")
     for e in board.events:
         console.print(f"[yellow]{e}[/]")
-    return doc
+    return result.doc

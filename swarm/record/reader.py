@@ -13,6 +13,7 @@ import io
 import json
 import os
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -134,7 +135,9 @@ class _Collector:
                 raise ValueError("not an object")
             if kind == "state":
                 row = tuple(float(obj[k]) for k in STATE_FIELDS) + (
-                    int(obj["seq"]), msg.log_time, msg.publish_time,
+                    int(obj["seq"]),
+                    msg.log_time,
+                    msg.publish_time,
                 )
                 self.states.setdefault(parsed[1], []).append(row)
             elif kind == "telemetry":
@@ -169,20 +172,28 @@ def _is_events_topic(topic: str) -> bool:
     return len(parts) == 3 and parts[0] == keys.PREFIX and parts[2] == "events" and bool(parts[1])
 
 
-def _read_indexed(f: io.BufferedReader, col: _Collector) -> None:
+def _read_indexed(f: io.BufferedReader, col: _Collector, progress=None) -> None:
     reader = SeekingReader(f, validate_crcs=True)
     summary = reader.get_summary()
     if summary is None:
         raise ValueError("no summary")
-    for schema, channel, msg in reader.iter_messages(log_time_order=False):
+    total = summary.statistics.message_count if summary.statistics else 0
+    for i, (schema, channel, msg) in enumerate(reader.iter_messages(log_time_order=False)):
         col.message(schema, channel, msg)
+        if progress is not None and total and i % 5000 == 0:
+            progress(i / total)
     for md in reader.iter_metadata():
         col.metadata(md)
     for att in reader.iter_attachments():
         col.attachment(att)
 
 
-def _read_stream(f: io.BufferedReader, size: int, col: _Collector) -> tuple[bool, str | None]:
+def _read_stream(
+    f: io.BufferedReader,
+    size: int,
+    col: _Collector,
+    progress=None,
+) -> tuple[bool, str | None]:
     """Read records in file order; ``(truncated, why)``. Only complete records are used."""
     f.seek(0)
     head = f.read(len(MAGIC))
@@ -243,12 +254,15 @@ def _read_stream(f: io.BufferedReader, size: int, col: _Collector) -> tuple[bool
         except Exception as exc:  # noqa: BLE001 - any broken record ends the readable part
             return True, f"broken record at byte {pos} (opcode {opcode:#x}): {exc}"
         pos += 9 + length
+        if progress is not None and size:
+            progress(pos / size)
 
 
-def read_run(path: str | os.PathLike[str]) -> Run:
+def read_run(path: str | os.PathLike[str], progress: Callable[[float], None] | None = None) -> Run:
     """Read the recording at ``path`` (closed cleanly, truncated, or still being written).
 
-    Raises ``ValueError`` if the file is not MCAP at all and ``OSError`` if it cannot be read.
+    ``progress``, if given, is called now and then with the fraction read. Raises
+    ``ValueError`` if the file is not MCAP at all and ``OSError`` if it cannot be read.
     """
     path = Path(path)
     with open(path, "rb") as f:
@@ -258,12 +272,12 @@ def read_run(path: str | os.PathLike[str]) -> Run:
             f.seek(size - len(MAGIC))
             if f.read(len(MAGIC)) == MAGIC:
                 try:
-                    _read_indexed(f, col)
+                    _read_indexed(f, col, progress)
                     return col.finish()
                 except Exception:  # noqa: BLE001 - no usable summary: read as a stream
                     pass
         col = _Collector(Run(path=path))
-        truncated, why = _read_stream(f, size, col)
+        truncated, why = _read_stream(f, size, col, progress)
         col.run.truncated = truncated
         col.run.error = why
         return col.finish()

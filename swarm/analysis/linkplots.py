@@ -1,0 +1,57 @@
+"""Plots of the data path: delivery-delay histograms and loss over time, per link."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def plot_delays(reports, path: Path) -> None:
+    """Histogram of leader-sample delivery delays (ms) for every link, with network latency."""
+    links = [k for r in reports for k in r.links]
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    hi = max([np.percentile(k.delays, 99.5) for k in links if len(k.delays)] + [1e-3])
+    bins = np.linspace(0, 1000 * hi * 1.05, 60)
+    for k in links:
+        if len(k.delays):
+            ax.hist(1000 * k.delays, bins=bins, histtype="step", lw=1.3,
+                    label=f"{k.leader} -> {k.follower}: delivery "
+                          f"(p50 {1000 * np.median(k.delays):.1f} ms)")
+    for k in links[:1]:
+        if len(k.latencies):
+            ax.hist(1000 * k.latencies, bins=bins, histtype="stepfilled", alpha=0.25,
+                    label=f"{k.leader} -> {k.follower}: network latency "
+                          f"(p50 {1000 * np.median(k.latencies):.2f} ms)")
+    ax.set_xlabel("delay (ms): tick time minus leader stamp, at first use")
+    ax.set_ylabel("samples")
+    ax.set_title("leader data delay per link")
+    ax.legend(fontsize=7)
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def plot_loss(reports, path: Path) -> None:
+    """Share of leader samples that never reached the follower, per second, per link."""
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for r in reports:
+        for k in r.links:
+            if len(k.loss_t):
+                ax.step(k.loss_t, 100 * k.loss_rate, where="post", lw=1.1,
+                        label=f"{k.leader} -> {k.follower} ({100 * k.loss:.1f} % overall)")
+        for a, b, _ in r.episodes:
+            ax.axvspan(a, b, color="r", alpha=0.1, lw=0)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("lost leader samples (%)")
+    ax.set_title("loss of leader data over time (shaded: stale or lost leader)")
+    ax.legend(fontsize=7)
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

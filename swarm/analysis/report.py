@@ -1,0 +1,69 @@
+"""``report.md``: the metrics, the link statistics and the plots of one run, in Markdown."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+CAPTIONS = {
+    "overview.png": "Overview: trajectories, errors, and estimates or inputs",
+    "trajectories.png": "Trajectories; dashed lines join each follower to its leaders at "
+                        "regular instants, showing the formation's shape",
+    "errors.png": "Formation errors per link (shaded band: settle tolerance)",
+    "estimates.png": "Estimated against true (l, phi)",
+    "inputs.png": "Applied inputs",
+    "delays.png": "Delay of leader data per link",
+    "loss.png": "Loss of leader data over time",
+}
+
+
+def _pair(p, units: tuple[str, str]) -> str:
+    return "-" if p is None else f"{p[0]:.4g} {units[0]}, {p[1]:.4g} {units[1]}"
+
+
+def _ms(x: float | None) -> str:
+    return "-" if x is None else f"{1000 * x:.1f}"
+
+
+def write_report(path: Path, doc: dict, reports, notes: list[str], figures: list[str],
+                 source: Path) -> None:
+    """Write the report for the metrics document ``doc`` of the recording ``source``."""
+    lines = [f"# Run report: {doc['name']}", "",
+             f"Recording `{source}`; {doc['duration']:g} s analysed"
+             + (", **diverged**" if doc["diverged"] else "") + ".", ""]
+    for n in notes:
+        lines.append(f"> note: {n}")
+    if notes:
+        lines.append("")
+    lines += ["## Formation errors (true states)", "",
+              "| follower | leaders | scheme | settle (s) | tail RMS | max abs | final "
+              "| estimate tail RMS |", "|---|---|---|---|---|---|---|---|"]
+    for k in doc["links"]:
+        units = ("m", "rad") if k["scheme"] == "l-phi" else ("m", "m")
+        st = "not settled" if k["settle_time"] is None else f"{k['settle_time']:.2f}"
+        lines.append(f"| {k['follower']} | {', '.join(k['leaders'])} | {k['scheme']} | {st} | "
+                     f"{_pair(k['rms_tail'], units)} | {_pair(k['max_abs'], units)} | "
+                     f"{_pair(k['final'], units)} | {_pair(k['est_rms_tail'], ('m', 'rad'))} |")
+    lines += ["", "## Leader data per link", "",
+              "| link | sent | used | loss | injected drops | rejected | delay p50 / p99 (ms) "
+              "| network latency p50 / p99 (ms) |", "|---|---|---|---|---|---|---|---|"]
+    for r in reports:
+        for k in r.links:
+            s = k.summary()
+            lines.append(
+                f"| {k.leader} -> {k.follower} | {s['sent']} | {s['delivered']} | "
+                f"{100 * s['loss']:.1f} % | {s['dropped']} | {s['rejected']} | "
+                f"{_ms(s['delay_p50'])} / {_ms(s['delay_p99'])} | "
+                f"{_ms(s['latency_p50'])} / {_ms(s['latency_p99'])} |")
+    lines += ["", "## Staleness and saturation", "",
+              "| follower | stale or lost episodes | time stale or lost (s) | saturated (s) |",
+              "|---|---|---|---|"]
+    for r in reports:
+        eps = "; ".join(f"{a:.2f}-{b:.2f} s {why}" for a, b, why in r.episodes[:6]) or "none"
+        if len(r.episodes) > 6:
+            eps += f"; ... ({len(r.episodes)} in all)"
+        total = sum(b - a for a, b, _ in r.episodes)
+        lines.append(f"| {r.follower} | {eps} | {total:.2f} | {r.saturated_s:.2f} |")
+    lines += ["", "## Figures", ""]
+    for f in figures:
+        lines += [f"![{CAPTIONS.get(f, f)}]({f})", "", f"*{CAPTIONS.get(f, f)}.*", ""]
+    path.write_text("\n".join(lines))
