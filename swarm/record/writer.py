@@ -80,6 +80,7 @@ class RunWriter:
         try:
             self._writer = Writer(
                 self._file, chunk_size=chunk_size, compression=_COMPRESSION[compression],
+                enable_data_crcs=True,
             )
             self._writer.start(profile=PROFILE, library=LIBRARY)
         except BaseException:
