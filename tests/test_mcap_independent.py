@@ -43,7 +43,7 @@ NODE_PACKAGES = ("@mcap/core", "ajv", "@foxglove/wasm-zstd", "@foxglove/wasm-lz4
 IN_CI = os.environ.get("CI", "").strip().lower() in {"true", "1", "yes"}
 CHECK_TIMEOUT = 120.0
 F = "indep"
-SCHEMA_NAMES = {schemas.STATE, schemas.TELEMETRY, schemas.EVENT}
+SCHEMA_NAMES = {schemas.STATE, schemas.TELEMETRY, schemas.EVENT, *schemas.FOXGLOVE_SCHEMAS}
 
 CheckFn = Callable[..., dict]
 

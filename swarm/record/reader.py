@@ -77,6 +77,7 @@ class Run:
     error: str | None = None
     messages: int = 0
     other_topics: dict[str, int] = field(default_factory=dict)
+    visual_topics: dict[str, int] = field(default_factory=dict)  # Foxglove /tf and /scene
     undecodable: int = 0
 
     @property
@@ -126,6 +127,9 @@ class _Collector:
                 kind = "telemetry"
             elif name == schemas.EVENT and _is_events_topic(topic):
                 kind = "event"
+        if kind is None and name in schemas.FOXGLOVE_SCHEMAS:
+            run.visual_topics[topic] = run.visual_topics.get(topic, 0) + 1
+            return
         if kind is None:
             run.other_topics[topic] = run.other_topics.get(topic, 0) + 1
             return

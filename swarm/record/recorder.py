@@ -26,10 +26,12 @@ from typing import Any
 import msgspec
 import zenoh
 
+from swarm import config as cfg
 from swarm.net import keys
 from swarm.net.messages import WireError, decode_start, decode_state, decode_telemetry
 from swarm.net.session import StopFlag
 from swarm.record import schemas
+from swarm.record.foxglove import FoxgloveTap
 from swarm.record.writer import RunWriter
 
 log = logging.getLogger("swarm.record")
@@ -107,6 +109,8 @@ class _Sink:
     ):
         self.writer = writer
         self.config_text = config_text
+        self.tap = FoxgloveTap(_config_or_none(config_text),
+                               lambda topic, name, obj, ns: writer.write(topic, name, obj, ns, ns))
         self.formation = formation
         self.epoch_ns = int(epoch_ns)
         self.stats = stats
@@ -168,6 +172,19 @@ class _Sink:
             return
         publish_ns = self.epoch_ns + round(msg.t * 1e9)
         self.writer.write(key, name, msgspec.to_builtins(msg), log_ns, publish_ns)
+        if what == "state":
+            self.tap.on_state(robot, msg.t, msg.x, msg.y, msg.theta, log_ns)
+
+
+def _config_or_none(text: str | None):
+    """The formation config for the Foxglove slots, or None if absent or invalid."""
+    if not text:
+        return None
+    try:
+        return cfg.parse_config(text, "recorded config")
+    except cfg.ConfigError as exc:
+        log.warning("config not usable for Foxglove slots: %s", exc)
+        return None
 
 
 def record(

@@ -22,6 +22,7 @@ from typing import Any, Literal
 import msgspec
 
 from swarm.net.messages import State, Telemetry
+from swarm.record.foxglove import SCHEMAS as FOXGLOVE_SCHEMAS
 
 DRAFT = "https://json-schema.org/draft/2020-12/schema"
 
@@ -76,6 +77,7 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     STATE: STATE_SCHEMA,
     TELEMETRY: TELEMETRY_SCHEMA,
     EVENT: EVENT_SCHEMA,
+    **FOXGLOVE_SCHEMAS,  # foxglove.FrameTransforms, foxglove.SceneUpdate (swarm.record.foxglove)
 }
 
 

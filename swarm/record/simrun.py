@@ -16,6 +16,7 @@ from swarm import config as cfg
 from swarm.net import keys
 from swarm.net.messages import State, Telemetry
 from swarm.record import schemas
+from swarm.record.foxglove import FoxgloveTap
 from swarm.record.writer import RunWriter
 from swarm.sim.engine import Trace, simulate
 
@@ -26,12 +27,15 @@ def record_simulation(
     """Simulate ``config`` and write ``path`` (MCAP); returns the trace."""
     with RunWriter(path, fsync=False) as writer:
         writer.write_meta(config.name, config_text, 0)
+        tap = FoxgloveTap(config, lambda topic, name, obj, ns: writer.write(topic, name, obj,
+                                                                            ns, ns))
 
         def sink(msg: State | Telemetry) -> None:
             ns = round(msg.t * 1e9)
             if isinstance(msg, State):
                 writer.write(keys.state_key(msg.formation, msg.robot), schemas.STATE,
                              msgspec.to_builtins(msg), ns, ns)
+                tap.on_state(msg.robot, msg.t, msg.x, msg.y, msg.theta, ns)
             else:
                 writer.write(keys.telemetry_key(msg.formation, msg.robot), schemas.TELEMETRY,
                              msgspec.to_builtins(msg), ns, ns)
