@@ -45,6 +45,10 @@ def _parser() -> argparse.ArgumentParser:
 
     robot_cli.add_parser(sub)
 
+    from swarm.node import conductor
+
+    conductor.add_parsers(sub)
+
     from swarm.record import cli as record_cli
 
     record_cli.add_parser(sub)

@@ -100,6 +100,11 @@ def launch(
     Returns the metrics document. Raises ``RuntimeError`` if the processes do not come up.
     """
     console = console or Console(stderr=True)
+    # The processes read the file, so the config in hand must be the file's (bar duration).
+    on_disk = cfg.load_config(config_path)
+    if cfg.with_overrides(on_disk, duration=config.duration) != config:
+        raise ValueError(f"launch: the config given differs from {config_path}, which the "
+                         "robot processes will read; write it to a file and launch that")
     config = cfg.with_overrides(config, duration=duration)
     duration = config.duration
     out.mkdir(parents=True, exist_ok=True)

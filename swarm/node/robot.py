@@ -70,6 +70,7 @@ class RobotNode:
         self.u = (0.0, 0.0)
         self.seq = 0
         self.loop = LoopStats()
+        self._period = 0.0
         self.role: LeaderRole | FollowerRole = (
             LeaderRole(self.robot) if self.robot.leader is not None
             else FollowerRole(config, self.robot, clock)
@@ -146,10 +147,12 @@ class RobotNode:
         return self.loop
 
     def _rate(self, period: float) -> None:
+        # Smooth the period, then invert: smoothing 1/period would let one short catch-up
+        # tick after a late one read as a rate far above the real one.
         self.loop.ticks += 1
         if period > 0:
-            inst = 1.0 / period
-            self.loop.rate = inst if self.loop.rate == 0 else 0.95 * self.loop.rate + 0.05 * inst
+            self._period = period if self._period == 0 else 0.95 * self._period + 0.05 * period
+            self.loop.rate = 1.0 / self._period
 
     # -- one control tick ---------------------------------------------------------------
     def tick(self, t: float) -> None:

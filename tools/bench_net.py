@@ -1,0 +1,659 @@
+"""Benchmark of the distributed swarm over Zenoh: printed figures, never asserted.
+
+Every part runs real processes on this machine, the way ``swarm launch`` does
+(:func:`swarm.node.launch.launch`: an embedded Zenoh router in this process, one
+``swarm robot`` client process per robot and one ``swarm record`` process, all on loopback),
+then reads the MCAP recording back with :func:`swarm.record.reader.read_run` and the metrics
+document ``summary.json``. Nothing passes or fails; targets are printed next to the figures.
+
+Parts (``--part latency|chain10|impaired|agreement|all``, default ``all``, ~5 min in total):
+
+latency
+    Paper Exp 2 at 100 Hz with the follower on IOL k = (2, 2) and an ideal link, 20 s.
+    *Latency* of a leader sample = follower receive time (run clock, taken in the Zenoh
+    callback before decoding) minus the leader's stamp ``t`` (the run time of its tick, taken
+    at the top of the tick, so the leader's own integration, profile evaluation and encoding
+    are included). The follower publishes ``links[leader].latency`` of its newest sample in
+    every telemetry message; consecutive ticks that still hold the same sample repeat the same
+    value (and sample ``seq``, where telemetry carries it), so repeats are dropped to get one
+    value per sample (a sample overtaken by the next
+    one between two ticks is not seen). The recorder stamps every state it receives too
+    (log time minus publish time = stamp): a second, complete, per-sample view of leader ->
+    router -> recorder. In the same run, at the same moment, a bare zenoh-python ping: two
+    fresh Python processes (subprocess, not fork), both Zenoh *clients* of a router on loopback
+    (a second embedded router in this process: the same client -> router -> client topology),
+    one publishing ``time.time_ns()`` in a payload as large as an encoded ``State`` at 100 Hz,
+    the other recording ``receive time_ns - send time_ns`` in its callback. Only ping samples
+    sent inside the swarm's run window count. *Age* (follower tick time minus the stamp of the
+    newest sample it holds) is reported separately: it is latency plus tick phase, because the
+    leader and the follower tick on the same grid ``k / rate`` and the follower sees sample
+    ``k`` at its tick ``k`` only if it arrived before that tick, else it uses ``k - 1``.
+chain10
+    ``triangle_strip(10)`` at 100 Hz for 30 s. Missed loop deadlines per robot from each
+    robot's exit line in ``logs/<id>.log`` (``N ticks, M missed``), cross-checked with the last
+    telemetry (``missed``, ``seq + 1`` ticks) for followers and with the recorded state count
+    versus ``duration * rate`` for the leader. CPU per process from ``/proc/<pid>/stat``
+    (``utime + stime``; psutil is not in the venv) of this process's children, sampled every
+    0.5 s by a thread; the steady-state CPU is the difference between the samples nearest
+    ``epoch + 1 s`` and ``epoch + duration - 0.5 s``, in % of one core. The launcher row is this
+    process (embedded router, status polling, and this sampler).
+impaired
+    Exp 2 at 100 Hz, IOL k = (2, 2) (the paper's linearized law fails at 100 Hz, see
+    docs/reproduction.md), 30 s, follower link ``latency = 0.1 s, loss = 0.2``, once with
+    ``predict = true`` and once ``false``: tail RMS errors from ``summary.json`` side by side,
+    and their ratio off / on. The simulator has no link model, so no simulated counterpart of
+    the impaired cases exists; the ideal-link simulation is printed as a reference.
+agreement
+    ``configs/chain5.toml`` (60 s, no impairment) launched as processes versus simulated
+    (:func:`swarm.sim.engine.simulate` + :func:`swarm.sim.metrics.trace_document`): per-link
+    settle times, their relative difference (target within 10 %), and whether each link settled
+    in both.
+
+Outputs go to ``out/bench/<part>/`` (``run.mcap``, ``summary.json``, logs, plots, the config);
+the generated TOML configs are written to a temporary directory for ``launch``.
+
+Usage: ``.venv/bin/python tools/bench_net.py [--part PART] [--out DIR]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import textwrap
+import threading
+import time
+from pathlib import Path
+
+import msgspec
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+from swarm import config as cfg
+from swarm.net.messages import State, encode
+from swarm.net.session import free_port, zenoh_config
+from swarm.node.launch import launch
+from swarm.record.reader import read_run
+from swarm.sim.engine import simulate
+from swarm.sim.formations import triangle_strip
+from swarm.sim.metrics import trace_document
+
+ROOT = Path(__file__).resolve().parents[1]
+RATE = 100.0
+LATENCY_DURATION = 20.0
+CHAIN10_DURATION = 30.0
+IMPAIRED_DURATION = 30.0
+PARTS = ("latency", "chain10", "impaired", "agreement")
+CLK_TCK = os.sysconf("SC_CLK_TCK")
+
+console = Console(width=None if sys.stdout.isatty() else 150)
+
+
+# ---- configs as TOML text ------------------------------------------------------------------
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"no TOML for {v!r}")
+
+
+def _toml_table(header: str, d: dict, lines: list[str]) -> None:
+    lines.append(header)
+    subs = []
+    for k, v in d.items():
+        if v is None:
+            continue
+        if isinstance(v, dict):
+            subs.append((k, v))
+        else:
+            lines.append(f"{k} = {_toml_value(v)}")
+    for k, v in subs:
+        _toml_table(f"[{header.strip('[]')}.{k}]", v, lines)
+
+
+def config_toml(config: cfg.Config) -> str:
+    """TOML text of ``config``; checked to parse back into the same config."""
+    b = msgspec.to_builtins(config)
+    lines = [f"{k} = {_toml_value(v)}" for k, v in b.items() if k != "robots" and v is not None]
+    for r in b["robots"]:
+        lines += ["", "[[robots]]"]
+        subs = []
+        for k, v in r.items():
+            if v is None:
+                continue
+            if isinstance(v, dict):
+                subs.append((k, v))
+            else:
+                lines.append(f"{k} = {_toml_value(v)}")
+        for k, v in subs:
+            _toml_table(f"[robots.{k}]", v, lines)
+    text = "\n".join(lines) + "\n"
+    back = cfg.parse_config(text, "<bench_net>")
+    if back != config:
+        raise RuntimeError("config did not survive the TOML round trip")
+    return text
+
+
+def renamed(config: cfg.Config, name: str, description: str = "") -> cfg.Config:
+    return msgspec.structs.replace(config, name=name, description=description or
+                                   f"tools/bench_net.py: {name}")
+
+
+def exp2_iol(duration: float) -> cfg.Config:
+    """Exp 2 at 100 Hz, follower on IOL k = (2, 2), ideal link."""
+    base = cfg.load_config(ROOT / "configs/paper/exp2.toml")
+    base = cfg.with_overrides(base, rate=RATE, duration=duration)
+    return cfg.with_robot(base, "r2", controller=cfg.IOL(k=(2.0, 2.0)))
+
+
+def run_launch(config: cfg.Config, out: Path, cfgdir: Path, path: Path | None = None) -> dict:
+    """``launch`` ``config`` (written as TOML unless ``path`` is its file) into ``out``."""
+    if out.exists():
+        shutil.rmtree(out)
+    out.mkdir(parents=True)
+    if path is None:
+        path = cfgdir / f"{config.name}.toml"
+        path.write_text(config_toml(config))
+    shutil.copy(path, out / "config.toml")
+    t0 = time.monotonic()
+    console.print(f"[cyan]launching {config.name}: {len(config.robots)} robots, "
+                  f"{config.rate:g} Hz, {config.duration:g} s -> {out}[/]")
+    doc = launch(config, path, out, duration=config.duration, live=False)
+    console.print(f"[cyan]{config.name} done in {time.monotonic() - t0:.1f} s wall[/]")
+    return doc
+
+
+# ---- small statistics helpers ----------------------------------------------------------------
+
+
+def ms(x: float | None) -> str:
+    return "-" if x is None or not math.isfinite(x) else f"{1e3 * x:.3f}"
+
+
+def pct(a: np.ndarray) -> dict[str, float]:
+    a = np.asarray(a, dtype=float)
+    if len(a) == 0:
+        return {k: math.nan for k in ("n", "min", "p50", "p90", "p99", "max", "mean")}
+    return {
+        "n": len(a), "min": float(a.min()), "p50": float(np.percentile(a, 50)),
+        "p90": float(np.percentile(a, 90)), "p99": float(np.percentile(a, 99)),
+        "max": float(a.max()), "mean": float(a.mean()),
+    }
+
+
+def dist_table(title: str, rows: list[tuple[str, dict]]) -> Table:
+    t = Table(title=title)
+    for col in ("path", "samples", "min", "p50", "p90", "p99", "max", "mean"):
+        t.add_column(col + ("" if col in ("path", "samples") else " (ms)"),
+                     justify="left" if col == "path" else "right")
+    for label, s in rows:
+        t.add_row(label, str(s["n"]), *(ms(s[k]) for k in ("min", "p50", "p90", "p99", "max",
+                                                           "mean")))
+    return t
+
+
+# ---- part 1: latency --------------------------------------------------------------------------
+
+PING_PUB = textwrap.dedent("""
+    import signal, struct, sys, threading, time, zenoh
+    endpoint, size, rate = sys.argv[1], int(sys.argv[2]), float(sys.argv[3])
+    stop = threading.Event()
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, lambda *_: stop.set())
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"client"')
+    conf.insert_json5("connect/endpoints", '["%s"]' % endpoint)
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    session = zenoh.open(conf)
+    pub = session.declare_publisher("bench/ping")
+    pad = b"\\0" * (size - 12)
+    period, k, t0 = 1.0 / rate, 0, time.monotonic() + 0.1
+    print("ready", flush=True)
+    while not stop.is_set():
+        delay = t0 + k * period - time.monotonic()
+        if delay > 0:
+            stop.wait(delay)
+        pub.put(struct.pack("<qI", time.time_ns(), k) + pad)
+        k += 1
+    pub.undeclare()
+    session.close()
+""")
+
+PING_SUB = textwrap.dedent("""
+    import signal, struct, sys, threading, time, zenoh
+    endpoint, out = sys.argv[1], sys.argv[2]
+    stop = threading.Event()
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, lambda *_: stop.set())
+    rows = []
+    def on_sample(sample):
+        now = time.time_ns()
+        sent, seq = struct.unpack_from("<qI", sample.payload.to_bytes())
+        rows.append((sent, now, seq))
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"client"')
+    conf.insert_json5("connect/endpoints", '["%s"]' % endpoint)
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    session = zenoh.open(conf)
+    sub = session.declare_subscriber("bench/ping", on_sample)
+    print("ready", flush=True)
+    while not stop.wait(0.1):
+        pass
+    sub.undeclare()
+    session.close()
+    with open(out, "w") as f:
+        for r in list(rows):
+            f.write("%d %d %d\\n" % r)
+""")
+
+
+def state_size(formation: str) -> int:
+    """Bytes of a typical encoded State of this formation's leader."""
+    return len(encode(State(formation, "r1", 1234, 12.34, 5.678, -1.234, 0.789, 1.2, 0.3)))
+
+
+def _wait_ready(proc: subprocess.Popen, what: str, timeout: float = 30.0) -> None:
+    line = [None]
+    th = threading.Thread(target=lambda: line.__setitem__(0, proc.stdout.readline()), daemon=True)
+    th.start()
+    th.join(timeout)
+    if not line[0] or b"ready" not in line[0]:
+        raise RuntimeError(f"{what} did not come up (exit {proc.poll()})")
+
+
+def part_latency(out: Path, cfgdir: Path) -> None:
+    import zenoh
+
+    config = renamed(exp2_iol(LATENCY_DURATION), "bench-latency")
+    size = state_size(config.name)
+    out.mkdir(parents=True, exist_ok=True)
+    ping_file = out / "ping.txt"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    console.print(f"[cyan]bare ping: router {endpoint}, {size}-byte payload at {RATE:g} Hz "
+                  f"(2 client processes), running alongside the swarm[/]")
+    router = zenoh.open(zenoh_config("router", listen=[endpoint]))
+    procs: list[subprocess.Popen] = []
+    try:
+        sub = subprocess.Popen([sys.executable, "-c", PING_SUB, endpoint, str(ping_file)],
+                               stdout=subprocess.PIPE, stdin=subprocess.DEVNULL)
+        procs.append(sub)
+        _wait_ready(sub, "ping subscriber")
+        pub = subprocess.Popen([sys.executable, "-c", PING_PUB, endpoint, str(size), str(RATE)],
+                               stdout=subprocess.PIPE, stdin=subprocess.DEVNULL)
+        procs.append(pub)
+        _wait_ready(pub, "ping publisher")
+        run_launch(config, out / "swarm", cfgdir)
+    finally:
+        for p in reversed(procs):  # publisher first, then the subscriber writes its file
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+            try:
+                p.wait(15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(5)
+        router.close()
+
+    run = read_run(out / "swarm" / "run.mcap")
+    epoch_ns = run.epoch_ns
+    duration = config.duration
+    # Follower telemetry: latency / age of its newest leader sample, every tick.
+    tel = [m for m in run.telemetry.get("r2", []) if m["links"].get("r1", {}).get("latency")
+           is not None]
+    lat_all = np.array([m["links"]["r1"]["latency"] for m in tel])
+    age_all = np.array([m["links"]["r1"]["age"] for m in tel])
+    seqs = [m["links"]["r1"].get("seq") for m in tel]
+    keep = np.ones(len(lat_all), dtype=bool)
+    if seqs and all(q is not None for q in seqs):  # LinkStats.seq: the held sample's number
+        q = np.array(seqs)
+        keep[1:] = q[1:] != q[:-1]
+        dedupe = "by LinkStats.seq"
+    else:  # older telemetry: the same sample held over ticks repeats its latency value
+        keep[1:] = lat_all[1:] != lat_all[:-1]
+        dedupe = "by repeated latency value"
+    lat = lat_all[keep]
+    # Recorder's view of every leader state: receive time minus stamp.
+    st = run.states["r1"]
+    rec = (st.log_time - st.publish_time) / 1e9
+    # Bare ping, restricted to the swarm's run window.
+    rows = np.loadtxt(ping_file, dtype=np.int64, ndmin=2) if ping_file.stat().st_size else \
+        np.zeros((0, 3), dtype=np.int64)
+    sent, recv = rows[:, 0], rows[:, 1]
+    window = (sent >= epoch_ns) & (sent <= epoch_ns + int(duration * 1e9))
+    bare = (recv[window] - sent[window]) / 1e9
+    ping_sent = int(rows[:, 2].max()) + 1 if len(rows) else 0
+
+    s_ours, s_rec, s_bare = pct(lat), pct(rec), pct(bare)
+    console.print(dist_table(
+        f"End-to-end state latency, no impairment ({config.name}: exp2, {RATE:g} Hz, "
+        f"{duration:g} s, IOL; {size}-byte State)", [
+            ("swarm: leader stamp -> follower receive (telemetry)", s_ours),
+            ("swarm: leader stamp -> recorder receive (all states)", s_rec),
+            ("bare zenoh-python ping (client-router-client)", s_bare),
+        ]))
+    console.print(
+        f"  follower telemetry ticks with a sample: {len(lat_all)}, distinct samples seen: "
+        f"{len(lat)} (deduplicated {dedupe});\n  leader states recorded: {len(st)}; ping "
+        f"samples in the run window: {len(bare)} (received {len(rows)} of {ping_sent} sent "
+        "overall)")
+    rt = Table(title="Ours / bare ping (same machine, same moment)")
+    for col in ("statistic", "ours: follower (ms)", "ours: recorder (ms)", "bare (ms)",
+                "follower / bare", "recorder / bare"):
+        rt.add_column(col, justify="left" if col == "statistic" else "right")
+    for k in ("p50", "p99", "max"):
+        rt.add_row(k, ms(s_ours[k]), ms(s_rec[k]), ms(s_bare[k]),
+                   f"{s_ours[k] / s_bare[k]:.2f}x" if s_bare[k] > 0 else "-",
+                   f"{s_rec[k] / s_bare[k]:.2f}x" if s_bare[k] > 0 else "-")
+    console.print(rt)
+    s_age = pct(age_all)
+    console.print(dist_table("Age of the follower's newest leader sample at its tick "
+                             "(tick time - stamp), every tick", [("age", s_age)]))
+    fresh = float(np.mean(age_all < 0.5 / RATE)) if len(age_all) else math.nan
+    console.print(
+        "  Age = latency + the time the sample then waits in the inbox for the follower's next"
+        " tick.\n  Leader and follower tick on the same grid k/rate, so sample k (stamped at"
+        " the leader's tick k) arrives\n  ~latency after the follower's own tick k has already"
+        f" run (only {100 * fresh:.1f} % of ticks had age < half a period):\n  it is used at"
+        f" tick k+1, so the age is about one period ({1e3 / RATE:.0f} ms) whatever the latency"
+        " (while latency < period).\n  The age measures the tick phase, not the network;"
+        " the follower predicts the leader forward by it.")
+    (out / "figures.json").write_text(json.dumps(
+        {"follower": s_ours, "recorder": s_rec, "bare": s_bare, "age": s_age,
+         "payload_bytes": size}, indent=2) + "\n")
+
+
+# ---- part 2: chain10 ----------------------------------------------------------------------------
+
+
+def _proc_stat(pid: int) -> tuple[int, int] | None:
+    """(ppid, utime + stime in clock ticks) of ``pid``, or None if it is gone."""
+    try:
+        raw = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    fields = raw[raw.rindex(")") + 2:].split()
+    return int(fields[1]), int(fields[11]) + int(fields[12])
+
+
+def _child_name(pid: int) -> str | None:
+    try:
+        argv = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+    except OSError:
+        return None
+    argv = [a.decode(errors="replace") for a in argv]
+    if "robot" in argv and "--id" in argv:
+        return argv[argv.index("--id") + 1]
+    if "record" in argv:
+        return "recorder"
+    return None
+
+
+class CpuSampler(threading.Thread):
+    """Samples utime+stime of this process and of its ``swarm`` children every ``period`` s."""
+
+    def __init__(self, period: float = 0.5) -> None:
+        super().__init__(daemon=True)
+        self.period = period
+        self.stop = threading.Event()
+        self.samples: dict[str, list[tuple[float, int]]] = {}
+        self.pids: dict[str, int] = {}
+        self.me = os.getpid()
+
+    def _scan(self) -> None:
+        now = time.time()
+        mine = _proc_stat(self.me)
+        if mine is not None:
+            self.samples.setdefault("launcher (router, this process)", []).append((now, mine[1]))
+        for entry in os.scandir("/proc"):
+            if not entry.name.isdigit():
+                continue
+            pid = int(entry.name)
+            st = _proc_stat(pid)
+            if st is None or st[0] != self.me:
+                continue
+            name = _child_name(pid)
+            if name is None:
+                continue
+            self.pids[name] = pid
+            self.samples.setdefault(name, []).append((now, st[1]))
+
+    def run(self) -> None:
+        while not self.stop.is_set():
+            self._scan()
+            self.stop.wait(self.period)
+
+    def cpu(self, name: str, t0: float, t1: float) -> tuple[float, float]:
+        """(CPU % of one core over the samples nearest [t0, t1], total CPU s last seen)."""
+        s = self.samples.get(name, [])
+        if not s:
+            return math.nan, math.nan
+        a = next((x for x in s if x[0] >= t0), None)
+        b = next((x for x in reversed(s) if x[0] <= t1), None)
+        total = s[-1][1] / CLK_TCK
+        if a is None or b is None or b[0] - a[0] < 1.0:
+            return math.nan, total
+        return 100.0 * (b[1] - a[1]) / CLK_TCK / (b[0] - a[0]), total
+
+
+EXIT_LINE = re.compile(r"swarm robot (\S+): (\d+) ticks, (\d+) missed, ([\d.]+) Hz")
+
+
+def part_chain10(out: Path, cfgdir: Path) -> None:
+    config = triangle_strip(10, rate=RATE, duration=CHAIN10_DURATION, name="bench-chain10")
+    sampler = CpuSampler()
+    sampler.start()
+    try:
+        run_launch(config, out, cfgdir)
+    finally:
+        sampler.stop.set()
+        sampler.join()
+    run = read_run(out / "run.mcap")
+    epoch = run.epoch_ns / 1e9
+    duration = config.duration
+    t0, t1 = epoch + 1.0, epoch + duration - 0.5
+    expected = int(round(duration * config.rate))
+    table = Table(title=f"10-robot chain ({config.name}: triangle_strip(10), {RATE:g} Hz, "
+                        f"{duration:g} s), real processes on {os.cpu_count()} cores")
+    for col in ("process", "role", "ticks", "missed", "missed %", "achieved Hz",
+                "loop Hz (EWMA)", "cross-check", "CPU % of a core", "CPU s total"):
+        table.add_column(col, justify="left" if col in ("process", "role", "cross-check")
+                         else "right")
+    tot_ticks = tot_missed = 0
+    for r in config.robots:
+        log = (out / "logs" / f"{r.id}.log").read_text(errors="replace")
+        m = EXIT_LINE.search(log)
+        ticks = missed = None
+        hz = math.nan
+        if m:
+            ticks, missed, hz = int(m.group(2)), int(m.group(3)), float(m.group(4))
+        states = run.states.get(r.id)
+        n_states = len(states) if states is not None else 0
+        if r.follow is None:
+            role = "leader"
+            last_seq = int(states.seq[-1]) + 1 if n_states else 0
+            check = (f"states rec. {n_states}, seq {last_seq}, "
+                     f"{expected - last_seq} short of {expected}")
+        else:
+            role = "l-phi" if isinstance(r.follow, cfg.LPhi) else "l-l"
+            tel = run.telemetry.get(r.id, [])
+            if tel:
+                check = f"telemetry: {tel[-1]['seq'] + 1} ticks, {tel[-1]['missed']} missed"
+            else:
+                check = "no telemetry"
+        if ticks is None:  # no exit line: fall back to what was recorded
+            if r.follow is None:
+                ticks = int(states.seq[-1]) + 1 if n_states else 0
+                missed = max(0, expected - ticks)
+            elif run.telemetry.get(r.id):
+                ticks = run.telemetry[r.id][-1]["seq"] + 1
+                missed = run.telemetry[r.id][-1]["missed"]
+                hz = run.telemetry[r.id][-1]["loop_hz"]
+            check += " (no exit line in log)"
+        tot_ticks += ticks or 0
+        tot_missed += missed or 0
+        slots = (ticks or 0) + (missed or 0)
+        cpu, total = sampler.cpu(r.id, t0, t1)
+        table.add_row(
+            r.id, role, str(ticks), str(missed),
+            f"{100 * missed / slots:.2f}" if slots else "-",
+            f"{ticks / duration:.1f}" if ticks is not None else "-", f"{hz:.1f}", check,
+            f"{cpu:.1f}", f"{total:.1f}")
+    slots = tot_ticks + tot_missed
+    table.add_row("all robots", "", str(tot_ticks), str(tot_missed),
+                  f"{100 * tot_missed / slots:.2f}" if slots else "-",
+                  f"{tot_ticks / duration / len(config.robots):.1f} (mean)", "", "",
+                  f"{sum(sampler.cpu(r.id, t0, t1)[0] for r in config.robots):.1f} (sum)", "")
+    for name in ("recorder", "launcher (router, this process)"):
+        cpu, total = sampler.cpu(name, t0, t1)
+        table.add_row(name, "", "", "", "", "", "", "", f"{cpu:.1f}", f"{total:.1f}")
+    console.print(table)
+    console.print(
+        f"  CPU % over the steady window epoch+1 s .. epoch+{duration - 0.5:g} s from "
+        f"/proc/<pid>/stat (clock tick {1e3 / CLK_TCK:.0f} ms); 'CPU s total' includes start-up "
+        "(imports) up to the last sample.\n  missed % = missed / (ticks + missed) slots, from "
+        "each robot's exit line.")
+    doc = json.loads((out / "summary.json").read_text())
+    settled = sum(1 for l in doc["links"] if l["settle_time"] is not None)
+    console.print(f"  formation: {settled}/{len(doc['links'])} links settled, diverged="
+                  f"{doc['diverged']}")
+
+
+# ---- part 3: impaired -------------------------------------------------------------------------
+
+
+def part_impaired(out: Path, cfgdir: Path) -> None:
+    base = exp2_iol(IMPAIRED_DURATION)
+    docs = {}
+    impaired_stats = {}
+    for predict in (True, False):
+        label = "on" if predict else "off"
+        c = cfg.with_robot(base, "r2", link=cfg.Link(latency=0.1, loss=0.2, predict=predict))
+        c = renamed(c, f"bench-impaired-predict-{label}")
+        docs[label] = run_launch(c, out / f"predict-{label}", cfgdir)
+        run = read_run(out / f"predict-{label}" / "run.mcap")
+        tel = run.telemetry.get("r2", [])
+        if tel:
+            last = tel[-1]["links"]["r1"]
+            ages = np.array([m["links"]["r1"]["age"] for m in tel
+                             if m["links"]["r1"]["age"] is not None])
+            stale = sum(1 for m in tel if m["status"].startswith(("stale", "lost", "waiting")))
+            impaired_stats[label] = (
+                last["dropped"] / max(1, last["received"]), float(np.median(ages)), stale,
+                len(tel))
+    ref = trace_document(simulate(base))["links"][0]
+    table = Table(title=f"Exp 2 at {RATE:g} Hz, IOL k=(2,2), {IMPAIRED_DURATION:g} s, follower "
+                        "link latency 0.1 s, loss 0.2 (distributed run)")
+    for col in ("case", "settle (s)", "tail RMS l (m)", "tail RMS phi (rad)", "max |e| l, phi",
+                "measured loss", "median age (ms)", "braking ticks"):
+        table.add_column(col, justify="left" if col == "case" else "right")
+
+    def row(label, link, extra=("", "", "")):
+        st = link["settle_time"]
+        table.add_row(label, "not settled" if st is None else f"{st:.2f}",
+                      f"{link['rms_tail'][0]:.3g}", f"{link['rms_tail'][1]:.3g}",
+                      f"{link['max_abs'][0]:.3g}, {link['max_abs'][1]:.3g}", *extra)
+
+    for label in ("on", "off"):
+        s = impaired_stats.get(label)
+        extra = (f"{100 * s[0]:.1f} %", f"{1e3 * s[1]:.0f}", f"{s[2]} / {s[3]}") if s else \
+            ("", "", "")
+        row(f"predict = {'true' if label == 'on' else 'false'}", docs[label]["links"][0], extra)
+    row("simulator, ideal link (reference only)", ref)
+    on, off = docs["on"]["links"][0]["rms_tail"], docs["off"]["links"][0]["rms_tail"]
+    table.add_row("ratio off / on", "", f"{off[0] / on[0]:.1f}x" if on[0] else "-",
+                  f"{off[1] / on[1]:.1f}x" if on[1] else "-", "", "", "", "")
+    table.add_row("[dim]target[/]", "", "[dim]on <= 0.01; ratio >= 5x[/]",
+                  "[dim]on <= 0.02; ratio >= 5x[/]", "", "", "", "")
+    console.print(table)
+    hit = [on[0] <= 0.01, on[1] <= 0.02, off[0] >= 5 * on[0], off[1] >= 5 * on[1]]
+    console.print(
+        f"  targets: RMS l with prediction {on[0]:.4g} m vs <= 0.01 m "
+        f"({'met' if hit[0] else 'MISSED'}); RMS phi {on[1]:.4g} rad vs <= 0.02 rad "
+        f"({'met' if hit[1] else 'MISSED'}); off/on {off[0] / on[0]:.1f}x, "
+        f"{off[1] / on[1]:.1f}x vs >= 5x "
+        f"({'met' if hit[2] and hit[3] else 'MISSED'}).\n"
+        "  The simulator has no link model (leaders' true poses reach followers instantly), so "
+        "the impaired cases have no simulated counterpart.")
+
+
+# ---- part 4: agreement ------------------------------------------------------------------------
+
+
+def part_agreement(out: Path, cfgdir: Path) -> None:
+    path = ROOT / "configs/chain5.toml"
+    config = cfg.load_config(path)
+    t0 = time.monotonic()
+    sim = trace_document(simulate(config))
+    console.print(f"[cyan]simulated {config.name} in {time.monotonic() - t0:.1f} s[/]")
+    dist = run_launch(config, out, cfgdir, path=path)
+    table = Table(title=f"{config.name}: swarm launch vs swarm sim ({config.rate:g} Hz, "
+                        f"{config.duration:g} s, no impairment)")
+    for col in ("link", "scheme", "settle launch (s)", "settle sim (s)", "rel. diff",
+                "within 10 %", "settled in both", "tail RMS launch", "tail RMS sim"):
+        table.add_column(col, justify="left" if col in ("link", "scheme") else "right")
+    sims = {l["follower"]: l for l in sim["links"]}
+    for l in dist["links"]:
+        s = sims.get(l["follower"])
+        a, b = l["settle_time"], s["settle_time"] if s else None
+        rel = abs(a - b) / b if a is not None and b else None
+        table.add_row(
+            f"{'+'.join(l['leaders'])} -> {l['follower']}", l["scheme"],
+            "not settled" if a is None else f"{a:.2f}",
+            "not settled" if b is None else f"{b:.2f}",
+            "-" if rel is None else f"{100 * rel:.1f} %",
+            "-" if rel is None else ("yes" if rel <= 0.10 else "NO"),
+            "yes" if a is not None and b is not None else "NO",
+            ", ".join(f"{x:.2g}" for x in l["rms_tail"]),
+            ", ".join(f"{x:.2g}" for x in s["rms_tail"]) if s else "-")
+    console.print(table)
+    console.print(f"  diverged: launch={dist['diverged']}, sim={sim['diverged']}; tolerance "
+                  "0.05 m / 0.05 rad (swarm.sim.metrics)")
+
+
+# ---- main -------------------------------------------------------------------------------------
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--part", choices=(*PARTS, "all"), default="all")
+    ap.add_argument("--out", type=Path, default=ROOT / "out" / "bench")
+    args = ap.parse_args()
+    parts = PARTS if args.part == "all" else (args.part,)
+    funcs = {"latency": part_latency, "chain10": part_chain10, "impaired": part_impaired,
+             "agreement": part_agreement}
+    t_all = time.monotonic()
+    with tempfile.TemporaryDirectory(prefix="bench_net_") as tmp:
+        for i, name in enumerate(parts, 1):
+            console.rule(f"[bold]part {i}/{len(parts)}: {name}")
+            t0 = time.monotonic()
+            try:
+                funcs[name](args.out / name, Path(tmp))
+            except Exception as exc:  # noqa: BLE001 - report and go on with the next part
+                console.print_exception()
+                console.print(f"[red]part {name} failed: {exc}[/]")
+            console.print(f"[dim]part {name}: {time.monotonic() - t0:.1f} s wall[/]")
+    console.print(f"[bold]bench_net: {', '.join(parts)} in {time.monotonic() - t_all:.1f} s "
+                  f"wall; outputs in {args.out}[/]")
+
+
+if __name__ == "__main__":
+    main()
