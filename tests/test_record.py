@@ -184,7 +184,10 @@ def test_record_real_zenoh_sessions(tmp_path):
     with open(out, "rb") as f:
         reader = make_reader(f, validate_crcs=True)
         summary = reader.get_summary()
-        assert summary is not None and summary.statistics.message_count == 4 * N + n_events
+        visual = stats.counts.get("/tf", 0) + stats.counts.get("/scene", 0)  # Foxglove views
+        assert visual > 0
+        assert summary is not None
+        assert summary.statistics.message_count == 4 * N + n_events + visual
         assert len(summary.chunk_indexes) >= 1
         counts: dict[str, int] = {}
         validators: dict[int, jsonschema.Draft202012Validator] = {}
@@ -205,6 +208,9 @@ def test_record_real_zenoh_sessions(tmp_path):
                 assert schema.name == schemas.EVENT
                 assert message.publish_time == message.log_time
                 continue
+            if channel.topic in ("/tf", "/scene"):
+                assert schema.name in schemas.FOXGLOVE_SCHEMAS
+                continue
             _, robot, kind = parsed
             assert schema.name == (schemas.STATE if kind == "state" else schemas.TELEMETRY)
             assert obj["robot"] == robot and obj["formation"] == F
@@ -213,7 +219,8 @@ def test_record_real_zenoh_sessions(tmp_path):
             assert message.publish_time == epoch + round(t_sent * 1e9)
             assert message.publish_time <= message.log_time + 1_000_000  # same clock
         metadata = list(reader.iter_metadata())
-    assert counts == {**{t: N for t in topics}, events_topic(F): n_events}
+    views = {t: stats.counts[t] for t in ("/tf", "/scene") if t in stats.counts}
+    assert counts == {**{t: N for t in topics}, events_topic(F): n_events, **views}
     assert [m.name for m in metadata] == [f"swarm/{F}/meta"]
     assert metadata[0].metadata["config"] == CFG
 
@@ -222,7 +229,8 @@ def test_record_real_zenoh_sessions(tmp_path):
     assert not run_.truncated and run_.error is None
     assert run_.formation == F and run_.config_text == CFG and run_.epoch_ns == epoch
     assert run_.robots == ["A", "B"] and run_.other_topics == {} and run_.undecodable == 0
-    assert run_.messages == 4 * N + n_events
+    assert run_.messages == 4 * N + n_events + visual
+    assert run_.visual_topics == views
     for r in ("A", "B"):
         st = run_.states[r]
         np.testing.assert_array_equal(st.seq, np.arange(N))
@@ -413,7 +421,7 @@ def test_cli_records_until_sigterm_and_closes_the_file(tmp_path):
                 proc.kill()
                 proc.communicate(timeout=10)
     assert proc.returncode == 0, stderr
-    assert "20 messages" in stdout
+    assert "swarm/rec/A/state: 20" in stdout
     run_ = read_run(out)
     assert not run_.truncated and len(run_.states["A"]) == 20 and run_.config_text == CFG
 
@@ -425,5 +433,6 @@ def test_cli_bad_usage_exits_2(tmp_path):
         main(["--formation", F])  # --out missing
     assert exc.value.code == 2
     assert main(["--formation", "a/b", "--out", str(tmp_path / "x.mcap")]) == 2
-    assert main(["--formation", F, "--out", str(tmp_path / "no" / "x.mcap")]) == 2
+    (tmp_path / "plain").write_text("a file, not a directory")
+    assert main(["--formation", F, "--out", str(tmp_path / "plain" / "x.mcap")]) == 2
     assert main(["--formation", F, "--out", str(tmp_path / "x.mcap"), "--duration", "0"]) == 2

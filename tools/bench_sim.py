@@ -50,7 +50,7 @@ def main() -> None:
         "exp3, iol + ekf, 100 Hz": exp3,
         "exp3, iol + luenberger, 100 Hz": cfg.with_robot(exp3, "r2", observer=cfg.Luenberger()),
     }
-    table = Table(title="swarm simulator speed (best of %d)" % args.repeat)
+    table = Table(title=f"swarm simulator speed (best of {args.repeat})")
     for col in ("case", "robots", "ticks", "wall (s)", "robot-steps/s", "x real time"):
         table.add_column(col, justify="right" if col != "case" else "left")
     for label, c in cases.items():

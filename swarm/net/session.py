@@ -19,7 +19,7 @@ import zenoh
 
 def zenoh_config(
     mode: str = "client", connect: Sequence[str] = (), listen: Sequence[str] = (),
-    multicast: bool = False, config_file: str | None = None,
+    multicast: bool = False, config_file: str | None = None, connect_timeout: float = 30.0,
 ) -> zenoh.Config:
     """A Zenoh config for ``mode`` (``"client"``, ``"peer"`` or ``"router"``).
 
@@ -33,6 +33,8 @@ def zenoh_config(
         Enable multicast scouting (off by default).
     config_file : str, optional
         Start from this JSON5 file; the explicit arguments override it when given.
+    connect_timeout : float
+        How long (s) to keep retrying the ``connect`` endpoints before giving up.
     """
     if mode not in ("client", "peer", "router"):
         raise ValueError(f"zenoh mode must be client, peer or router, got {mode!r}")
@@ -40,6 +42,11 @@ def zenoh_config(
     conf.insert_json5("mode", json.dumps(mode))
     if connect:
         conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+        # A process may start before its router (docker compose, a slow machine): keep trying
+        # for a while, then fail with a clear error rather than hang.
+        conf.insert_json5("connect/timeout_ms", json.dumps(int(connect_timeout * 1000)))
+        conf.insert_json5("connect/retry", json.dumps(
+            {"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2}))
     if listen:
         conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
     conf.insert_json5("scouting/multicast/enabled", json.dumps(multicast))
@@ -93,5 +100,5 @@ class StopFlag:
     def is_set(self) -> bool:
         return self._event.is_set()
 
-    def wait(self, timeout: float) -> bool:
+    def wait(self, timeout: float | None) -> bool:
         return self._event.wait(timeout)

@@ -64,14 +64,19 @@ def main(args: argparse.Namespace) -> int:
         threading.Thread(target=_watch_parent, args=(stop,), daemon=True).start()
     epoch = args.epoch if args.epoch is not None else (
         time.time() + args.epoch_in if args.epoch_in is not None else None)
-    conf = zenoh_config(args.mode, args.connect, args.listen, config_file=args.zenoh_config)
-    with open_session(conf) as session:
-        node = RobotNode(config, args.id, session, RunClock(epoch), stop)
-        try:
+    import zenoh
+
+    try:
+        conf = zenoh_config(args.mode, args.connect, args.listen, config_file=args.zenoh_config)
+        with open_session(conf) as session:
+            node = RobotNode(config, args.id, session, RunClock(epoch), stop)
             loop = node.run(start_timeout=args.start_timeout)
-        except TimeoutError as exc:
-            sys.stderr.write(f"swarm robot {args.id}: {exc}\n")
-            return 1
+    except TimeoutError as exc:
+        sys.stderr.write(f"swarm robot {args.id}: {exc}\n")
+        return 1
+    except zenoh.ZError as exc:
+        sys.stderr.write(f"swarm robot {args.id}: zenoh: {str(exc).splitlines()[0]}\n")
+        return 1
     sys.stderr.write(f"swarm robot {args.id}: {loop.ticks} ticks, {loop.missed} missed, "
                      f"{loop.rate:.1f} Hz\n")
     return 0

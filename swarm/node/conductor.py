@@ -75,7 +75,7 @@ def router_main(args: argparse.Namespace) -> int:
     listen = args.listen or ["tcp/0.0.0.0:7447"]
     with open_session(zenoh_config("router", listen=listen)):
         sys.stderr.write(f"swarm router: listening on {', '.join(listen)}\n")
-        stop.wait(args.duration if args.duration is not None else float("inf"))
+        stop.wait(args.duration)  # None: until SIGINT or SIGTERM
     return 0
 
 
@@ -88,14 +88,19 @@ def start_main(args: argparse.Namespace) -> int:
         sys.stderr.write(f"swarm: error: {exc}\n")
         return 2
     stop = StopFlag()
-    conf = zenoh_config(args.mode, args.connect, args.listen, config_file=args.zenoh_config)
-    with open_session(conf) as session:
-        missing = wait_alive(session, config.name, {r.id for r in config.robots},
-                             not args.no_recorder, args.timeout, stop)
-        if missing:
-            sys.stderr.write(f"swarm start: not alive after {args.timeout:g} s: "
-                             f"{', '.join(sorted(missing))}\n")
-            return 1
-        epoch = send_start(session, config.name)
+    try:
+        conf = zenoh_config(args.mode, args.connect, args.listen,
+                            config_file=args.zenoh_config)
+        with open_session(conf) as session:
+            missing = wait_alive(session, config.name, {r.id for r in config.robots},
+                                 not args.no_recorder, args.timeout, stop)
+            if missing:
+                sys.stderr.write(f"swarm start: not alive after {args.timeout:g} s: "
+                                 f"{', '.join(sorted(missing))}\n")
+                return 1
+            epoch = send_start(session, config.name)
+    except zenoh.ZError as exc:
+        sys.stderr.write(f"swarm start: zenoh: {str(exc).splitlines()[0]}\n")
+        return 1
     sys.stderr.write(f"swarm start: {config.name} started at epoch {epoch:.3f}\n")
     return 0

@@ -79,8 +79,10 @@ def run(args: argparse.Namespace) -> int:
         return _fail(f"--zenoh-config {args.zenoh_config}: no such file")
     if args.out.is_dir():
         return _fail(f"--out {args.out}: is a directory")
-    if not args.out.parent.is_dir():
-        return _fail(f"--out {args.out}: directory {args.out.parent} does not exist")
+    try:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        return _fail(f"--out {args.out}: cannot create {args.out.parent}: {exc.strerror}")
     config_text = None
     if args.config is not None:
         try:

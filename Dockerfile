@@ -1,0 +1,8 @@
+# The swarm image: one container per robot, the recorder and the starter (docker-compose.yml).
+FROM python:3.11-slim
+WORKDIR /app
+COPY pyproject.toml README.md ./
+COPY swarm ./swarm
+RUN pip install --no-cache-dir .
+COPY configs ./configs
+ENTRYPOINT ["swarm"]
