@@ -68,7 +68,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def _cmd_launch(args: argparse.Namespace) -> int:
     from swarm.config import ConfigError, load_config, with_overrides
-    from swarm.node.launch import launch
+    from swarm.node.launch import Interrupted, launch
 
     try:
         config = with_overrides(load_config(args.config), duration=args.duration)
@@ -79,6 +79,9 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         launch(config, args.config, out, live=not args.no_live)
     except RuntimeError as exc:
         return _fail(str(exc))
+    except Interrupted:
+        sys.stderr.write(f"swarm: interrupted; what was recorded is in {out}\n")
+        return 130
     return 0
 
 

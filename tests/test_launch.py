@@ -164,8 +164,11 @@ def test_kill_9_follower_then_its_follower_stops_and_the_rest_go_on(tmp_path):
     procs = json.loads((out / "processes.json").read_text())
     assert procs["processes"]["r2"] == "killed by SIGKILL"
     assert any("r2" in e and "SIGKILL" in e for e in procs["events"])
-    assert (out / "summary.json").exists()
+    summary = {k["follower"]: k for k in json.loads((out / "summary.json").read_text())["links"]}
+    # r2's data ends at the kill, and so do r3's true errors: neither can be called settled.
+    assert summary["r2"]["settle_time"] is None and summary["r3"]["settle_time"] is None
     assert "r2" in stderr and "SIGKILL" in stderr
+    assert "stopped sending" in stderr  # the analysis says why
 
 
 def test_sigstop_leader_makes_its_follower_brake(tmp_path):
@@ -201,12 +204,19 @@ def test_ctrl_c_on_launch_leaves_no_process_behind(tmp_path):
         _wait_started(out)
         assert len(_mentioning(marker)) >= 4  # launch + three robots
         os.killpg(p.pid, signal.SIGINT)  # what Ctrl-C in a terminal does
-        p.communicate(timeout=60)
+        _, stderr = p.communicate(timeout=60)
     finally:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
+    assert p.returncode == 130 and "interrupted" in stderr
     time.sleep(0.5)
     assert _mentioning(marker) == []
     assert _mentioning(str(out / "run.mcap")) == []  # the recorder too
     run = read_run(out / "run.mcap")
     assert not run.truncated  # the recorder finished its file cleanly
+    procs = json.loads((out / "processes.json").read_text())["processes"]
+    assert set(procs.values()) == {"exited normally"}, procs  # each stopped cleanly
+    assert (out / "summary.json").exists()
+    # The recorder was stopped after the robots: it holds their last states.
+    last = {rid: s.t[-1] for rid, s in run.states.items()}
+    assert max(last.values()) - min(last.values()) < 0.5

@@ -243,7 +243,8 @@ def _record_over_zenoh(out: Path, n: int = 40, live_check: CheckFn | None = None
 
                 def live_done() -> dict | None:
                     res = live_check(out, "--allow-truncated")
-                    data = sum(c for t, c in res["channels"].items() if t != events_topic(F))
+                    data = sum(c for t, c in res["channels"].items()
+                               if t not in (events_topic(F), "/tf", "/scene"))
                     return res if data == expected else None
 
                 result["live"] = _wait(live_done, 20, "every message in the live file", 0.2)
@@ -312,7 +313,8 @@ def test_run_writer_counts_match(tmp_path, mcapcheck):
         keys.state_key(F, "A"): 60, keys.state_key(F, "B"): 60,
         keys.telemetry_key(F, "B"): 60, events_topic(F): 3,
     }
-    assert {s["name"] for s in res["schemas"]} == SCHEMA_NAMES
+    assert {s["name"] for s in res["schemas"]} == {schemas.STATE, schemas.TELEMETRY,
+                                                   schemas.EVENT}
     assert res["crc"]["chunks"] >= 3 and res["crc"]["attachments"] == 1
 
 
@@ -330,7 +332,9 @@ def test_recorder_live_and_closed(tmp_path, mcapcheck):
     res = mcapcheck(out)
     _assert_clean(res, out)
     assert res["channels"] == stats.counts
-    assert res["messages"] == stats.total == 4 * n + stats.events
+    views = stats.counts.get("/tf", 0) + stats.counts.get("/scene", 0)  # Foxglove channels
+    assert views > 0
+    assert res["messages"] == stats.total == 4 * n + stats.events + views
     assert stats.rejected == 2 and stats.events >= 2  # + alive/gone when seen
     assert {s["name"] for s in res["schemas"]} == SCHEMA_NAMES
 

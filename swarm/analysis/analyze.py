@@ -42,7 +42,8 @@ def _load(path: Path, config: cfg.Config | None, progress) -> tuple[object, cfg.
     try:
         run = read_run(path, progress=progress)
     except ValueError as exc:
-        raise AnalysisError(f"{path}: {exc}") from None
+        text = str(exc)
+        raise AnalysisError(text if str(path) in text else f"{path}: {text}") from None
     except OSError as exc:
         raise AnalysisError(f"{path}: cannot read: {exc.strerror or exc}") from None
     notes = []
@@ -94,12 +95,29 @@ def analyze(
             notes.append(f"no states recorded for {', '.join(missing)}")
         trace = run_trace(run, config)
         doc = trace_document(trace)
+        notes += _gaps(trace)
         reports = [follower_report(run, r.id, config.leaders_of(r), config.dt)
                    for r in config.followers() if r.id in run.states]
         if out is not None:
             bar.update(task, description="writing plots and report")
             write_outputs(out, doc, trace, reports, notes, path)
     return Analysis(doc, trace, reports, notes, run.messages)
+
+
+def _gaps(trace) -> list[str]:
+    """Notes for links whose true errors stop before the run ends (a robot died or froze)."""
+    import numpy as np
+
+    notes = []
+    for link in trace.links:
+        ok = np.flatnonzero(np.all(np.isfinite(link.errors), axis=1))
+        end = float(trace.t[-1]) if len(trace.t) else 0.0
+        last = float(trace.t[ok[-1]]) if len(ok) else None
+        if last is None or last < end - 0.5:
+            when = "at all" if last is None else f"after t = {last:.2f} s"
+            notes.append(f"{link.follower} <- {', '.join(link.leaders)}: no true errors {when} "
+                         f"of {end:.2f} s (a robot stopped sending); reported as not settled")
+    return notes
 
 
 def write_outputs(out: Path, doc: dict, trace, reports: list[FollowerReport], notes: list[str],

@@ -20,7 +20,7 @@ def add_parser(sub) -> None:
 
 
 def _fail(message: str, code: int = 1) -> int:
-    sys.stderr.write(f"swarm analyze: error: {message}\n")
+    sys.stderr.write(f"swarm: error: {message}\n")
     return code
 
 
@@ -45,7 +45,7 @@ def main(args: argparse.Namespace) -> int:
     except AnalysisError as exc:
         return _fail(str(exc))
     for note in result.notes:
-        console.print(f"[yellow]note:[/] {note}")
+        console.print(f"[yellow]note:[/] {note}", soft_wrap=True)
     if args.json:
         sys.stdout.write(json.dumps(result.doc, indent=2) + "\n")
     else:

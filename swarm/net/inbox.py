@@ -66,7 +66,15 @@ class LeaderInbox:
         self.impairment.offer(Received(msg, now), now)
 
     def on_liveliness(self, alive: bool) -> None:
-        """Liveliness callback: the leader's token appeared (True) or went away (False)."""
+        """Liveliness callback: the leader's token appeared (True) or went away (False).
+
+        A leader that comes back after going away is a restarted process: its sequence
+        numbers start again, so the guard and the newest sample are reset.
+        """
+        if alive and self.alive is False:
+            with self._lock:
+                self._guard = SequenceGuard()
+                self.newest = None
         self.alive = alive
 
     # -- robot loop ------------------------------------------------------------------------

@@ -17,7 +17,8 @@ def add_zenoh_args(p: argparse.ArgumentParser) -> None:
                    help="router or peer endpoint, e.g. tcp/127.0.0.1:7447 (repeatable)")
     p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
                    help="endpoint to listen on (peer mode)")
-    p.add_argument("--mode", choices=("client", "peer"), default="client")
+    p.add_argument("--mode", choices=("client", "peer"), default="client",
+                   help="Zenoh session mode (default client: all traffic through the router)")
     p.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 config to start from")
 
 
@@ -36,7 +37,7 @@ def add_parser(sub) -> None:
     p.set_defaults(func=main)
 
 
-def _watch_parent(stop: StopFlag) -> None:
+def watch_parent(stop: StopFlag) -> None:
     """Stop when the launching process dies, so no robot outlives its launch."""
     parent = os.getppid()
     while not stop.wait(0.25):
@@ -61,7 +62,7 @@ def main(args: argparse.Namespace) -> int:
         return 2
     stop = StopFlag()
     if os.environ.get("SWARM_WATCH_PARENT") == "1":
-        threading.Thread(target=_watch_parent, args=(stop,), daemon=True).start()
+        threading.Thread(target=watch_parent, args=(stop,), daemon=True).start()
     epoch = args.epoch if args.epoch is not None else (
         time.time() + args.epoch_in if args.epoch_in is not None else None)
     import zenoh

@@ -31,6 +31,14 @@ from swarm.net.messages import Start, Telemetry, WireError, decode_telemetry, en
 from swarm.net.session import StopFlag, free_port, open_session, zenoh_config
 
 
+class Interrupted(Exception):
+    """The launch was stopped by SIGINT/SIGTERM; its outputs were still written."""
+
+    def __init__(self, doc: dict) -> None:
+        super().__init__("interrupted")
+        self.doc = doc
+
+
 @dataclass
 class Child:
     """A process the launcher started."""
@@ -55,9 +63,12 @@ def _spawn(name: str, args: list[str], logs: Path) -> Child:
     log = logs / f"{name}.log"
     env = dict(os.environ, SWARM_WATCH_PARENT="1", PYTHONUNBUFFERED="1")
     handle = log.open("wb")
+    # Own session: a Ctrl-C reaches only the launcher, which then stops the robots first and
+    # the recorder last. Children also stop by themselves if the launcher dies
+    # (SWARM_WATCH_PARENT), so none outlives it.
     proc = subprocess.Popen(
         [sys.executable, "-m", "swarm", *args], stdout=handle, stderr=subprocess.STDOUT,
-        stdin=subprocess.DEVNULL, env=env,
+        stdin=subprocess.DEVNULL, env=env, start_new_session=True,
     )
     handle.close()
     return Child(name, proc, log)
@@ -139,8 +150,10 @@ def launch(
             board.alive.add(rid)
         else:
             board.alive.discard(rid)
-            t = time.time() - (run_end[0] - duration)
-            if time.time() < run_end[0] - 0.2:
+            if run_end[0] == float("inf"):
+                board.events.append(f"start-up: {rid} lost its liveliness token")
+            elif time.time() < run_end[0] - 0.2 and not stop.is_set():
+                t = time.time() - (run_end[0] - duration)
                 board.events.append(f"t={t:.2f} s: {rid} lost its liveliness token")
 
     with open_session(zenoh_config("router", listen=[endpoint])) as router:
@@ -169,7 +182,9 @@ def launch(
             _stop_all(children, board)
             for s in subs:
                 s.undeclare()
-    doc = _summarize(config, out, board, children, console)
+    doc = _summarize(config, out, board, children, console, echo_events=not live)
+    if stop.is_set():
+        raise Interrupted(doc)
     return doc
 
 
@@ -231,10 +246,10 @@ def _describe_exit(code: int) -> str:
 
 
 def _stop_all(children: list[Child], board: Board) -> None:
-    """Robots first (SIGINT, then SIGKILL), then the recorder, so it records to the end."""
-    order = [c for c in children if c.name != "recorder"] + [
-        c for c in children if c.name == "recorder"]
-    for group in (order[:-1], order[-1:]):
+    """Robots first, then the recorder, so it records to the end: SIGINT, then SIGKILL."""
+    robots = [c for c in children if c.name != "recorder"]
+    recorder = [c for c in children if c.name == "recorder"]
+    for group in (robots, recorder):
         for c in group:
             if c.proc.poll() is None:
                 c.proc.send_signal(signal.SIGINT)
@@ -250,7 +265,8 @@ def _stop_all(children: list[Child], board: Board) -> None:
                 c.exit_note = _describe_exit(c.proc.returncode)
 
 
-def _summarize(config, out: Path, board: Board, children: list[Child], console) -> dict:
+def _summarize(config, out: Path, board: Board, children: list[Child], console,
+               echo_events: bool = True) -> dict:
     """Analyse the recording like ``swarm analyze --out`` and add the processes' fates."""
     from swarm.analysis.analyze import analyze
     from swarm.sim.run import print_summary
@@ -260,7 +276,8 @@ def _summarize(config, out: Path, board: Board, children: list[Child], console) 
     result = analyze(out / "run.mcap", config, out=out, console=console)
     print_summary(result.doc, Console())
     for note in result.notes:
-        console.print(f"[yellow]note:[/] {note}")
-    for e in board.events:
-        console.print(f"[yellow]{e}[/]")
+        console.print(f"[yellow]note:[/] {note}", soft_wrap=True)
+    if echo_events:  # the live view already showed them
+        for e in board.events:
+            console.print(f"[yellow]{e}[/]", soft_wrap=True)
     return result.doc

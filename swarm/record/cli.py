@@ -11,6 +11,7 @@ code 0. Bad usage: one-line message, exit 2. The router cannot be reached: exit 
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import sys
 import threading
@@ -94,6 +95,10 @@ def run(args: argparse.Namespace) -> int:
     from swarm.record.recorder import record
 
     stop = StopFlag()
+    if os.environ.get("SWARM_WATCH_PARENT") == "1":  # started by swarm launch
+        from swarm.node.cli import watch_parent
+
+        threading.Thread(target=watch_parent, args=(stop,), daemon=True).start()
     try:
         conf = zenoh_config(
             mode=args.mode, connect=args.connect,

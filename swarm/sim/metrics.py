@@ -65,6 +65,9 @@ def link_metrics(
     tail is taken over the last 10 s (or half) of what ran.
     """
     finite = np.all(np.isfinite(errors), axis=1)
+    # Data that stops before the run does (a robot that died or froze in a recording) leaves
+    # the link's end unknown: it cannot be called settled.
+    ended_early = bool(len(t)) and not finite[-1]
     t, errors = t[finite], errors[finite]
     if est_errors is not None:
         est_errors = est_errors[finite]
@@ -76,7 +79,7 @@ def link_metrics(
         ok = tail & np.all(np.isfinite(est_errors), axis=1)
         est = _rms(est_errors[ok])
     return {
-        "settle_time": settle_time(t, errors, tolerances(scheme)),
+        "settle_time": None if ended_early else settle_time(t, errors, tolerances(scheme)),
         "rms_tail": _rms(errors[tail]),
         "max_abs": [float(v) for v in np.max(np.abs(errors), axis=0)]
         if len(errors)
