@@ -19,8 +19,6 @@ import os
 import sys
 import time
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
@@ -30,21 +28,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import TwoSlopeNorm  # noqa: E402
-from rich.console import Console  # noqa: E402
-from rich.progress import (  # noqa: E402
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
 
 from swarm import config as cfg  # noqa: E402
 from swarm.net.messages import Telemetry  # noqa: E402
 from swarm.sim.engine import simulate  # noqa: E402
 from swarm.sim.formations import triangle_strip  # noqa: E402
 from swarm.sim.metrics import tail_mask, trace_document  # noqa: E402
+from swarm.sim.sweep import run_many  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -140,25 +130,10 @@ def study_run(config: cfg.Config) -> dict[str, Any]:
 def run_all(configs: Sequence[cfg.Config], workers: int, label: str) -> list[dict[str, Any]]:
     """:func:`study_run` over ``configs`` in ``workers`` spawned processes, in order.
 
-    The same pattern as :func:`swarm.sim.sweep.run_many` (spawn, progress on stderr), but each
-    run returns the per-robot record above, which needs the trace's per-tick statuses and the
-    telemetry's link statistics that a metrics document does not carry.
+    Each run returns the per-robot record above, which needs the trace's per-tick statuses and
+    the telemetry's link statistics that a metrics document does not carry.
     """
-    results: list[dict[str, Any] | None] = [None] * len(configs)
-    with Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                  TimeRemainingColumn(), console=Console(stderr=True), transient=False) as bar:
-        task = bar.add_task(label, total=len(configs))
-        if workers <= 1:
-            for i, c in enumerate(configs):
-                results[i] = study_run(c)
-                bar.advance(task)
-        else:
-            with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-                futures = {pool.submit(study_run, c): i for i, c in enumerate(configs)}
-                for fut in as_completed(futures):
-                    results[futures[fut]] = fut.result()
-                    bar.advance(task)
-    return [r for r in results if r is not None]
+    return run_many(configs, workers, label, fn=study_run)
 
 
 # ---- aggregation ---------------------------------------------------------------------------

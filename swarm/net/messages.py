@@ -101,30 +101,27 @@ def _finite(msg: msgspec.Struct) -> bool:
     return True
 
 
+def _decode(decoder: msgspec.msgpack.Decoder, what: str, payload: bytes, formation: str,
+            robot: str):
+    try:
+        msg = decoder.decode(payload)
+    except (msgspec.DecodeError, msgspec.ValidationError) as exc:
+        raise WireError(f"undecodable {what}: {exc}") from None
+    if not _finite(msg):
+        raise WireError(f"{what} carries a non-finite number")
+    if msg.formation != formation or msg.robot != robot:
+        raise WireError(f"{what} names {msg.formation}/{msg.robot} on {formation}/{robot}'s key")
+    return msg
+
+
 def decode_state(payload: bytes, formation: str, robot: str) -> State:
     """Decode and validate a :class:`State` published on ``robot``'s state key."""
-    try:
-        msg = _state_decoder.decode(payload)
-    except (msgspec.DecodeError, msgspec.ValidationError) as exc:
-        raise WireError(f"undecodable state: {exc}") from None
-    if not _finite(msg):
-        raise WireError("state carries a non-finite number")
-    if msg.formation != formation or msg.robot != robot:
-        raise WireError(f"state names {msg.formation}/{msg.robot} on {formation}/{robot}'s key")
-    return msg
+    return _decode(_state_decoder, "state", payload, formation, robot)
 
 
 def decode_telemetry(payload: bytes, formation: str, robot: str) -> Telemetry:
     """Decode and validate a :class:`Telemetry` published on ``robot``'s telemetry key."""
-    try:
-        msg = _telemetry_decoder.decode(payload)
-    except (msgspec.DecodeError, msgspec.ValidationError) as exc:
-        raise WireError(f"undecodable telemetry: {exc}") from None
-    if not _finite(msg):
-        raise WireError("telemetry carries a non-finite number")
-    if msg.formation != formation or msg.robot != robot:
-        raise WireError(f"telemetry names {msg.formation}/{msg.robot} on {formation}/{robot}'s key")
-    return msg
+    return _decode(_telemetry_decoder, "telemetry", payload, formation, robot)
 
 
 class SequenceGuard:

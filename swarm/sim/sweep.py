@@ -7,7 +7,7 @@ the number of workers or the order in which runs finish.
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from multiprocessing import get_context
@@ -32,8 +32,13 @@ def run_many(
     workers: int | None = None,
     label: str = "sweep",
     progress: bool = True,
-) -> list[dict[str, Any]]:
-    """Metrics documents of ``configs``, in order, computed in up to ``workers`` processes."""
+    fn: Callable[[cfg.Config], Any] = run_one,
+) -> list[Any]:
+    """``fn(config)`` for each of ``configs``, in order, in up to ``workers`` processes.
+
+    ``fn`` defaults to the metrics document of the run; any top-level (picklable) function of
+    a config will do. Call from under ``if __name__ == "__main__":`` (spawned workers).
+    """
     workers = max(1, min(workers or os.cpu_count() or 1, len(configs)))
     results: list[dict[str, Any] | None] = [None] * len(configs)
     with Progress(
@@ -48,12 +53,12 @@ def run_many(
         task = bar.add_task(label, total=len(configs))
         if workers == 1:
             for i, c in enumerate(configs):
-                results[i] = run_one(c)
+                results[i] = fn(c)
                 bar.advance(task)
         else:
             # spawn, not fork: safe even when the parent holds threads (Zenoh, plotting).
             with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-                futures = {pool.submit(run_one, c): i for i, c in enumerate(configs)}
+                futures = {pool.submit(fn, c): i for i, c in enumerate(configs)}
 
                 for fut in as_completed(futures):
                     results[futures[fut]] = fut.result()
