@@ -29,10 +29,8 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import msgspec
-import numpy as np
 
 from swarm.config_messages import translate
-from swarm.model.expr import ExprError
 from swarm.model.profile import LeaderProfile
 
 __all__ = [
@@ -313,124 +311,12 @@ def parse_config(text: str, source: str) -> Config:
         cfg = msgspec.convert(raw, Config)
     except msgspec.ValidationError as exc:
         raise ConfigError(f"{source}: {translate(str(exc), raw, Config)}") from None
+    from swarm.config_checks import Bad, check
+
     try:
-        return _check(cfg)
-    except _Bad as bad:
+        return check(cfg)
+    except Bad as bad:
         raise ConfigError(f"{source}: {bad.key}: {bad.what}") from None
-
-
-class _Bad(Exception):
-    def __init__(self, key: str, what: str) -> None:
-        self.key, self.what = key, what
-
-
-def _check(cfg: Config) -> Config:
-    _check_finite(cfg, "")
-    first: dict[str, int] = {}
-    for i, r in enumerate(cfg.robots):
-        at = f"robots[{i}]"
-        if r.id in first:
-            raise _Bad(f"{at}.id", f"duplicate robot id {r.id!r} (first at robots[{first[r.id]}])")
-        first[r.id] = i
-        if (r.leader is None) == (r.follow is None):
-            has = "both [robots.leader] and" if r.leader else "neither [robots.leader] nor"
-            raise _Bad(at, f"has {has} [robots.follow]; exactly one is needed")
-        for key in _FOLLOWER_KEYS:
-            if r.leader is not None and getattr(r, key) is not None:
-                raise _Bad(f"{at}.{key}", f"{key} is a follower setting; a leader takes none")
-    for i, r in enumerate(cfg.robots):
-        _check_robot(cfg, r, f"robots[{i}]", first)
-    _check_cycles(cfg, first)
-    filled = [
-        r
-        if r.leader
-        else msgspec.structs.replace(
-            r,
-            **{k: _DEFAULTS[k] if getattr(r, k) is None else getattr(r, k) for k in _FOLLOWER_KEYS},
-        )
-        for r in cfg.robots
-    ]
-    return msgspec.structs.replace(cfg, robots=filled)
-
-
-def _check_robot(cfg: Config, r: Robot, at: str, ids: dict[str, int]) -> None:
-    if r.leader is not None:
-        try:
-            profile = r.leader.profile()
-            profile.arrays(_sample_times(cfg))
-        except ExprError as exc:
-            raise _Bad(f"{at}.leader.{exc.key or 'v'}", str(exc)) from None
-        return
-    f = r.follow
-    keys = (
-        [f"{at}.follow.leader"]
-        if isinstance(f, LPhi)
-        else [f"{at}.follow.leaders[{j}]" for j in range(2)]
-    )
-    for key, lid in zip(keys, _leaders(r), strict=True):
-        if lid == r.id:
-            raise _Bad(key, f"robot {r.id!r} cannot follow itself")
-        if lid not in ids:
-            raise _Bad(key, f"unknown robot id {lid!r} (known: {', '.join(ids)})")
-    if isinstance(f, LL):
-        if f.leaders[0] == f.leaders[1]:
-            raise _Bad(
-                f"{at}.follow.leaders", f"the two leaders must differ, got {f.leaders[0]!r} twice"
-            )
-        if r.controller is not None and not isinstance(r.controller, IOL):
-            raise _Bad(
-                f"{at}.controller.kind",
-                f"{r.controller.__struct_config__.tag!r} is "
-                "not defined for l-l followers (only 'iol')",
-            )
-        if r.observer is not None and not isinstance(r.observer, NoObserver):
-            raise _Bad(
-                f"{at}.observer.kind",
-                "observers are for the unmeasured bearing of "
-                "l-phi; an l-l follower takes only 'none'",
-            )
-    if r.link is not None and r.link.burst is not None and r.link.loss != 0:
-        raise _Bad(f"{at}.link.loss", "set either loss or burst, not both")
-
-
-def _sample_times(cfg: Config) -> np.ndarray:
-    """Control ticks over [0, duration] (at most 200001 samples), s."""
-    n = cfg.duration * cfg.rate
-    if n > 200_000:
-        return np.linspace(0.0, cfg.duration, 200_001)
-    return np.append(np.arange(int(n) + 1) / cfg.rate, cfg.duration)
-
-
-def _check_cycles(cfg: Config, index: dict[str, int]) -> None:
-    left = set(index) - set(cfg.topological_order())
-    if not left:
-        return
-    rid, walk = min(left, key=index.__getitem__), []
-    while rid not in walk:  # every robot left over has a leader left over: walk until a repeat
-        walk.append(rid)
-        rid = next(lid for lid in _leaders(cfg.robots[index[rid]]) if lid in left)
-    cyc = walk[walk.index(rid) :]
-    k = min(range(len(cyc)), key=lambda j: index[cyc[j]])
-    cyc = cyc[k:] + cyc[:k]
-    raise _Bad(
-        f"robots[{index[cyc[0]]}].follow",
-        f"follow graph has a cycle: {' -> '.join(cyc + [cyc[0]])}",
-    )
-
-
-def _check_finite(obj: Any, at: str) -> None:
-    if isinstance(obj, msgspec.Struct):
-        for name in obj.__struct_fields__:
-            _check_finite(getattr(obj, name), f"{at}.{name}" if at else name)
-    elif isinstance(obj, (list, tuple)):
-        for j, item in enumerate(obj):
-            _check_finite(item, f"{at}[{j}]")
-    elif isinstance(obj, float) and not math.isfinite(obj):
-        if math.isnan(obj) or not re.search(r"\.(v_max|omega_max)$", at):
-            raise _Bad(at, f"expected a finite number, got {obj}")
-
-
-# ---- msgspec ValidationError -> "key path: what is wrong" ----------------------------------
 
 
 def with_overrides(
@@ -458,9 +344,11 @@ def with_overrides(
         changes[key] = value
     if not changes:
         return cfg
+    from swarm.config_checks import Bad, check
+
     try:
-        return _check(msgspec.structs.replace(cfg, **changes))
-    except _Bad as bad:
+        return check(msgspec.structs.replace(cfg, **changes))
+    except Bad as bad:
         raise ConfigError(f"overrides {changes}: {bad.key}: {bad.what}") from None
 
 
@@ -472,7 +360,9 @@ def with_robot(cfg: Config, robot_id: str, **changes: Any) -> Config:
     robots = [msgspec.structs.replace(r, **changes) if r.id == robot_id else r for r in cfg.robots]
     if not any(r.id == robot_id for r in cfg.robots):
         raise ConfigError(f"with_robot: no robot {robot_id!r}")
+    from swarm.config_checks import Bad, check
+
     try:
-        return _check(msgspec.structs.replace(cfg, robots=robots))
-    except _Bad as bad:
+        return check(msgspec.structs.replace(cfg, robots=robots))
+    except Bad as bad:
         raise ConfigError(f"with_robot({robot_id!r}): {bad.key}: {bad.what}") from None

@@ -310,19 +310,22 @@ def failure_text(rate_results, lim_grid, lim_docs, dists, paper_dist, diag, trac
                          f"commands up to {w_peak:.0f} rad/s at 1000 Hz.")
         keep = "keep it" if others_ok else "do not all keep it"
         lines.append(f"  IOL and the discrete LQR {keep} at every rate tried for Exp {exp}.")
-    by_ctrl: dict[str, tuple[list[str], list[str]]] = {}
     worst_phi = 0.0
+    kept: dict[str, dict[str, str]] = {}
     for (lbl, ln, r), d in zip(lim_grid, lim_docs, strict=True):
-        if ln == "none":
-            continue
-        ok, ko = by_ctrl.setdefault(lbl, ([], []))
-        (ok if _kept(d) else ko).append(f"{ln} at {r:g} Hz")
-        if "paper" in lbl and not _kept(d):
+        cell = kept.setdefault(lbl, {}).get(ln, "")
+        mark = f"{r:g} Hz: {'kept' if _kept(d) else '**lost**'}"
+        kept[lbl][ln] = f"{cell}, {mark}" if cell else mark
+        if "paper" in lbl and ln != "none" and not _kept(d):
             worst_phi = max(worst_phi, d["links"][0]["max_abs"][1])
-    lines.append("- **Input limits (Exp 2)**, which limits each law keeps the formation with:")
-    for lbl, (ok, ko) in by_ctrl.items():
-        lines.append(f"  - {lbl}: keeps it with {', '.join(ok) or 'none'}; "
-                     f"loses it with {', '.join(ko) or 'none'}.")
+    lines.append("- **Input limits (Exp 2)**: whether each law keeps the formation (settles "
+                 "and stays) under each limit:")
+    lines.append("")
+    lines.append("  | law | " + " | ".join(LIMITS) + " |")
+    lines.append("  |---|" + "---|" * len(LIMITS))
+    for lbl, cells in kept.items():
+        lines.append(f"  | {lbl} | " + " | ".join(cells.get(ln, "-") for ln in LIMITS) + " |")
+    lines.append("")
     if worst_phi:
         lines.append(
             f"  Where the paper's law loses it, the saturated follower turns more slowly than "
