@@ -62,6 +62,10 @@ def _parser() -> argparse.ArgumentParser:
     la.add_argument("--duration", type=float, help="override the config's duration, s")
     la.add_argument("--out", type=Path, help="output directory (default out/<name>)")
     la.add_argument("--no-live", action="store_true", help="no live status display")
+    la.add_argument("--foxglove", action="store_true",
+                    help="serve a live Foxglove WebSocket view (ws://127.0.0.1:PORT)")
+    la.add_argument("--foxglove-port", type=int, default=8765, metavar="PORT",
+                    help="port of the Foxglove WebSocket server (default 8765)")
     la.set_defaults(func=_cmd_launch)
     return p
 
@@ -76,7 +80,8 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         return _fail(str(exc))
     out = args.out or Path("out") / config.name
     try:
-        launch(config, args.config, out, live=not args.no_live)
+        launch(config, args.config, out, live=not args.no_live,
+               foxglove_port=args.foxglove_port if args.foxglove else None)
     except RuntimeError as exc:
         return _fail(str(exc))
     except Interrupted:

@@ -105,8 +105,12 @@ def _status_table(config: cfg.Config, board: Board, children: list[Child]) -> Ta
 def launch(
     config: cfg.Config, config_path: Path, out: Path, duration: float | None = None,
     console: Console | None = None, live: bool = True, ready_timeout: float = 60.0,
+    foxglove_port: int | None = None,
 ) -> dict:
     """Run ``config`` as processes; write ``out/run.mcap``, ``out/summary.json`` and plots.
+
+    With ``foxglove_port``, also serve a live Foxglove WebSocket view on that loopback port
+    (:class:`swarm.node.live.LiveView`).
 
     Returns the metrics document. Raises ``RuntimeError`` if the processes do not come up.
     """
@@ -126,6 +130,7 @@ def launch(
     board = Board()
     children: list[Child] = []
     formation = config.name
+    view = None
 
     def on_telemetry(sample: zenoh.Sample) -> None:
         parsed = keys.parse(str(sample.key_expr))
@@ -172,6 +177,11 @@ def launch(
                     "robot", str(config_path), "--id", r.id, "--connect", endpoint,
                     "--duration", repr(duration),
                 ], logs))
+            if foxglove_port is not None:
+                from swarm.node.live import LiveView
+
+                view = LiveView(config, router, port=foxglove_port)
+                console.print(f"foxglove: live view at {view.url}")
             _wait_ready(config, board, children, ready_timeout, stop, console)
             epoch = time.time() + 0.5
             run_end[0] = epoch + duration
@@ -179,6 +189,8 @@ def launch(
             _run_live(config, board, children, router, start, epoch, duration, stop,
                       console, live)
         finally:
+            if view is not None:
+                view.close()
             _stop_all(children, board)
             for s in subs:
                 s.undeclare()
