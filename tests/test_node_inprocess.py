@@ -175,7 +175,7 @@ def test_stale_leader_makes_follower_brake_then_resume():
         with sw.client() as s:
             token = s.liveliness().declare_token(keys.alive_key(c.name, "r1"))
             pub = s.declare_publisher(keys.state_key(c.name, "r1"))
-            seq = 0
+            seq, last_before_freeze = 0, 0.0
             sw.clock.sleep_until(0.0)
             while (t := sw.clock.now()) < 6.5:
                 frozen = 2.0 <= t < 4.0
@@ -183,6 +183,8 @@ def test_stale_leader_makes_follower_brake_then_resume():
                     x = 0.6 * t
                     pub.put(encode(State(c.name, "r1", seq, t, x, 0.0, 0.0, 0.6, 0.0)))
                     seq += 1
+                    if t < 2.0:
+                        last_before_freeze = t
                 time.sleep(0.01)
             sw.join()
             token.undeclare()
@@ -190,7 +192,8 @@ def test_stale_leader_makes_follower_brake_then_resume():
         tel = sw.telemetry["r2"]
     stale = [m for m in tel if m.status == "stale:r1" and m.t < 4.1]  # the freeze
     assert stale, "follower never reported stale leader data"
-    assert 2.3 <= stale[0].t <= 2.45  # stale_after = 0.3 s after the last sample
+    # stale_after = 0.3 s after the last sample, noticed at the next tick (10 ms) or so
+    assert 0.3 <= stale[0].t - last_before_freeze <= 0.36
     assert stale[0].links["r1"].age > 0.3
     speeds = [abs(m.applied[0]) for m in stale]
     assert all(b <= a + 1e-12 for a, b in zip(speeds, speeds[1:], strict=False))
