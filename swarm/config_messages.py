@@ -27,7 +27,7 @@ def translate(message: str, raw: Any, root: Any) -> str:
     if m:
         key = _key(segs + [m.group(2)])
         if m.group(1).startswith("missing"):
-            return f"{key}: missing required key"
+            return f"{key}: missing required key" + _typo_hint(m.group(2), segs, raw, tp)
         tp = _split(tp)[0]
         allowed = [tp.__struct_config__.tag_field] if _tag_field(tp) else []
         allowed += getattr(tp, "__struct_fields__", ())
@@ -39,6 +39,27 @@ def translate(message: str, raw: Any, root: Any) -> str:
 
 
 _MISSING = object()
+
+
+def _typo_hint(missing: str, segs: list, raw: Any, tp: Any) -> str:
+    """`` (unknown key `knd` here: a typo?)`` when the table holds keys its type does not know.
+
+    msgspec checks a tagged table's tag (``kind``, ``scheme``) before its other keys, so a
+    misspelt tag is reported as missing; naming the stray key points at the real mistake.
+    """
+    table = _value_at(segs, raw)
+    if not isinstance(table, dict):
+        return ""
+    known = {missing}
+    for member in _split(tp)[2] or (tp,):
+        known |= set(getattr(member, "__struct_fields__", ()))
+        config = getattr(member, "__struct_config__", None)
+        if config is not None and config.tag_field:
+            known.add(config.tag_field)
+    stray = sorted(k for k in table if k not in known)
+    if not stray:
+        return ""
+    return f" (unknown key {', '.join(f'`{k}`' for k in stray)} here: a typo?)"
 
 
 def _key(segs: list) -> str:

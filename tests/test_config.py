@@ -325,3 +325,17 @@ def test_any_bad_value_is_a_config_error(line: int, value: object) -> None:
         assert message.startswith("fuzz.toml: ") and "\n" not in message
     else:
         assert isinstance(cfg, Config)
+
+
+@pytest.mark.parametrize("old, new, stray", [
+    ('kind = "linearized"', 'knd = "linearized"', "knd"),
+    ('scheme = "l-phi"', 'schema = "l-phi"', "schema"),
+])
+def test_misspelt_tag_names_the_stray_key(old, new, stray):
+    """msgspec reports a misspelt tag (kind, scheme) as missing; the message names the typo."""
+    text = (Path(__file__).parents[1] / "configs" / "paper" / "exp1.toml").read_text()
+    with pytest.raises(ConfigError) as exc:
+        parse_config(text.replace(old, new), "typo.toml")
+    msg = str(exc.value)
+    assert msg.startswith("typo.toml: robots[1].") and "missing required key" in msg
+    assert f"`{stray}`" in msg
