@@ -11,6 +11,17 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
+def _finish(fig, ax, path: Path, xlabel: str, ylabel: str, title: str) -> None:
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(fontsize=7)
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 def plot_delays(reports, path: Path) -> None:
     """Histogram of leader-sample delivery delays (ms) for every link, with network latency."""
     links = [k for r in reports for k in r.links]
@@ -27,14 +38,8 @@ def plot_delays(reports, path: Path) -> None:
             ax.hist(1000 * k.latencies, bins=bins, histtype="stepfilled", alpha=0.25,
                     label=f"{k.leader} -> {k.follower}: network latency "
                           f"(p50 {1000 * np.median(k.latencies):.2f} ms)")
-    ax.set_xlabel("delay (ms): tick time minus leader stamp, at first use")
-    ax.set_ylabel("samples")
-    ax.set_title("leader data delay per link")
-    ax.legend(fontsize=7)
-    ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    _finish(fig, ax, path, "delay (ms): tick time minus leader stamp, at first use", "samples",
+            "leader data delay per link")
 
 
 def plot_loss(reports, path: Path) -> None:
@@ -47,11 +52,5 @@ def plot_loss(reports, path: Path) -> None:
                         label=f"{k.leader} -> {k.follower} ({100 * k.loss:.1f} % overall)")
         for a, b, _ in r.episodes:
             ax.axvspan(a, b, color="r", alpha=0.1, lw=0)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("lost leader samples (%)")
-    ax.set_title("loss of leader data over time (shaded: stale or lost leader)")
-    ax.legend(fontsize=7)
-    ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    _finish(fig, ax, path, "t (s)", "lost leader samples (%)",
+            "loss of leader data over time (shaded: stale or lost leader)")

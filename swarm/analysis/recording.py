@@ -21,6 +21,7 @@ from swarm.model.angles import wrap
 from swarm.model.geometry import l_phi
 from swarm.model.unicycle import Pose, step
 from swarm.sim.engine import LinkTrace, Trace
+from swarm.sim.metrics import is_diverged
 
 
 def _hold_index(stamps: np.ndarray, grid: np.ndarray) -> np.ndarray:
@@ -116,10 +117,9 @@ def run_trace(run, config: cfg.Config, gap: float | None = None) -> Trace:
         errors = _link_errors(r, poses)
         scheme = "l-phi" if isinstance(f, cfg.LPhi) else "l-l"
         targets[r.id] = (f.l, f.phi) if scheme == "l-phi" else (f.l[0], f.l[1])
+        # Missing data (NaN rows) is not divergence here; the metrics mark such links unsettled.
         ok = np.all(np.isfinite(errors), axis=1)
-        dist = np.abs(errors[ok][:, [0] if scheme == "l-phi" else [0, 1]])
-        limit = np.array([targets[r.id][0]] if scheme == "l-phi" else targets[r.id])
-        diverged |= bool(np.any(dist > 10 * limit))
+        diverged |= is_diverged(errors[ok], scheme, targets[r.id])
         tel = run.telemetry.get(r.id, [])
         sat = np.zeros(len(grid), dtype=bool)
         status = ["none"] * len(grid)

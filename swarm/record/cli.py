@@ -30,12 +30,9 @@ class _Parser(argparse.ArgumentParser):
 
 def _add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--formation", required=True, help="formation name (swarm/<NAME>/**)")
-    p.add_argument(
-        "--connect", action="append", default=[], metavar="ENDPOINT",
-        help="Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)",
-    )
-    p.add_argument("--mode", choices=("client", "peer"), default="client", help="Zenoh mode")
-    p.add_argument("--zenoh-config", type=Path, metavar="FILE", help="Zenoh JSON5 config file")
+    from swarm.node.cli import add_zenoh_args
+
+    add_zenoh_args(p)
     p.add_argument("--out", type=Path, required=True, help="output MCAP file")
     p.add_argument(
         "--epoch-ns", type=int, default=0, metavar="N",
@@ -76,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
         return _fail(f"--duration must be > 0, got {args.duration}")
     if not args.flush_every > 0:
         return _fail(f"--flush-every must be > 0, got {args.flush_every}")
-    if args.zenoh_config is not None and not args.zenoh_config.is_file():
+    if args.zenoh_config is not None and not Path(args.zenoh_config).is_file():
         return _fail(f"--zenoh-config {args.zenoh_config}: no such file")
     if args.out.is_dir():
         return _fail(f"--out {args.out}: is a directory")
@@ -100,10 +97,8 @@ def run(args: argparse.Namespace) -> int:
 
         threading.Thread(target=watch_parent, args=(stop,), daemon=True).start()
     try:
-        conf = zenoh_config(
-            mode=args.mode, connect=args.connect,
-            config_file=str(args.zenoh_config) if args.zenoh_config else None,
-        )
+        conf = zenoh_config(mode=args.mode, connect=args.connect, listen=args.listen,
+                            config_file=args.zenoh_config)
     except Exception as exc:  # noqa: BLE001 - zenoh raises its own error types
         return _fail(f"zenoh config: {exc}")
     timer = None
