@@ -178,7 +178,12 @@ def test_record_real_zenoh_sessions(tmp_path):
     assert stats.overflow == 0
     assert stats.ignored == {f"swarm/{F}/A/other": 1, f"swarm/{F}/status": 1}
     n_events = stats.counts[events_topic(F)]
-    assert n_events == stats.events == garbage + 3  # alive B, alive C, gone C
+    # Refusals are throttled: per robot, the first with its reason, then one count of the rest
+    # (A: 3 refused, B: 2); plus alive B, alive C, gone C.
+    assert n_events == stats.events == 2 * 2 + 3
+    refused = [e for e in read_run(out).events if e["event"] == "rejected"]
+    assert any(e["robot"] == "A" and e["detail"].startswith("2 more refused") for e in refused)
+    assert any(e["robot"] == "B" and e["detail"].startswith("1 more refused") for e in refused)
 
     # -- independently, with the mcap library and jsonschema --------------------------------
     with open(out, "rb") as f:
@@ -246,8 +251,8 @@ def test_record_real_zenoh_sessions(tmp_path):
     assert ev.count(("alive", "B")) == 1
     assert ev.index(("alive", "C")) < ev.index(("gone", "C"))
     rejected = [e for e in run_.events if e["event"] == "rejected"]
-    assert len(rejected) == garbage
-    assert sorted(e["robot"] for e in rejected) == ["A", "A", "A", "B", "B"]
+    assert len(rejected) == 4  # throttled: the first refusal per robot, then a count
+    assert sorted(e["robot"] for e in rejected) == ["A", "A", "B", "B"]
     assert any("non-finite" in e["detail"] for e in rejected)
     assert any("names rec/Z" in e["detail"] for e in rejected)
     assert all(0 < len(e["detail"]) <= 200 for e in rejected)

@@ -4,6 +4,13 @@ The Zenoh callback thread only decodes, validates and hands the sample to the li
 impairment queue (:class:`swarm.net.impairment.Impairment`); the robot's loop pulls what is
 due each tick. Nothing here sleeps in a Zenoh callback, and nothing here imports Zenoh: the
 simulator feeds the same inbox with :meth:`LeaderInbox.offer_state` on simulated time.
+
+Validation is in three steps, each refusal counted in :attr:`LeaderInbox.rejected` with its
+reason in :attr:`LeaderInbox.last_reject`, never raised: the payload's form
+(:func:`swarm.net.messages.decode_state`), its plausibility at the receiver's run time
+(:class:`swarm.net.bounds.Bounds`), and its place in the leader's stream
+(:class:`swarm.net.sequence.SequenceGuard`, which also recovers a stream that someone else's
+sample locked out).
 """
 
 from __future__ import annotations
@@ -11,24 +18,46 @@ from __future__ import annotations
 import threading
 from typing import NamedTuple
 
+from swarm.net.bounds import Bounds
 from swarm.net.impairment import Impairment
-from swarm.net.messages import LinkStats, SequenceGuard, State, WireError, decode_state
+from swarm.net.messages import LinkStats, State, WireError, decode_state
+from swarm.net.sequence import SequenceGuard
+
+REASON_MAX = 200  # characters of the last refusal kept for the status display
 
 
 class Received(NamedTuple):
-    """A leader state as it arrived: the message and its receive time (run time, s)."""
+    """A leader state as it arrived: the message, its receive time (run time, s), and the
+    guard's generation it belongs to."""
 
     state: State
     received: float
+    generation: int = 0
 
 
 class LeaderInbox:
-    """Everything a follower knows of one leader's data stream and liveliness."""
+    """Everything a follower knows of one leader's data stream and liveliness.
 
-    def __init__(self, formation: str, leader: str, impairment: Impairment, clock) -> None:
+    Parameters
+    ----------
+    formation, leader : str
+        Whose data this inbox takes (the key it is subscribed to).
+    impairment : Impairment
+        The emulated link the data goes through.
+    clock : object
+        Anything with ``now()`` in run time (s).
+    bounds : Bounds, optional
+        Plausibility bounds for :meth:`on_payload` (the network path); the formation's rate
+        also bounds the leader's sequence jumps. Without them only the form is checked.
+    """
+
+    def __init__(self, formation: str, leader: str, impairment: Impairment, clock,
+                 bounds: Bounds | None = None) -> None:
         self.formation, self.leader = formation, leader
         self.impairment, self.clock = impairment, clock
-        self._guard = SequenceGuard()
+        self.bounds = bounds
+        dt = 1.0 / bounds.rate if bounds is not None and bounds.rate else None
+        self._guard = SequenceGuard(dt)
         self._lock = threading.Lock()
         self.received = 0
         self.rejected = 0
@@ -38,32 +67,45 @@ class LeaderInbox:
         self.alive: bool | None = None  # None: no liveliness news yet
 
     # -- network thread ------------------------------------------------------------------
+    def _refuse(self, why: str) -> None:
+        with self._lock:
+            self.rejected += 1
+            self.last_reject = why[:REASON_MAX]
+
     def on_payload(self, payload: bytes) -> None:
         """Zenoh callback: validate, then offer to the impairment queue. Never raises."""
-        now = self.clock.now()
         try:
-            msg = decode_state(payload, self.formation, self.leader)
-        except WireError as exc:
-            with self._lock:
-                self.rejected += 1
-                self.last_reject = str(exc)[:200]
-            return
-        with self._lock:
-            if not self._guard.admit(msg.seq):
-                self.rejected += 1
-                self.last_reject = f"sequence {msg.seq} does not advance"
+            now = self.clock.now()
+            try:
+                msg = decode_state(payload, self.formation, self.leader)
+            except WireError as exc:
+                self._refuse(str(exc))
                 return
-            self.received += 1
-        self.impairment.offer(Received(msg, now), now)
+            why = None if self.bounds is None else self.bounds.state(msg, now)
+            if why is not None:
+                self._refuse(why)
+                return
+            with self._lock:
+                if not self._guard.admit(msg.seq, msg.t):
+                    self.rejected += 1
+                    self.last_reject = f"sequence {msg.seq} at t = {msg.t:.3f} s does not follow"
+                    return
+                self.received += 1
+                generation = self._guard.generation
+            self.impairment.offer(Received(msg, now, generation), now)
+        except Exception as exc:  # noqa: BLE001 - a callback that raises would kill nothing
+            # but lose the sample silently; count it like any other refusal.
+            self._refuse(f"inbox error: {type(exc).__name__}: {exc}")
 
     def offer_state(self, msg: State, now: float) -> None:
         """Hand over an already validated state (the in-process simulator's path)."""
         with self._lock:
-            if not self._guard.admit(msg.seq):
+            if not self._guard.admit(msg.seq, msg.t):
                 self.rejected += 1
                 return
             self.received += 1
-        self.impairment.offer(Received(msg, now), now)
+            generation = self._guard.generation
+        self.impairment.offer(Received(msg, now, generation), now)
 
     def on_liveliness(self, alive: bool) -> None:
         """Liveliness callback: the leader's token appeared (True) or went away (False).
@@ -73,15 +115,25 @@ class LeaderInbox:
         """
         if alive and self.alive is False:
             with self._lock:
-                self._guard = SequenceGuard()
+                self._guard.reset()
                 self.newest = None
         self.alive = alive
 
     # -- robot loop ------------------------------------------------------------------------
     def pull(self, now: float) -> Received | None:
-        """Take what is due at run time ``now``; return the newest sample delivered so far."""
+        """Take what is due at run time ``now``; return the newest sample delivered so far.
+
+        "Newest" is by sequence number within the guard's current generation: a sample of a
+        stream the guard has since abandoned (a forger's, or a restarted leader's old one)
+        never hides the current stream's samples.
+        """
+        current = self._guard.generation
+        if self.newest is not None and self.newest.generation < current:
+            self.newest = None
         for item in self.impairment.due(now):
             self.delivered += 1
+            if item.generation < current:
+                continue
             if self.newest is None or item.state.seq > self.newest.state.seq:
                 self.newest = item
         return self.newest

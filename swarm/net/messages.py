@@ -4,9 +4,14 @@ Every robot publishes a :class:`State` each control tick; followers also publish
 :class:`Telemetry`. Times are seconds since the run's shared epoch (``t``), positions in m,
 angles in rad, velocities in m/s and rad/s.
 
-Decoding is strict: a payload that does not decode into the schema, carries a non-finite
-number, names another formation or robot than its key, or goes back in sequence raises
-:class:`WireError` with the reason; callers count it and drop the sample.
+Decoding is strict and bounded, because anyone who reaches the router can send anything: a
+payload longer than :data:`MAX_PAYLOAD`, one that does not decode into the schema (strings
+longer than :data:`MAX_NAME`, more than :data:`MAX_LINKS` links, a sequence number outside
+``[0, 2**63)``), one that carries a non-finite number or one beyond :data:`MAX_MAGNITUDE`, or
+one that names another formation or robot than its key raises :class:`WireError` with the
+reason; callers count it and drop the sample. Whether a well-formed message is *plausible*
+(its stamp near the receiver's clock, its speeds within the formation's limits, its sequence
+number consistent with its stamp) is :mod:`swarm.net.bounds`' question.
 """
 
 from __future__ import annotations
@@ -16,14 +21,20 @@ from typing import Annotated
 
 import msgspec
 
-Count = Annotated[int, msgspec.Meta(ge=0)]
+MAX_PAYLOAD = 64 * 1024  # bytes; a telemetry message with two links is about 300
+MAX_NAME = 64  # characters of a formation or robot id, a status, a link's key
+MAX_LINKS = 8  # leaders of one follower (l-l has two)
+MAX_MAGNITUDE = 1e9  # no float of this system is larger (s, m, rad, m/s, Hz); ns stay in int64
+
+Count = Annotated[int, msgspec.Meta(ge=0, le=2**63 - 1)]
+Name = Annotated[str, msgspec.Meta(max_length=MAX_NAME)]
 
 
 class State(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """A robot's state at one tick of its loop."""
 
-    formation: str
-    robot: str
+    formation: Name
+    robot: Name
     seq: Count
     t: float
     x: float
@@ -50,29 +61,31 @@ class LinkStats(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     delivered: Count = 0
     age: float | None = None
     latency: float | None = None
-    seq: int | None = None
+    seq: Count | None = None
 
 
 class Telemetry(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """What a follower perceived and decided at one tick, and how its loop and links fare.
 
     ``status`` is ``"ok"``, ``"waiting"`` (no leader data yet), ``"stale:<id>"`` or
-    ``"lost:<id>"`` (braking), or a control-law status such as ``"near-singular"``.
+    ``"lost:<id>"`` (braking), ``"fault"`` (the tick failed; braking), or a control-law status
+    such as ``"near-singular"``. ``faults``: ticks that failed so far (each one braked).
     """
 
-    formation: str
-    robot: str
+    formation: Name
+    robot: Name
     seq: Count
     t: float
-    status: str
+    status: Name
     errors: tuple[float, float] | None
     estimate: tuple[float, float] | None
     command: tuple[float, float]
     applied: tuple[float, float]
     saturated: bool
-    links: dict[str, LinkStats]
+    links: Annotated[dict[Name, LinkStats], msgspec.Meta(max_length=MAX_LINKS)]
     loop_hz: float
     missed: Count
+    faults: Count = 0
 
 
 class WireError(ValueError):
@@ -89,26 +102,38 @@ def encode(msg: State | Telemetry) -> bytes:
     return _encoder.encode(msg)
 
 
-def _finite(msg: msgspec.Struct) -> bool:
+def _sane(x: float) -> bool:
+    # NaN fails the comparison too.
+    return -MAX_MAGNITUDE <= x <= MAX_MAGNITUDE
+
+
+def _bad_number(msg: msgspec.Struct) -> str | None:
+    """The first field holding a non-finite or out-of-range float, or None."""
     for name in msg.__struct_fields__:
         value = getattr(msg, name)
-        if isinstance(value, float) and not math.isfinite(value):
-            return False
-        if isinstance(value, tuple) and not all(math.isfinite(x) for x in value):
-            return False
-        if isinstance(value, dict) and not all(_finite(v) for v in value.values()):
-            return False
-    return True
+        if isinstance(value, float) and not _sane(value):
+            return f"{name} = {value!r}"
+        if isinstance(value, tuple) and not all(_sane(x) for x in value):
+            return f"{name} = {value!r}"
+        if isinstance(value, dict):
+            for key, item in value.items():
+                bad = _bad_number(item)
+                if bad is not None:
+                    return f"{name}[{key!r}].{bad}"
+    return None
 
 
 def _decode(decoder: msgspec.msgpack.Decoder, what: str, payload: bytes, formation: str,
             robot: str):
+    if len(payload) > MAX_PAYLOAD:
+        raise WireError(f"{what} of {len(payload)} bytes exceeds {MAX_PAYLOAD}")
     try:
         msg = decoder.decode(payload)
     except (msgspec.DecodeError, msgspec.ValidationError) as exc:
-        raise WireError(f"undecodable {what}: {exc}") from None
-    if not _finite(msg):
-        raise WireError(f"{what} carries a non-finite number")
+        raise WireError(f"undecodable {what}: {str(exc)[:120]}") from None
+    bad = _bad_number(msg)
+    if bad is not None:
+        raise WireError(f"{what} carries a non-finite or out-of-range number: {bad[:80]}")
     if msg.formation != formation or msg.robot != robot:
         raise WireError(f"{what} names {msg.formation}/{msg.robot} on {formation}/{robot}'s key")
     return msg
@@ -124,24 +149,14 @@ def decode_telemetry(payload: bytes, formation: str, robot: str) -> Telemetry:
     return _decode(_telemetry_decoder, "telemetry", payload, formation, robot)
 
 
-class SequenceGuard:
-    """Refuses samples that do not advance a sender's sequence number (replays, reordering)."""
-
-    def __init__(self) -> None:
-        self.last: int | None = None
-
-    def admit(self, seq: int) -> bool:
-        """True if ``seq`` is newer than every sequence admitted so far."""
-        if self.last is not None and seq <= self.last:
-            return False
-        self.last = seq
-        return True
-
-
 class Start(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
-    """The start signal of a run: its shared ``epoch`` (Unix time, s)."""
+    """The start signal of a run: its shared ``epoch`` (Unix time, s).
 
-    formation: str
+    Only its form is checked here; whether the epoch is near the receiver's wall clock is
+    :func:`swarm.net.bounds.epoch_problem`'s question.
+    """
+
+    formation: Name
     epoch: float
 
 
@@ -150,10 +165,14 @@ _start_decoder = msgspec.msgpack.Decoder(Start)
 
 def decode_start(payload: bytes, formation: str) -> Start:
     """Decode and validate a :class:`Start` message."""
+    if len(payload) > MAX_PAYLOAD:
+        raise WireError(f"start of {len(payload)} bytes exceeds {MAX_PAYLOAD}")
     try:
         msg = _start_decoder.decode(payload)
     except (msgspec.DecodeError, msgspec.ValidationError) as exc:
-        raise WireError(f"undecodable start: {exc}") from None
-    if not math.isfinite(msg.epoch) or msg.formation != formation:
-        raise WireError("start message for another formation or with a non-finite epoch")
+        raise WireError(f"undecodable start: {str(exc)[:120]}") from None
+    if not math.isfinite(msg.epoch):
+        raise WireError(f"start with a non-finite epoch {msg.epoch!r}")
+    if msg.formation != formation:
+        raise WireError(f"start for formation {msg.formation!r}, not {formation!r}")
     return msg

@@ -41,13 +41,17 @@ class RunClock:
 
     def sleep_until(self, t: float, stop=None) -> None:
         """Sleep until run time ``t`` s, returning early when ``stop`` (a StopFlag) is set."""
-        delay = t - self.now()
-        if delay <= 0:
-            return
-        if stop is not None:
-            stop.wait(delay)
-        else:
-            time.sleep(delay)
+        # Waits in slices of at most a second: the wait returns on time even for an absurd
+        # target (threading.Event.wait overflows on huge timeouts) and stays interruptible.
+        while True:
+            delay = t - self.now()
+            if not delay > 0:
+                return
+            if stop is not None:
+                if stop.wait(min(delay, 1.0)):
+                    return
+            else:
+                time.sleep(min(delay, 1.0))
 
     def to_unix_ns(self, t: float) -> int:
         """Run time ``t`` as Unix nanoseconds (for MCAP publish times)."""

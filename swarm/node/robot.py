@@ -12,10 +12,18 @@ Each tick at run time ``t`` (``k / rate`` on the shared epoch, monotonic clock):
 
 Ticks that start more than one period late are skipped and counted as missed deadlines; the
 model is still integrated over the real elapsed time, so the physics stays in real time.
+
+Nothing a message carries stops the loop: the start signal is taken only with an epoch near
+this machine's clock (:func:`swarm.net.bounds.epoch_problem`), a tick that fails or decides
+inputs that are not finite brakes the robot and is counted as a fault
+(:mod:`swarm.node.role`), and a publication that fails is counted and skipped.
 """
 
 from __future__ import annotations
 
+import math
+import sys
+import time
 from dataclasses import dataclass
 
 import zenoh
@@ -23,6 +31,7 @@ import zenoh
 from swarm import config as cfg
 from swarm.model.unicycle import Pose, step
 from swarm.net import keys
+from swarm.net.bounds import epoch_problem
 from swarm.net.messages import State, WireError, decode_start, encode
 from swarm.net.session import StopFlag
 from swarm.node.clock import RunClock
@@ -31,11 +40,15 @@ from swarm.node.role import FollowerRole, LeaderRole, telemetry
 
 @dataclass
 class LoopStats:
-    """How the loop keeps time: ticks run, deadlines missed, measured rate (Hz)."""
+    """How the loop keeps time: ticks run, deadlines missed, measured rate (Hz); ticks that
+    failed (``faults``, each one braked) and start signals refused (``starts_refused``)."""
 
     ticks: int = 0
     missed: int = 0
     rate: float = 0.0
+    faults: int = 0
+    starts_refused: int = 0
+    publish_errors: int = 0
 
 
 class RobotNode:
@@ -72,11 +85,12 @@ class RobotNode:
         self.loop = LoopStats()
         self._period = 0.0
         self.role: LeaderRole | FollowerRole = (
-            LeaderRole(self.robot) if self.robot.leader is not None
+            LeaderRole(self.robot, self.dt) if self.robot.leader is not None
             else FollowerRole(config, self.robot, clock)
         )
         self.inboxes = getattr(self.role, "inboxes", [])
         self._declared: list = []
+        self._complained = 0.0  # monotonic time of the last fault written to stderr
         self._state_pub = session.declare_publisher(keys.state_key(self.formation, robot_id))
         self._telemetry_pub = (
             session.declare_publisher(keys.telemetry_key(self.formation, robot_id))
@@ -84,10 +98,27 @@ class RobotNode:
         )
 
     def _on_start(self, sample: zenoh.Sample) -> None:
+        # A refused start signal is ignored (the starter repeats the real one) and counted.
         try:
-            self.clock.start(decode_start(sample.payload.to_bytes(), self.formation).epoch)
-        except WireError:
-            pass  # a malformed start signal is ignored; the launcher repeats the real one
+            epoch = decode_start(sample.payload.to_bytes(), self.formation).epoch
+            why = epoch_problem(epoch, time.time())
+        except WireError as exc:
+            why = str(exc)
+        except Exception as exc:  # noqa: BLE001 - a callback must not raise
+            why = f"{type(exc).__name__}: {exc}"
+        if why is None:
+            self.clock.start(epoch)
+            return
+        self.loop.starts_refused += 1
+        if self.loop.starts_refused <= 3:
+            self._complain(f"start signal refused: {why}")
+
+    def _complain(self, what: str) -> None:
+        """A line on stderr, at most once a second (a flood must not fill the log)."""
+        now = time.monotonic()
+        if now - self._complained >= 1.0:
+            self._complained = now
+            sys.stderr.write(f"swarm robot {self.robot.id}: {what[:300]}\n")
 
     def _subscribe(self) -> None:
         if not self.clock.started:
@@ -134,6 +165,7 @@ class RobotNode:
                     break
                 self.pose = step(self.pose, *self.u, t - t_prev, self.d)
                 self.tick(t)
+                self.loop.faults = self.role.faults
                 self._rate(t - t_prev)
                 t_prev = t
                 k += 1
@@ -157,12 +189,22 @@ class RobotNode:
     # -- one control tick ---------------------------------------------------------------
     def tick(self, t: float) -> None:
         """Decide this tick's inputs (the role's job) and publish state and telemetry."""
-        decision = self.role.tick(t, self.pose)
+        role = self.role
+        faults = role.faults
+        decision = role.tick(t, self.pose)
+        if not all(math.isfinite(x) for x in decision.u):
+            decision = role.fault(f"inputs {decision.u} at t = {t:.3f} s are not finite")
+        if role.faults > faults:
+            self._complain(f"fault {role.faults}: {role.last_fault}")
         self.u = decision.u
-        self._state_pub.put(encode(State(
-            self.formation, self.robot.id, self.seq, t, *self.pose, *self.u)))
-        if self._telemetry_pub is not None:
-            self._telemetry_pub.put(encode(telemetry(
-                self.formation, self.robot.id, self.seq, t, decision, self.inboxes,
-                self.loop.rate, self.loop.missed)))
+        try:
+            self._state_pub.put(encode(State(
+                self.formation, self.robot.id, self.seq, t, *self.pose, *self.u)))
+            if self._telemetry_pub is not None:
+                self._telemetry_pub.put(encode(telemetry(
+                    self.formation, self.robot.id, self.seq, t, decision, self.inboxes,
+                    self.loop.rate, self.loop.missed, role.faults)))
+        except Exception as exc:  # noqa: BLE001 - the session may be closing under us
+            self.loop.publish_errors += 1
+            self._complain(f"publish failed: {type(exc).__name__}: {exc}")
         self.seq += 1

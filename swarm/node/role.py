@@ -7,6 +7,11 @@ apply the link's latency, jitter and loss), decides whether the data is usable, 
 leader forward to now (unless the link says ``predict = false``) and calls its brain
 (:mod:`swarm.control.follower`); with no usable data it brakes to a stop within its limits.
 Nothing here touches the network or a clock: callers pass the run time ``t``.
+
+A tick that fails (an exception anywhere in the law, the estimator or the prediction, or, in
+the robot process, inputs that are not finite numbers) is a *fault*: the robot brakes as if
+its data were stale, the fault is counted and shown as status ``"fault"``, and the next tick
+tries again. No input a message can carry makes a tick raise out of a role.
 """
 
 from __future__ import annotations
@@ -21,11 +26,13 @@ from swarm.control.factory import build_follower
 from swarm.control.follower import Command, LeaderView, LLFollower
 from swarm.estimation.prediction import predict_pose
 from swarm.model.unicycle import Pose
+from swarm.net.bounds import Bounds
 from swarm.net.impairment import Impairment, link_rng
 from swarm.net.inbox import LeaderInbox
 from swarm.net.messages import Telemetry
 
 WAITING = "waiting"
+FAULT = "fault"
 
 
 class Decision(NamedTuple):
@@ -36,16 +43,6 @@ class Decision(NamedTuple):
     status: str
 
 
-class LeaderRole:
-    """A leader: inputs from its profile of ``t``."""
-
-    def __init__(self, robot: cfg.Robot) -> None:
-        self.profile = robot.profile()
-
-    def tick(self, t: float, pose: Pose) -> Decision:
-        return Decision(self.profile(t), None, "ok")
-
-
 def brake(u: tuple[float, float], limits: cfg.Limits, dt: float) -> tuple[float, float]:
     """Inputs one period ``dt`` (s) closer to standstill at the braking decelerations."""
     v, w = u
@@ -54,7 +51,48 @@ def brake(u: tuple[float, float], limits: cfg.Limits, dt: float) -> tuple[float,
     return v, w
 
 
-class FollowerRole:
+class _Braking:
+    """What every role does when it cannot decide: brake from its last inputs, count it."""
+
+    robot: cfg.Robot
+    dt: float
+    u: tuple[float, float]
+    faults: int
+    last_fault: str
+
+    def braked(self, status: str) -> Decision:
+        """Inputs one period closer to standstill, with ``status`` saying why."""
+        v, w = self.u
+        if not (math.isfinite(v) and math.isfinite(w)):
+            v = w = 0.0
+        self.u = brake((v, w), self.robot.limits or cfg.Limits(), self.dt)
+        return Decision(self.u, None, status)
+
+    def fault(self, why: str) -> Decision:
+        """A failed tick: count it, keep ``why``, brake."""
+        self.faults += 1
+        self.last_fault = why[:200]
+        return self.braked(FAULT)
+
+
+class LeaderRole(_Braking):
+    """A leader: inputs from its profile of ``t``; a profile that fails brakes the robot."""
+
+    def __init__(self, robot: cfg.Robot, dt: float) -> None:
+        self.robot, self.dt = robot, dt
+        self.profile = robot.profile()
+        self.u = (0.0, 0.0)
+        self.faults, self.last_fault = 0, ""
+
+    def tick(self, t: float, pose: Pose) -> Decision:
+        try:
+            self.u = self.profile(t)
+        except Exception as exc:  # noqa: BLE001 - a profile that fails must not stop the robot
+            return self.fault(f"profile at t = {t:.3f} s: {type(exc).__name__}: {exc}")
+        return Decision(self.u, None, "ok")
+
+
+class FollowerRole(_Braking):
     """A follower: its brain, one inbox per leader, its link and limit settings.
 
     Parameters
@@ -72,13 +110,15 @@ class FollowerRole:
         self.robot, self.dt, self.d = robot, config.dt, config.d
         self.brain = build_follower(robot, config.d, config.dt,
                                     np.random.default_rng([config.seed, index]))
+        bounds = Bounds.from_config(config)
         self.inboxes = [
             LeaderInbox(config.name, lid, Impairment.from_link(robot.link,
                                                                link_rng(config.seed, index, j)),
-                        clock)
+                        clock, bounds)
             for j, lid in enumerate(config.leaders_of(robot))
         ]
         self.u = (0.0, 0.0)
+        self.faults, self.last_fault = 0, ""
 
     def _views(self, t: float) -> tuple[list[LeaderView], str | None]:
         views, trouble = [], None
@@ -101,34 +141,43 @@ class FollowerRole:
 
     def tick(self, t: float, pose: Pose) -> Decision:
         """This tick's inputs from the follower's true ``pose`` and its leaders' data."""
-        views, trouble = self._views(t)
-        if trouble is not None:
-            self.u = brake(self.u, self.robot.limits, self.dt)
-            estimator = getattr(self.brain, "estimator", None)
-            if estimator is not None:
-                estimator.applied(*self.u)
-            return Decision(self.u, None, trouble)
-        brain = self.brain
-        cmd = brain.tick(pose, (views[0], views[1]) if isinstance(brain, LLFollower)
-                         else views[0])
+        try:
+            views, trouble = self._views(t)
+            if trouble is not None:
+                return self._hold(self.braked(trouble))
+            brain = self.brain
+            cmd = brain.tick(pose, (views[0], views[1]) if isinstance(brain, LLFollower)
+                             else views[0])
+        except Exception as exc:  # noqa: BLE001 - see the module docstring
+            return self._hold(self.fault(f"tick at t = {t:.3f} s: {type(exc).__name__}: {exc}"))
         self.u = (cmd.v, cmd.w)
         return Decision(self.u, cmd, cmd.status)
+
+    def _hold(self, decision: Decision) -> Decision:
+        """Tell the estimator what was applied while the brain did not run."""
+        estimator = getattr(self.brain, "estimator", None)
+        if estimator is not None:
+            try:
+                estimator.applied(*decision.u)
+            except Exception as exc:  # noqa: BLE001
+                self.last_fault = f"estimator: {type(exc).__name__}: {exc}"[:200]
+        return decision
 
 
 def telemetry(
     formation: str, robot: str, seq: int, t: float, decision: Decision,
-    inboxes: list[LeaderInbox], loop_hz: float, missed: int,
+    inboxes: list[LeaderInbox], loop_hz: float, missed: int, faults: int = 0,
 ) -> Telemetry:
     """The telemetry message of a follower's tick (robot process and simulator alike)."""
     links = {box.leader: box.stats(t) for box in inboxes}
     cmd = decision.command
     if cmd is None:
         return Telemetry(formation, robot, seq, t, decision.status, None, None, decision.u,
-                         decision.u, False, links, loop_hz, missed)
+                         decision.u, False, links, loop_hz, missed, faults)
     finite = math.isfinite(cmd.v_cmd) and math.isfinite(cmd.w_cmd)
     return Telemetry(
         formation, robot, seq, t, decision.status, tuple(cmd.errors),
         None if cmd.estimate is None else tuple(cmd.estimate),
         (cmd.v_cmd, cmd.w_cmd) if finite else (0.0, 0.0), decision.u, cmd.saturated, links,
-        loop_hz, missed,
+        loop_hz, missed, faults,
     )

@@ -6,8 +6,8 @@ JSON messages through :class:`~swarm.record.writer.RunWriter`:
 
 - ``swarm/<f>/<robot>/state`` -> channel of the same topic, schema ``swarm.State``;
 - ``swarm/<f>/<robot>/telemetry`` -> schema ``swarm.Telemetry``;
-- liveliness tokens ``swarm/<f>/<robot>/alive`` appearing / vanishing, and payloads that fail
-  to decode -> ``swarm.Event`` on ``swarm/<f>/events``.
+- liveliness tokens ``swarm/<f>/<robot>/alive`` appearing / vanishing, and payloads refused
+  (throttled: :mod:`swarm.record.admission`) -> ``swarm.Event`` on ``swarm/<f>/events``.
 
 Log time is the receive time (ns since the Unix epoch, made non-decreasing in file order);
 publish time is ``epoch_ns + t * 1e9`` from the sender's stamp ``t`` (events: receive time).
@@ -28,15 +28,19 @@ import zenoh
 
 from swarm import config as cfg
 from swarm.net import keys
+from swarm.net.bounds import Bounds, epoch_problem
 from swarm.net.messages import WireError, decode_start, decode_state, decode_telemetry
 from swarm.net.session import StopFlag
 from swarm.record import schemas
+from swarm.record.admission import PERIOD_NS, Names, Seen, Throttle
 from swarm.record.foxglove import FoxgloveTap
 from swarm.record.writer import RunWriter
 
 log = logging.getLogger("swarm.record")
 
 DETAIL_MAX = 200
+MAX_IGNORED = 100  # distinct ignored keys told apart in RecordStats
+LIVELINESS_PER_S = 5  # liveliness events per robot per second; more are counted
 _DATA, _ALIVE, _GONE = 0, 1, 2
 
 
@@ -55,14 +59,18 @@ class RecordStats:
     """What :func:`record` wrote.
 
     ``counts``: messages written per topic (the events topic included); ``rejected``: payloads
-    refused by the wire decoders (each also an ``"rejected"`` event); ``events``: events
-    written; ``ignored``: samples on formation keys that are neither state nor telemetry (not
-    recorded); ``overflow``: samples lost because the receive queue was full.
+    refused (undecodable, implausible, or for a robot not in the formation; reported as
+    throttled ``"rejected"`` events); ``duplicates``: copies of a ``(robot, kind, seq)`` already
+    recorded (not written, no event); ``events``: events written; ``ignored``: samples on
+    formation keys that are neither state nor telemetry (not recorded; at most
+    :data:`MAX_IGNORED` keys are told apart); ``overflow``: samples lost because the receive
+    queue was full.
     """
 
     path: str
     counts: dict[str, int] = field(default_factory=dict)
     rejected: int = 0
+    duplicates: int = 0
     events: int = 0
     ignored: dict[str, int] = field(default_factory=dict)
     overflow: int = 0
@@ -72,6 +80,11 @@ class RecordStats:
     def total(self) -> int:
         """Messages written, all topics."""
         return sum(self.counts.values())
+
+    def ignore(self, key: str) -> None:
+        if key not in self.ignored and len(self.ignored) >= MAX_IGNORED:
+            key = "(other keys)"
+        self.ignored[key] = self.ignored.get(key, 0) + 1
 
 
 class _Inbox:
@@ -101,7 +114,13 @@ class _Inbox:
 
 
 class _Sink:
-    """Decodes queued samples and writes them."""
+    """Decodes queued samples, admits them (:mod:`swarm.record.admission`) and writes them.
+
+    Admission: the payload's form (:mod:`swarm.net.messages`), its plausibility
+    (:class:`swarm.net.bounds.Bounds` of the recorded config, or the default bounds without
+    one; stamps are checked against the receive time once the run's epoch is known), one copy
+    per ``(robot, kind, seq)``, and robots of the formation only (when the config is known).
+    """
 
     def __init__(
         self, writer: RunWriter, formation: str, epoch_ns: int, stats: RecordStats,
@@ -109,14 +128,22 @@ class _Sink:
     ):
         self.writer = writer
         self.config_text = config_text
-        self.tap = FoxgloveTap(_config_or_none(config_text),
+        config = _config_or_none(config_text)
+        self.tap = FoxgloveTap(config,
                                lambda topic, name, obj, ns: writer.write(topic, name, obj, ns, ns))
+        self.bounds = Bounds.from_config(config) if config is not None else Bounds()
+        self.names = Names({r.id for r in config.robots} if config is not None else None)
+        self.throttle = Throttle(lambda ns, robot, detail: self._event(ns, robot, "rejected",
+                                                                        detail))
+        self.lively = Throttle(self._flapping, period_ns=PERIOD_NS // LIVELINESS_PER_S,
+                               keep_last=True)
+        self.seen: dict[tuple[str, str], Seen] = {}
         self.formation = formation
         self.epoch_ns = int(epoch_ns)
         self.stats = stats
         self.events = events_topic(formation)
         self._last_log = 0
-        self._warned: set[str] = set()
+        self._warned = -PERIOD_NS
 
     def _event(self, log_ns: int, robot: str, event: str, detail: str = "") -> None:
         ev = {
@@ -126,54 +153,95 @@ class _Sink:
         self.writer.write(self.events, schemas.EVENT, ev, log_ns, log_ns)
         self.stats.events += 1
 
-    def _start(self, payload: bytes) -> None:
-        """The run's start signal: adopt its epoch (once) and record it in the metadata."""
+    def _flapping(self, log_ns: int, robot: str, detail: str) -> None:
+        if detail in ("alive", "gone"):
+            self._event(log_ns, robot, detail)
+        else:  # the throttle's count of suppressed changes
+            self._event(log_ns, robot, "rejected", f"liveliness: {detail}")
+
+    def _refuse(self, log_ns: int, robot: str, key: str, reason: str) -> None:
+        self.stats.rejected += 1
+        if log_ns - self._warned >= PERIOD_NS:  # the log, like the events, is throttled
+            self._warned = log_ns
+            log.warning("rejected payload on %s: %s (more in the recording's events)",
+                        key[:DETAIL_MAX], reason[:DETAIL_MAX])
+        self.throttle.refuse(log_ns, robot, reason)
+
+    def _start(self, log_ns: int, payload: bytes) -> None:
+        """The run's start signal: adopt its epoch (the first plausible one) in the metadata."""
         try:
             start = decode_start(payload, self.formation)
-        except WireError:
-            self.stats.rejected += 1
+        except WireError as exc:
+            self._refuse(log_ns, "", "start", f"start: {exc}")
             return
-        epoch_ns = int(round(start.epoch * 1e9))
-        if epoch_ns != self.epoch_ns:
-            self.epoch_ns = epoch_ns
-            self.writer.write_meta(self.formation, self.config_text, epoch_ns)
+        why = epoch_problem(start.epoch, log_ns / 1e9)
+        if why is not None:
+            self._refuse(log_ns, "", "start", f"start: {why}")
+            return
+        if self.epoch_ns:
+            return  # robots also keep the first epoch they took; repeats change nothing
+        self.epoch_ns = int(round(start.epoch * 1e9))
+        self.writer.write_meta(self.formation, self.config_text, self.epoch_ns)
+
+    def _liveliness(self, log_ns: int, kind: int, key: str) -> None:
+        if key == keys.recorder_alive_key(self.formation):  # our own token
+            return
+        parsed = keys.parse(key)
+        robot = self.names.source(parsed[1]) if parsed is not None else ""
+        if not robot:
+            self.stats.ignore(key)
+            return
+        self.lively.refuse(log_ns, robot, "alive" if kind == _ALIVE else "gone")
 
     def handle(self, recv_ns: int, kind: int, key: str, payload: bytes) -> None:
         log_ns = self._last_log = max(recv_ns, self._last_log)
-        parsed = keys.parse(key)
         if kind != _DATA:
-            robot = parsed[1] if parsed is not None else key
-            if key != keys.recorder_alive_key(self.formation):  # not our own token
-                self._event(log_ns, robot, "alive" if kind == _ALIVE else "gone")
+            self._liveliness(log_ns, kind, key)
             return
         if key == keys.start_key(self.formation):
-            self._start(payload)
+            self._start(log_ns, payload)
             return
+        parsed = keys.parse(key)
         if parsed is None or parsed[0] != self.formation or parsed[2] not in (
             "state", "telemetry"
         ):
-            self.stats.ignored[key] = self.stats.ignored.get(key, 0) + 1
+            self.stats.ignore(key)
             return
         _, robot, what = parsed
+        source = self.names.source(robot)
+        if not source:
+            self._refuse(log_ns, "", key, f"{what} of {robot[:DETAIL_MAX]!r}, not a robot of "
+                         "the formation")
+            return
+        now = (recv_ns - self.epoch_ns) / 1e9 if self.epoch_ns else None
         try:
             if what == "state":
                 msg: Any = decode_state(payload, self.formation, robot)
-                name = schemas.STATE
+                name, why = schemas.STATE, self.bounds.state(msg, now)
             else:
                 msg = decode_telemetry(payload, self.formation, robot)
-                name = schemas.TELEMETRY
+                name, why = schemas.TELEMETRY, self.bounds.telemetry(msg, now)
         except WireError as exc:
-            self.stats.rejected += 1
-            reason = str(exc)
-            if key not in self._warned:
-                self._warned.add(key)
-                log.warning("rejected payload on %s: %s", key, reason[:DETAIL_MAX])
-            self._event(log_ns, robot, "rejected", f"{what}: {reason}")
+            why = str(exc)
+        if why is not None:
+            self._refuse(log_ns, source, key, f"{what}: {why}")
             return
-        publish_ns = self.epoch_ns + round(msg.t * 1e9)
+        if not self.seen.setdefault((source, what), Seen()).admit(msg.seq):
+            self.stats.duplicates += 1
+            return
+        publish_ns = max(0, self.epoch_ns + round(msg.t * 1e9))
         self.writer.write(key, name, msgspec.to_builtins(msg), log_ns, publish_ns)
         if what == "state":
             self.tap.on_state(robot, msg.t, msg.x, msg.y, msg.theta, log_ns)
+
+    def tick(self, now_ns: int | None = None, final: bool = False) -> None:
+        """Report the refusals counted since the last event (regularly, and at the end).
+
+        ``now_ns``: the receive clock (ns since the Unix epoch; the wall clock by default).
+        """
+        now = self._last_log = max(time.time_ns() if now_ns is None else now_ns, self._last_log)
+        self.throttle.flush(now, final)
+        self.lively.flush(now, final)
 
 
 def _config_or_none(text: str | None):
@@ -195,8 +263,9 @@ def record(
     """Record ``swarm/<formation>/**`` and its liveliness tokens into the MCAP file ``path``.
 
     Runs until ``stop`` is set, then undeclares its subscribers, writes what was still queued
-    and closes the file (summary and footer). Undecodable payloads are counted and recorded as
-    events, never raised. At most ``flush_every`` s of data is lost if the process is killed.
+    and closes the file (summary and footer). Refused payloads are counted and reported as
+    throttled events, never raised; copies of a message already recorded are dropped. At most
+    ``flush_every`` s of data is lost if the process is killed.
 
     Parameters
     ----------
@@ -253,6 +322,7 @@ def record(
             try:
                 while not stop.is_set():
                     drain(tick)
+                    sink.tick()
                     writer.poll()
             finally:
                 token.undeclare()
@@ -260,6 +330,7 @@ def record(
         finally:
             sub.undeclare()
         drain(None, batch=None)
+        sink.tick(final=True)
         stats.counts = dict(writer.counts)
     stats.overflow = inbox.overflow
     stats.duration = time.monotonic() - t0

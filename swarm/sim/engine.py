@@ -89,7 +89,7 @@ def simulate(
     dt, d = config.dt, config.d
     order = [config.robot(rid) for rid in config.topological_order()]
     clock = _SimClock()
-    roles = {r.id: LeaderRole(r) if r.leader is not None else FollowerRole(config, r, clock)
+    roles = {r.id: LeaderRole(r, dt) if r.leader is not None else FollowerRole(config, r, clock)
              for r in order}
     # Each leader's state goes into the inbox its followers keep for it (latency, jitter and
     # loss applied there, on simulated time).

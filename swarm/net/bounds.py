@@ -1,0 +1,129 @@
+"""Plausibility of a well-formed message: what a receiver accepts as physically meaningful.
+
+:mod:`swarm.net.messages` checks a payload's form (schema, finite numbers, sizes). A message
+can have the right form and still be impossible, and one impossible message used to be
+enough to kill a process or lock a robot out (a stamp of ``-1e308`` s, an epoch a year away).
+This module states the bounds every receiver applies (robots, the recorder, robots waiting for
+the start); a message outside them is refused and counted, never raised.
+
+Bounds, with ``now`` the receiver's run time (s since the run's epoch, its own clock):
+
+- a stamp ``t`` lies in ``[now - PAST, now + FUTURE]``: data older than ``PAST`` is of no use
+  to a controller (``stale_after`` is far shorter), and ``FUTURE`` is the clock offset between
+  machines that a deployment may have (see docs/security.md);
+- a state's sequence number is at most ``t * rate + SLACK`` (it counts ticks, one per period
+  from ``t = 0``; :mod:`swarm.net.sequence` bounds the jumps between samples);
+- positions within :data:`POSITION` m of the origin; speeds within the robot's own
+  ``[robots.limits]`` (a follower publishes its saturated inputs), or within :data:`SPEED` m/s
+  and :data:`TURN` rad/s when the robot has none (no differential-drive robot goes faster);
+- a start epoch lies in ``[wall - EPOCH_PAST, wall + EPOCH_FUTURE]`` of the receiver's wall
+  clock: a run starts within seconds of its start signal, so a forged epoch can delay a run by
+  ``EPOCH_FUTURE`` at most, never freeze it or end it at once.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+from swarm.net.messages import State, Telemetry
+from swarm.net.sequence import SLACK
+
+if TYPE_CHECKING:
+    from swarm.config import Config
+
+PAST = 5.0  # s
+FUTURE = 0.5  # s
+EPOCH_PAST = 5.0  # s
+EPOCH_FUTURE = 10.0  # s
+POSITION = 1e5  # m
+SPEED = 100.0  # m/s
+TURN = 1000.0  # rad/s
+NUMBER = 1e6  # bound of telemetry's errors, estimates and inputs (m, rad, m/s, rad/s)
+LATEST_STAMP = 1e7  # s (115 days): a stamp beyond is implausible even with no clock to compare
+
+
+def _ceiling(limit: float, default: float) -> float:
+    # A robot's own saturated inputs are exactly at its limit: allow rounding.
+    return limit * (1 + 1e-9) + 1e-12 if math.isfinite(limit) else default
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """The bounds a receiver applies to a formation's messages.
+
+    Parameters
+    ----------
+    rate : float, optional
+        The formation's control rate (Hz). Without it (a recorder given no config), sequence
+        numbers are not checked against stamps.
+    speeds : dict of str to (float, float)
+        Per robot id, the largest ``|v|`` (m/s) and ``|omega|`` (rad/s) accepted; robots not
+        listed get ``(SPEED, TURN)``.
+    """
+
+    rate: float | None = None
+    speeds: dict[str, tuple[float, float]] = field(default_factory=dict)
+    past: float = PAST
+    future: float = FUTURE
+
+    @classmethod
+    def from_config(cls, config: Config) -> Bounds:
+        """Bounds of ``config``'s formation: its rate and each robot's limits."""
+        speeds = {r.id: (_ceiling(r.limits.v_max, SPEED), _ceiling(r.limits.omega_max, TURN))
+                  if r.limits is not None else (SPEED, TURN) for r in config.robots}
+        return cls(rate=config.rate, speeds=speeds)
+
+    def stamp(self, t: float, now: float | None) -> str | None:
+        """Why the stamp ``t`` (s) is implausible at run time ``now`` (None: unknown), or None."""
+        if now is None or not math.isfinite(now):
+            if not -self.future <= t <= LATEST_STAMP:
+                return f"stamp t = {t:.6g} s outside [{-self.future:g}, {LATEST_STAMP:g}] s"
+            return None
+        if t < now - self.past:
+            return f"stamp t = {t:.6g} s is more than {self.past:g} s old (now {now:.3f} s)"
+        if t > now + self.future:
+            return f"stamp t = {t:.6g} s is more than {self.future:g} s ahead (now {now:.3f} s)"
+        return None
+
+    def _timing(self, seq: int, t: float, now: float | None) -> str | None:
+        why = self.stamp(t, now)
+        if why is None and self.rate is not None and seq > max(t, 0.0) * self.rate + SLACK:
+            why = f"sequence {seq} is impossible at t = {t:.3f} s and {self.rate:g} Hz"
+        return why
+
+    def state(self, msg: State, now: float | None) -> str | None:
+        """Why the state ``msg`` is implausible at run time ``now``, or None if it is not."""
+        why = self._timing(msg.seq, msg.t, now)
+        if why is not None:
+            return why
+        if abs(msg.x) > POSITION or abs(msg.y) > POSITION:
+            return f"position ({msg.x:.6g}, {msg.y:.6g}) m beyond {POSITION:g} m"
+        if not -math.pi - 1e-9 <= msg.theta <= math.pi + 1e-9:
+            return f"heading {msg.theta:.6g} rad outside [-pi, pi]"
+        v_max, w_max = self.speeds.get(msg.robot, (SPEED, TURN))
+        if abs(msg.v) > v_max:
+            return f"speed v = {msg.v:.6g} m/s beyond {v_max:g} m/s"
+        if abs(msg.omega) > w_max:
+            return f"turn rate omega = {msg.omega:.6g} rad/s beyond {w_max:g} rad/s"
+        return None
+
+    def telemetry(self, msg: Telemetry, now: float | None) -> str | None:
+        """Why the telemetry ``msg`` is implausible at run time ``now``, or None."""
+        why = self._timing(msg.seq, msg.t, now)
+        if why is not None:
+            return why
+        for name in ("errors", "estimate", "command", "applied"):
+            value = getattr(msg, name)
+            if value is not None and any(abs(x) > NUMBER for x in value):
+                return f"{name} {value!r} beyond {NUMBER:g}"
+        return None
+
+
+def epoch_problem(epoch: float, wall: float) -> str | None:
+    """Why a start ``epoch`` (Unix s) is implausible at wall-clock time ``wall``, or None."""
+    if not math.isfinite(epoch) or not wall - EPOCH_PAST <= epoch <= wall + EPOCH_FUTURE:
+        return (f"epoch {epoch!r} is not within [-{EPOCH_PAST:g}, +{EPOCH_FUTURE:g}] s of "
+                f"this machine's clock ({wall:.3f})")
+    return None

@@ -1,0 +1,77 @@
+"""Sequence guard of one sender's stream: newest first, and never locked out by a forger.
+
+A receiver keeps only samples that advance the sender's sequence number (replays and reordered
+samples are refused). That rule alone lets one forged sample with a huge sequence number lock
+the real sender out for the rest of the run, so admission is also bounded by time: a robot's
+sequence number counts its ticks, and its ticks are at least one control period ``dt`` apart
+in run time, so between two of its samples
+
+    seq_b - seq_a <= (t_b - t_a) / dt + SLACK.
+
+A sample that breaks this is refused however new it claims to be. And a stream that the guard
+keeps refusing, but which is consistent in itself (:data:`RESYNC` samples in a row, each one
+sequence number and at least one period after the last), is a sender that restarted or was
+locked out by someone else's sample: the guard resynchronises on it and bumps
+:attr:`SequenceGuard.generation`, so consumers drop what they kept of the old stream.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+SLACK = 2  # sequence numbers: rounding of tick times to slots, a tick exactly on a boundary
+RESYNC = 3  # consistent refused samples in a row that replace the stream being followed
+
+
+@dataclass
+class _Mark:
+    seq: int
+    t: float
+
+
+class SequenceGuard:
+    """Admits samples ``(seq, t)`` of one sender that are newer and plausible.
+
+    Parameters
+    ----------
+    dt : float, optional
+        The sender's control period (s). Without it, sequence jumps are not bounded by time
+        (the simulator's trusted path) and only "newer than the last" is checked.
+    """
+
+    def __init__(self, dt: float | None = None) -> None:
+        self.dt = dt
+        self.last: _Mark | None = None
+        self.generation = 0
+        self._run: list[_Mark] = []
+
+    def _follows(self, a: _Mark, seq: int, t: float) -> bool:
+        """Whether ``(seq, t)`` can come after ``a`` from the same sender."""
+        if seq <= a.seq:
+            return False
+        if self.dt is None:
+            return True
+        return t > a.t and seq - a.seq <= (t - a.t) / self.dt + SLACK
+
+    def admit(self, seq: int, t: float = 0.0) -> bool:
+        """True if the sample ``(seq, t)`` (t in s) is accepted as the sender's newest."""
+        if self.last is None or self._follows(self.last, seq, t):
+            self.last = _Mark(seq, t)
+            self._run.clear()
+            return True
+        if self._run and not (seq == self._run[-1].seq + 1 and self._follows(self._run[-1],
+                                                                            seq, t)):
+            self._run.clear()
+        self._run.append(_Mark(seq, t))
+        if len(self._run) >= RESYNC:
+            self.last = self._run[-1]
+            self._run.clear()
+            self.generation += 1
+            return True
+        return False
+
+    def reset(self) -> None:
+        """Forget the stream (its sender restarted: a new liveliness token)."""
+        self.last = None
+        self._run.clear()
+        self.generation += 1

@@ -1,0 +1,283 @@
+"""Hostile input, without a network: bounds, the sequence guard, and 10,000 fuzzed payloads
+through a follower's inbox and tick and through the recorder's admission.
+
+The same payloads go through a live router to real processes in tests/test_hostile_live.py.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from swarm import config as cfg
+from swarm.net.bounds import EPOCH_FUTURE, Bounds, epoch_problem
+from swarm.net.messages import MAX_PAYLOAD, State, WireError, decode_start, decode_state, encode
+from swarm.net.sequence import RESYNC, SequenceGuard
+from swarm.node.role import FAULT, FollowerRole, LeaderRole
+from swarm.record.admission import Names, Seen, Throttle
+from swarm.record.recorder import RecordStats, _Sink
+from swarm.record.writer import RunWriter
+from tests.hostile import start_payloads, state_payloads, telemetry_payloads
+from tests.test_node_inprocess import PAIR
+
+RATE = 100.0
+DT = 1 / RATE
+
+
+def _pair(**limits: float) -> cfg.Config:
+    c = cfg.parse_config(PAIR.format(duration=30.0), "pair.toml")
+    if limits:
+        c = cfg.with_robot(c, "r2", limits=cfg.Limits(**limits))
+    return c
+
+
+class Clock:
+    t = 0.0
+
+    def now(self) -> float:
+        return self.t
+
+
+def _state(seq: int, t: float, robot: str = "r1", **kw: float) -> State:
+    fields = dict(x=0.6 * t, y=0.0, theta=0.0, v=0.6, omega=0.0) | kw
+    return State("pair", robot, seq, t, **fields)
+
+
+# -- bounds ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("t, why", [
+    (-1e308, "old"), (1e12, "ahead"), (4.0 - 5.01, "old"), (4.0 + 0.51, "ahead")])
+def test_stamps_far_from_the_receivers_clock_are_refused(t, why):
+    assert why in Bounds(rate=RATE).state(_state(0, t), now=4.0)
+
+
+def test_a_real_state_passes_and_each_bound_names_its_field():
+    b = Bounds.from_config(_pair(v_max=1.0, omega_max=2.0))  # r2's limits
+    assert b.state(_state(400, 4.0), now=4.0) is None
+    assert b.state(_state(400, 4.0), now=None) is None  # no clock: only absolute bounds
+    assert "sequence" in b.state(_state(2**62, 4.0), now=4.0)
+    assert "position" in b.state(_state(400, 4.0, x=2e5), now=4.0)
+    assert "heading" in b.state(_state(400, 4.0, theta=7.0), now=4.0)
+    assert "speed v" in b.state(_state(400, 4.0, "r2", v=1.5), now=4.0)
+    assert "omega" in b.state(_state(400, 4.0, "r2", omega=-2.5), now=4.0)
+    assert b.state(_state(400, 4.0, "r2", v=1.0, omega=-2.0), now=4.0) is None  # at limits
+    assert b.state(_state(400, 4.0, v=99.0, omega=999.0), now=4.0) is None  # r1: defaults
+    assert "speed v" in b.state(_state(400, 4.0, v=101.0), now=4.0)
+    assert "outside" in b.state(_state(0, 1e8), now=None)
+
+
+def test_wire_form_refuses_huge_numbers_sequences_strings_and_payloads():
+    good = _state(3, 1.0)
+    for bad in (_state(3, 1.0, x=1e10), _state(3, -1e308), _state(3, 1.0, v=math.nan)):
+        with pytest.raises(WireError, match="non-finite or out-of-range"):
+            decode_state(encode(bad), "pair", "r1")
+    import msgspec
+
+    obj = msgspec.to_builtins(good)
+    for field, value in (("seq", 2**64 - 1), ("seq", 2**63), ("robot", "r" * 65)):
+        with pytest.raises(WireError, match="undecodable"):
+            decode_state(msgspec.msgpack.encode(obj | {field: value}), "pair", "r1")
+    with pytest.raises(WireError, match="exceeds"):
+        decode_state(b"\x00" * (MAX_PAYLOAD + 1), "pair", "r1")
+    assert decode_state(encode(good), "pair", "r1") == good
+
+
+@pytest.mark.parametrize("offset", [-1e6, -5.1, EPOCH_FUTURE + 0.1, 3600.0, math.nan, 1e300])
+def test_epochs_far_from_the_wall_clock_are_refused(offset):
+    assert epoch_problem(1.7e9 + offset, 1.7e9) is not None
+
+
+def test_epochs_near_the_wall_clock_are_taken():
+    for offset in (-4.9, 0.0, 0.5, EPOCH_FUTURE - 0.1):
+        assert epoch_problem(1.7e9 + offset, 1.7e9) is None
+
+
+def test_start_signals_of_any_form_decode_or_raise_wire_error():
+    rng = np.random.default_rng(3)
+    for payload in start_payloads(rng, "pair", 1.7e9, 2000):
+        try:
+            start = decode_start(payload, "pair")
+        except WireError:
+            continue
+        assert epoch_problem(start.epoch, 1.7e9) is not None  # none is near the clock
+
+
+# -- the sequence guard ---------------------------------------------------------------------------
+
+
+def test_guard_takes_a_stream_with_gaps_and_refuses_replays():
+    g = SequenceGuard(DT)
+    assert all(g.admit(k, k * DT) for k in range(10))
+    assert not g.admit(5, 0.05) and not g.admit(9, 0.09)
+    assert g.admit(500, 5.0)  # 4.9 s of loss: 490 periods
+    assert g.generation == 0
+
+
+def test_guard_refuses_jumps_larger_than_the_time_allows():
+    g = SequenceGuard(DT)
+    g.admit(10, 0.10)
+    assert not g.admit(10 + 100, 0.11)  # 100 ticks in 10 ms
+    assert not g.admit(11, 0.10)  # not later in time
+
+
+def test_one_forged_sample_cannot_lock_the_real_leader_out():
+    g = SequenceGuard(DT)
+    for k in range(100):
+        assert g.admit(k, k * DT)
+    assert g.admit(150, 100 * DT + 0.5)  # plausible for its stamp: admitted once
+    took = [g.admit(k, k * DT) for k in range(100, 100 + RESYNC + 5)]
+    assert took == [False] * (RESYNC - 1) + [True] * 6  # back on the real stream
+    assert g.generation == 1
+
+
+# -- a follower's inbox and tick under fuzz -------------------------------------------------------
+
+
+def test_10000_hostile_payloads_never_raise_out_of_an_inbox_or_a_tick():
+    config = _pair()
+    clock = Clock()
+    role = FollowerRole(config, config.robot("r2"), clock)
+    box = role.inboxes[0]
+    rng = np.random.default_rng(11)
+    leader = LeaderRole(config.robot("r1"), DT)
+    sent = 0
+    k = 0
+    for _block in range(100):
+        for _ in range(20):  # 20 real ticks, then 100 hostile payloads
+            clock.t = k * DT
+            box.on_payload(encode(_state(k, clock.t, v=leader.tick(clock.t, None).u[0])))
+            d = role.tick(clock.t, role_pose(k))
+            assert all(math.isfinite(x) for x in d.u)
+            k += 1
+        base = _state(k, clock.t)
+        for payload in state_payloads(rng, base, 100):
+            box.on_payload(payload)  # never raises (the test fails if it does)
+            sent += 1
+        clock.t = k * DT
+        d = role.tick(clock.t, role_pose(k))
+        assert all(math.isfinite(x) for x in d.u)
+    assert sent == 10_000
+    assert box.rejected >= 0.9 * sent
+    for _ in range(RESYNC + 2):  # the real leader is followed again at once
+        clock.t = k * DT
+        box.on_payload(encode(_state(k, clock.t)))
+        d = role.tick(clock.t, role_pose(k))
+        k += 1
+    assert d.status == "ok" and box.newest.state.seq == k - 1
+
+
+def role_pose(k: int):
+    from swarm.model.unicycle import Pose
+
+    return Pose(0.6 * k * DT - 1.0, 0.0, 0.0)
+
+
+def test_a_tick_that_raises_brakes_and_is_counted():
+    config = _pair()
+    clock = Clock()
+    role = FollowerRole(config, config.robot("r2"), clock)
+    box = role.inboxes[0]
+    for k in range(50):
+        clock.t = k * DT
+        box.on_payload(encode(_state(k, clock.t)))
+        d = role.tick(clock.t, role_pose(k))
+    u_before = d.u
+
+    def broken(*_a, **_k):
+        raise ZeroDivisionError("injected")
+
+    role.brain.tick = broken
+    clock.t = 50 * DT
+    box.on_payload(encode(_state(50, clock.t)))
+    d = role.tick(clock.t, role_pose(50))
+    assert d.status == FAULT and role.faults == 1 and "injected" in role.last_fault
+    assert abs(d.u[0]) <= abs(u_before[0]) and abs(d.u[1]) <= abs(u_before[1])
+
+
+# -- the recorder's admission ---------------------------------------------------------------------
+
+
+def test_seen_keeps_one_copy_per_sequence_number():
+    s = Seen(window=100)
+    assert [s.admit(q) for q in (1, 2, 2, 1, 3)] == [True, True, False, False, True]
+    assert s.admit(1000) and not s.admit(3)  # fell out of the window behind the newest
+    assert all(s.admit(q) for q in range(1001, 1500))
+    assert len(s._seqs) <= 200
+
+
+def test_throttle_writes_one_event_per_second_per_source():
+    events = []
+    th = Throttle(lambda ns, src, detail: events.append((ns, src, detail)))
+    for i in range(10_000):  # 10 kHz for 1 s, from one source
+        th.refuse(i * 100_000, "r1", f"reason {i % 2}")
+    th.refuse(1_000_000_001, "r1", "again")
+    th.flush(3_000_000_000, final=True)
+    assert len(events) == 3
+    assert events[1][2].startswith("9999 more refused") and "reason 1" in events[1][2]
+
+
+def test_names_bound_made_up_robots():
+    assert Names({"r1"}).source("evil") == ""
+    n = Names(None, cap=3)
+    assert [n.source(x) for x in "abcda"] == ["a", "b", "c", "", "a"]
+
+
+def test_recorder_admits_each_real_message_once_and_survives_10000_hostile_ones(tmp_path):
+    config_text = PAIR.format(duration=30.0)
+    out = tmp_path / "run.mcap"
+    stats = RecordStats(str(out))
+    rng = np.random.default_rng(5)
+    epoch_ns = 1_700_000_000 * 10**9
+    from swarm.node.role import telemetry as make_telemetry
+
+    with RunWriter(out, fsync=False) as w:
+        sink = _Sink(w, "pair", epoch_ns, stats, config_text)
+        config = _pair()
+        role = FollowerRole(config, config.robot("r2"), Clock())
+        tel = make_telemetry("pair", "r2", 0, 0.0, role.tick(0.0, role_pose(0)), role.inboxes,
+                             100.0, 0)
+        n_hostile = 0
+        for k in range(200):
+            t = k * DT
+            ns = epoch_ns + int(t * 1e9) + 1000
+            state = encode(_state(k, t))
+            for _ in range(3):  # every real state three times: one is kept
+                sink.handle(ns, 0, "swarm/pair/r1/state", state)
+            # Derived from a state 30 s old: no mutation of it is plausible (a plausible forgery
+            # is recorded like the real thing; only authentication keeps it out).
+            batches = (state_payloads(rng, _state(k, t - 30.0), 20),
+                       telemetry_payloads(rng, msgspec_replace(tel, seq=k, t=t), 20),
+                       start_payloads(rng, "pair", ns / 1e9, 10))
+            for key, payloads in zip(("swarm/pair/r1/state", "swarm/pair/r2/telemetry",
+                                      "swarm/pair/start"), batches, strict=True):
+                for p in payloads:
+                    sink.handle(ns, 0, key, p)
+                    n_hostile += 1
+            sink.handle(ns, 0, f"swarm/pair/x{k}/state", state)  # a made-up robot
+            n_hostile += 1
+            sink.tick(ns)
+        sink.tick(ns, final=True)
+    assert n_hostile == 10_200
+    topics: dict[str, list] = {}
+    with open(out, "rb") as f:  # read back with the mcap library itself
+        for _, channel, message in make_reader(f, validate_crcs=True).iter_messages():
+            topics.setdefault(channel.topic, []).append(json.loads(message.data))
+    seqs = [m["seq"] for m in topics["swarm/pair/r1/state"]]
+    assert seqs == list(range(200))  # each real state once, nothing forged
+    assert stats.duplicates >= 2 * 200
+    assert {t for t in topics if t.startswith("swarm/pair/")} <= {
+        "swarm/pair/r1/state", "swarm/pair/r2/telemetry", "swarm/pair/events"}
+    # 2 s of recording: about one event per second per source plus its count, not one per
+    # payload.
+    assert stats.events == len(topics["swarm/pair/events"]) <= 20, stats.events
+
+
+def msgspec_replace(msg, **kw):
+    import msgspec
+
+    return msgspec.structs.replace(msg, **kw)
