@@ -105,7 +105,7 @@ def test_10000_hostile_payloads_kill_nothing_and_the_formation_holds(tmp_path):
                             100.0, 0)
             import msgspec
 
-            for burst in range(25):
+            for _burst in range(25):
                 t = time.time() - epoch
                 k = max(0, int(t * 100))
                 old = State("pair", "r1", k, t - 30.0, 0.6 * t, 0.0, 0.0, 0.6, 0.0)

@@ -1,0 +1,93 @@
+"""A 10 kHz flood of copies and garbage on a leader's key for 20 s, through a live router to
+real robot processes and the recorder: the follower keeps its loop and its formation, and the
+recording holds the real traffic plus a bounded event stream.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from swarm.net import keys
+from swarm.net.messages import Start, encode
+from swarm.net.session import free_port, open_session, zenoh_config
+from tests.test_hostile_live import Procs, _wait_alive
+from tests.test_node_inprocess import PAIR
+
+FLOOD_S = 20.0
+FLOOD_HZ = 10_000
+DURATION = FLOOD_S + 6.0
+
+
+@pytest.mark.slow
+def test_a_10_khz_flood_neither_slows_the_follower_nor_fills_the_recording(tmp_path):
+    config_file = tmp_path / "pair.toml"
+    config_file.write_text(PAIR.format(duration=DURATION))
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    procs = Procs(tmp_path)
+    rng = np.random.default_rng(10)
+    garbage = [rng.bytes(int(n)) for n in rng.integers(1, 120, 64)]
+    latest: list[bytes] = []
+    flood = 0
+    try:
+        procs.start("router", "router", "--listen", ep)
+        procs.start("recorder", "record", "--formation", "pair", "--connect", ep,
+                    "--out", str(tmp_path / "run.mcap"), "--config", str(config_file))
+        for rid in ("r1", "r2"):
+            procs.start(rid, "robot", str(config_file), "--id", rid, "--connect", ep)
+        with open_session(zenoh_config("client", connect=[ep])) as evil:
+            _wait_alive(evil, ["r1", "r2", ".recorder"])
+            sub = evil.declare_subscriber(keys.state_key("pair", "r1"),
+                                          lambda s: latest.append(s.payload.to_bytes()))
+            epoch = time.time() + 0.5
+            for _ in range(10):
+                evil.put(keys.start_key("pair"), encode(Start("pair", epoch)))
+                time.sleep(0.1)
+            pub = evil.declare_publisher(keys.state_key("pair", "r1"))
+            t0 = time.monotonic()
+            while (elapsed := time.monotonic() - t0) < FLOOD_S:
+                # Paced: as many as 10 kHz allows so far, half copies of the leader's newest
+                # real state, half garbage.
+                due = int(elapsed * FLOOD_HZ) - flood
+                for i in range(min(due, 200)):
+                    pub.put(latest[-1] if (i % 2 == 0 and latest) else garbage[i % 64])
+                    flood += 1
+                time.sleep(0.001)
+            sub.undeclare()
+            pub.undeclare()
+        codes = {rid: procs.procs[rid].wait(DURATION + 30) for rid in ("r1", "r2")}
+        time.sleep(0.5)
+        procs.procs["recorder"].terminate()
+        codes["recorder"] = procs.procs["recorder"].wait(15)
+    finally:
+        procs.stop()
+    rate = flood / FLOOD_S
+    print(f"flood: {flood} payloads in {FLOOD_S:g} s ({rate:.0f} Hz)")
+    assert rate >= 0.95 * FLOOD_HZ
+    assert codes == {"r1": 0, "r2": 0, "recorder": 0}, [procs.log(n) for n in codes]
+    topics: dict[str, list] = {}
+    with open(tmp_path / "run.mcap", "rb") as f:
+        for _, channel, message in make_reader(f, validate_crcs=True).iter_messages():
+            topics.setdefault(channel.topic, []).append(json.loads(message.data))
+    leader = topics["swarm/pair/r1/state"]
+    seqs = [m["seq"] for m in leader]
+    assert len(seqs) == len(set(seqs))  # no copy recorded
+    assert 0.95 * DURATION * 100 <= len(seqs) <= DURATION * 100 + 1  # the real ticks
+    events = topics.get("swarm/pair/events", [])
+    refused = [e for e in events if e["event"] == "rejected"]
+    print(f"recording: {len(leader)} leader states, {len(events)} events "
+          f"({len(refused)} of refusals)")
+    assert len(refused) <= 2 * (FLOOD_S + 2) * 2  # two sources at most, first + count per s
+    tel = topics["swarm/pair/r2/telemetry"]
+    during = [m for m in tel if 1.0 <= m["t"] <= FLOOD_S]
+    span = during[-1]["t"] - during[0]["t"]
+    hz = (len(during) - 1) / span
+    missed = during[-1]["missed"] - during[0]["missed"]
+    print(f"follower during the flood: {hz:.1f} Hz mean over {span:.1f} s, {missed} missed")
+    assert hz >= 99.0
+    tail = [m for m in tel if m["t"] > DURATION - 3 and m["errors"] is not None]
+    assert max(abs(e) for m in tail for e in m["errors"]) < 0.02
