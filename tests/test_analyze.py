@@ -133,7 +133,7 @@ def test_truncated_file_is_analysed_with_a_note(sim_recording, tmp_path):
     assert doc["duration"] < 60.0 and len(doc["links"]) == 4
 
 
-def test_corrupted_chunk_stops_reading_there(sim_recording, tmp_path):
+def test_corrupted_chunk_is_skipped_and_reading_goes_on(sim_recording, tmp_path):
     data = bytearray((sim_recording / "run.mcap").read_bytes())
     with open(sim_recording / "run.mcap", "rb") as f:
         chunks = SeekingReader(f).get_summary().chunk_indexes
@@ -143,7 +143,8 @@ def test_corrupted_chunk_stops_reading_there(sim_recording, tmp_path):
     p = _bad(tmp_path, "bad.mcap", bytes(data))
     r = run_swarm("analyze", str(p), "--json")
     assert "Traceback" not in r.stderr
-    assert r.returncode == 0 and "truncated" in r.stderr  # what came before is analysed
+    assert r.returncode == 0 and "recording is damaged (1 damaged chunk skipped" in r.stderr
+    assert json.loads(r.stdout)["duration"] == 60.0  # what comes after it is analysed too
 
 
 def test_file_cut_before_any_state(sim_recording, tmp_path):

@@ -294,18 +294,25 @@ def test_reader_recovers_every_complete_chunk_of_a_truncated_file(tmp_path):
     assert last == len(seqs)  # everything but the footer/summary region
 
 
-def test_reader_stops_at_a_corrupt_chunk(tmp_path):
+@pytest.mark.parametrize("footer", [True, False])
+def test_reader_skips_a_corrupt_chunk_and_reads_on(tmp_path, footer):
     path = tmp_path / "c.mcap"
     _write_sample(path)
     data = bytearray(path.read_bytes())
     with open(path, "rb") as f:
-        chunks = make_reader(f).get_summary().chunk_indexes
-    mid = chunks[2]
+        summary = make_reader(f).get_summary()
+    mid = summary.chunk_indexes[2]
     data[mid.chunk_start_offset + mid.chunk_length - 5] ^= 0xFF  # inside compressed data
+    if not footer:
+        data = data[:summary.chunk_indexes[-1].chunk_start_offset + 200]  # last chunk cut too
     path.write_bytes(bytes(data))
     run_ = read_run(path)
-    assert run_.truncated and "broken record" in run_.error
-    assert list(run_.states["A"].seq) == list(range(40))
+    assert run_.truncated and "1 damaged chunk skipped" in run_.error
+    assert run_.damaged == [mid.chunk_start_offset]
+    kept = list(range(40)) + list(range(60, 100 if not footer else 120))
+    assert list(run_.states["A"].seq) == kept
+    assert (run_.ending is None) is footer  # without: the cut last chunk is reported too
+    assert footer or "file ends inside an incomplete record" in run_.error
 
 
 def test_reader_keeps_unknown_channels_as_other_topics(tmp_path):

@@ -48,7 +48,9 @@ def _load(path: Path, config: cfg.Config | None, progress) -> tuple[object, cfg.
         raise AnalysisError(f"{path}: cannot read: {exc.strerror or exc}") from None
     notes = []
     if run.truncated:
-        notes.append(f"recording is truncated ({run.error}); recovered {run.messages} messages")
+        what = " and ".join(w for w, on in (("damaged", run.damaged),
+                                            ("truncated", run.ending)) if on) or "incomplete"
+        notes.append(f"recording is {what} ({run.error}); recovered {run.messages} messages")
     if run.other_topics:
         shown = ", ".join(f"{k} ({v})" for k, v in sorted(run.other_topics.items())[:5])
         notes.append(f"ignored messages on channels this analysis does not know: {shown}")

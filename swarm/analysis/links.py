@@ -1,7 +1,8 @@
 """What the data path did to each follower: delays, losses, staleness, saturation.
 
-Computed from a recording's follower telemetry (:class:`swarm.net.messages.Telemetry`, as
-dicts) and the leaders' recorded states:
+Computed from a recording's follower telemetry (:class:`swarm.record.columns.TelemetryLog`:
+the follower's :class:`swarm.net.messages.Telemetry` as arrays) and the leaders' recorded
+states:
 
 - **delivery delay** of leader samples: the age (tick time minus stamp) of each sample at the
   first follower tick whose newest sample it is, so it includes injected latency and jitter
@@ -74,56 +75,63 @@ class FollowerReport:
         }
 
 
-def _episodes(t: np.ndarray, status: list[str], dt: float) -> list[tuple[float, float, str]]:
-    out, start, why = [], None, ""
-    for ti, s in zip(t, status, strict=True):
-        bad = s.startswith(("stale:", "lost:"))
-        if bad and start is None:
-            start, why = ti, s
-        elif not bad and start is not None:
-            out.append((float(start), float(ti), why))
-            start = None
-    if start is not None:
-        out.append((float(start), float(t[-1] + dt), why))
+def _episodes(t: np.ndarray, codes: np.ndarray, names: list[str],
+              dt: float) -> list[tuple[float, float, str]]:
+    """``(start, end, status)`` of each run of ticks whose status (``names[codes]``) is
+    ``stale:...`` or ``lost:...``; times in s."""
+    if not len(t):
+        return []
+    bad = np.array([s.startswith(("stale:", "lost:")) for s in names], dtype=bool)[codes]
+    edge = np.diff(bad.astype(np.int8), prepend=0, append=0)
+    starts, ends = np.flatnonzero(edge == 1), np.flatnonzero(edge == -1)
+    out = []
+    for a, b in zip(starts, ends, strict=True):
+        end = t[b] if b < len(t) else t[-1] + dt  # still stale or lost at the last tick
+        out.append((float(t[a]), float(end), names[codes[a]]))
     return out
+
+
+def _empty_link(follower: str, leader: str) -> LeaderLinkReport:
+    return LeaderLinkReport(follower, leader, 0, 0, 0, 0, np.empty(0), np.empty(0),
+                            np.empty(0), np.empty(0))
 
 
 def follower_report(run, follower: str, leaders: list[str], dt: float,
                     bin_s: float = 1.0) -> FollowerReport:
-    """Link statistics of ``follower`` from the recording ``run``."""
-    tel = run.telemetry.get(follower, [])
-    t = np.array([m["t"] for m in tel], dtype=float)
+    """Link statistics of ``follower`` from the recording ``run`` (``dt``, ``bin_s`` in s)."""
+    tel = run.telemetry.get(follower)
     report = FollowerReport(follower, [])
-    if not len(t):
-        for lid in leaders:
-            report.links.append(LeaderLinkReport(follower, lid, 0, 0, 0, 0, np.empty(0),
-                                                 np.empty(0), np.empty(0), np.empty(0)))
+    if tel is None or not len(tel):
+        report.links = [_empty_link(follower, lid) for lid in leaders]
         return report
+    t = tel.t
     report.duration_s = float(t[-1] - t[0] + dt)
-    report.saturated_s = float(sum(bool(m["saturated"]) for m in tel) * dt)
-    report.episodes = _episodes(t, [m["status"] for m in tel], dt)
+    report.saturated_s = float(int(np.count_nonzero(tel.saturated)) * dt)
+    report.episodes = _episodes(t, tel.status, tel.statuses, dt)
     edges = np.arange(t[0], t[-1] + bin_s, bin_s)
+    last_row = len(tel) - 1
     for lid in leaders:
-        delays, lats, got_t, got_n = [], [], [], []
-        last = None
-        for m in tel:
-            s = m["links"].get(lid)
-            if s is None:
-                continue
-            got_t.append(m["t"])
-            got_n.append(s.get("delivered", 0))
-            if s.get("seq") is None or s["seq"] == last:
-                continue
-            last = s["seq"]
-            delays.append(s["age"])
-            lats.append(s["latency"])
-        final = tel[-1]["links"].get(lid, {})
+        link = tel.links.get(lid)
+        if link is None or not len(link.rows):
+            got_t = got_n = delays = lats = np.empty(0)
+            final = (0, 0, 0)
+        else:
+            got_t, got_n = t[link.rows], link.delivered
+            # A delivery is a tick whose newest sample (its sequence number) changed.
+            has = link.seq >= 0
+            seqs = link.seq[has]
+            new = np.ones(len(seqs), dtype=bool)
+            new[1:] = seqs[1:] != seqs[:-1]
+            delays, lats = link.age[has][new], link.latency[has][new]
+            k = len(link.rows) - 1
+            final = ((int(link.delivered[k]), int(link.dropped[k]), int(link.rejected[k]))
+                     if link.rows[k] == last_row else (0, 0, 0))
         lt = run.states[lid].t if lid in run.states else np.empty(0)
         in_window = (lt >= t[0]) & (lt <= t[-1])
         sent = int(np.count_nonzero(in_window))
-        delivered = int(final.get("delivered", 0))
+        delivered = final[0]
         rate = np.full(max(len(edges) - 1, 0), np.nan)
-        if len(edges) > 1 and got_t:
+        if len(edges) > 1 and len(got_t):
             # Per bin: samples handed to the loop (growth of its counter) against samples sent.
             sent_h = np.histogram(lt[in_window], edges)[0]
             at_edges = np.interp(edges, got_t, got_n)
@@ -132,8 +140,7 @@ def follower_report(run, follower: str, leaders: list[str], dt: float,
             rate[ok] = np.clip(1.0 - got_h[ok] / sent_h[ok], 0.0, 1.0)
         report.links.append(LeaderLinkReport(
             follower, lid, sent, min(delivered, sent) if sent else delivered,
-            int(final.get("dropped", 0)), int(final.get("rejected", 0)),
-            np.array(delays, dtype=float), np.array(lats, dtype=float),
+            final[1], final[2], np.array(delays, dtype=float), np.array(lats, dtype=float),
             edges[:-1], rate,
         ))
     return report

@@ -75,20 +75,23 @@ def _link_errors(robot: cfg.Robot, poses: dict[str, np.ndarray]) -> np.ndarray:
 
 def _estimate_errors(robot: cfg.Robot, run, d: float, gap: float, grid: np.ndarray):
     """Estimate minus truth of ``(l, phi)`` at the follower's telemetry stamps, held on grid."""
-    tel = [m for m in run.telemetry.get(robot.id, []) if m.get("estimate") is not None]
-    if not tel or not isinstance(robot.follow, cfg.LPhi):
+    tel = run.telemetry.get(robot.id)
+    if tel is None or not isinstance(robot.follow, cfg.LPhi):
         return None
-    leader = run.states[robot.follow.leader]
+    has = ~np.isnan(tel.estimate[:, 0])  # NaN marks a message without an estimate
+    leader = run.states.get(robot.follow.leader)
+    if not has.any() or leader is None:
+        return None
     own = run.states[robot.id]
-    stamps = np.array([m["t"] for m in tel])
-    errs = np.full((len(tel), 2), np.nan)
+    stamps, est = tel.t[has], tel.estimate[has]
+    errs = np.full((len(stamps), 2), np.nan)
     lp, _ = resample_states(leader, stamps, d, gap)
     fp, _ = resample_states(own, stamps, d, gap)
-    for i, m in enumerate(tel):
+    for i in range(len(stamps)):
         if np.isnan(lp[i, 0]) or np.isnan(fp[i, 0]):
             continue
         l, phi = l_phi(Pose(*lp[i]), Pose(*fp[i]))
-        errs[i] = (m["estimate"][0] - l, wrap(m["estimate"][1] - phi))
+        errs[i] = (float(est[i, 0]) - l, wrap(float(est[i, 1]) - phi))
     idx = _hold_index(stamps, grid)
     out = np.full((len(grid), 2), np.nan)
     ok = idx >= 0
@@ -120,15 +123,16 @@ def run_trace(run, config: cfg.Config, gap: float | None = None) -> Trace:
         # Missing data (NaN rows) is not divergence here; the metrics mark such links unsettled.
         ok = np.all(np.isfinite(errors), axis=1)
         diverged |= is_diverged(errors[ok], scheme, targets[r.id])
-        tel = run.telemetry.get(r.id, [])
+        tel = run.telemetry.get(r.id)
         sat = np.zeros(len(grid), dtype=bool)
         status = ["none"] * len(grid)
-        if tel:
-            idx = _hold_index(np.array([m["t"] for m in tel]), grid)
-            for i, j in enumerate(idx):
-                if j >= 0:
-                    sat[i] = tel[j]["saturated"]
-                    status[i] = tel[j]["status"]
+        if tel is not None and len(tel):
+            # The follower's latest telemetry at or before each grid time (none before it).
+            idx = _hold_index(tel.t, grid)
+            ok = idx >= 0
+            sat[ok] = tel.saturated[idx[ok]]
+            names = np.array([*tel.statuses, "none"], dtype=object)
+            status = names[np.where(ok, tel.status[idx], len(tel.statuses))].tolist()
         links.append(LinkTrace(r.id, config.leaders_of(r), scheme, errors,
                                _estimate_errors(r, run, d, gap, grid), sat, status))
     return Trace(config.name, config.duration, d, grid, poses, inputs, links, targets, diverged)

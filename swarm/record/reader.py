@@ -1,73 +1,68 @@
-"""Read a run's MCAP file back: per-robot state arrays, telemetry, events, config.
+"""Read a run's MCAP file back: per-robot state and telemetry arrays, events, config.
 
-A cleanly closed file is read through its summary (``mcap.reader.SeekingReader``). A file
-without a valid footer (the recorder was killed, or is still writing) is read as a stream,
-record by record, keeping every complete record and every chunk whose CRC checks, and stopping
-at the first incomplete or broken one; :attr:`Run.truncated` is then True and
-:attr:`Run.error` says where reading stopped.
+Every file is read the same way, as a stream of records in file order with bounded reads
+(:class:`swarm.record.mcapscan.Scanner`): cleanly closed, truncated (the recorder was killed,
+or is still writing) or damaged. A damaged chunk or record costs that chunk or record and no
+more: the reader skips it and resynchronises on the next record. A verified summary adds its
+copies of the channel and schema records (a damaged chunk may have held the originals); where
+neither survives, messages on the lost channels are attributed by their content (a state or
+telemetry message names its formation and robot). :attr:`Run.truncated` is True when anything
+was lost and :attr:`Run.error` says what.
+
+Messages on the state, telemetry and event channels are decoded and bounded by
+:mod:`swarm.record.decode`; the rest are counted by topic. States and telemetry go straight
+into compact column buffers (:mod:`swarm.record.columns`), so memory follows the arrays built,
+not the file.
 """
 
 from __future__ import annotations
 
-import io
-import json
 import os
-import struct
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-from mcap.data_stream import ReadDataStream
-from mcap.opcode import Opcode
-from mcap.reader import SeekingReader
-from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
-from mcap.stream_reader import breakup_chunk
+import msgspec
 
 from swarm.net import keys
-from swarm.record import schemas
+from swarm.record import mcapscan, schemas
+from swarm.record.columns import (
+    RobotStates,
+    StateBuffer,
+    TelemetryBuffer,
+    TelemetryLog,
+)
+from swarm.record.decode import INT64_MAX, decode, sniff
 
-MAGIC = bytes([137, 77, 67, 65, 80, 48, 13, 10])
-STATE_FIELDS = ("t", "x", "y", "theta", "v", "omega")
-
-
-@dataclass
-class RobotStates:
-    """One robot's recorded states, in log-time order (floats in s, m, rad; times in ns)."""
-
-    t: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
-    theta: np.ndarray
-    v: np.ndarray
-    omega: np.ndarray
-    seq: np.ndarray
-    log_time: np.ndarray
-    publish_time: np.ndarray
-
-    def __len__(self) -> int:
-        return len(self.t)
+__all__ = ["RobotStates", "Run", "TelemetryLog", "read_run"]
+MAGIC = mcapscan.MAGIC
+MAX_ATTACHMENT = 16 << 20  # bytes: larger attachments are not kept
 
 
 @dataclass
 class Run:
     """A recording.
 
-    ``states[robot]``: arrays; ``telemetry[robot]``: the Telemetry messages as dicts (JSON
-    builtins: tuples are lists) with their receive times in ``telemetry_log_time[robot]``;
-    ``events``: recorder events (dicts ``t, robot, event, detail``); ``config_text`` and
-    ``epoch_ns`` from the ``swarm/<formation>/meta`` metadata; ``messages``: messages
-    recovered (every topic); ``other_topics``: message counts on channels that are not the
-    formation's state / telemetry / events; ``undecodable``: messages on known channels whose
-    JSON did not parse into the expected shape (skipped).
+    ``states[robot]``: :class:`RobotStates` arrays; ``telemetry[robot]``: a
+    :class:`TelemetryLog` (arrays; indexing gives message dicts) whose receive times are also
+    in ``telemetry_log_time[robot]``; ``events``: recorder events (dicts ``t, robot, event,
+    detail``); ``config_text`` and ``epoch_ns`` from the ``swarm/<formation>/meta`` metadata;
+    ``messages``: messages recovered (every topic); ``other_topics``: message counts on
+    channels that are not the formation's state / telemetry / events; ``undecodable``:
+    messages on known channels refused by :mod:`swarm.record.decode` (skipped);
+    ``damaged``: byte offsets of the damaged stretches skipped; ``attributed``: messages
+    whose channel record was lost, attributed by content; ``ending``: why reading stopped
+    before the end of the data section (no footer, an incomplete last record), ``None`` if it
+    got there; ``truncated``: something was lost (damage or an early end), ``error`` says
+    what.
     """
 
     path: Path
     formation: str | None = None
     states: dict[str, RobotStates] = field(default_factory=dict)
-    telemetry: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
-    telemetry_log_time: dict[str, np.ndarray] = field(default_factory=dict)
+    telemetry: dict[str, TelemetryLog] = field(default_factory=dict)
+    telemetry_log_time: dict[str, Any] = field(default_factory=dict)
     events: list[dict[str, Any]] = field(default_factory=list)
     config_text: str | None = None
     epoch_ns: int | None = None
@@ -79,6 +74,9 @@ class Run:
     other_topics: dict[str, int] = field(default_factory=dict)
     visual_topics: dict[str, int] = field(default_factory=dict)  # Foxglove /tf and /scene
     undecodable: int = 0
+    damaged: list[int] = field(default_factory=list)
+    attributed: int = 0
+    ending: str | None = None
 
     @property
     def robots(self) -> list[str]:
@@ -91,15 +89,35 @@ class _Collector:
 
     def __init__(self, run: Run) -> None:
         self.run = run
-        self.states: dict[str, list[tuple]] = {}
-        self.telemetry: dict[str, list[tuple[int, dict[str, Any]]]] = {}
+        self.schemas: dict[int, tuple[str, str]] = {}  # id -> (name, encoding)
+        self.channels: dict[int, tuple[int, str, str]] = {}  # id -> (schema id, topic, enc)
+        self.routes: dict[int, tuple] = {}  # channel id -> how its messages are handled
+        self.states: dict[str, StateBuffer] = {}
+        self.telemetry: dict[str, TelemetryBuffer] = {}
         self.formations: list[str] = []
 
-    def metadata(self, record: Metadata) -> None:
-        self.run.meta[record.name] = dict(record.metadata)
-        parts = record.name.split("/")
+    # -- records ------------------------------------------------------------------------------
+
+    def record(self, rec: tuple) -> None:
+        kind = rec[0]
+        if kind == "message":
+            self.message(rec[1], rec[2], rec[3], rec[4])
+        elif kind == "schema":
+            self.schemas.setdefault(rec[1], (rec[2], rec[3]))
+        elif kind == "channel":
+            # The first definition wins: ids are unique in a file, later copies are repeats.
+            if rec[1] not in self.channels:
+                self.channels[rec[1]] = (rec[2], rec[3], rec[4])
+                self.routes.pop(rec[1], None)
+        elif kind == "metadata":
+            self.metadata(rec[1], rec[2])
+        elif kind == "attachment" and len(rec[2]) <= MAX_ATTACHMENT:
+            self.run.attachments[rec[1]] = bytes(rec[2])
+
+    def metadata(self, name: str, data: dict[str, str]) -> None:
+        self.run.meta[name] = dict(data)
+        parts = name.split("/")
         if len(parts) == 3 and parts[0] == keys.PREFIX and parts[2] == "meta":
-            data = record.metadata
             if self.run.formation is None:
                 self.run.formation = data.get("formation", parts[1])
             if "config" in data:
@@ -110,64 +128,86 @@ class _Collector:
                 except ValueError:
                     pass
 
-    def attachment(self, record: Attachment) -> None:
-        self.run.attachments[record.name] = bytes(record.data)
+    # -- messages -----------------------------------------------------------------------------
 
-    def message(self, schema: Schema | None, channel: Channel, msg: Message) -> None:
+    def _route(self, cid: int) -> tuple:
+        """``(kind, formation, robot, topic)`` for the messages of channel ``cid``."""
+        channel = self.channels.get(cid)
+        if channel is None:
+            return ("orphan", None, None, f"(lost channel {cid})")
+        sid, topic, encoding = channel
+        name = self.schemas.get(sid, ("", ""))[0]
+        parsed = keys.parse(topic)
+        if encoding == "json":
+            if parsed is not None and parsed[2] == "state" and name == schemas.STATE:
+                return ("state", parsed[0], parsed[1], topic)
+            if parsed is not None and parsed[2] == "telemetry" and name == schemas.TELEMETRY:
+                return ("telemetry", parsed[0], parsed[1], topic)
+            if name == schemas.EVENT and _is_events_topic(topic):
+                return ("event", None, None, topic)
+        if name in schemas.FOXGLOVE_SCHEMAS:
+            return ("visual", None, None, topic)
+        return ("other", None, None, topic)
+
+    def message(self, cid: int, log_time: int, publish_time: int, data: bytes) -> None:
         run = self.run
         run.messages += 1
-        topic = channel.topic
-        name = schema.name if schema is not None else ""
-        parsed = keys.parse(topic)
-        kind = None
-        if channel.message_encoding == "json":
-            if parsed is not None and parsed[2] == "state" and name == schemas.STATE:
-                kind = "state"
-            elif parsed is not None and parsed[2] == "telemetry" and name == schemas.TELEMETRY:
-                kind = "telemetry"
-            elif name == schemas.EVENT and _is_events_topic(topic):
-                kind = "event"
-        if kind is None and name in schemas.FOXGLOVE_SCHEMAS:
+        route = self.routes.get(cid)
+        if route is None:
+            route = self.routes[cid] = self._route(cid)
+        kind, formation, robot, topic = route
+        if kind == "visual":
             run.visual_topics[topic] = run.visual_topics.get(topic, 0) + 1
             return
-        if kind is None:
+        if kind == "other":
             run.other_topics[topic] = run.other_topics.get(topic, 0) + 1
             return
-        try:
-            obj = json.loads(msg.data)
-            if not isinstance(obj, dict):
-                raise ValueError("not an object")
-            if kind == "state":
-                row = tuple(float(obj[k]) for k in STATE_FIELDS) + (
-                    int(obj["seq"]),
-                    msg.log_time,
-                    msg.publish_time,
-                )
-                self.states.setdefault(parsed[1], []).append(row)
-            elif kind == "telemetry":
-                self.telemetry.setdefault(parsed[1], []).append((msg.log_time, obj))
-            else:
-                run.events.append(obj)
-        except (ValueError, KeyError, TypeError):
+        if kind == "orphan":
+            # The channel record went with a damaged chunk: judge the message by its content.
+            found = sniff(data)
+            if found is None:
+                run.other_topics[topic] = run.other_topics.get(topic, 0) + 1
+                return
+            kind, msg = found
+            if kind != "event":
+                formation, robot = msg.formation, msg.robot
+            run.attributed += 1
+        else:
+            msg = decode(kind, data)
+        if msg is None or log_time > INT64_MAX or publish_time > INT64_MAX:
             run.undecodable += 1
             return
-        if kind != "event" and parsed[0] not in self.formations:
-            self.formations.append(parsed[0])
+        if kind == "event":
+            run.events.append(msgspec.structs.asdict(msg))
+            return
+        if msg.formation != formation or msg.robot != robot:
+            run.undecodable += 1  # a message naming another robot than its channel
+            return
+        if kind == "state":
+            buf = self.states.get(robot)
+            if buf is None:
+                buf = self.states[robot] = StateBuffer()
+            buf.add(msg, log_time, publish_time)
+        else:
+            buf = self.telemetry.get(robot)
+            if buf is None:
+                buf = self.telemetry[robot] = TelemetryBuffer(robot)
+            if not buf.add(msg, log_time):
+                run.undecodable += 1
+                return
+        if formation not in self.formations:
+            self.formations.append(formation)
 
     def finish(self) -> Run:
         run = self.run
         if run.formation is None and self.formations:
             run.formation = self.formations[0]
-        for robot, rows in self.states.items():
-            columns = list(zip(*rows, strict=True))
-            order = np.argsort(np.array(columns[7], dtype=np.int64), kind="stable")
-            floats = [np.array(c, dtype=np.float64)[order] for c in columns[:6]]
-            ints = [np.array(c, dtype=np.int64)[order] for c in columns[6:]]
-            run.states[robot] = RobotStates(*floats, *ints)
-        for robot, items in self.telemetry.items():
-            items.sort(key=lambda it: it[0])
-            run.telemetry[robot] = [obj for _, obj in items]
-            run.telemetry_log_time[robot] = np.array([lt for lt, _ in items], dtype=np.int64)
+        # Buffers are dropped as they become arrays, so the two are never all held at once.
+        for robot in list(self.states):
+            run.states[robot] = self.states.pop(robot).finish()
+        for robot in list(self.telemetry):
+            log = run.telemetry[robot] = self.telemetry.pop(robot).finish()
+            run.telemetry_log_time[robot] = log.log_time
         return run
 
 
@@ -176,112 +216,31 @@ def _is_events_topic(topic: str) -> bool:
     return len(parts) == 3 and parts[0] == keys.PREFIX and parts[2] == "events" and bool(parts[1])
 
 
-def _read_indexed(f: io.BufferedReader, col: _Collector, progress=None) -> None:
-    reader = SeekingReader(f, validate_crcs=True)
-    summary = reader.get_summary()
-    if summary is None:
-        raise ValueError("no summary")
-    total = summary.statistics.message_count if summary.statistics else 0
-    for i, (schema, channel, msg) in enumerate(reader.iter_messages(log_time_order=False)):
-        col.message(schema, channel, msg)
-        if progress is not None and total and i % 5000 == 0:
-            progress(i / total)
-    for md in reader.iter_metadata():
-        col.metadata(md)
-    for att in reader.iter_attachments():
-        col.attachment(att)
-
-
-def _read_stream(
-    f: io.BufferedReader,
-    size: int,
-    col: _Collector,
-    progress=None,
-) -> tuple[bool, str | None]:
-    """Read records in file order; ``(truncated, why)``. Only complete records are used."""
-    f.seek(0)
-    head = f.read(len(MAGIC))
-    if head != MAGIC:
-        if MAGIC.startswith(head):
-            return True, "file ends inside the magic"
-        raise ValueError(f"{f.name}: not an MCAP file")
-    schemas_: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
-
-    def on_record(rec: Any) -> None:
-        if isinstance(rec, Schema):
-            schemas_[rec.id] = rec
-        elif isinstance(rec, Channel):
-            channels[rec.id] = rec
-        elif isinstance(rec, Message):
-            channel = channels.get(rec.channel_id)
-            if channel is None:
-                raise ValueError(f"message on unknown channel {rec.channel_id}")
-            col.message(schemas_.get(channel.schema_id), channel, rec)
-        elif isinstance(rec, Metadata):
-            col.metadata(rec)
-        elif isinstance(rec, Attachment):
-            col.attachment(rec)
-
-    pos = len(MAGIC)
-    while True:
-        header = f.read(9)
-        if len(header) == 0:
-            return True, f"no footer (file ends after {pos} bytes)"
-        if len(header) < 9:
-            return True, f"file ends inside a record header at byte {pos}"
-        opcode, length = struct.unpack("<BQ", header)
-        if length > size - pos - 9:
-            return True, f"record at byte {pos} (opcode {opcode:#x}) is incomplete"
-        body = f.read(length)
-        stream = ReadDataStream(io.BytesIO(body))
-        try:
-            if opcode == Opcode.CHUNK:
-                chunk = Chunk.read(stream)
-                records = breakup_chunk(chunk, validate_crc=True)
-                for rec in records:
-                    on_record(rec)
-            elif opcode == Opcode.SCHEMA:
-                on_record(Schema.read(stream))
-            elif opcode == Opcode.CHANNEL:
-                on_record(Channel.read(stream))
-            elif opcode == Opcode.MESSAGE:
-                on_record(Message.read(stream, length))
-            elif opcode == Opcode.METADATA:
-                on_record(Metadata.read(stream))
-            elif opcode == Opcode.ATTACHMENT:
-                on_record(Attachment.read(stream))
-            elif opcode == Opcode.FOOTER:
-                if f.read(len(MAGIC)) == MAGIC:
-                    return False, None
-                return True, "file ends after the footer without the closing magic"
-        except Exception as exc:  # noqa: BLE001 - any broken record ends the readable part
-            return True, f"broken record at byte {pos} (opcode {opcode:#x}): {exc}"
-        pos += 9 + length
-        if progress is not None and size:
-            progress(pos / size)
+def _magic_ok(head: bytes) -> bool:
+    """The magic, allowing one flipped bit (the rest of the file may be intact)."""
+    if len(head) < len(MAGIC):
+        return False
+    return sum(bin(a ^ b).count("1") for a, b in zip(head, MAGIC, strict=True)) <= 1
 
 
 def read_run(path: str | os.PathLike[str], progress: Callable[[float], None] | None = None) -> Run:
-    """Read the recording at ``path`` (closed cleanly, truncated, or still being written).
+    """Read the recording at ``path`` (closed cleanly, truncated, damaged or being written).
 
     ``progress``, if given, is called now and then with the fraction read. Raises
     ``ValueError`` if the file is not MCAP at all and ``OSError`` if it cannot be read.
     """
+    from swarm.record.recovery import scan
+
     path = Path(path)
+    col = _Collector(Run(path=path))
     with open(path, "rb") as f:
         size = os.fstat(f.fileno()).st_size
-        col = _Collector(Run(path=path))
-        if size >= 2 * len(MAGIC):
-            f.seek(size - len(MAGIC))
-            if f.read(len(MAGIC)) == MAGIC:
-                try:
-                    _read_indexed(f, col, progress)
-                    return col.finish()
-                except Exception:  # noqa: BLE001 - no usable summary: read as a stream
-                    pass
-        col = _Collector(Run(path=path))
-        truncated, why = _read_stream(f, size, col, progress)
-        col.run.truncated = truncated
-        col.run.error = why
-        return col.finish()
+        head = f.read(len(MAGIC))
+        if not _magic_ok(head):
+            if MAGIC.startswith(head):
+                col.run.truncated = True
+                col.run.error = col.run.ending = "file ends inside the magic"
+                return col.finish()
+            raise ValueError(f"{path}: not an MCAP file")
+        scan(f, size, col, progress)
+    return col.finish()

@@ -1,0 +1,115 @@
+"""Read-side message types: typed, bounded JSON decoding of recorded State/Telemetry/Event.
+
+A recording is input from outside: it may hold mutated or hostile messages. Every message on a
+state, telemetry or event channel is decoded with ``msgspec.json`` into one of the Structs
+below, whose field constraints refuse what the analysis cannot hold: non-finite numbers
+(``NaN``/``Infinity`` are not JSON; numbers beyond the float range decode as out of range),
+sequence numbers outside ``[0, 2^63 - 1]`` (they become ``int64`` arrays), times whose
+nanoseconds would not fit in an ``int64`` (``|t| < 9.2e9`` s), wrong types (a string where a
+number goes), over-long strings and dicts. :func:`decode` returns ``None`` for anything refused;
+the reader counts it as undecodable.
+
+Unlike the wire types (:mod:`swarm.net.messages`) unknown fields are ignored, so recordings of a
+newer version still read; ``Telemetry.command`` and ``applied`` are not read at all (the
+analysis does not use them).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated
+
+import msgspec
+
+INT64_MAX = 2**63 - 1
+MAX_T = 9.2e9  # s: |t| * 1e9 ns must fit in an int64
+MAX_PAYLOAD = 1 << 20  # bytes: a recorded message larger than this is refused unread
+FLOAT_MAX = 1.7976931348623157e308
+
+Name = Annotated[str, msgspec.Meta(max_length=128)]
+Text = Annotated[str, msgspec.Meta(max_length=256)]
+Detail = Annotated[str, msgspec.Meta(max_length=4096)]
+Seq = Annotated[int, msgspec.Meta(ge=0, le=INT64_MAX)]
+Time = Annotated[float, msgspec.Meta(ge=-MAX_T, le=MAX_T)]
+Real = Annotated[float, msgspec.Meta(ge=-FLOAT_MAX, le=FLOAT_MAX)]  # any finite float
+Pair = tuple[Real, Real]
+
+
+class RState(msgspec.Struct, frozen=True):
+    """A recorded :class:`swarm.net.messages.State` (s, m, rad, m/s, rad/s)."""
+
+    formation: Name
+    robot: Name
+    seq: Seq
+    t: Time
+    x: Real
+    y: Real
+    theta: Real
+    v: Real
+    omega: Real
+
+
+class RLinkStats(msgspec.Struct, frozen=True):
+    """A recorded :class:`swarm.net.messages.LinkStats` (counts; ``age``, ``latency`` in s)."""
+
+    received: Seq = 0
+    rejected: Seq = 0
+    dropped: Seq = 0
+    delivered: Seq = 0
+    age: Real | None = None
+    latency: Real | None = None
+    seq: Seq | None = None
+
+
+class RTelemetry(msgspec.Struct, frozen=True):
+    """The fields of a recorded :class:`swarm.net.messages.Telemetry` that analysis uses."""
+
+    formation: Name
+    robot: Name
+    seq: Seq
+    t: Time
+    status: Text
+    saturated: bool
+    links: Annotated[dict[Name, RLinkStats], msgspec.Meta(max_length=16)]
+    errors: Pair | None = None
+    estimate: Pair | None = None
+    loop_hz: Real = math.nan
+    missed: Seq = 0
+
+
+class REvent(msgspec.Struct, frozen=True):
+    """A recorded :class:`swarm.record.schemas.Event` (``t`` in s since the run epoch)."""
+
+    t: Time
+    robot: Name
+    event: Annotated[str, msgspec.Meta(max_length=32)]
+    detail: Detail = ""
+
+
+DECODERS = {
+    "state": msgspec.json.Decoder(RState),
+    "telemetry": msgspec.json.Decoder(RTelemetry),
+    "event": msgspec.json.Decoder(REvent),
+}
+
+
+def decode(kind: str, data: bytes | memoryview) -> RState | RTelemetry | REvent | None:
+    """The message of ``kind`` (``"state"``, ``"telemetry"``, ``"event"``) in ``data``.
+
+    Returns ``None`` if ``data`` is not JSON of that shape within the bounds above.
+    """
+    if len(data) > MAX_PAYLOAD:
+        return None
+    try:
+        return DECODERS[kind].decode(data)
+    except (msgspec.DecodeError, msgspec.ValidationError):
+        return None
+
+
+def sniff(data: bytes | memoryview) -> tuple[str, RState | RTelemetry | REvent] | None:
+    """``(kind, message)`` of a message whose channel record was lost, judged by its content."""
+    for kind in ("state", "telemetry", "event"):
+        msg = decode(kind, data)
+        if msg is not None:
+            return kind, msg
+    return None
