@@ -32,8 +32,21 @@ class Bad(Exception):
         self.key, self.what = key, what
 
 
+MAX_RATE = 10_000.0  # Hz: a control loop faster than this cannot be kept by a Python process
+MAX_TICKS = 10_000_000  # duration x rate: about 28 h at 100 Hz, 1 GB and more of simulator logs
+MIN_TARGET = 0.1  # m: twice the smallest range a follower acts on (control.follower.MIN_RANGE)
+DIVERGENCE = 10.0  # a distance error beyond this many targets is divergence (sim.metrics)
+
+
 def check(cfg: Config) -> Config:
     _check_finite(cfg, "")
+    if cfg.rate > MAX_RATE:
+        raise Bad("rate", f"{cfg.rate:g} Hz is beyond {MAX_RATE:g} Hz, the fastest control "
+                  "loop this system can keep")
+    if cfg.duration * cfg.rate > MAX_TICKS:
+        raise Bad("duration", f"{cfg.duration:g} s at {cfg.rate:g} Hz is "
+                  f"{cfg.duration * cfg.rate:.3g} ticks, more than {MAX_TICKS:.0e}; "
+                  "shorten the run or lower the rate")
     first: dict[str, int] = {}
     for i, r in enumerate(cfg.robots):
         at = f"robots[{i}]"
@@ -49,6 +62,9 @@ def check(cfg: Config) -> Config:
     for i, r in enumerate(cfg.robots):
         _check_robot(cfg, r, f"robots[{i}]", first)
     _check_cycles(cfg, first)
+    for i, r in enumerate(cfg.robots):
+        if r.follow is not None:
+            _check_start(cfg, r, f"robots[{i}]")
     filled = [
         r
         if r.leader
@@ -99,6 +115,24 @@ def _check_robot(cfg: Config, r: Robot, at: str, ids: dict[str, int]) -> None:
             )
     if r.link is not None and r.link.burst is not None and r.link.loss != 0:
         raise Bad(f"{at}.link.loss", "set either loss or burst, not both")
+
+
+def _check_start(cfg: Config, r: Robot, at: str) -> None:
+    """Targets a follower can act on, and a start that is not already divergence."""
+    f = r.follow
+    targets = [f.l] if isinstance(f, LPhi) else list(f.l)
+    key = f"{at}.follow.l"
+    for j, (lid, l_d) in enumerate(zip(_leaders(r), targets, strict=True)):
+        k = key if isinstance(f, LPhi) else f"{key}[{j}]"
+        if l_d < MIN_TARGET:
+            raise Bad(k, f"target distance {l_d:g} m is below {MIN_TARGET:g} m, closer than a "
+                      "follower can measure and act on")
+        leader = cfg.robot(lid).pose
+        l0 = math.hypot(leader[0] - r.pose[0], leader[1] - r.pose[1])
+        if abs(l0 - l_d) > DIVERGENCE * l_d:
+            raise Bad(f"{at}.pose", f"starts {l0:.3g} m from {lid!r}, {abs(l0 - l_d):.3g} m off "
+                      f"its target {l_d:g} m: beyond {DIVERGENCE:g} x the target, the run "
+                      "would count as diverged at t = 0; start it closer")
 
 
 def _sample_times(cfg: Config) -> np.ndarray:

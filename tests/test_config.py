@@ -224,6 +224,15 @@ def test_topological_order_is_stable(tmp_path: Path) -> None:
          "either loss or burst"),
         (HEAD + LEADER + follower(extra="[robots.link.burst]\np_gb = 0.1\n"),
          "robots[1].link.burst.p_bg", "missing required key"),
+        # what cannot be run, said before running (issue 8)
+        (HEAD.replace("rate = 100.0", "rate = 1e9") + LEADER, ": rate: ", "beyond 10000 Hz"),
+        (HEAD.replace("10.0", "1e12") + LEADER, ": duration: ", "more than 1e+07"),
+        (HEAD + LEADER + follower().replace("l = 1.0", "l = 0.03"), "robots[1].follow.l",
+         "below 0.1 m"),
+        (HEAD + LEADER + ll("r3", "r1", "r2").replace("[1.0, 1.5]", "[1.0, 0.001]")
+         + follower(), "robots[1].follow.l[1]", "below 0.1 m"),
+        (HEAD + LEADER + follower().replace("[-1.0, 0.0, 0.0]", "[-30.0, 0.0, 0.0]"),
+         "robots[1].pose", "would count as diverged at t = 0"),
     ],
 )
 def test_errors_name_file_and_key(tmp_path: Path, text: str, key: str, fragment: str) -> None:

@@ -542,3 +542,15 @@ def test_ll_follower_is_frame_and_permutation_invariant(pa, pb, pf, va, wa, vb, 
     assert cmd2.status == cmd.status
     assert cmd2.v == pytest.approx(cmd.v, abs=1e-7 * scale)
     assert cmd2.w == pytest.approx(cmd.w, abs=1e-7 * scale)
+
+
+def test_a_noise_free_range_is_the_truth_below_the_noisy_floor():
+    """Issue 8: the 5 cm floor of noisy ranges once also bent exact ones (wrong error)."""
+    from swarm.control.follower import MIN_RANGE
+
+    leader = LeaderView(Pose(0.0, 0.0, 0.0), 0.0, 0.0)
+    own = Pose(-0.02, 0.0, 0.0)  # 2 cm behind, inside the noisy floor
+    cmd = LPhiFollower(make_law("iol", 0.1), Target(0.3, math.pi)).tick(own, leader)
+    assert cmd.errors[0] == pytest.approx(0.02 - 0.3, abs=1e-12)
+    noisy = LPhiFollower(make_law("iol", 0.1), Target(0.3, math.pi), range_noise_std=1e-9)
+    assert noisy.tick(own, leader).errors[0] == pytest.approx(MIN_RANGE - 0.3)

@@ -19,7 +19,8 @@ from swarm.model.angles import wrap
 from swarm.model.geometry import l_phi, theta12
 from swarm.model.unicycle import Pose
 
-MIN_RANGE = 0.05  # m: smallest range a follower acts on (see swarm.estimation.ekf)
+MIN_RANGE = 0.05  # m: smallest noisy range a follower acts on (see swarm.estimation.ekf)
+EXACT_FLOOR = 1e-6  # m: a noise-free range is the truth down to this
 
 
 class LeaderView(NamedTuple):
@@ -107,9 +108,12 @@ class LPhiFollower:
         """Inputs for this control period from the follower's pose and its view of the leader."""
         l, phi = l_phi(leader.pose, own)
         th12 = theta12(leader.pose, own)
-        z = l + self.noise_std * self.rng.standard_normal() if self.noise_std > 0 else l
-        # A range sensor reports no less than zero, and the l-phi laws divide by l.
-        z = max(z, MIN_RANGE)
+        if self.noise_std > 0:
+            # A noisy range can come out below zero, which no sensor reports and which would
+            # reflect the EKF's state: floor it where a noisy reading is no longer informative.
+            z = max(l + self.noise_std * self.rng.standard_normal(), MIN_RANGE)
+        else:
+            z = max(l, EXACT_FLOOR)  # the truth, kept off the laws' 1 / l singularity
         estimate = None
         if self.estimator is not None:
             l, phi = estimate = self.estimator.update(z, th12, leader.v, leader.w)
