@@ -2,46 +2,99 @@
 
 Multicast scouting is off by default everywhere: a formation's processes find each other only
 through the endpoints they are given (loopback in tests, explicit addresses in deployments).
-``configs/zenoh/`` holds the JSON5 equivalents for deployments.
+``configs/zenoh/`` holds the JSON5 equivalents for deployments, and ``swarm secrets`` writes
+per-client files with credentials (:mod:`swarm.net.secrets`); a ``--zenoh-config`` file is
+loaded first and the explicit ``--connect/--listen/--mode`` options override it.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
+import re
 import signal
 import socket
 import threading
 from collections.abc import Iterator, Sequence
+from pathlib import Path
 
 import zenoh
 
 
+class ZenohConfigError(ValueError):
+    """A ``--zenoh-config`` file that is missing or that Zenoh refuses (one-line message)."""
+
+
+def error_text(exc: Exception) -> str:
+    """Zenoh's error text on one line, without its Rust source location."""
+    text = re.sub(r"\s+at /\S+\.rs:\d+\.?$", "", " ".join(str(exc).split()))
+    serde = re.search(r'msg: "(.*?)", location: Some\(Location \{ line: (\d+), column: (\d+)',
+                      text)
+    if serde:  # a key or value Zenoh does not know
+        return f"line {serde[2]}, column {serde[3]}: {serde[1]}"
+    syntax = re.match(r"--> (\d+):(\d+) .*= (.*)$", text)
+    if syntax:  # not JSON5
+        return f"line {syntax[1]}, column {syntax[2]}: {syntax[3]}"
+    return text
+
+
+def load_zenoh_file(path: str | Path) -> zenoh.Config:
+    """Read a Zenoh JSON5 config file; :class:`ZenohConfigError` names the file if it cannot."""
+    if not Path(path).is_file():
+        raise ZenohConfigError(f"--zenoh-config {path}: no such file")
+    try:
+        return zenoh.Config.from_file(str(path))
+    except zenoh.ZError as exc:
+        raise ZenohConfigError(f"--zenoh-config {path}: {error_text(exc)}") from None
+
+
+def _check_protocols(conf: zenoh.Config, endpoints: Sequence[str], origin: str) -> None:
+    """Refuse endpoints whose protocol the config forbids (``tls/`` only under mutual TLS)."""
+    allowed = json.loads(conf.get_json("transport/link/protocols"))
+    if not allowed:
+        return
+    for e in endpoints:
+        if e.split("/", 1)[0] not in allowed:
+            raise ZenohConfigError(f"{e}: {origin} allows only {', '.join(allowed)} endpoints "
+                                   f"(e.g. {allowed[0]}/HOST:PORT)")
+
+
 def zenoh_config(
-    mode: str = "client", connect: Sequence[str] = (), listen: Sequence[str] = (),
-    multicast: bool = False, config_file: str | None = None, connect_timeout: float = 30.0,
+    mode: str | None = "client", connect: Sequence[str] = (), listen: Sequence[str] = (),
+    multicast: bool = False, config_file: str | Path | None = None,
+    connect_timeout: float = 30.0,
 ) -> zenoh.Config:
-    """A Zenoh config for ``mode`` (``"client"``, ``"peer"`` or ``"router"``).
+    """A Zenoh config: ``config_file`` if given, with the explicit arguments over it.
 
     Parameters
     ----------
-    mode : str
-        Session mode.
+    mode : str, optional
+        ``"client"``, ``"peer"`` or ``"router"``; ``None`` keeps the file's mode (``"client"``
+        without a file).
     connect, listen : sequence of str
-        Endpoints such as ``"tcp/127.0.0.1:7447"``.
+        Endpoints such as ``"tcp/127.0.0.1:7447"``; when given they replace the file's.
     multicast : bool
-        Enable multicast scouting (off by default).
-    config_file : str, optional
-        Start from this JSON5 file; the explicit arguments override it when given.
+        Enable multicast scouting (off by default, whatever the file says).
+    config_file : str or Path, optional
+        Start from this JSON5 file (credentials, TLS, access control: ``swarm secrets``).
     connect_timeout : float
         How long (s) to keep retrying the ``connect`` endpoints before giving up.
+
+    Raises
+    ------
+    ZenohConfigError
+        The file is missing or refused, or an endpoint's protocol is not one the file allows.
     """
-    if mode not in ("client", "peer", "router"):
+    if mode not in (None, "client", "peer", "router"):
         raise ValueError(f"zenoh mode must be client, peer or router, got {mode!r}")
-    conf = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
-    conf.insert_json5("mode", json.dumps(mode))
+    conf = load_zenoh_file(config_file) if config_file else zenoh.Config()
+    if mode is not None or not config_file:
+        conf.insert_json5("mode", json.dumps(mode or "client"))
+    origin = f"--zenoh-config {config_file}"
+    _check_protocols(conf, [*connect, *listen], origin)
     if connect:
         conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    if json.loads(conf.get_json("connect/endpoints")):
         # A process may start before its router (docker compose, a slow machine): keep trying
         # for a while, then fail with a clear error rather than hang.
         conf.insert_json5("connect/timeout_ms", json.dumps(int(connect_timeout * 1000)))
@@ -50,11 +103,16 @@ def zenoh_config(
     if listen:
         conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
     conf.insert_json5("scouting/multicast/enabled", json.dumps(multicast))
-    if mode == "peer":
+    if json.loads(conf.get_json("mode") or "null") == "peer":
         # Peers learn of each other only through the router they are given, not by gossip
         # to arbitrary addresses.
         conf.insert_json5("scouting/gossip/enabled", "true")
     return conf
+
+
+def listens_by_default(conf: zenoh.Config) -> bool:
+    """True if ``conf`` has Zenoh's default listen endpoints (every interface), none of its own."""
+    return conf.get_json("listen/endpoints") == zenoh.Config().get_json("listen/endpoints")
 
 
 def free_port(host: str = "127.0.0.1") -> int:
