@@ -12,14 +12,22 @@ from swarm.net.session import StopFlag
 
 
 def add_zenoh_args(p: argparse.ArgumentParser) -> None:
-    """The Zenoh options shared by ``swarm robot`` and ``swarm record``."""
+    """The Zenoh options shared by ``swarm robot``, ``swarm record`` and ``swarm start``.
+
+    ``--zenoh-config FILE`` is loaded first; ``--connect``, ``--listen`` and ``--mode``, when
+    given, override it (:func:`swarm.net.session.zenoh_config`).
+    """
     p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
-                   help="router or peer endpoint, e.g. tcp/127.0.0.1:7447 (repeatable)")
+                   help="router or peer endpoint, e.g. tcp/127.0.0.1:7447 (repeatable; "
+                        "replaces the --zenoh-config file's)")
     p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
                    help="endpoint to listen on (peer mode)")
-    p.add_argument("--mode", choices=("client", "peer"), default="client",
-                   help="Zenoh session mode (default client: all traffic through the router)")
-    p.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 config to start from")
+    p.add_argument("--mode", choices=("client", "peer"), default=None,
+                   help="Zenoh session mode (default: the --zenoh-config file's, else client: "
+                        "all traffic through the router)")
+    p.add_argument("--zenoh-config", metavar="FILE",
+                   help="Zenoh JSON5 config loaded first, e.g. this client's file from "
+                        "swarm secrets (credentials, TLS)")
 
 
 def add_parser(sub) -> None:
@@ -47,7 +55,7 @@ def watch_parent(stop: StopFlag) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from swarm.config import ConfigError, load_config, with_overrides
-    from swarm.net.session import open_session, zenoh_config
+    from swarm.net.session import ZenohConfigError, error_text, open_session, zenoh_config
     from swarm.node.clock import RunClock
     from swarm.node.robot import RobotNode
 
@@ -69,6 +77,10 @@ def main(args: argparse.Namespace) -> int:
 
     try:
         conf = zenoh_config(args.mode, args.connect, args.listen, config_file=args.zenoh_config)
+    except ZenohConfigError as exc:
+        sys.stderr.write(f"swarm: error: {exc}\n")
+        return 2
+    try:
         with open_session(conf) as session:
             node = RobotNode(config, args.id, session, RunClock(epoch), stop)
             loop = node.run(start_timeout=args.start_timeout)
@@ -76,7 +88,7 @@ def main(args: argparse.Namespace) -> int:
         sys.stderr.write(f"swarm robot {args.id}: {exc}\n")
         return 1
     except zenoh.ZError as exc:
-        sys.stderr.write(f"swarm robot {args.id}: zenoh: {str(exc).splitlines()[0]}\n")
+        sys.stderr.write(f"swarm robot {args.id}: zenoh: {error_text(exc)}\n")
         return 1
     sys.stderr.write(f"swarm robot {args.id}: {loop.ticks} ticks, {loop.missed} missed, "
                      f"{loop.rate:.1f} Hz\n")

@@ -9,6 +9,7 @@ recorder) holds its liveliness token, then sends the run's epoch on
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 
@@ -16,7 +17,17 @@ import zenoh
 
 from swarm.net import keys
 from swarm.net.messages import Start, encode
-from swarm.net.session import StopFlag, open_session, zenoh_config
+from swarm.net.session import (
+    StopFlag,
+    ZenohConfigError,
+    error_text,
+    listens_by_default,
+    open_session,
+    zenoh_config,
+)
+
+# Loopback unless told otherwise: a router on every interface is a decision, not a default.
+DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 
 
 def wait_alive(session: zenoh.Session, formation: str, robots: set[str], recorder: bool,
@@ -58,7 +69,13 @@ def add_parsers(sub) -> None:
     r = sub.add_parser("router", help="an embedded Zenoh router (what docker compose runs as "
                                       "the official router image)")
     r.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
-                   help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)")
+                   help=f"endpoint to listen on (repeatable); default the --zenoh-config "
+                        f"file's, else {DEFAULT_LISTEN}; tcp/0.0.0.0:7447 for every interface")
+    r.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                   help="another router to connect to (router meshes; repeatable)")
+    r.add_argument("--zenoh-config", metavar="FILE",
+                   help="Zenoh JSON5 router config loaded first, e.g. router.json5 from "
+                        "swarm secrets (authentication, access control, TLS)")
     r.add_argument("--duration", type=float, help="stop after this many seconds")
     r.set_defaults(func=router_main)
 
@@ -71,11 +88,25 @@ def add_parsers(sub) -> None:
 
 
 def router_main(args: argparse.Namespace) -> int:
+    try:
+        conf = zenoh_config("router", connect=args.connect, listen=args.listen,
+                            config_file=args.zenoh_config)
+    except ZenohConfigError as exc:
+        sys.stderr.write(f"swarm: error: {exc}\n")
+        return 2
+    if not args.listen and listens_by_default(conf):
+        conf.insert_json5("listen/endpoints", json.dumps([DEFAULT_LISTEN]))
+    listen = json.loads(conf.get_json("listen/endpoints"))
+    secured = "access control" if json.loads(conf.get_json("access_control/enabled")) else \
+        "no access control"
     stop = StopFlag()
-    listen = args.listen or ["tcp/0.0.0.0:7447"]
-    with open_session(zenoh_config("router", listen=listen)):
-        sys.stderr.write(f"swarm router: listening on {', '.join(listen)}\n")
-        stop.wait(args.duration)  # None: until SIGINT or SIGTERM
+    try:
+        with open_session(conf):
+            sys.stderr.write(f"swarm router: listening on {', '.join(listen)} ({secured})\n")
+            stop.wait(args.duration)  # None: until SIGINT or SIGTERM
+    except zenoh.ZError as exc:
+        sys.stderr.write(f"swarm router: zenoh: {error_text(exc)}\n")
+        return 1
     return 0
 
 
@@ -87,10 +118,14 @@ def start_main(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         sys.stderr.write(f"swarm: error: {exc}\n")
         return 2
-    stop = StopFlag()
     try:
         conf = zenoh_config(args.mode, args.connect, args.listen,
                             config_file=args.zenoh_config)
+    except ZenohConfigError as exc:
+        sys.stderr.write(f"swarm: error: {exc}\n")
+        return 2
+    stop = StopFlag()
+    try:
         with open_session(conf) as session:
             missing = wait_alive(session, config.name, {r.id for r in config.robots},
                                  not args.no_recorder, args.timeout, stop)
@@ -100,7 +135,7 @@ def start_main(args: argparse.Namespace) -> int:
                 return 1
             epoch = send_start(session, config.name)
     except zenoh.ZError as exc:
-        sys.stderr.write(f"swarm start: zenoh: {str(exc).splitlines()[0]}\n")
+        sys.stderr.write(f"swarm start: zenoh: {error_text(exc)}\n")
         return 1
     sys.stderr.write(f"swarm start: {config.name} started at epoch {epoch:.3f}\n")
     return 0

@@ -6,15 +6,24 @@ clients. Once every robot and the recorder hold their liveliness tokens, the lau
 the run's epoch on ``swarm/<formation>/start`` (repeated until the run is under way), shows a
 live status, and at the end stops everything, reads the recording back and writes
 ``summary.json`` and plots.
+
+Secure by default: the launcher writes per-run secrets (:func:`swarm.net.secrets.write_secrets`:
+user/password per process and the formation's access control; ``security="tls"`` for mutual
+TLS) into a private temporary directory (0700, files 0600), gives each child its own
+``--zenoh-config`` file, and removes the directory when the run ends. The router's own session
+(this process: telemetry, liveliness, start) is local to the router and not subject to its
+access control. ``security="insecure"`` runs without authentication, as before.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,7 +37,11 @@ from rich.table import Table
 from swarm import config as cfg
 from swarm.net import keys
 from swarm.net.messages import Start, Telemetry, WireError, decode_telemetry, encode
+from swarm.net.secrets import write_secrets
 from swarm.net.session import StopFlag, free_port, open_session, zenoh_config
+
+SECURITY = {"insecure": "none (insecure)", "auth": "user/password + access control",
+            "tls": "mutual TLS + access control"}
 
 
 class Interrupted(Exception):
@@ -105,15 +118,20 @@ def _status_table(config: cfg.Config, board: Board, children: list[Child]) -> Ta
 def launch(
     config: cfg.Config, config_path: Path, out: Path, duration: float | None = None,
     console: Console | None = None, live: bool = True, ready_timeout: float = 60.0,
-    foxglove_port: int | None = None,
+    foxglove_port: int | None = None, security: str = "auth",
 ) -> dict:
     """Run ``config`` as processes; write ``out/run.mcap``, ``out/summary.json`` and plots.
 
     With ``foxglove_port``, also serve a live Foxglove WebSocket view on that loopback port
-    (:class:`swarm.node.live.LiveView`).
+    (:class:`swarm.node.live.LiveView`). ``security`` is ``"auth"`` (per-run user/password
+    and access control, the default), ``"tls"`` (per-run CA, mutual TLS and access control)
+    or ``"insecure"`` (no authentication).
 
-    Returns the metrics document. Raises ``RuntimeError`` if the processes do not come up.
+    Returns the metrics document. Raises ``RuntimeError`` if the processes do not come up,
+    ``ValueError`` for a config that cannot be launched (a reserved robot id under secrets).
     """
+    if security not in SECURITY:
+        raise ValueError(f"launch: security must be one of {', '.join(SECURITY)}")
     console = console or Console(stderr=True)
     # The processes read the file, so the config in hand must be the file's (bar duration).
     on_disk = cfg.load_config(config_path)
@@ -123,9 +141,38 @@ def launch(
     config = cfg.with_overrides(config, duration=duration)
     duration = config.duration
     out.mkdir(parents=True, exist_ok=True)
+    (out / "logs").mkdir(exist_ok=True)
+    port = free_port()
+    endpoint = f"{'tls' if security == 'tls' else 'tcp'}/127.0.0.1:{port}"
+    secrets_dir = None
+    if security != "insecure":
+        # Private to this user (mkdtemp makes it 0700) and to this run: removed at the end.
+        secrets_dir = Path(tempfile.mkdtemp(prefix=f"swarm-{config.name}-secrets-"))
+        try:
+            write_secrets(secrets_dir, config.name,
+                          {r.id: config.leaders_of(r) for r in config.robots},
+                          tls=security == "tls", port=port)
+        except ValueError as exc:
+            shutil.rmtree(secrets_dir, ignore_errors=True)
+            raise ValueError(f"launch: {exc} (or launch with --insecure)") from None
+    try:
+        return _launch(config, config_path, out, console, live, ready_timeout, foxglove_port,
+                       endpoint, secrets_dir, security)
+    finally:
+        if secrets_dir is not None:
+            shutil.rmtree(secrets_dir, ignore_errors=True)
+
+
+def _zenoh_args(secrets_dir: Path | None, name: str, endpoint: str) -> list[str]:
+    """A child's Zenoh options: its own credentials file, if any, and the router."""
+    own = ["--zenoh-config", str(secrets_dir / f"{name}.json5")] if secrets_dir else []
+    return [*own, "--connect", endpoint]
+
+
+def _launch(config, config_path, out, console, live, ready_timeout, foxglove_port, endpoint,
+            secrets_dir, security) -> dict:
+    duration = config.duration
     logs = out / "logs"
-    logs.mkdir(exist_ok=True)
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
     stop = StopFlag()
     board = Board()
     children: list[Child] = []
@@ -161,7 +208,9 @@ def launch(
                 t = time.time() - (run_end[0] - duration)
                 board.events.append(f"t={t:.2f} s: {rid} lost its liveliness token")
 
-    with open_session(zenoh_config("router", listen=[endpoint])) as router:
+    router_file = secrets_dir / "router.json5" if secrets_dir else None
+    with open_session(zenoh_config("router", listen=[endpoint],
+                                   config_file=router_file)) as router:
         subs = [
             router.declare_subscriber(f"{keys.PREFIX}/{formation}/*/telemetry", on_telemetry),
             router.liveliness().declare_subscriber(f"{keys.PREFIX}/{formation}/**", on_alive,
@@ -169,13 +218,14 @@ def launch(
         ]
         try:
             children.append(_spawn("recorder", [
-                "record", "--formation", formation, "--connect", endpoint,
+                "record", "--formation", formation,
+                *_zenoh_args(secrets_dir, "recorder", endpoint),
                 "--out", str(out / "run.mcap"), "--config", str(config_path),
             ], logs))
             for r in config.robots:
                 children.append(_spawn(r.id, [
-                    "robot", str(config_path), "--id", r.id, "--connect", endpoint,
-                    "--duration", repr(duration),
+                    "robot", str(config_path), "--id", r.id,
+                    *_zenoh_args(secrets_dir, r.id, endpoint), "--duration", repr(duration),
                 ], logs))
             if foxglove_port is not None:
                 from swarm.node.live import LiveView
@@ -194,7 +244,8 @@ def launch(
             _stop_all(children, board)
             for s in subs:
                 s.undeclare()
-    doc = _summarize(config, out, board, children, console, echo_events=not live)
+    doc = _summarize(config, out, board, children, console, echo_events=not live,
+                     security=SECURITY[security])
     if stop.is_set():
         raise Interrupted(doc)
     return doc
@@ -278,12 +329,13 @@ def _stop_all(children: list[Child], board: Board) -> None:
 
 
 def _summarize(config, out: Path, board: Board, children: list[Child], console,
-               echo_events: bool = True) -> dict:
+               echo_events: bool = True, security: str = "") -> dict:
     """Analyse the recording like ``swarm analyze --out`` and add the processes' fates."""
     from swarm.analysis.analyze import analyze
     from swarm.sim.run import print_summary
 
-    report = {"processes": {c.name: c.exit_note for c in children}, "events": board.events}
+    report = {"processes": {c.name: c.exit_note for c in children}, "events": board.events,
+              "security": security}
     (out / "processes.json").write_text(json.dumps(report, indent=2) + "\n")
     result = analyze(out / "run.mcap", config, out=out, console=console)
     print_summary(result.doc, Console())
