@@ -18,7 +18,7 @@ from scipy.linalg import expm
 
 from swarm.control.follower import LeaderView, Limits, LLFollower, LPhiFollower
 from swarm.control.iol import IOL, invert_l_phi
-from swarm.control.linearized import Linearized, errors, feedforward, linearization
+from swarm.control.linearized import Linearized, feedforward, linearization
 from swarm.control.ll import LL, NEAR_SINGULAR, OK, LeaderLink
 from swarm.control.lqr import LQR, _hewer, clqr, dlqr, zoh
 from swarm.control.relative import Relative, Target
@@ -150,17 +150,28 @@ def test_paper_schedule_is_marginal_when_cos_g0_is_zero():
 
 @SETTINGS
 @given(st.floats(0.1, 30.0), angles, speeds, rates, targets, offsets)
-def test_linearized_law_is_feedforward_minus_diagonal_feedback(a_gain, th12, v1, w1, target, d):
-    rel = Relative(target.l + 0.05, wrap(target.phi - 0.03), th12, v1, w1)
+def test_linearized_law_holds_the_formation_and_has_the_designed_closed_loop(a_gain, th12, v1,
+                                                                            w1, target, d):
+    # Oracles from Eq. 3 alone (l_phi_rates), not from the law's own parts: at the target
+    # the law's input keeps (l, phi) still; and the closed loop's Jacobian at the target
+    # (central differences of Eq. 3 with the law plugged in) has the trace -2 a cos^2(g0)
+    # and the positive determinant that DESIGN.md derives.
     law = Linearized(a_gain, d)
-    v_ss, w_ss = feedforward(rel, target, d)
-    k1, k4 = law.gains(rel, target)
-    e1, e2 = errors(rel, target)
-    assert (e1, e2) == pytest.approx((0.05, -0.03), abs=1e-12)
-    assert law(rel, target) == pytest.approx((v_ss - k1 * e1, w_ss - k4 * e2), rel=1e-12,
-                                             abs=1e-12)
-    at_target = Relative(target.l, target.phi, th12, v1, w1)
-    assert law(at_target, target) == pytest.approx((v_ss, w_ss), abs=1e-12)
+    g0 = th12 + target.phi
+    assume(abs(math.cos(g0)) > 0.2)
+
+    def closed_loop(l, phi):
+        v2, w2 = law(Relative(l, phi, th12, v1, w1), target)
+        return np.array(l_phi_rates(l, phi, th12, v1, w1, v2, w2, d))
+
+    assert closed_loop(target.l, target.phi) == pytest.approx((0.0, 0.0), abs=1e-9)
+    h = 1e-6
+    jac = np.column_stack([
+        (closed_loop(target.l + h, target.phi) - closed_loop(target.l - h, target.phi)) / (2 * h),
+        (closed_loop(target.l, target.phi + h) - closed_loop(target.l, target.phi - h)) / (2 * h),
+    ])
+    assert np.trace(jac) == pytest.approx(-2 * a_gain * math.cos(g0) ** 2, rel=1e-4, abs=1e-5)
+    assert np.linalg.det(jac) > 0
 
 
 # =========================================================================== IOL
@@ -457,10 +468,15 @@ def test_saturate_curvature_known_answer():
 @settings(max_examples=200, deadline=None)
 @given(cmds, cmds, bounds, bounds)
 def test_saturate_clip_clips_each_input(v, w, v_max, w_max):
+    # The properties of a per-input clip: within bounds, same sign, untouched inside, on the
+    # bound outside, and each input independent of the other's value.
     vs, ws, sat = saturate(v, w, v_max, w_max, "clip")
-    assert vs == min(max(v, -v_max), v_max)
-    assert ws == min(max(w, -w_max), w_max)
-    assert sat == (abs(v) > v_max or abs(w) > w_max)
+    for raw, out, bound in ((v, vs, v_max), (w, ws, w_max)):
+        assert abs(out) <= bound and out * raw >= 0
+        assert out == raw if abs(raw) <= bound else abs(out) == bound
+    assert saturate(v, 0.0, v_max, w_max, "clip")[0] == vs
+    assert saturate(0.0, w, v_max, w_max, "clip")[1] == ws
+    assert sat == (vs != v or ws != w)
 
 
 def test_saturate_clip_known_answer():

@@ -23,16 +23,18 @@ def doc_of(c: cfg.Config) -> dict:
     return trace_document(simulate(c))
 
 
-@pytest.mark.parametrize("exp", [1, 2])
-def test_paper_law_at_1000hz_settles_and_stays(exp):
+# The headline figures of docs/reproduction.md, pinned to what the code achieves (the
+# simulator is deterministic): a regression of a few per cent breaks them.
+@pytest.mark.parametrize("exp, settle", [(1, 2.258), (2, 1.146)])
+def test_paper_law_at_1000hz_settles_and_stays(exp, settle):
     c = cfg.with_overrides(cfg.load_config(PAPER / f"exp{exp}.toml"), duration=12.0)
     assert c.rate == 1000.0 and isinstance(c.robot("r2").controller, cfg.Linearized)
     doc = doc_of(c)
     link = doc["links"][0]
     assert not doc["diverged"]
-    assert link["settle_time"] is not None and link["settle_time"] < 5.0
-    assert max(abs(x) for x in link["final"]) < 1e-3
-    assert link["rms_tail"][0] < 1e-3 and link["rms_tail"][1] < 1e-3
+    assert link["settle_time"] == pytest.approx(settle, abs=0.01)
+    assert max(abs(x) for x in link["final"]) < 1e-4
+    assert link["rms_tail"][0] < 1e-5 and link["rms_tail"][1] < 1e-4
 
 
 def test_exp2_initial_formation_matches_the_paper():
@@ -43,6 +45,7 @@ def test_exp2_initial_formation_matches_the_paper():
     assert e0[1] + math.pi / 4 == pytest.approx(1.40, abs=0.005)
 
 
+@pytest.mark.slow
 def test_exp3_ekf_keeps_formation_in_100_of_100_seeds():
     """DESIGN target: 100/100 seeds, median tail RMS <= 0.03 m and <= 0.05 rad at 100 Hz."""
     c = cfg.load_config(PAPER / "exp3-ekf.toml")
@@ -50,16 +53,20 @@ def test_exp3_ekf_keeps_formation_in_100_of_100_seeds():
     docs = run_many(seeds(c, 100), progress=False)
     d = Distribution.of(docs, "r2")
     assert d.runs == 100 and d.kept == 100 and d.diverged == 0
-    assert d.rms_median[0] <= 0.03 and d.rms_median[1] <= 0.05
+    # Measured: median (0.01155 m, 0.01058 rad), p90 (0.0193, 0.0209), max (0.0291, 0.0321).
+    assert d.rms_median == pytest.approx((0.01155, 0.01058), rel=0.05)
+    assert d.rms_p90 == pytest.approx((0.0193, 0.0209), rel=0.08)
+    assert max(d.rms_max) < 0.035
 
 
 def test_chain5_every_link_settles():
     doc = doc_of(cfg.load_config(ROOT / "configs" / "chain5.toml"))
     assert not doc["diverged"]
     assert [k["scheme"] for k in doc["links"]] == ["l-phi", "l-l", "l-l", "l-l"]
+    settles = [link["settle_time"] for link in doc["links"]]
+    assert settles == pytest.approx([1.07, 1.55, 1.41, 1.27], abs=0.02)
     for link in doc["links"]:
-        assert link["settle_time"] is not None, link
-        assert max(link["rms_tail"]) < 0.01
+        assert max(link["rms_tail"]) < 1e-4
 
 
 def _rigid(c: cfg.Config, angle: float, dx: float, dy: float) -> cfg.Config:
