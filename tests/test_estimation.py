@@ -130,11 +130,26 @@ def observer_matrix(h1, w1, ld):
     return np.array([[-h1, ld * w1], [-2.0 * w1 / ld, 0.0]])
 
 
-def test_luenberger_error_matrix_has_the_papers_poles():
-    # Oracle for the closed form used below: char. polynomial s^2 + h1 s + 2 w1^2 (Eq. 24).
-    h1, w1, ld = 4.0, 0.7, 1.3
-    eig = np.sort(np.linalg.eigvals(observer_matrix(h1, w1, ld)).real)
-    assert eig == pytest.approx(np.sort(np.roots([1.0, h1, 2 * w1**2]).real))
+@pytest.mark.parametrize("h1, w1, ld", [(4.0, 0.7, 1.3), (10.0, 0.5, 1.0), (2.0, -1.2, 0.8)])
+def test_luenberger_error_matrix_has_the_papers_poles(h1, w1, ld):
+    # The implementation's own one-period transition of the estimation error (y = 0, u0 = 0:
+    # e_hat' = (A - H C) e_hat), column by column, has eigenvalues exp(s dt) for the roots s
+    # of the paper's s^2 + h1 s + 2 w1^2 (Eq. 24).
+    d, dt, th12, v1 = 0.1, 0.01, 0.3, 0.8
+    target = Target(ld, 0.9)
+    v_ss, w_ss = feedforward(Relative(0.0, 0.0, th12, v1, w1), target, d)
+    columns = []
+    for basis in np.eye(2):
+        obs = Luenberger(h1, target, d, dt)
+        obs.update(ld, th12, v1, w1)
+        obs.e_hat = basis.copy()
+        obs.applied(v_ss, w_ss)
+        l_hat, phi_hat = obs.update(ld, th12, v1, w1)
+        columns.append((l_hat - ld, phi_hat - target.phi))
+    transition = np.array(columns).T
+    got = np.sort_complex(np.linalg.eigvals(transition))
+    want = np.sort_complex(np.exp(np.roots([1.0, h1, 2 * w1**2]).astype(complex) * dt))
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
 
 
 # Simulation-based property: a failing case is reported without (slow) shrinking.
@@ -316,12 +331,83 @@ def test_predict_pose_age_zero_is_identity(pose, v, w, d):
     assert tuple(predict_pose(pose, v, w, -0.2, d)) == tuple(pose)
 
 
-@settings(max_examples=100, deadline=None)
-@given(poses, speeds, rates, st.floats(1e-4, 2.0), st.floats(0.0, 0.5))
-def test_predict_pose_equals_exact_step(pose, v, w, age, d):
-    assert tuple(predict_pose(pose, v, w, age, d)) == tuple(step(pose, v, w, age, d))
+@settings(max_examples=40, deadline=None)
+@given(poses, speeds, rates, st.floats(1e-3, 2.0), st.floats(0.0, 0.5))
+def test_predict_pose_solves_the_kinematics_with_inputs_held(pose, v, w, age, d):
+    # Oracle: Eq. 1 integrated by an independent ODE solver over the age, inputs held.
+    def rhs(_t, s):
+        return [v * math.cos(s[2]) - d * w * math.sin(s[2]),
+                v * math.sin(s[2]) + d * w * math.cos(s[2]), w]
+
+    sol = solve_ivp(rhs, (0.0, age), list(pose), method="DOP853", rtol=1e-12, atol=1e-12)
+    x, y, th = predict_pose(pose, v, w, age, d)
+    assert (x, y) == pytest.approx((sol.y[0, -1], sol.y[1, -1]), abs=1e-8)
+    assert wrap(th - sol.y[2, -1]) == pytest.approx(0.0, abs=1e-8)
 
 
 def test_predict_pose_known_answer():
     p = predict_pose(Pose(0.0, 0.0, 0.0), 2.0, 0.0, 0.25, 0.1)
     assert tuple(p) == pytest.approx((0.5, 0.0, 0.0))
+
+
+# =========================================================================== EKF Jacobian
+
+
+def _ekf_jacobian(l, phi, th12, v1, w1, v2, w2, dt, d):
+    """The state-transition Jacobian the EKF uses for one period from ``(l, phi)``."""
+    ekf = EKF((1e-5, 1e-5), (0.2, 1.0), 0.2, phi, d, dt)
+    ekf.update(l, th12, v1, w1)
+    ekf.kf.x = np.array([[l], [phi]])
+    ekf.applied(v2, w2)
+    ekf.update(l, th12, v1, w1)
+    return ekf.kf.F.copy()
+
+
+def _fd_jacobian(l, phi, th12, v1, w1, v2, w2, dt, d, h=1e-6):
+    """Central finite differences of the EKF's own propagation, d(l1, phi1)/d(l, phi)."""
+    cols = []
+    for dl, dp in ((h, 0.0), (0.0, h)):
+        a = propagate(l + dl, phi + dp, th12, v1, w1, v2, w2, dt, d)
+        b = propagate(l - dl, phi - dp, th12, v1, w1, v2, w2, dt, d)
+        cols.append(((a[0] - b[0]) / (2 * h), wrap(a[1] - b[1]) / (2 * h)))
+    return np.array(cols).T
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(0.5, 3.0), angles, angles, speeds, rates, speeds, rates)
+def test_ekf_jacobian_matches_finite_differences_of_its_propagation(l, phi, th12, v1, w1, v2,
+                                                                    w2):
+    # The EKF linearizes its exact propagation as F = I + dt J: first order in dt, so the
+    # gap to the true Jacobian is O(dt^2), and halving dt quarters it.
+    d = 0.1
+    gaps = []
+    for dt in (0.01, 0.005):
+        args = (l, phi, th12, v1, w1, v2, w2, dt, d)
+        gap = np.abs(_ekf_jacobian(*args) - _fd_jacobian(*args)).max()
+        scale = 1.0 + (abs(v1) + abs(v2) + abs(w1) + abs(w2)) ** 2 / l**2
+        assert gap <= 10 * scale * dt**2, (gap, dt)
+        gaps.append(gap)
+    if gaps[0] > 1e-7:  # above finite-difference noise
+        assert gaps[1] / gaps[0] == pytest.approx(0.25, abs=0.08)
+
+
+def test_ekf_innovation_is_consistent_on_exp3_and_reaches_telemetry():
+    # NIS = y^2 / S of a consistent filter is chi-square(1): mean 1, 5 % above 3.84. An EKF
+    # whose R or P were off by a factor of two would be far outside these bands.
+    from swarm import config as cfg
+    from swarm.net.messages import Telemetry
+    from swarm.sim.engine import simulate
+    from tests.conftest import ROOT
+
+    tel: list[Telemetry] = []
+    c = cfg.load_config(ROOT / "configs" / "paper" / "exp3-ekf.toml")
+    simulate(c, sink=lambda m: tel.append(m) if isinstance(m, Telemetry) else None)
+    nis = np.array([m.nis for m in tel if m.t > 10.0])
+    assert len(nis) == 3000 and all(m.innovation is not None for m in tel[1:])
+    assert 0.85 < nis.mean() < 1.15
+    assert 0.03 < np.mean(nis > 3.841) < 0.08
+    luenberger = cfg.load_config(ROOT / "configs" / "paper" / "exp3.toml")
+    tel.clear()
+    simulate(cfg.with_overrides(luenberger, duration=1.0),
+             sink=lambda m: tel.append(m) if isinstance(m, Telemetry) else None)
+    assert tel[-1].innovation is not None and tel[-1].nis is None  # no covariance, no NIS

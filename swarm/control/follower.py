@@ -57,6 +57,9 @@ class Command(NamedTuple):
         Estimated ``(l, phi)`` when an observer runs.
     status : str
         ``"ok"``, or why the command is degraded (e.g. ``"near-singular"``).
+    innovation : (float, float or None) or None
+        The observer's range innovation (m) and its NIS at this tick (see
+        :mod:`swarm.estimation.base`), when an observer runs.
     """
 
     v: float
@@ -67,6 +70,7 @@ class Command(NamedTuple):
     errors: tuple[float, float]
     estimate: tuple[float, float] | None
     status: str
+    innovation: tuple[float, float | None] | None = None
 
 
 NO_LIMITS = Limits()
@@ -126,7 +130,8 @@ class LPhiFollower:
             self.estimator.applied(v, w)
         status = OK if math.isfinite(v_cmd) and math.isfinite(w_cmd) else "non-finite-command"
         errors = (l - self.target.l, wrap(phi - self.target.phi))
-        return Command(v, w, v_cmd, w_cmd, sat, errors, estimate, status)
+        innovation = None if self.estimator is None else self.estimator.innovation
+        return Command(v, w, v_cmd, w_cmd, sat, errors, estimate, status, innovation)
 
 
 class LLFollower:

@@ -8,6 +8,11 @@ control tick it calls, in this order,
    estimate ``(l_hat, phi_hat)`` (m, rad) the controller uses at this tick;
 2. ``applied(v2, w2)`` with the inputs actually applied (after saturation) until the next tick,
    so the next ``update`` can propagate the model over the held step.
+
+After ``update``, ``innovation`` is the range residual of that update and its normalized square,
+``(y, y^2 / S)`` with ``S`` the innovation variance (m, dimensionless), for a filter that has a
+covariance (the EKF); ``(y, None)`` for one that has not (Luenberger); ``None`` before the
+first correction. A consistent filter's NIS has mean 1 (chi-square, one degree of freedom).
 """
 
 from __future__ import annotations
@@ -21,3 +26,6 @@ class BearingEstimator(Protocol):
     def update(self, z: float, theta12: float, v1: float, w1: float) -> tuple[float, float]: ...
 
     def applied(self, v2: float, w2: float) -> None: ...
+
+    @property
+    def innovation(self) -> tuple[float, float | None] | None: ...

@@ -10,7 +10,10 @@ Jacobian of Eq. 3, ``F = I + dt J`` with
 
     J = [[0, N], [-N / l^2, -l' / l]],   N = v1 sin(phi) - w1 d cos(phi) - v2 sin(g) + w2 d cos(g),
 
-and ``Q = diag(q_l, q_phi) dt``. Built on filterpy's ``ExtendedKalmanFilter``; ``predict()``
+and ``Q = diag(q_l, q_phi) dt``. Each correction leaves its innovation ``y = z - l_pred``
+and normalized innovation squared ``NIS = y^2 / S``, ``S = P_ll + R``, in
+:attr:`EKF.innovation`: a consistent filter's NIS is chi-square with one degree of freedom.
+Built on filterpy's ``ExtendedKalmanFilter``; ``predict()``
 then ``update()`` (its ``predict_update`` has a known Jacobian bug). The first estimate is
 ``(l_meas(0), phi_d)`` with covariance ``diag(p0)``; the range estimate is kept at or above
 ``MIN_RANGE`` (a noisy first range can be negative, and a negative ``l`` would reflect the
@@ -92,6 +95,7 @@ class EKF:
         self.kf.R = np.array([[max(r, 1e-9)]])
         self.kf.P = np.diag(p0).astype(float)
         self._started = False
+        self.innovation: tuple[float, float | None] | None = None  # (y m, NIS) of the last update
         self._held: tuple[float, float, float] | None = None  # theta12, v1, w1
         self._u = (0.0, 0.0)
 
@@ -117,6 +121,8 @@ class EKF:
             kf.F = np.eye(2) + self.dt * jac
             kf.predict(u=np.array([th12, hv1, hw1, *self._u, self.dt, self.d]))
             kf.update(np.array([[z]]), lambda x: _H, lambda x: x[:1])
+            y, var = float(kf.y[0, 0]), float(kf.S[0, 0])
+            self.innovation = (y, y * y / var if var > 0 else None)
             kf.x[0, 0] = max(kf.x[0, 0], MIN_RANGE)
             kf.x[1, 0] = wrap(kf.x[1, 0])
         self._held = (theta12, v1, w1)

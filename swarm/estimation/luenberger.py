@@ -45,6 +45,7 @@ class Luenberger:
         self.e_hat: np.ndarray | None = None
         self._held: tuple[float, float, float, float] | None = None  # y, theta12, v1, w1
         self._u0 = np.zeros(2)
+        self.innovation: tuple[float, float | None] | None = None  # (y - C e_hat m, no NIS)
 
     def update(self, z: float, theta12: float, v1: float, w1: float) -> tuple[float, float]:
         """Advance the estimate to this tick and store ``z`` for the next period."""
@@ -53,6 +54,7 @@ class Luenberger:
             self.e_hat = np.array([y, 0.0])
         elif self._held is not None:
             self.e_hat = self._propagate(self.e_hat, *self._held)
+            self.innovation = (y - float(self.e_hat[0]), None)
         self._held = (y, theta12, v1, w1)
         return self.target.l + float(self.e_hat[0]), self.target.phi + float(self.e_hat[1])
 

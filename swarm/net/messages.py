@@ -70,6 +70,8 @@ class Telemetry(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     ``status`` is ``"ok"``, ``"waiting"`` (no leader data yet), ``"stale:<id>"`` or
     ``"lost:<id>"`` (braking), ``"fault"`` (the tick failed; braking), or a control-law status
     such as ``"near-singular"``. ``faults``: ticks that failed so far (each one braked).
+    ``innovation`` and ``nis``: the observer's range innovation (m) and normalized innovation
+    squared at this tick (``None`` without an observer; ``nis`` also for Luenberger).
     """
 
     formation: Name
@@ -86,6 +88,8 @@ class Telemetry(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     loop_hz: float
     missed: Count
     faults: Count = 0
+    innovation: float | None = None
+    nis: float | None = None
 
 
 class WireError(ValueError):

@@ -175,9 +175,10 @@ def telemetry(
         return Telemetry(formation, robot, seq, t, decision.status, None, None, decision.u,
                          decision.u, False, links, loop_hz, missed, faults)
     finite = math.isfinite(cmd.v_cmd) and math.isfinite(cmd.w_cmd)
+    innovation, nis = cmd.innovation if cmd.innovation is not None else (None, None)
     return Telemetry(
         formation, robot, seq, t, decision.status, tuple(cmd.errors),
         None if cmd.estimate is None else tuple(cmd.estimate),
         (cmd.v_cmd, cmd.w_cmd) if finite else (0.0, 0.0), decision.u, cmd.saturated, links,
-        loop_hz, missed, faults,
+        loop_hz, missed, faults, innovation, nis,
     )
