@@ -2,13 +2,15 @@
 
 Records the 10-robot triangle strip with the simulator (the same topics and schemas as a
 distributed run, Foxglove channels included), then times the analysis with and without
-writing plots and the report. Prints messages per second and the ratio to real time; asserts
-nothing. Usage: .venv/bin/python tools/bench_analyze.py [--robots N] [--duration S]
+writing plots and the report. Prints messages per second, the ratio to real time and the
+machine's load average; asserts nothing. Peak memory: tools/bench_analyze_memory.py.
+Usage: .venv/bin/python tools/bench_analyze.py [--robots N] [--duration S]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -34,11 +36,13 @@ def main() -> None:
               f"{time.perf_counter() - t0:.1f} s")
         for label, out in (("metrics and link statistics", None),
                            ("with plots and report.md", Path(tmp) / "out")):
+            load = os.getloadavg()
             t0 = time.perf_counter()
             result = analyze(path, cfg.with_overrides(config), out=out)
             wall = time.perf_counter() - t0
             print(f"analyze, {label}: {wall:.2f} s for {result.messages:,} messages = "
-                  f"{result.messages / wall:,.0f} msg/s, {args.duration / wall:.1f}x real time")
+                  f"{result.messages / wall:,.0f} msg/s, {args.duration / wall:.1f}x real time "
+                  f"(load average {load[0]:.2f} on {os.cpu_count()} cores)")
 
 
 if __name__ == "__main__":

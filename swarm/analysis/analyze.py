@@ -88,6 +88,9 @@ def analyze(
         run, config, notes = _load(path, config, lambda f: bar.update(task, completed=f))
         bar.update(task, completed=1.0, description="aligning states")
         ends = [s.t[-1] for s in run.states.values() if len(s.t)]
+        if max(ends) < config.dt:
+            raise AnalysisError(f"{path}: no robot states after t = 0 s (the last ones end at "
+                                f"{max(ends):.6g} s)")
         if max(ends) < config.duration - config.dt:
             config = cfg.with_overrides(config, duration=round(max(ends) / config.dt) * config.dt)
             notes.append(f"the recording ends at {max(ends):.2f} s, before the configured "

@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+MAX_BINS = 1_000_000  # loss-over-time bins; a longer span (hostile times) gets wider bins
+
 
 @dataclass
 class LeaderLinkReport:
@@ -108,6 +110,7 @@ def follower_report(run, follower: str, leaders: list[str], dt: float,
     report.duration_s = float(t[-1] - t[0] + dt)
     report.saturated_s = float(int(np.count_nonzero(tel.saturated)) * dt)
     report.episodes = _episodes(t, tel.status, tel.statuses, dt)
+    bin_s = max(bin_s, float(t[-1] - t[0]) / MAX_BINS)
     edges = np.arange(t[0], t[-1] + bin_s, bin_s)
     last_row = len(tel) - 1
     for lid in leaders:

@@ -5,8 +5,10 @@ state, telemetry or event channel is decoded with ``msgspec.json`` into one of t
 below, whose field constraints refuse what the analysis cannot hold: non-finite numbers
 (``NaN``/``Infinity`` are not JSON; numbers beyond the float range decode as out of range),
 sequence numbers outside ``[0, 2^63 - 1]`` (they become ``int64`` arrays), times whose
-nanoseconds would not fit in an ``int64`` (``|t| < 9.2e9`` s), wrong types (a string where a
-number goes), over-long strings and dicts. :func:`decode` returns ``None`` for anything refused;
+nanoseconds would not fit in an ``int64`` (``|t| < 9.2e9`` s), other numbers beyond
+``1e12`` (m, rad, m/s, s, Hz: no robot gets there, and extremes such as ``-1e308`` overflow the
+arithmetic and plots downstream), wrong types (a string where a number goes), over-long
+strings and dicts. :func:`decode` returns ``None`` for anything refused;
 the reader counts it as undecodable.
 
 Unlike the wire types (:mod:`swarm.net.messages`) unknown fields are ignored, so recordings of a
@@ -24,14 +26,14 @@ import msgspec
 INT64_MAX = 2**63 - 1
 MAX_T = 9.2e9  # s: |t| * 1e9 ns must fit in an int64
 MAX_PAYLOAD = 1 << 20  # bytes: a recorded message larger than this is refused unread
-FLOAT_MAX = 1.7976931348623157e308
+REAL_MAX = 1e12  # bound on every other recorded number
 
 Name = Annotated[str, msgspec.Meta(max_length=128)]
 Text = Annotated[str, msgspec.Meta(max_length=256)]
 Detail = Annotated[str, msgspec.Meta(max_length=4096)]
 Seq = Annotated[int, msgspec.Meta(ge=0, le=INT64_MAX)]
 Time = Annotated[float, msgspec.Meta(ge=-MAX_T, le=MAX_T)]
-Real = Annotated[float, msgspec.Meta(ge=-FLOAT_MAX, le=FLOAT_MAX)]  # any finite float
+Real = Annotated[float, msgspec.Meta(ge=-REAL_MAX, le=REAL_MAX)]
 Pair = tuple[Real, Real]
 
 
