@@ -12,7 +12,6 @@ import sys
 import time
 
 import yaml
-import zenoh
 
 from swarm import config as cfg
 from swarm.cli import _parser
@@ -30,15 +29,39 @@ def _interpolate(arg: str, env: dict[str, str]) -> str:
     return re.sub(r"\$\{(\w+):-([^}]*)\}", lambda m: env.get(m.group(1), m.group(2)), arg)
 
 
-def test_router_is_the_official_image_with_our_config():
+SECRETS = "./out/secrets/chain5"  # where the header's `swarm secrets` writes, on the host
+
+
+def _secrets_command() -> list[str]:
+    """The ``swarm secrets`` command of the file's header comment, as arguments."""
+    header = (ROOT / "docker-compose.yml").read_text().split("\nx-swarm")[0]
+    m = re.search(r"swarm (secrets .*?)\n#\s*SWARM_DURATION", header, re.S)
+    assert m, "the header shows no swarm secrets command"
+    return [a for a in m.group(1).replace("\\\n#", " ").split() if a]
+
+
+def test_router_is_the_official_image_with_the_generated_secrets():
     router = SERVICES["router"]
     assert router["image"].startswith("eclipse/zenoh:")
-    assert any("configs/zenoh/router.json5" in v for v in router["volumes"])
-    conf = zenoh.Config.from_file(str(ROOT / "configs" / "zenoh" / "router.json5"))
-    data = json.loads(conf.get_json("listen/endpoints"))
-    assert any(e.endswith(":7447") for e in (data.get("router", data) if isinstance(data, dict)
-                                             else data))
-    assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
+    assert router["command"] == ["-c", "/secrets/router.json5"]
+    assert sorted(router["volumes"]) == [f"{SECRETS}/router.json5:/secrets/router.json5:ro",
+                                         f"{SECRETS}/users.txt:/secrets/users.txt:ro"]
+    cmd = _secrets_command()
+    assert cmd[:4] == ["secrets", "configs/chain5.toml", "--out", SECRETS.removeprefix("./")]
+    assert cmd[cmd.index("--router-host") + 1] == "router"
+    assert cmd[cmd.index("--files-at") + 1] == "/secrets"
+
+
+def test_no_port_is_published_and_each_service_sees_only_its_own_credential():
+    for name, s in SERVICES.items():
+        assert "ports" not in s, name
+        if name == "router":
+            continue
+        mine = [v for v in s["volumes"] if v.startswith(SECRETS)]
+        assert mine == [f"{SECRETS}/{name}.json5:/secrets/{name}.json5:ro"], name
+        assert "./out:/app/out" not in s["volumes"], name  # out/secrets must stay out of sight
+    assert SERVICES["recorder"]["command"][
+        SERVICES["recorder"]["command"].index("--zenoh-config") + 1] == "/secrets/recorder.json5"
 
 
 def test_one_container_per_robot_plus_recorder_and_starter():
@@ -46,8 +69,8 @@ def test_one_container_per_robot_plus_recorder_and_starter():
     assert robots == {r.id for r in CHAIN5.robots}
     for name in robots:
         cmd = SERVICES[name]["command"]
-        assert cmd[:4] == ["robot", "configs/chain5.toml", "--id", name]
-        assert "tcp/router:7447" in cmd
+        assert cmd[:6] == ["robot", "configs/chain5.toml", "--id", name,
+                           "--zenoh-config", f"/secrets/{name}.json5"]
     assert SERVICES["recorder"]["command"][0] == "record"
     assert SERVICES["start"]["command"][0] == "start"
 
@@ -62,16 +85,23 @@ def test_every_swarm_command_parses():
 
 
 def test_compose_commands_run_as_local_processes(tmp_path):
-    """The same commands, with the router's address on loopback and a short duration."""
+    """The same commands with secrets made by the header's ``swarm secrets`` (router on
+    loopback, the /secrets mounts mapped to the local directory) and a short duration."""
     port = free_port()
     env = dict(os.environ, PYTHONPATH=str(ROOT), SWARM_DURATION="4")
     (tmp_path / "configs").symlink_to(ROOT / "configs")  # the volume mount of the compose file
-    (tmp_path / "out").mkdir()
+    secrets = tmp_path / "secrets"
+    cmd = _secrets_command()
+    cmd[cmd.index("--out") + 1] = str(secrets)
+    cmd[cmd.index("--router-host") + 1] = "127.0.0.1"
+    cmd[cmd.index("--files-at") + 1] = str(secrets)
+    made = subprocess.run([sys.executable, "-m", "swarm", *cmd, "--port", str(port)],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=60)
+    assert made.returncode == 0, made.stderr
     procs: dict[str, subprocess.Popen] = {}
 
     def spawn(name: str, args: list[str]) -> None:
-        args = [_interpolate(a, env).replace("tcp/router:7447", f"tcp/127.0.0.1:{port}")
-                for a in args]
+        args = [_interpolate(a, env).replace("/secrets/", f"{secrets}/") for a in args]
         log = (tmp_path / f"{name}.log").open("w")
         procs[name] = subprocess.Popen([sys.executable, "-m", "swarm", *args], cwd=tmp_path,
                                        env=env, stdout=log, stderr=subprocess.STDOUT)
@@ -81,7 +111,7 @@ def test_compose_commands_run_as_local_processes(tmp_path):
         return (tmp_path / f"{name}.log").read_text()
 
     try:
-        spawn("router", ["router", "--listen", f"tcp/127.0.0.1:{port}"])
+        spawn("router", ["router", "--zenoh-config", "/secrets/router.json5"])
         time.sleep(1.0)
         for name, s in SERVICES.items():
             if name != "router":
