@@ -117,3 +117,37 @@ def test_a_flipped_bit_in_a_chunk_header_costs_nothing(recording, tmp_path):
                 p.write_bytes(bytes(damaged))
                 run = read_run(p)
                 assert run.messages == sum(sizes), (byte - start, bit, run.error)
+
+
+def test_channels_lost_with_the_first_chunk_are_recovered_by_content(recording, tmp_path):
+    """Without a summary the channel records exist only in the chunk that first used them."""
+    sizes, data_end = chunk_sizes(recording)
+    data = bytearray(recording.read_bytes()[:data_end])
+    with open(recording, "rb") as f:
+        first = make_reader(f).get_summary().chunk_indexes[0]
+    data[first.chunk_start_offset + first.chunk_length // 2] ^= 0x10
+    p = tmp_path / "first.mcap"
+    p.write_bytes(bytes(data))
+    run = read_run(p)
+    assert sum(sizes) - run.messages == sizes[0]
+    assert run.attributed > 0 and "attributed by their content" in run.error
+    clean = read_run(recording)
+    for robot, states in run.states.items():  # every state after the first chunk, unaltered
+        ref = clean.states[robot]
+        assert list(states.seq) == list(ref.seq[-len(states):])
+        assert list(states.x) == list(ref.x[-len(states):])
+    assert set(run.telemetry) == set(clean.telemetry)
+    # Foxglove messages do not name their topic: they are counted, not attributed.
+    assert run.other_topics and all(t.startswith("(lost channel") for t in run.other_topics)
+
+
+def test_a_flipped_bit_in_the_magic_or_header_costs_nothing(recording, tmp_path):
+    sizes, _ = chunk_sizes(recording)
+    data = recording.read_bytes()
+    for byte in range(8 + 9):
+        for bit in range(8):
+            damaged = bytearray(data)
+            damaged[byte] ^= 1 << bit
+            p = tmp_path / "m.mcap"
+            p.write_bytes(bytes(damaged))
+            assert read_run(p).messages == sum(sizes), (byte, bit)

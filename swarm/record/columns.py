@@ -3,9 +3,10 @@
 States and telemetry are appended to growable typed buffers (``array.array``, 8 bytes a value)
 as messages are decoded, and become numpy arrays, sorted by log time, when reading ends. So a
 recording's memory is that of the arrays the analysis uses, not of its messages as objects.
-Telemetry keeps only what the analysis uses: times, sequence, status (categorical), saturation,
-errors, estimate, loop rate, missed ticks and, per leader link, its counters, age, latency and
-sequence. :class:`TelemetryLog` still reads like the list of message dicts it replaces.
+Telemetry keeps what the analysis (and the tests of a run) use: times, sequence, status
+(categorical), saturation, errors, estimate, commanded and applied inputs, loop rate, missed
+ticks and, per leader link, its counters, age, latency and sequence. :class:`TelemetryLog`
+still reads like the list of message dicts it replaces.
 """
 
 from __future__ import annotations
@@ -75,8 +76,9 @@ class TelemetryLog:
     """One follower's telemetry, in log-time order.
 
     ``t`` (s), ``seq``, ``log_time`` (ns), ``status`` (codes into ``statuses``), ``saturated``,
-    ``errors`` and ``estimate`` (N x 2; NaN rows where the message had ``None``), ``loop_hz``
-    (Hz), ``missed``; ``links[leader]``: a :class:`LinkLog`. Indexing and iteration give the
+    ``errors``, ``estimate``, ``command`` and ``applied`` (N x 2, m/s and rad/s for the inputs;
+    NaN rows where the message had ``None``), ``loop_hz`` (Hz), ``missed``; ``links[leader]``:
+    a :class:`LinkLog`. Indexing and iteration give the
     messages as dicts of these fields (for tests and scripts; the analysis uses the arrays).
     """
 
@@ -89,6 +91,8 @@ class TelemetryLog:
     saturated: np.ndarray
     errors: np.ndarray
     estimate: np.ndarray
+    command: np.ndarray
+    applied: np.ndarray
     loop_hz: np.ndarray
     missed: np.ndarray
     links: dict[str, LinkLog] = field(default_factory=dict)
@@ -109,7 +113,8 @@ class TelemetryLog:
                 links[lid] = log.entry(k)
         return {"robot": self.robot, "seq": int(self.seq[i]), "t": float(self.t[i]),
                 "status": self.statuses[self.status[i]], "errors": pair(self.errors),
-                "estimate": pair(self.estimate), "saturated": bool(self.saturated[i]),
+                "estimate": pair(self.estimate), "command": pair(self.command),
+                "applied": pair(self.applied), "saturated": bool(self.saturated[i]),
                 "links": links, "loop_hz": float(self.loop_hz[i]), "missed": int(self.missed[i])}
 
     def __iter__(self):
@@ -152,7 +157,7 @@ class TelemetryBuffer:
 
     def __init__(self, robot: str) -> None:
         self.robot = robot
-        self.floats = array("d")  # t, errors (2), estimate (2), loop_hz
+        self.floats = array("d")  # t, errors, estimate, command, applied (2 each), loop_hz
         self.ints = array("q")  # seq, log time, status code, saturated, missed
         self.codes: dict[str, int] = {}
         self.links: dict[str, _LinkBuffer] = {}
@@ -165,7 +170,8 @@ class TelemetryBuffer:
                 return False
             code = self.codes[m.status] = len(self.codes)
         row = len(self.ints) // 5
-        self.floats.extend((m.t, *(m.errors or NAN2), *(m.estimate or NAN2), m.loop_hz))
+        self.floats.extend((m.t, *(m.errors or NAN2), *(m.estimate or NAN2),
+                            *(m.command or NAN2), *(m.applied or NAN2), m.loop_hz))
         self.ints.extend((m.seq, log_time, code, m.saturated, m.missed))
         for lid, s in m.links.items():
             buf = self.links.get(lid)
@@ -179,7 +185,7 @@ class TelemetryBuffer:
 
     def finish(self) -> TelemetryLog:
         """The columns as arrays sorted by log time (stable)."""
-        fl = np.frombuffer(self.floats, dtype=np.float64).reshape(-1, 6)
+        fl = np.frombuffer(self.floats, dtype=np.float64).reshape(-1, 10)
         ints = np.frombuffer(self.ints, dtype=np.int64).reshape(-1, 5)
         order = np.argsort(ints[:, 1], kind="stable")
         where = np.empty_like(order)
@@ -192,9 +198,9 @@ class TelemetryBuffer:
             o = np.argsort(rows, kind="stable")
             li_cols = _columns(li, o)
             links[lid] = LinkLog(rows[o], *li_cols[1:5], *_columns(lf, o), li_cols[5])
-        t, e0, e1, s0, s1, loop_hz = _columns(fl, order)
+        t, *pairs, loop_hz = _columns(fl, order)
         seq, log_time, status, saturated, missed = _columns(ints, order)
         return TelemetryLog(
             self.robot, t, seq, log_time, status.astype(np.int32), list(self.codes),
-            saturated.astype(bool), np.column_stack((e0, e1)), np.column_stack((s0, s1)),
+            saturated.astype(bool), *(np.column_stack(pairs[k:k + 2]) for k in range(0, 8, 2)),
             loop_hz, missed, links)

@@ -12,8 +12,7 @@ strings and dicts. :func:`decode` returns ``None`` for anything refused;
 the reader counts it as undecodable.
 
 Unlike the wire types (:mod:`swarm.net.messages`) unknown fields are ignored, so recordings of a
-newer version still read; ``Telemetry.command`` and ``applied`` are not read at all (the
-analysis does not use them).
+newer version still read.
 """
 
 from __future__ import annotations
@@ -64,7 +63,7 @@ class RLinkStats(msgspec.Struct, frozen=True):
 
 
 class RTelemetry(msgspec.Struct, frozen=True):
-    """The fields of a recorded :class:`swarm.net.messages.Telemetry` that analysis uses."""
+    """The fields of a recorded :class:`swarm.net.messages.Telemetry` the reader keeps."""
 
     formation: Name
     robot: Name
@@ -75,6 +74,8 @@ class RTelemetry(msgspec.Struct, frozen=True):
     links: Annotated[dict[Name, RLinkStats], msgspec.Meta(max_length=16)]
     errors: Pair | None = None
     estimate: Pair | None = None
+    command: Pair | None = None
+    applied: Pair | None = None
     loop_hz: Real = math.nan
     missed: Seq = 0
 
