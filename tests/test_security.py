@@ -255,7 +255,14 @@ def test_stolen_credentials_still_lie_about_their_own_robot(tmp_path):
             rogue.put(keys.state_key(F, "r1"), _rogue_state("r1", i))
         time.sleep(0.5)
         sub.undeclare()
+        # ...but nothing else: no queryable, no query (nobody may declare or send them).
+        queryable = follower.declare_queryable(
+            f"{keys.PREFIX}/{F}/r2/ask", lambda q: q.reply(q.key_expr, b"answer"))
+        time.sleep(0.3)
+        replies = [r for r in rogue.get(f"{keys.PREFIX}/{F}/**", timeout=1.0) if r.ok]
+        queryable.undeclare()
     assert got.rogue.get(keys.state_key(F, "r1")) == N
+    assert replies == []
 
 
 def test_the_swarm_runs_and_rogues_reach_nobody(tmp_path):

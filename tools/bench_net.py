@@ -6,7 +6,9 @@ Every part runs real processes on this machine, the way ``swarm launch`` does
 then reads the MCAP recording back with :func:`swarm.record.reader.read_run` and the metrics
 document ``summary.json``. Nothing passes or fails; targets are printed next to the figures.
 
-Parts (``--part latency|chain10|impaired|agreement|all``, default ``all``, ~5 min in total):
+Parts (``--part latency|chain10|impaired|agreement|security|all``, default ``all``, ~7 min in
+total; every launch is secured as ``swarm launch`` is by default, except ``latency``'s, which is
+insecure like the bare ping it is compared with):
 
 latency
     Paper Exp 2 at 100 Hz with the follower on IOL k = (2, 2) and an ideal link, 20 s.
@@ -48,6 +50,13 @@ agreement
     (:func:`swarm.sim.engine.simulate` + :func:`swarm.sim.metrics.trace_document`): per-link
     settle times, their relative difference (target within 10 %), and whether each link settled
     in both.
+
+security
+    Exp 2 as in ``latency``, 10 s, launched without authentication (``--insecure``), with
+    per-run user/password + access control (the default) and with mutual TLS + access control,
+    interleaved over two rounds so that drifting machine load hits all three alike. The same
+    latencies (follower's per-sample telemetry, recorder's stamps of every leader state) side
+    by side, with ratios to the insecure setup.
 
 Outputs go to ``out/bench/<part>/`` (``run.mcap``, ``summary.json``, logs, plots, the config);
 the generated TOML configs are written to a temporary directory for ``launch``.
@@ -91,7 +100,9 @@ RATE = 100.0
 LATENCY_DURATION = 20.0
 CHAIN10_DURATION = 30.0
 IMPAIRED_DURATION = 30.0
-PARTS = ("latency", "chain10", "impaired", "agreement")
+SECURITY_DURATION = 10.0
+SECURITY_ROUNDS = 2
+PARTS = ("latency", "chain10", "impaired", "agreement", "security")
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 console = Console(width=None if sys.stdout.isatty() else 150)
@@ -165,8 +176,12 @@ def exp2_iol(duration: float) -> cfg.Config:
     return cfg.with_robot(base, "r2", controller=cfg.IOL(k=(2.0, 2.0)))
 
 
-def run_launch(config: cfg.Config, out: Path, cfgdir: Path, path: Path | None = None) -> dict:
-    """``launch`` ``config`` (written as TOML unless ``path`` is its file) into ``out``."""
+def run_launch(config: cfg.Config, out: Path, cfgdir: Path, path: Path | None = None,
+               security: str = "auth") -> dict:
+    """``launch`` ``config`` (written as TOML unless ``path`` is its file) into ``out``.
+
+    ``security``: ``"auth"`` (launch's default: per-run user/password and access control),
+    ``"tls"`` or ``"insecure"``."""
     if out.exists():
         shutil.rmtree(out)
     out.mkdir(parents=True)
@@ -176,8 +191,8 @@ def run_launch(config: cfg.Config, out: Path, cfgdir: Path, path: Path | None = 
     shutil.copy(path, out / "config.toml")
     t0 = time.monotonic()
     console.print(f"[cyan]launching {config.name}: {len(config.robots)} robots, "
-                  f"{config.rate:g} Hz, {config.duration:g} s -> {out}[/]")
-    doc = launch(config, path, out, duration=config.duration, live=False)
+                  f"{config.rate:g} Hz, {config.duration:g} s, security {security} -> {out}[/]")
+    doc = launch(config, path, out, duration=config.duration, live=False, security=security)
     console.print(f"[cyan]{config.name} done in {time.monotonic() - t0:.1f} s wall[/]")
     return doc
 
@@ -280,6 +295,26 @@ def _wait_ready(proc: subprocess.Popen, what: str, timeout: float = 30.0) -> Non
         raise RuntimeError(f"{what} did not come up (exit {proc.poll()})")
 
 
+def follower_latency(run) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
+    """r2's latency of r1's samples, one value per sample; every tick's latency and age; how
+    repeats were removed."""
+    # Follower telemetry: latency / age of its newest leader sample, every tick.
+    tel = [m for m in run.telemetry.get("r2", []) if m["links"].get("r1", {}).get("latency")
+           is not None]
+    lat_all = np.array([m["links"]["r1"]["latency"] for m in tel])
+    age_all = np.array([m["links"]["r1"]["age"] for m in tel])
+    seqs = [m["links"]["r1"].get("seq") for m in tel]
+    keep = np.ones(len(lat_all), dtype=bool)
+    if seqs and all(q is not None for q in seqs):  # LinkStats.seq: the held sample's number
+        q = np.array(seqs)
+        keep[1:] = q[1:] != q[:-1]
+        dedupe = "by LinkStats.seq"
+    else:  # older telemetry: the same sample held over ticks repeats its latency value
+        keep[1:] = lat_all[1:] != lat_all[:-1]
+        dedupe = "by repeated latency value"
+    return lat_all[keep], lat_all, age_all, dedupe
+
+
 def part_latency(out: Path, cfgdir: Path) -> None:
     import zenoh
 
@@ -301,7 +336,8 @@ def part_latency(out: Path, cfgdir: Path) -> None:
                                stdout=subprocess.PIPE, stdin=subprocess.DEVNULL)
         procs.append(pub)
         _wait_ready(pub, "ping publisher")
-        run_launch(config, out / "swarm", cfgdir)
+        # Insecure, like the bare ping it is compared with (part security prices the rest).
+        run_launch(config, out / "swarm", cfgdir, security="insecure")
     finally:
         for p in reversed(procs):  # publisher first, then the subscriber writes its file
             if p.poll() is None:
@@ -316,21 +352,7 @@ def part_latency(out: Path, cfgdir: Path) -> None:
     run = read_run(out / "swarm" / "run.mcap")
     epoch_ns = run.epoch_ns
     duration = config.duration
-    # Follower telemetry: latency / age of its newest leader sample, every tick.
-    tel = [m for m in run.telemetry.get("r2", []) if m["links"].get("r1", {}).get("latency")
-           is not None]
-    lat_all = np.array([m["links"]["r1"]["latency"] for m in tel])
-    age_all = np.array([m["links"]["r1"]["age"] for m in tel])
-    seqs = [m["links"]["r1"].get("seq") for m in tel]
-    keep = np.ones(len(lat_all), dtype=bool)
-    if seqs and all(q is not None for q in seqs):  # LinkStats.seq: the held sample's number
-        q = np.array(seqs)
-        keep[1:] = q[1:] != q[:-1]
-        dedupe = "by LinkStats.seq"
-    else:  # older telemetry: the same sample held over ticks repeats its latency value
-        keep[1:] = lat_all[1:] != lat_all[:-1]
-        dedupe = "by repeated latency value"
-    lat = lat_all[keep]
+    lat, lat_all, age_all, dedupe = follower_latency(run)
     # Recorder's view of every leader state: receive time minus stamp.
     st = run.states["r1"]
     rec = (st.log_time - st.publish_time) / 1e9
@@ -629,6 +651,51 @@ def part_agreement(out: Path, cfgdir: Path) -> None:
                   "0.05 m / 0.05 rad (swarm.sim.metrics)")
 
 
+# ---- part 5: security -------------------------------------------------------------------------
+
+
+def part_security(out: Path, cfgdir: Path) -> None:
+    """Leader -> follower latency without authentication, with user/password + access control
+    (launch's default) and with mutual TLS + access control, interleaved in rounds."""
+    config = renamed(exp2_iol(SECURITY_DURATION), "bench-security")
+    modes = ("insecure", "auth", "tls")
+    follower: dict[str, list[np.ndarray]] = {m: [] for m in modes}
+    recorder: dict[str, list[np.ndarray]] = {m: [] for m in modes}
+    settled: dict[str, list[bool]] = {m: [] for m in modes}
+    for k in range(SECURITY_ROUNDS):  # interleaved, so drifting machine load hits all alike
+        for mode in modes:
+            doc = run_launch(config, out / f"{mode}-{k}", cfgdir, security=mode)
+            run = read_run(out / f"{mode}-{k}" / "run.mcap")
+            follower[mode].append(follower_latency(run)[0])
+            st = run.states["r1"]
+            recorder[mode].append((st.log_time - st.publish_time) / 1e9)
+            settled[mode].append(doc["links"][0]["settle_time"] is not None)
+    stats = {m: (pct(np.concatenate(follower[m])), pct(np.concatenate(recorder[m])))
+             for m in modes}
+    console.print(dist_table(
+        f"Leader -> follower latency by security setup ({config.name}: exp2, {RATE:g} Hz, "
+        f"{SECURITY_ROUNDS} x {SECURITY_DURATION:g} s each, interleaved)",
+        [(f"{m}: leader stamp -> {who}", stats[m][i]) for m in modes
+         for i, who in enumerate(("follower", "recorder"))]))
+    t = Table(title="Cost of security: ratio to the insecure setup (same bench run)")
+    for col in ("statistic", "insecure (ms)", "auth+ACL (ms)", "TLS+ACL (ms)", "auth / insecure",
+                "TLS / insecure"):
+        t.add_column(col, justify="left" if col == "statistic" else "right")
+    for path, i in (("follower", 0), ("recorder", 1)):
+        for key in ("p50", "p90", "p99", "mean"):
+            base, auth, tls = (stats[m][i][key] for m in modes)
+            t.add_row(f"{path} {key}", ms(base), ms(auth), ms(tls),
+                      f"{auth / base:.2f}x" if base > 0 else "-",
+                      f"{tls / base:.2f}x" if base > 0 else "-")
+    console.print(t)
+    console.print("  converged (settled) per run: " + ", ".join(
+        f"{m} {sum(settled[m])}/{len(settled[m])}" for m in modes) + f"; load: "
+        f"{' '.join(f'{x:.2f}' for x in os.getloadavg())} (1, 5, 15 min)")
+    (out / "figures.json").write_text(json.dumps(
+        {m: {"follower": stats[m][0], "recorder": stats[m][1], "settled": settled[m]}
+         for m in modes}, indent=2) + "\n")
+
+
 # ---- main -------------------------------------------------------------------------------------
 
 
@@ -639,7 +706,7 @@ def main() -> None:
     args = ap.parse_args()
     parts = PARTS if args.part == "all" else (args.part,)
     funcs = {"latency": part_latency, "chain10": part_chain10, "impaired": part_impaired,
-             "agreement": part_agreement}
+             "agreement": part_agreement, "security": part_security}
     t_all = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="bench_net_") as tmp:
         for i, name in enumerate(parts, 1):
