@@ -214,6 +214,17 @@ def test_a_missing_or_malformed_zenoh_config_is_a_one_line_error(tmp_path):
         assert ".rs:" not in err and "Traceback" not in err, (name, f, err)
 
 
+def test_a_robot_refuses_another_robots_credentials(tmp_path):
+    (tmp_path / "sec.toml").write_text(TRIO)
+    out = tmp_path / "s"
+    assert subprocess.run([sys.executable, "-m", "swarm", "secrets", str(tmp_path / "sec.toml"),
+                           "--out", str(out)], cwd=ROOT, env=ENV).returncode == 0
+    r = subprocess.run([sys.executable, "-m", "swarm", "robot", str(tmp_path / "sec.toml"),
+                        "--id", "r2", "--zenoh-config", str(out / "r1.json5")], cwd=ROOT,
+                       env=ENV, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "credentials of robot-r1, not of robot r2" in r.stderr
+
+
 # ---- the router enforcing them ------------------------------------------------------------------
 
 
@@ -349,3 +360,23 @@ def test_mutual_tls_refuses_strangers_and_keys_the_acl_on_certificate_names(tmp_
             time.sleep(0.5)
             sub.undeclare()
     assert seen.all[keys.state_key(F, "r2")] == N and seen.rogue == {}
+
+
+@pytest.mark.slow
+def test_launch_under_mutual_tls_converges_and_leaves_no_secret_behind(tmp_path):
+    """``swarm launch --tls``: per-run CA and certificates, removed when the run ends."""
+    cfg = tmp_path / "sec.toml"
+    cfg.write_text(TRIO)
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-m", "swarm", "launch", str(cfg), "--out", str(out),
+                        "--no-live", "--tls"], cwd=ROOT, env=dict(ENV, TMPDIR=str(tmp)),
+                       capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stderr
+    procs = json.loads((out / "processes.json").read_text())
+    assert procs["security"] == "mutual TLS + access control"
+    assert set(procs["processes"].values()) == {"exited normally"}
+    assert list(tmp.iterdir()) == []  # the per-run secrets are gone
+    doc = json.loads((out / "summary.json").read_text())
+    assert not doc["diverged"] and all(link["settle_time"] is not None for link in doc["links"])

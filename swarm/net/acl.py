@@ -12,9 +12,11 @@ leaders):
 
 Each permission is two rules: the client's message into the router (ingress) and, for what it
 receives, the router's message out to it (egress), because the router filters both ways. The
-messages a watcher needs were found by experiment (tests/test_security.py keeps them honest):
-a liveliness subscriber with ``history=True`` sends ``declare_liveliness_subscriber`` and is
-answered with ``liveliness_token`` declarations.
+messages needed were found by experiment with Zenoh 1.10 (tests/test_security.py keeps them
+honest): a liveliness subscriber with ``history=True`` sends ``declare_liveliness_subscriber``
+and is answered with ``liveliness_token`` declarations (no ``liveliness_query``); a declared
+publisher stops sending unless the router may tell it of subscribers (egress
+``declare_subscriber``). Rule ids read ``<client>:<what>``.
 """
 
 from __future__ import annotations
@@ -53,42 +55,39 @@ def _rule(rid: str, flow: str, messages: list[str], key_exprs: list[str]) -> dic
 
 
 def _grants(formation: str, client: str, leaders: Sequence[str]) -> list[tuple]:
-    """(flow, messages, key expressions) that ``client`` is allowed."""
+    """(name, flow, messages, key expressions) that ``client`` is allowed."""
     f = formation
     alive_all = f"{keys.PREFIX}/{f}/*/alive"
+    watch_all = [("watch-alive", "ingress", _WATCH_IN, [alive_all]),
+                 ("see-alive", "egress", _WATCH_OUT, [alive_all])]
     if client == RECORDER:
         return [
-            ("ingress", ["declare_subscriber"], [keys.formation_glob(f)]),
-            ("egress", ["put"], [keys.formation_glob(f)]),
-            ("ingress", _WATCH_IN, [alive_all]),
-            ("egress", _WATCH_OUT, [alive_all]),
-            ("ingress", ["liveliness_token"], [keys.recorder_alive_key(f)]),
+            ("subscribe-all", "ingress", ["declare_subscriber"], [keys.formation_glob(f)]),
+            ("hear-all", "egress", ["put"], [keys.formation_glob(f)]),
+            *watch_all,
+            ("own-token", "ingress", ["liveliness_token"], [keys.recorder_alive_key(f)]),
         ]
+    # Declared publishers send only once they know of a matching subscriber, and the
+    # recorder's is swarm/f/**: a publisher must be told of it (it learns no data by it).
+    learn = ("learn-subscribers", "egress", ["declare_subscriber"], [keys.formation_glob(f)])
     if client == STARTER:
-        return [
-            ("ingress", ["put"], [keys.start_key(f)]),
-            ("egress", ["declare_subscriber"], [keys.start_key(f)]),
-            ("ingress", _WATCH_IN, [alive_all]),
-            ("egress", _WATCH_OUT, [alive_all]),
-        ]
-    own = [keys.state_key(f, client), keys.telemetry_key(f, client)]
+        return [("put-start", "ingress", ["put"], [keys.start_key(f)]), learn, *watch_all]
     grants = [
-        ("ingress", ["put"], own),
-        # Declared publishers send only once they know of a matching subscriber, and the
-        # recorder's is swarm/f/**: the robot must be told of it (it learns no data by it).
-        ("egress", ["declare_subscriber"], [keys.formation_glob(f)]),
-        ("ingress", ["liveliness_token"], [keys.alive_key(f, client)]),
-        ("ingress", ["declare_subscriber"], [keys.start_key(f)]),
-        ("egress", ["put"], [keys.start_key(f)]),
+        ("put-own", "ingress", ["put"], [keys.state_key(f, client),
+                                         keys.telemetry_key(f, client)]),
+        learn,
+        ("own-token", "ingress", ["liveliness_token"], [keys.alive_key(f, client)]),
+        ("subscribe-start", "ingress", ["declare_subscriber"], [keys.start_key(f)]),
+        ("hear-start", "egress", ["put"], [keys.start_key(f)]),
     ]
     if leaders:
         states = [keys.state_key(f, lead) for lead in leaders]
         alive = [keys.alive_key(f, lead) for lead in leaders]
         grants += [
-            ("ingress", ["declare_subscriber"], states),
-            ("egress", ["put"], states),
-            ("ingress", _WATCH_IN, alive),
-            ("egress", _WATCH_OUT, alive),
+            ("subscribe-leaders", "ingress", ["declare_subscriber"], states),
+            ("hear-leaders", "egress", ["put"], states),
+            ("watch-leaders", "ingress", _WATCH_IN, alive),
+            ("see-leaders", "egress", _WATCH_OUT, alive),
         ]
     return grants
 
@@ -112,8 +111,8 @@ def access_control(formation: str, leaders: Mapping[str, Sequence[str]],
     rules, subjects, policies = [], [], []
     for client, lead in clients.items():
         ids = []
-        for i, (flow, messages, key_exprs) in enumerate(_grants(formation, client, lead)):
-            ids.append(f"{client}-{i}")
+        for name, flow, messages, key_exprs in _grants(formation, client, lead):
+            ids.append(f"{client}:{name}")
             rules.append(_rule(ids[-1], flow, messages, key_exprs))
         subjects.append({"id": client, subject_field: [names[client]]})
         policies.append({"id": client, "rules": ids, "subjects": [client]})

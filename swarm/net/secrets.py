@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import secrets as _random
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -41,7 +42,20 @@ def _write(path: Path, data: bytes | str) -> None:
 
 def _json5(comment: str, doc: dict[str, Any]) -> str:
     lines = "".join(f"// {line}\n" for line in comment.splitlines())
-    return lines + json.dumps(doc, indent=2) + "\n"
+    text = json.dumps(doc, indent=2)
+    # Lists of strings on one line: an ACL rule then reads as one short block.
+    text = re.sub(r'\[\s+("[^"\n]*"(?:,\s+"[^"\n]*")*)\s+\]',
+                  lambda m: "[" + re.sub(r",\s+", ", ", m[1]) + "]", text)
+    return lines + text + "\n"
+
+
+def credential_name(conf_json: str) -> str | None:
+    """The user name a client config authenticates with (``None`` if none or TLS).
+
+    ``conf_json`` is ``zenoh.Config.get_json("transport/auth/usrpwd/user")``.
+    """
+    user = json.loads(conf_json)
+    return user if isinstance(user, str) and user else None
 
 
 def _base(mode: str, endpoints: dict[str, list[str]]) -> dict[str, Any]:

@@ -55,6 +55,8 @@ def watch_parent(stop: StopFlag) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from swarm.config import ConfigError, load_config, with_overrides
+    from swarm.net.acl import robot_user
+    from swarm.net.secrets import credential_name
     from swarm.net.session import ZenohConfigError, error_text, open_session, zenoh_config
     from swarm.node.clock import RunClock
     from swarm.node.robot import RobotNode
@@ -79,6 +81,12 @@ def main(args: argparse.Namespace) -> int:
         conf = zenoh_config(args.mode, args.connect, args.listen, config_file=args.zenoh_config)
     except ZenohConfigError as exc:
         sys.stderr.write(f"swarm: error: {exc}\n")
+        return 2
+    user = credential_name(conf.get_json("transport/auth/usrpwd/user"))
+    if user is not None and user.startswith("robot-") and user != robot_user(args.id):
+        # Another robot's file: the router would silently drop everything this robot says.
+        sys.stderr.write(f"swarm: error: --zenoh-config {args.zenoh_config}: holds the "
+                         f"credentials of {user}, not of robot {args.id}\n")
         return 2
     try:
         with open_session(conf) as session:
