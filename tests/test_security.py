@@ -348,6 +348,12 @@ def test_mutual_tls_refuses_strangers_and_keys_the_acl_on_certificate_names(tmp_
                              json.dumps(str(secrets / "ca.pem")))
         with pytest.raises(zenoh.ZError):  # TLS, but no client certificate
             zenoh.open(no_cert)
+        other = tmp_path / "other"  # another formation's CA, even with the same names
+        assert subprocess.run([sys.executable, "-m", "swarm", "secrets", str(tmp_path / "sec.toml"),
+                               "--out", str(other), "--port", str(port), "--tls"],
+                              cwd=ROOT, env=ENV).returncode == 0
+        with pytest.raises(zenoh.ZError):
+            zenoh.open(zenoh_config(None, config_file=other / "r1.json5", connect_timeout=1.0))
         with _as(secrets, "r1") as rogue, _as(secrets, "r2") as r2, \
                 _as(secrets, "r3") as observer:
             seen = Counter()
