@@ -54,7 +54,7 @@ agreement
 security
     Exp 2 as in ``latency``, 10 s, launched without authentication (``--insecure``), with
     per-run user/password + access control (the default) and with mutual TLS + access control,
-    interleaved over two rounds so that drifting machine load hits all three alike. The same
+    interleaved over three rounds so that drifting machine load hits all three alike. The same
     latencies (follower's per-sample telemetry, recorder's stamps of every leader state) side
     by side, with ratios to the insecure setup.
 
@@ -101,7 +101,7 @@ LATENCY_DURATION = 20.0
 CHAIN10_DURATION = 30.0
 IMPAIRED_DURATION = 30.0
 SECURITY_DURATION = 10.0
-SECURITY_ROUNDS = 2
+SECURITY_ROUNDS = 3
 PARTS = ("latency", "chain10", "impaired", "agreement", "security")
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 

@@ -107,6 +107,12 @@ def write_secrets(
     names = client_names(list(leaders))
     written: list[Path] = []
 
+    # Regenerating in the other mode: the previous mode's credentials must not linger.
+    stale = ["users.txt"] if tls else [
+        "ca.pem", *(f"{n}.{ext}" for n in (*names, ROUTER) for ext in ("key", "pem"))]
+    for name in stale:
+        (out / name).unlink(missing_ok=True)
+
     def put(name: str, data: bytes | str) -> None:
         _write(out / name, data)
         written.append(out / name)
