@@ -97,6 +97,8 @@ def router_main(args: argparse.Namespace) -> int:
     if not args.listen and listens_by_default(conf):
         conf.insert_json5("listen/endpoints", json.dumps([DEFAULT_LISTEN]))
     listen = json.loads(conf.get_json("listen/endpoints"))
+    if isinstance(listen, dict):  # endpoints per mode, as Zenoh's own defaults are written
+        listen = listen.get("router", [])
     secured = "access control" if json.loads(conf.get_json("access_control/enabled")) else \
         "no access control"
     stop = StopFlag()
