@@ -1,8 +1,9 @@
 """Wire messages: msgspec Structs, msgpack on the wire, validated on the way in.
 
-Every robot publishes a :class:`State` each control tick; followers also publish
-:class:`Telemetry`. Times are seconds since the run's shared epoch (``t``), positions in m,
-angles in rad, velocities in m/s and rad/s.
+Every robot publishes a :class:`State` and a :class:`Telemetry` each control tick (a leader's
+telemetry has no errors, estimate or links: it carries the loop's statistics and faults).
+Times are seconds since the run's shared epoch (``t``), positions in m, angles in rad,
+velocities in m/s and rad/s.
 
 Decoding is strict and bounded, because anyone who reaches the router can send anything: a
 payload longer than :data:`MAX_PAYLOAD`, one that does not decode into the schema (strings

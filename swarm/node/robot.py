@@ -8,7 +8,7 @@ Each tick at run time ``t`` (``k / rate`` on the shared epoch, monotonic clock):
    :meth:`swarm.node.role.FollowerRole.tick` (newest leader data, predicted to ``t``, into
    the follower's brain; braking when the data is stale or the leader is gone), the same
    code the simulator runs;
-3. publish the state (and, for a follower, the telemetry).
+3. publish the state and the telemetry (a leader's: its loop statistics and faults).
 
 Ticks that start more than one period late are skipped and counted as missed deadlines; the
 model is still integrated over the real elapsed time, so the physics stays in real time.
@@ -92,10 +92,9 @@ class RobotNode:
         self._declared: list = []
         self._complained = 0.0  # monotonic time of the last fault written to stderr
         self._state_pub = session.declare_publisher(keys.state_key(self.formation, robot_id))
-        self._telemetry_pub = (
-            session.declare_publisher(keys.telemetry_key(self.formation, robot_id))
-            if self.robot.follow is not None else None
-        )
+        # Every robot publishes telemetry: a leader's carries its loop statistics and faults.
+        self._telemetry_pub = session.declare_publisher(
+            keys.telemetry_key(self.formation, robot_id))
 
     def _on_start(self, sample: zenoh.Sample) -> None:
         # A refused start signal is ignored (the starter repeats the real one) and counted.
@@ -200,10 +199,9 @@ class RobotNode:
         try:
             self._state_pub.put(encode(State(
                 self.formation, self.robot.id, self.seq, t, *self.pose, *self.u)))
-            if self._telemetry_pub is not None:
-                self._telemetry_pub.put(encode(telemetry(
-                    self.formation, self.robot.id, self.seq, t, decision, self.inboxes,
-                    self.loop.rate, self.loop.missed, role.faults)))
+            self._telemetry_pub.put(encode(telemetry(
+                self.formation, self.robot.id, self.seq, t, decision, self.inboxes,
+                self.loop.rate, self.loop.missed, role.faults)))
         except Exception as exc:  # noqa: BLE001 - the session may be closing under us
             self.loop.publish_errors += 1
             self._complain(f"publish failed: {type(exc).__name__}: {exc}")

@@ -168,7 +168,8 @@ def telemetry(
     formation: str, robot: str, seq: int, t: float, decision: Decision,
     inboxes: list[LeaderInbox], loop_hz: float, missed: int, faults: int = 0,
 ) -> Telemetry:
-    """The telemetry message of a follower's tick (robot process and simulator alike)."""
+    """The telemetry message of a robot's tick (robot process and simulator alike; a leader
+    has no inboxes and no command)."""
     links = {box.leader: box.stats(t) for box in inboxes}
     cmd = decision.command
     if cmd is None:

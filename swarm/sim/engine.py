@@ -126,11 +126,11 @@ def simulate(
                     box.offer_state(msg, t)
                 if sink is not None:
                     sink(msg)
+            if sink is not None:
+                sink(telemetry(config.name, rid, k, t, decision, getattr(roles[rid], "inboxes", []),
+                               config.rate, 0, roles[rid].faults))
             if r.follow is None:
                 continue
-            if sink is not None:
-                sink(telemetry(config.name, rid, k, t, decision, roles[rid].inboxes,
-                               config.rate, 0))
             cmd = decision.command
             e0, e1, q0, q1 = _true_errors(r, poses)
             err_log[rid].append((e0, e1))
