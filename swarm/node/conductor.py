@@ -34,15 +34,15 @@ def wait_alive(session: zenoh.Session, formation: str, robots: set[str], recorde
                timeout: float, stop: StopFlag) -> set[str]:
     """Block until ``robots`` (and the recorder) are alive; returns who is still missing."""
     alive: set[str] = set()
+    want = set(robots) | ({".recorder"} if recorder else set())
 
     def on_alive(sample: zenoh.Sample) -> None:
         parsed = keys.parse(str(sample.key_expr))
-        if parsed is not None:
+        if parsed is not None and parsed[1] in want:  # made-up names are not kept
             (alive.add if sample.kind == zenoh.SampleKind.PUT else alive.discard)(parsed[1])
 
     sub = session.liveliness().declare_subscriber(f"{keys.PREFIX}/{formation}/*/alive",
                                                   on_alive, history=True)
-    want = set(robots) | ({".recorder"} if recorder else set())
     t0 = time.monotonic()
     try:
         while not want <= alive and time.monotonic() - t0 < timeout and not stop.is_set():

@@ -179,9 +179,12 @@ def _launch(config, config_path, out, console, live, ready_timeout, foxglove_por
     formation = config.name
     view = None
 
+    ids = {r.id for r in config.robots}
+
+    # Only the formation's own robots are kept: made-up names must not grow the board.
     def on_telemetry(sample: zenoh.Sample) -> None:
         parsed = keys.parse(str(sample.key_expr))
-        if parsed is None:
+        if parsed is None or parsed[1] not in ids:
             return
         try:
             board.telemetry[parsed[1]] = decode_telemetry(
@@ -196,6 +199,8 @@ def _launch(config, config_path, out, console, live, ready_timeout, foxglove_por
         if parsed is None:
             return
         rid = parsed[1]
+        if rid not in ids and rid != ".recorder":
+            return
         if rid == ".recorder":
             board.recorder_alive = sample.kind == zenoh.SampleKind.PUT
         elif sample.kind == zenoh.SampleKind.PUT:
