@@ -5,7 +5,8 @@ as messages are decoded, and become numpy arrays, sorted by log time, when readi
 recording's memory is that of the arrays the analysis uses, not of its messages as objects.
 Telemetry keeps what the analysis (and the tests of a run) use: times, sequence, status
 (categorical), saturation, errors, estimate, commanded and applied inputs, loop rate, missed
-ticks and, per leader link, its counters, age, latency and sequence. :class:`TelemetryLog`
+ticks, failed ticks, the observer's innovation and NIS and, per leader link, its counters,
+age, latency and sequence. :class:`TelemetryLog`
 still reads like the list of message dicts it replaces.
 """
 
@@ -77,8 +78,9 @@ class TelemetryLog:
 
     ``t`` (s), ``seq``, ``log_time`` (ns), ``status`` (codes into ``statuses``), ``saturated``,
     ``errors``, ``estimate``, ``command`` and ``applied`` (N x 2, m/s and rad/s for the inputs;
-    NaN rows where the message had ``None``), ``loop_hz`` (Hz), ``missed``; ``links[leader]``:
-    a :class:`LinkLog`. Indexing and iteration give the
+    NaN rows where the message had ``None``), ``loop_hz`` (Hz), ``missed``, ``faults``
+    (cumulative counts), ``innovation`` (m) and ``nis`` (NaN where the message had ``None``);
+    ``links[leader]``: a :class:`LinkLog`. Indexing and iteration give the
     messages as dicts of these fields (for tests and scripts; the analysis uses the arrays).
     """
 
@@ -95,6 +97,9 @@ class TelemetryLog:
     applied: np.ndarray
     loop_hz: np.ndarray
     missed: np.ndarray
+    faults: np.ndarray
+    innovation: np.ndarray
+    nis: np.ndarray
     links: dict[str, LinkLog] = field(default_factory=dict)
 
     def __len__(self) -> int:
@@ -106,6 +111,9 @@ class TelemetryLog:
         def pair(a: np.ndarray) -> list[float] | None:
             return None if math.isnan(a[i, 0]) else [float(a[i, 0]), float(a[i, 1])]
 
+        def opt(a: np.ndarray) -> float | None:
+            return None if math.isnan(a[i]) else float(a[i])
+
         links = {}
         for lid, log in self.links.items():
             k = int(np.searchsorted(log.rows, i))
@@ -115,7 +123,9 @@ class TelemetryLog:
                 "status": self.statuses[self.status[i]], "errors": pair(self.errors),
                 "estimate": pair(self.estimate), "command": pair(self.command),
                 "applied": pair(self.applied), "saturated": bool(self.saturated[i]),
-                "links": links, "loop_hz": float(self.loop_hz[i]), "missed": int(self.missed[i])}
+                "links": links, "loop_hz": float(self.loop_hz[i]), "missed": int(self.missed[i]),
+                "faults": int(self.faults[i]), "innovation": opt(self.innovation),
+                "nis": opt(self.nis)}
 
     def __iter__(self):
         return (self[i] for i in range(len(self)))
@@ -157,8 +167,9 @@ class TelemetryBuffer:
 
     def __init__(self, robot: str) -> None:
         self.robot = robot
-        self.floats = array("d")  # t, errors, estimate, command, applied (2 each), loop_hz
-        self.ints = array("q")  # seq, log time, status code, saturated, missed
+        # t, errors, estimate, command, applied (2 each), loop_hz, innovation, nis
+        self.floats = array("d")
+        self.ints = array("q")  # seq, log time, status code, saturated, missed, faults
         self.codes: dict[str, int] = {}
         self.links: dict[str, _LinkBuffer] = {}
 
@@ -169,10 +180,12 @@ class TelemetryBuffer:
             if len(self.codes) >= MAX_STATUSES:
                 return False
             code = self.codes[m.status] = len(self.codes)
-        row = len(self.ints) // 5
+        row = len(self.ints) // 6
         self.floats.extend((m.t, *(m.errors or NAN2), *(m.estimate or NAN2),
-                            *(m.command or NAN2), *(m.applied or NAN2), m.loop_hz))
-        self.ints.extend((m.seq, log_time, code, m.saturated, m.missed))
+                            *(m.command or NAN2), *(m.applied or NAN2), m.loop_hz,
+                            math.nan if m.innovation is None else m.innovation,
+                            math.nan if m.nis is None else m.nis))
+        self.ints.extend((m.seq, log_time, code, m.saturated, m.missed, m.faults))
         for lid, s in m.links.items():
             buf = self.links.get(lid)
             if buf is None:
@@ -185,8 +198,8 @@ class TelemetryBuffer:
 
     def finish(self) -> TelemetryLog:
         """The columns as arrays sorted by log time (stable)."""
-        fl = np.frombuffer(self.floats, dtype=np.float64).reshape(-1, 10)
-        ints = np.frombuffer(self.ints, dtype=np.int64).reshape(-1, 5)
+        fl = np.frombuffer(self.floats, dtype=np.float64).reshape(-1, 12)
+        ints = np.frombuffer(self.ints, dtype=np.int64).reshape(-1, 6)
         order = np.argsort(ints[:, 1], kind="stable")
         where = np.empty_like(order)
         where[order] = np.arange(len(order))  # old row -> new row
@@ -198,9 +211,9 @@ class TelemetryBuffer:
             o = np.argsort(rows, kind="stable")
             li_cols = _columns(li, o)
             links[lid] = LinkLog(rows[o], *li_cols[1:5], *_columns(lf, o), li_cols[5])
-        t, *pairs, loop_hz = _columns(fl, order)
-        seq, log_time, status, saturated, missed = _columns(ints, order)
+        t, *pairs, loop_hz, innovation, nis = _columns(fl, order)
+        seq, log_time, status, saturated, missed, faults = _columns(ints, order)
         return TelemetryLog(
             self.robot, t, seq, log_time, status.astype(np.int32), list(self.codes),
             saturated.astype(bool), *(np.column_stack(pairs[k:k + 2]) for k in range(0, 8, 2)),
-            loop_hz, missed, links)
+            loop_hz, missed, faults, innovation, nis, links)

@@ -78,6 +78,9 @@ class RTelemetry(msgspec.Struct, frozen=True):
     applied: Pair | None = None
     loop_hz: Real = math.nan
     missed: Seq = 0
+    faults: Seq = 0
+    innovation: Real | None = None
+    nis: Real | None = None
 
 
 class REvent(msgspec.Struct, frozen=True):
