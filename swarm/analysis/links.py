@@ -10,9 +10,13 @@ states:
   **network latency**: receive time minus stamp of the same samples;
 - **loss**: the share of the leader's recorded states that never reached the follower's loop
   (lost in the network or by the injected impairment), overall and per second, from the
-  follower's own count of delivered samples;
+  follower's own count of delivered samples. Per second, each delivered sample counts in the
+  bin of its *send* stamp (see :func:`loss_over_time`), so a sample sent at the end of one
+  second and used at the start of the next is not lost in either;
 - **staleness episodes**: intervals where the follower reported ``stale:`` or ``lost:``;
-- **saturation time**: how long the follower's inputs were limited.
+- **saturation time**: how long the follower's inputs were limited;
+- **filter consistency** of an EKF follower (its NIS), set by the analysis
+  (:mod:`swarm.analysis.consistency`).
 """
 
 from __future__ import annotations
@@ -20,6 +24,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from swarm.analysis.consistency import FilterConsistency
 
 MAX_BINS = 1_000_000  # loss-over-time bins; a longer span (hostile times) gets wider bins
 
@@ -66,6 +72,7 @@ class FollowerReport:
     episodes: list[tuple[float, float, str]] = field(default_factory=list)  # start, end, why
     saturated_s: float = 0.0
     duration_s: float = 0.0
+    consistency: FilterConsistency | None = None  # an EKF follower's NIS statistics
 
     def summary(self) -> dict:
         return {
@@ -74,6 +81,7 @@ class FollowerReport:
             "stale_episodes": [{"start": a, "end": b, "status": s} for a, b, s in self.episodes],
             "saturated_s": self.saturated_s,
             "saturated_share": self.saturated_s / self.duration_s if self.duration_s else 0.0,
+            "nis": None if self.consistency is None else self.consistency.summary(),
         }
 
 
@@ -116,10 +124,9 @@ def follower_report(run, follower: str, leaders: list[str], dt: float,
     for lid in leaders:
         link = tel.links.get(lid)
         if link is None or not len(link.rows):
-            got_t = got_n = delays = lats = np.empty(0)
+            delays = lats = np.empty(0)
             final = (0, 0, 0)
         else:
-            got_t, got_n = t[link.rows], link.delivered
             # A delivery is a tick whose newest sample (its sequence number) changed.
             has = link.seq >= 0
             seqs = link.seq[has]
@@ -134,16 +141,76 @@ def follower_report(run, follower: str, leaders: list[str], dt: float,
         sent = int(np.count_nonzero(in_window))
         delivered = final[0]
         rate = np.full(max(len(edges) - 1, 0), np.nan)
-        if len(edges) > 1 and len(got_t):
-            # Per bin: samples handed to the loop (growth of its counter) against samples sent.
-            sent_h = np.histogram(lt[in_window], edges)[0]
-            at_edges = np.interp(edges, got_t, got_n)
-            got_h = np.diff(at_edges)
-            ok = sent_h > 0
-            rate[ok] = np.clip(1.0 - got_h[ok] / sent_h[ok], 0.0, 1.0)
+        if len(edges) > 1 and link is not None and len(link.rows):
+            slack = (float(np.percentile(delays, 99)) if len(delays) else 0.0) + dt
+            rate = loss_over_time(edges, np.sort(lt), t[link.rows], link, float(t[-1]), slack)
         report.links.append(LeaderLinkReport(
             follower, lid, sent, min(delivered, sent) if sent else delivered,
             final[1], final[2], np.array(delays, dtype=float), np.array(lats, dtype=float),
             edges[:-1], rate,
         ))
     return report
+
+
+def loss_over_time(edges: np.ndarray, lt: np.ndarray, tick_t: np.ndarray, link,
+                   t_last: float, slack: float) -> np.ndarray:
+    """Share of the leader's samples lost, per bin ``[edges[i], edges[i+1])`` of send stamp.
+
+    Parameters
+    ----------
+    edges : ndarray
+        Bin edges (s, run time), increasing.
+    lt : ndarray
+        Send stamps (s) of every recorded leader state, sorted.
+    tick_t : ndarray
+        Follower tick times (s) of the telemetry rows of ``link``.
+    link : swarm.record.columns.LinkLog
+        The follower's statistics of this leader's link (``delivered`` counter, ``age`` and
+        ``seq`` of the newest sample used).
+    t_last : float
+        The follower's last tick (s).
+    slack : float
+        Samples stamped later than ``t_last - slack`` (s) and not yet used are in flight, not
+        lost: they count neither as sent nor as lost.
+
+    Returns
+    -------
+    ndarray
+        Per bin, ``1 - used / sent`` clipped to ``[0, 1]``; NaN where nothing was sent.
+
+    Notes
+    -----
+    The follower reports, each tick, its cumulative count of used samples and the newest one's
+    stamp (tick time minus its age). Between two ticks whose newest stamps are ``s0 < s1``,
+    the samples used (growth of the count) are spread evenly over the leader states stamped
+    in ``(s0, s1]``, so on a lossless link every state counts exactly once, whatever the tick
+    phase. The samples used by the first tick are its newest ones: the leader's earlier
+    states were sent before the follower listened.
+    """
+    rate = np.full(len(edges) - 1, np.nan)
+    has = (link.seq >= 0) & np.isfinite(link.age)
+    stamps = (tick_t - link.age)[has]
+    used = link.delivered[has].astype(float)
+    if len(stamps):
+        # Keep the ticks whose newest stamp moved forward; a count that grew meanwhile (a
+        # late, overtaken sample) is carried into the next kept tick by the cumulative count.
+        keep = np.ones(len(stamps), dtype=bool)
+        keep[1:] = stamps[1:] > np.maximum.accumulate(stamps)[:-1]
+        stamps, used = stamps[keep], used[keep]
+    weight = np.zeros(len(lt))
+    idx = np.searchsorted(stamps, lt - 1e-9, side="left")  # interval (s[i-1], s[i]]
+    if len(stamps):
+        n = np.diff(used, prepend=0.0)
+        per = np.bincount(idx, minlength=len(stamps) + 1)
+        inside = idx < len(stamps)
+        weight[inside] = n[idx[inside]] / per[idx[inside]]
+        first = np.flatnonzero(idx == 0)  # the first tick used the newest n[0] of them
+        weight[first] = 0.0
+        weight[first[max(len(first) - int(n[0]), 0):]] = 1.0
+    flying = (lt > t_last - slack) & (idx == len(stamps))  # not used yet, maybe in flight
+    window = (lt >= edges[0]) & (lt <= t_last) & ~flying
+    sent = np.histogram(lt[window], edges)[0]
+    got = np.histogram(lt[window], edges, weights=weight[window])[0]
+    ok = sent > 0
+    rate[ok] = np.clip(1.0 - got[ok] / sent[ok], 0.0, 1.0)
+    return rate
