@@ -4,6 +4,20 @@
 (:mod:`swarm.analysis.recording`), computes the metrics document and the link statistics
 (:mod:`swarm.analysis.links`), and with ``out`` writes ``summary.json``, ``links.json``, the
 plots and a ``report.md`` that embeds them.
+
+What is analysed
+----------------
+- The config: the one recorded in the file, or a given one. A given config must be the
+  recording's formation (name, robot ids, roles: :mod:`swarm.analysis.configmatch`), else
+  :class:`AnalysisError` with ``code`` 2; if it differs otherwise, a note lists how.
+- The duration: what was recorded, up to the robots' last state (a state counts when its
+  stamp agrees with the time it was recorded, so a hostile stamp cannot stretch the run). A
+  recording that ends before the configured duration (cut short) or runs past it (robots
+  given a longer ``--duration``) is analysed as recorded, with a note. ``duration_hint`` is the
+  duration the run was asked for, when it is not the config's (``launch --duration``).
+- The document carries ``loops`` (each robot's ticks, missed deadlines and mean rate, from its
+  telemetry: :mod:`swarm.analysis.loops`) when the recording has telemetry, and ``notes``
+  (the same as :attr:`Analysis.notes`) always.
 """
 
 from __future__ import annotations
@@ -16,13 +30,27 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn
 
 from swarm import config as cfg
+from swarm.analysis.configmatch import difference_note, identity_problem
+from swarm.analysis.consistency import filter_consistency
 from swarm.analysis.links import FollowerReport, follower_report
+from swarm.analysis.loops import loop_notes, loop_stats
+from swarm.analysis.outdir import prepare_out, undo_out
 from swarm.analysis.recording import run_trace
+from swarm.analysis.span import recorded_end
 from swarm.sim.metrics import trace_document
 
 
 class AnalysisError(Exception):
-    """The recording cannot give metrics; ``str`` says what was found instead."""
+    """The recording cannot give metrics; ``str`` says what was found instead.
+
+    ``code`` is the exit code for it: 2 for bad usage (a directory, a missing file, a config
+    that is not the recording's formation, an ``--out`` that cannot be written), 1 for a file
+    that cannot give metrics.
+    """
+
+    def __init__(self, message: str, code: int = 1) -> None:
+        super().__init__(message)
+        self.code = code
 
 
 @dataclass
@@ -34,18 +62,37 @@ class Analysis:
     reports: list[FollowerReport]
     notes: list[str] = field(default_factory=list)
     messages: int = 0
+    loops: dict[str, dict] = field(default_factory=dict)
 
 
-def _load(path: Path, config: cfg.Config | None, progress) -> tuple[object, cfg.Config, list]:
+def _check_path(path: Path) -> None:
+    if path.is_dir():
+        hint = f" (did you mean {path / 'run.mcap'}?)" if (path / "run.mcap").is_file() else ""
+        raise AnalysisError(f"{path}: is a directory, not a recording{hint}", 2)
+    if not path.exists():
+        raise AnalysisError(f"{path}: no such file", 2)
+    try:
+        size = path.stat().st_size
+    except OSError as exc:
+        raise AnalysisError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    if size == 0:
+        raise AnalysisError(f"{path}: empty file (0 bytes), not an MCAP recording")
+
+
+def _read(path: Path, progress):
     from swarm.record.reader import read_run
 
+    _check_path(path)
     try:
-        run = read_run(path, progress=progress)
+        return read_run(path, progress=progress)
     except ValueError as exc:
         text = str(exc)
         raise AnalysisError(text if str(path) in text else f"{path}: {text}") from None
     except OSError as exc:
         raise AnalysisError(f"{path}: cannot read: {exc.strerror or exc}") from None
+
+
+def _recording_notes(run) -> list[str]:
     notes = []
     if run.truncated:
         what = " and ".join(w for w, on in (("damaged", run.damaged),
@@ -56,14 +103,42 @@ def _load(path: Path, config: cfg.Config | None, progress) -> tuple[object, cfg.
         notes.append(f"ignored messages on channels this analysis does not know: {shown}")
     if getattr(run, "undecodable", 0):
         notes.append(f"{run.undecodable} messages on known channels did not decode")
-    if config is None:
-        if not run.config_text:
+    return notes
+
+
+def _config(path: Path, run, given: cfg.Config | None, given_name: str) -> tuple[cfg.Config,
+                                                                                   list[str]]:
+    """The config to analyse against, and the note saying it is not the recorded one."""
+    recorded = None
+    if run.config_text:
+        try:
+            recorded = cfg.parse_config(run.config_text, f"{path} (recorded config)")
+        except cfg.ConfigError as exc:
+            if given is None:
+                raise AnalysisError(str(exc)) from None
+    if given is None:
+        if recorded is None:
             raise AnalysisError(f"{path}: no formation config recorded in the file; "
                                 "pass one with --config")
-        try:
-            config = cfg.parse_config(run.config_text, f"{path} (recorded config)")
-        except cfg.ConfigError as exc:
-            raise AnalysisError(str(exc)) from None
+        return recorded, []
+    problem = identity_problem(given, given_name, recorded, run.formation, run.robots,
+                               str(path))
+    if problem is not None:
+        raise AnalysisError(problem, 2)
+    if recorded is None:
+        return given, [f"the recording holds no config: analysed against {given_name}"]
+    note = difference_note(given_name, recorded, given)
+    return given, [] if note is None else [note]
+
+
+def _load(path: Path, given: cfg.Config | None, given_name: str, progress):
+    run = _read(path, progress)
+    notes = _recording_notes(run)
+    if not run.states and run.truncated:
+        raise AnalysisError(f"{path}: not a complete MCAP recording: {run.error}; no robot "
+                            f"states in it ({run.messages} messages in all)")
+    config, more = _config(path, run, given, given_name)
+    notes += more
     if not run.states:
         raise AnalysisError(f"{path}: no robot states in the recording "
                             f"({run.messages} messages in all)")
@@ -75,26 +150,70 @@ def _load(path: Path, config: cfg.Config | None, progress) -> tuple[object, cfg.
     return run, config, notes
 
 
+def _span(path: Path, run, config: cfg.Config,
+          duration_hint: float | None) -> tuple[cfg.Config, list[str]]:
+    """The config with the duration to analyse (what was recorded), and the notes on it."""
+    end = recorded_end(run)
+    if end < config.dt:
+        raise AnalysisError(f"{path}: no robot states after t = 0 s (the last ones end at "
+                            f"{end:.6g} s)")
+    asked = config.duration if duration_hint is None else duration_hint
+    notes = []
+    if duration_hint is not None and abs(duration_hint - config.duration) > config.dt / 2:
+        notes.append(f"the run was given {duration_hint:g} s (its config says "
+                     f"{config.duration:g} s)")
+    duration = asked
+    if end < asked - config.dt:
+        duration = round(end / config.dt) * config.dt
+        notes.append(f"the recording ends at {end:.2f} s, before the {asked:g} s the run was "
+                     f"to last (cut short); metrics use {duration:g} s")
+    elif end > asked + config.dt:
+        duration = round(end / config.dt) * config.dt
+        notes.append(f"the robots ran to {end:.2f} s, past the {asked:g} s of the config; "
+                     f"metrics use all {duration:g} s recorded")
+    if duration != config.duration:
+        try:
+            config = cfg.with_overrides(config, duration=duration)
+        except cfg.ConfigError as exc:
+            raise AnalysisError(f"{path}: cannot analyse {duration:g} s: {exc}") from None
+    return config, notes
+
+
 def analyze(
     path: Path, config: cfg.Config | None = None, out: Path | None = None,
-    progress: bool = False, console: Console | None = None,
+    progress: bool = False, console: Console | None = None, *,
+    config_name: str | None = None, duration_hint: float | None = None,
 ) -> Analysis:
-    """Analyse the recording at ``path``; raises :class:`AnalysisError` when it cannot."""
+    """Analyse the recording at ``path``; raises :class:`AnalysisError` when it cannot.
+
+    ``config``: analyse against it instead of the recorded config (``config_name`` names it
+    in notes and errors, e.g. its path); ``out``: directory for the report, checked before
+    anything is read; ``duration_hint`` (s): the duration the run was given, if not its
+    config's.
+    """
+    path = Path(path)
     console = console or Console(stderr=True)
+    created = prepare_out(out) if out is not None else None
+    try:
+        return _analyze(path, config, out, progress, console,
+                        config_name or "the given config", duration_hint)
+    except BaseException:
+        if created is not None:
+            undo_out(out, created)
+        raise
+
+
+def _analyze(path, config, out, progress, console, config_name, duration_hint) -> Analysis:
+    # A progress bar only on a terminal: elsewhere its transient display leaves a blank line.
     with Progress(TextColumn("{task.description}"), BarColumn(),
                   TextColumn("{task.percentage:>3.0f}%"), console=console, transient=True,
-                  disable=not progress) as bar:
+                  disable=not (progress and console.is_terminal)) as bar:
         task = bar.add_task(f"reading {path.name}", total=1.0)
-        run, config, notes = _load(path, config, lambda f: bar.update(task, completed=f))
+        run, config, notes = _load(path, config, config_name,
+                                   lambda f: bar.update(task, completed=f))
         bar.update(task, completed=1.0, description="aligning states")
-        ends = [s.t[-1] for s in run.states.values() if len(s.t)]
-        if max(ends) < config.dt:
-            raise AnalysisError(f"{path}: no robot states after t = 0 s (the last ones end at "
-                                f"{max(ends):.6g} s)")
-        if max(ends) < config.duration - config.dt:
-            config = cfg.with_overrides(config, duration=round(max(ends) / config.dt) * config.dt)
-            notes.append(f"the recording ends at {max(ends):.2f} s, before the configured "
-                         f"duration; metrics use {config.duration:g} s")
+        config, more = _span(path, run, config, duration_hint)
+        notes += more
         missing = sorted({r.id for r in config.robots} - set(run.states))
         if missing:
             notes.append(f"no states recorded for {', '.join(missing)}")
@@ -103,10 +222,21 @@ def analyze(
         notes += _gaps(trace)
         reports = [follower_report(run, r.id, config.leaders_of(r), config.dt)
                    for r in config.followers() if r.id in run.states]
+        for rep in reports:
+            rep.consistency = filter_consistency(run.telemetry.get(rep.follower),
+                                                 rep.follower, config.duration)
+        loops = loop_stats(run.telemetry, [r.id for r in config.robots])
+        notes += loop_notes(loops, run.telemetry, config.rate)
+        notes += [f"{r.follower}'s filter is {r.consistency.verdict} (NIS)" for r in reports
+                  if r.consistency is not None
+                  and r.consistency.verdict in ("overconfident", "underconfident")]
+        if loops:
+            doc["loops"] = loops
+        doc["notes"] = list(notes)
         if out is not None:
             bar.update(task, description="writing plots and report")
             write_outputs(out, doc, trace, reports, notes, path)
-    return Analysis(doc, trace, reports, notes, run.messages)
+    return Analysis(doc, trace, reports, notes, run.messages, loops)
 
 
 def _gaps(trace) -> list[str]:
@@ -128,7 +258,7 @@ def _gaps(trace) -> list[str]:
 def write_outputs(out: Path, doc: dict, trace, reports: list[FollowerReport], notes: list[str],
                   source: Path) -> None:
     """``summary.json``, ``links.json``, plots and ``report.md`` into ``out``."""
-    from swarm.analysis.linkplots import plot_delays, plot_loss
+    from swarm.analysis.linkplots import plot_delays, plot_loss, plot_nis
     from swarm.analysis.plots import plot_trace
     from swarm.analysis.report import write_report
 
@@ -139,4 +269,7 @@ def write_outputs(out: Path, doc: dict, trace, reports: list[FollowerReport], no
     plot_delays(reports, out / "delays.png")
     plot_loss(reports, out / "loss.png")
     figures += ["delays.png", "loss.png"]
+    if any(r.consistency is not None for r in reports):
+        plot_nis(reports, out / "nis.png")
+        figures.append("nis.png")
     write_report(out / "report.md", doc, reports, notes, figures, source)

@@ -1,4 +1,5 @@
-"""Plots of the data path: delivery-delay histograms and loss over time, per link."""
+"""Plots of the data path (delivery-delay histograms and loss over time, per link) and of the
+filters' NIS."""
 
 from __future__ import annotations
 
@@ -54,3 +55,26 @@ def plot_loss(reports, path: Path) -> None:
             ax.axvspan(a, b, color="r", alpha=0.1, lw=0)
     _finish(fig, ax, path, "t (s)", "lost leader samples (%)",
             "loss of leader data over time (shaded: stale or lost leader)")
+
+
+def plot_nis(reports, path: Path) -> None:
+    """Each EKF follower's NIS over time: samples, 1 s running mean, chi-square 95 % bound."""
+    from swarm.analysis.consistency import CHI2_1_95
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for r in reports:
+        c = r.consistency
+        if c is None or not len(c.t):
+            continue
+        ax.plot(c.t, c.nis, ".", ms=1.5, alpha=0.25)
+        dt = float(np.median(np.diff(c.t))) if len(c.t) > 1 else 1.0
+        w = max(1, min(len(c.nis), round(1.0 / dt))) if dt > 0 else 1
+        mean = np.convolve(c.nis, np.ones(w) / w, mode="valid")
+        ax.plot(c.t[w - 1:], mean, lw=1.4,
+                label=f"{r.follower}: 1 s mean (after {c.start:.3g} s: {c.mean_nis:.2f}, "
+                      f"{c.verdict})")
+        ax.axvspan(float(c.t[0]), c.start, color="0.5", alpha=0.08, lw=0)  # start-up, left out
+    ax.axhline(CHI2_1_95, color="k", ls="--", lw=1, label=f"chi-square(1) 95 % ({CHI2_1_95})")
+    ax.axhline(1.0, color="k", ls=":", lw=1, label="consistent mean (1)")
+    ax.set_ylim(0, 3 * CHI2_1_95)
+    _finish(fig, ax, path, "t (s)", "NIS", "filter consistency: normalized innovation squared")

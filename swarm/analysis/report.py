@@ -13,6 +13,8 @@ CAPTIONS = {
     "inputs.png": "Applied inputs",
     "delays.png": "Delay of leader data per link",
     "loss.png": "Loss of leader data over time",
+    "nis.png": "Normalized innovation squared of each EKF follower (dashed: chi-square 95 % "
+               "bound)",
 }
 
 
@@ -34,6 +36,7 @@ def write_report(path: Path, doc: dict, reports, notes: list[str], figures: list
         lines.append(f"> note: {n}")
     if notes:
         lines.append("")
+    lines += _loops(doc)
     lines += ["## Formation errors (true states)", "",
               "| follower | leaders | scheme | settle (s) | tail RMS | max abs | final "
               "| estimate tail RMS |", "|---|---|---|---|---|---|---|---|"]
@@ -63,7 +66,46 @@ def write_report(path: Path, doc: dict, reports, notes: list[str], figures: list
             eps += f"; ... ({len(r.episodes)} in all)"
         total = sum(b - a for a, b, _ in r.episodes)
         lines.append(f"| {r.follower} | {eps} | {total:.2f} | {r.saturated_s:.2f} |")
+    lines += _filters(reports)
     lines += ["", "## Figures", ""]
     for f in figures:
         lines += [f"![{CAPTIONS.get(f, f)}]({f})", "", f"*{CAPTIONS.get(f, f)}.*", ""]
     path.write_text("\n".join(lines))
+
+
+def _loops(doc: dict) -> list[str]:
+    """The robots' loop table (``doc["loops"]``), if the recording had telemetry."""
+    loops = doc.get("loops")
+    if not loops:
+        return []
+    lines = ["## Robot loops", "", "| robot | ticks | missed | mean rate (Hz) |",
+             "|---|---|---|---|"]
+    for rid, s in loops.items():
+        lines.append(f"| {rid} | {s['ticks']:,} | {s['missed']:,} | {s['rate_hz']:,.1f} |")
+    return [*lines, ""]
+
+
+def _filters(reports) -> list[str]:
+    """Filter consistency (NIS) of each EKF follower."""
+    rows = [r for r in reports if r.consistency is not None]
+    if not rows:
+        return []
+    lines = ["", "## Filter consistency (NIS)", "",
+             "| follower | samples | mean NIS | 95 % band of a consistent mean | above 3.841 "
+             "| expected share | verdict |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        c = r.consistency
+        if not c.samples:
+            lines.append(f"| {r.follower} | 0 | - | - | - | - | {c.verdict} |")
+            continue
+        lines.append(f"| {r.follower} | {c.samples} | {c.mean_nis:.3f} | {c.band[0]:.3f}-"
+                     f"{c.band[1]:.3f} | {100 * c.share_above:.1f} % | "
+                     f"{100 * c.share_band[0]:.1f}-{100 * c.share_band[1]:.1f} % | "
+                     f"**{c.verdict}** |")
+    c = rows[0].consistency
+    lines += ["", f"Samples after t = {c.start:.3g} s (a quarter of the run: the filter's "
+              f"start-up is left out). Verdict from the mean NIS, with a tolerance of at least "
+              f"1 +/- {c.tolerance:.3g} around 1 (the statistical band narrows with many "
+              "samples below what the model's linearisation alone accounts for): above, "
+              "overconfident (innovation variance too small); below, underconfident."]
+    return lines

@@ -1,0 +1,57 @@
+"""The robots' own loop statistics from their telemetry, and the notes a reader must see.
+
+Every robot publishes telemetry each tick with ``seq`` (its ticks, from 0), ``missed``
+(cumulative deadlines missed: periods skipped because a tick started more than one period
+late) and ``faults`` (cumulative failed ticks, each one braked the robot). Per robot:
+
+- ``ticks``: last ``seq`` + 1;
+- ``missed``: the last ``missed``;
+- ``rate_hz``: the mean rate over the recording, ``(seq_last - seq_first) / (t_last -
+  t_first)`` (= ``(ticks - 1) / (t_last - t_first)`` when the first tick is recorded).
+
+A robot **did not keep its rate** when it missed more than :data:`MISSED_SHARE` of its slots
+(``missed > 1 % of ticks + missed``) or its mean rate is below ``1 - MISSED_SHARE`` of the
+configured rate; either gives a note, as do faults.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+MISSED_SHARE = 0.01  # share of a loop's slots it may miss and still count as keeping its rate
+
+
+def loop_stats(telemetry: dict, robots: list[str]) -> dict[str, dict]:
+    """``{robot: {"ticks", "missed", "rate_hz"}}`` for each of ``robots`` with telemetry.
+
+    ``telemetry`` maps robot ids to :class:`~swarm.record.columns.TelemetryLog`.
+    """
+    out = {}
+    for rid in robots:
+        tel = telemetry.get(rid)
+        if tel is None or not len(tel):
+            continue
+        span = float(tel.t[-1] - tel.t[0])
+        ticks = int(tel.seq[-1]) + 1
+        steps = int(tel.seq[-1]) - int(tel.seq[0])
+        # A restarted process counts again from 0 (steps < 0): no mean rate to give.
+        rate = steps / span if span > 0 and steps > 0 else 0.0
+        out[rid] = {"ticks": ticks, "missed": int(tel.missed[-1]), "rate_hz": round(float(rate), 3)}
+    return out
+
+
+def loop_notes(loops: dict[str, dict], telemetry: dict, rate: float) -> list[str]:
+    """Notes for loops that did not keep ``rate`` (Hz) and for robots that had faults."""
+    notes = []
+    for rid, s in loops.items():
+        slots = s["ticks"] + s["missed"]
+        slow = s["missed"] > MISSED_SHARE * slots or s["rate_hz"] < (1 - MISSED_SHARE) * rate
+        if slow and slots:
+            notes.append(f"{rid} ran at {s['rate_hz']:,.0f} Hz of {rate:,.0f} Hz "
+                         f"({s['missed']:,} missed ticks, {100 * s['missed'] / slots:.1f} % "
+                         f"of its slots): it did not keep its rate")
+        faults = int(np.max(telemetry[rid].faults)) if len(telemetry[rid]) else 0
+        if faults:
+            notes.append(f"{rid} had {faults:,} failed ticks (faults; each one braked the "
+                         "robot)")
+    return notes
