@@ -13,10 +13,12 @@ import time
 from pathlib import Path
 
 import jsonschema
+import numpy as np
 import pytest
 from mcap.reader import SeekingReader
 
 from swarm import config as cfg
+from swarm.analysis.links import follower_report
 from swarm.record.reader import read_run
 from swarm.record.schemas import STATE
 from swarm.record.writer import RunWriter
@@ -50,13 +52,25 @@ def test_analyze_of_sim_recording_equals_the_simulator(sim_recording, metrics_sc
     assert {f["follower"] for f in links} == {"r2", "r3", "r4", "r5"}
 
 
-def test_sim_and_launch_agree_on_every_link(sim_recording, tmp_path):
-    """Same verdict per link and settle times within 10 %, sim against a real launch."""
+def test_sim_and_launch_agree_on_every_link(sim_recording, tmp_path, metrics_schema):
+    """Same verdict per link and settle times within 10 %, sim against a real launch; the
+    launch's document carries every robot's loop statistics, and its lossless links lose
+    nothing in any second."""
     out = tmp_path / "launch"
     r = run_swarm("launch", str(CHAIN5), "--duration", "20", "--out", str(out), "--no-live",
                   timeout=180)
     assert r.returncode == 0, r.stderr
     launched = json.loads((out / "summary.json").read_text())
+    jsonschema.validate(launched, metrics_schema)
+    assert set(launched["loops"]) == {"r1", "r2", "r3", "r4", "r5"}
+    for loop in launched["loops"].values():
+        assert loop["ticks"] > 1900 and 90 < loop["rate_hz"] < 101
+    run = read_run(out / "run.mcap")
+    c = cfg.load_config(CHAIN5)
+    for r in c.followers():
+        for k in follower_report(run, r.id, c.leaders_of(r), c.dt).links:
+            if k.delivered == k.sent:
+                assert np.nanmax(k.loss_rate) == 0.0, (k.leader, r.id, k.loss_rate)
     sim = json.loads(run_swarm("sim", str(CHAIN5), "--json", "--duration", "20").stdout)
     for a, b in zip(launched["links"], sim["links"], strict=True):
         assert (a["settle_time"] is None) == (b["settle_time"] is None), (a, b)

@@ -11,6 +11,7 @@ import json
 import random
 from pathlib import Path
 
+import jsonschema
 import msgspec
 import pytest
 from mcap.writer import Writer
@@ -129,7 +130,7 @@ def _mutated(rng, k, n):
 
 
 @pytest.mark.parametrize("hostile", [_extremes, _mutated], ids=["extremes", "mutated"])
-def test_analyze_survives_hostile_messages(tmp_path, hostile):
+def test_analyze_survives_hostile_messages(tmp_path, hostile, metrics_schema):
     path = tmp_path / "hostile.mcap"
     _write(path, 3.0, hostile, seed=1)
     run = read_run(path)
@@ -140,7 +141,10 @@ def test_analyze_survives_hostile_messages(tmp_path, hostile):
     assert "Traceback" not in r.stderr, r.stderr
     assert r.returncode == 0, r.stderr
     doc = json.loads(r.stdout)
+    jsonschema.validate(doc, metrics_schema)
     assert len(doc["links"]) == 4 and "did not decode" in r.stderr
+    assert doc["duration"] == pytest.approx(3.0, abs=0.02)  # no hostile stamp stretches it
+    assert set(doc["loops"]) == {r.id for r in CONFIG.robots if r.follow is not None}
     assert (tmp_path / "out" / "report.md").exists()
 
 

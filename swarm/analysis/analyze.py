@@ -36,7 +36,7 @@ from swarm.analysis.links import FollowerReport, follower_report
 from swarm.analysis.loops import loop_notes, loop_stats
 from swarm.analysis.outdir import prepare_out, undo_out
 from swarm.analysis.recording import run_trace
-from swarm.analysis.span import recorded_end
+from swarm.analysis.span import clock_offset, recorded_end
 from swarm.sim.metrics import trace_document
 
 
@@ -82,7 +82,6 @@ def _check_path(path: Path) -> None:
 def _read(path: Path, progress):
     from swarm.record.reader import read_run
 
-    _check_path(path)
     try:
         return read_run(path, progress=progress)
     except ValueError as exc:
@@ -195,6 +194,7 @@ def analyze(
     console = console or Console(stderr=True)
     created = prepare_out(out) if out is not None else None
     try:
+        _check_path(path)  # before any progress display: its error is the whole output
         return _analyze(path, config, out, progress, console,
                         config_name or "the given config", duration_hint)
     except BaseException:
@@ -225,7 +225,7 @@ def _analyze(path, config, out, progress, console, config_name, duration_hint) -
         for rep in reports:
             rep.consistency = filter_consistency(run.telemetry.get(rep.follower),
                                                  rep.follower, config.duration)
-        loops = loop_stats(run.telemetry, [r.id for r in config.robots])
+        loops = loop_stats(run.telemetry, [r.id for r in config.robots], clock_offset(run))
         notes += loop_notes(loops, run.telemetry, config.rate)
         notes += [f"{r.follower}'s filter is {r.consistency.verdict} (NIS)" for r in reports
                   if r.consistency is not None

@@ -18,25 +18,34 @@ from __future__ import annotations
 
 import numpy as np
 
+from swarm.analysis.span import credible
+
 MISSED_SHARE = 0.01  # share of a loop's slots it may miss and still count as keeping its rate
 
 
-def loop_stats(telemetry: dict, robots: list[str]) -> dict[str, dict]:
+def loop_stats(telemetry: dict, robots: list[str], offset: float = 0.0) -> dict[str, dict]:
     """``{robot: {"ticks", "missed", "rate_hz"}}`` for each of ``robots`` with telemetry.
 
-    ``telemetry`` maps robot ids to :class:`~swarm.record.columns.TelemetryLog`.
+    ``telemetry`` maps robot ids to :class:`~swarm.record.columns.TelemetryLog`; only
+    messages whose stamp agrees with their log time, given the recording's clock ``offset``
+    (s, :func:`swarm.analysis.span.clock_offset`), count.
     """
     out = {}
     for rid in robots:
         tel = telemetry.get(rid)
         if tel is None or not len(tel):
             continue
-        span = float(tel.t[-1] - tel.t[0])
-        ticks = int(tel.seq[-1]) + 1
-        steps = int(tel.seq[-1]) - int(tel.seq[0])
+        rows = np.flatnonzero(credible(tel.t, tel.log_time, offset))
+        if not len(rows):
+            continue
+        first, last = rows[0], rows[-1]
+        span = float(tel.t[last] - tel.t[first])
+        ticks = int(tel.seq[last]) + 1
+        steps = int(tel.seq[last]) - int(tel.seq[first])
         # A restarted process counts again from 0 (steps < 0): no mean rate to give.
         rate = steps / span if span > 0 and steps > 0 else 0.0
-        out[rid] = {"ticks": ticks, "missed": int(tel.missed[-1]), "rate_hz": round(float(rate), 3)}
+        out[rid] = {"ticks": ticks, "missed": int(tel.missed[last]),
+                    "rate_hz": round(float(rate), 3)}
     return out
 
 

@@ -14,13 +14,24 @@ import numpy as np
 AGREE_S = 2.0  # s: clock offsets between machines and recorder delays stay well inside this
 
 
+def clock_offset(run) -> float:
+    """The recording's typical log time minus stamp (s), over every robot's states."""
+    rows = [s for s in run.states.values() if len(s.t)]
+    if not rows:
+        return 0.0
+    return float(np.median(np.concatenate([s.log_time / 1e9 - s.t for s in rows])))
+
+
+def credible(t: np.ndarray, log_time: np.ndarray, offset: float) -> np.ndarray:
+    """Mask of stamps ``t`` (s) that agree with their log times (ns) given ``offset`` (s)."""
+    return np.abs(log_time / 1e9 - t - offset) <= AGREE_S
+
+
 def recorded_end(run) -> float:
     """The latest credible state stamp (s) over every robot of ``run`` (``-inf`` if none)."""
-    stamps = [s.t for s in run.states.values() if len(s.t)]
-    if not stamps:
+    rows = [s for s in run.states.values() if len(s.t)]
+    if not rows:
         return float("-inf")
-    t = np.concatenate(stamps)
-    log = np.concatenate([s.log_time for s in run.states.values() if len(s.t)]) / 1e9
-    offset = log - t
-    ok = np.abs(offset - np.median(offset)) <= AGREE_S
-    return float(np.max(t[ok])) if ok.any() else float(np.max(t))
+    offset = clock_offset(run)
+    ends = [s.t[ok].max() for s in rows if (ok := credible(s.t, s.log_time, offset)).any()]
+    return float(max(ends)) if ends else float(max(s.t.max() for s in rows))
