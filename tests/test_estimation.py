@@ -401,7 +401,8 @@ def test_ekf_innovation_is_consistent_on_exp3_and_reaches_telemetry():
 
     tel: list[Telemetry] = []
     c = cfg.load_config(ROOT / "configs" / "paper" / "exp3-ekf.toml")
-    simulate(c, sink=lambda m: tel.append(m) if isinstance(m, Telemetry) else None)
+    simulate(c, sink=lambda m: tel.append(m) if isinstance(m, Telemetry) and m.robot == "r2"
+             else None)
     nis = np.array([m.nis for m in tel if m.t > 10.0])
     assert len(nis) == 3000 and all(m.innovation is not None for m in tel[1:])
     assert 0.85 < nis.mean() < 1.15
@@ -409,5 +410,6 @@ def test_ekf_innovation_is_consistent_on_exp3_and_reaches_telemetry():
     luenberger = cfg.load_config(ROOT / "configs" / "paper" / "exp3.toml")
     tel.clear()
     simulate(cfg.with_overrides(luenberger, duration=1.0),
-             sink=lambda m: tel.append(m) if isinstance(m, Telemetry) else None)
+             sink=lambda m: tel.append(m) if isinstance(m, Telemetry) and m.robot == "r2"
+             else None)
     assert tel[-1].innovation is not None and tel[-1].nis is None  # no covariance, no NIS

@@ -281,3 +281,43 @@ def msgspec_replace(msg, **kw):
     import msgspec
 
     return msgspec.structs.replace(msg, **kw)
+
+
+def test_a_forger_that_outruns_every_real_sample_is_a_contest_not_a_leader():
+    # The review's attack: each real state republished with seq + 40, t + 0.4 s and a pose
+    # shifted 3 m. Before: followed on 799 of 800 ticks. Now: the stream is contested and
+    # the follower brakes instead of following either.
+    config = _pair()
+    clock = Clock()
+    role = FollowerRole(config, config.robot("r2"), clock)
+    box = role.inboxes[0]
+    statuses = []
+    for k in range(400):
+        clock.t = k * DT
+        box.on_payload(encode(_state(k, clock.t)))
+        if k >= 100:
+            box.on_payload(encode(_state(k + 40, clock.t + 0.4, y=3.0)))
+        statuses.append(role.tick(clock.t, role_pose(k)).status)
+    during = statuses[110:]
+    followed_forgery = sum(1 for k in range(110, 400) if box.newest is not None
+                           and statuses[k] == "ok")
+    assert during.count("contested:r1") >= 0.95 * len(during), set(during)
+    assert followed_forgery <= 0.05 * len(during)
+    for k in range(400, 400 + int(1.2 / DT)):  # the forger stops: back to ok within ~1 s
+        clock.t = k * DT
+        box.on_payload(encode(_state(k, clock.t)))
+        d = role.tick(clock.t, role_pose(k))
+    assert d.status == "ok"
+
+
+def test_samples_before_the_run_starts_are_refused():
+    config = _pair()
+    clock = Clock()
+    clock.t = -math.inf  # a RunClock before its start signal
+    role = FollowerRole(config, config.robot("r2"), clock)
+    box = role.inboxes[0]
+    box.on_payload(encode(_state(10**9, 1e7)))
+    assert box.rejected == 1 and "before the run" in box.last_reject
+    clock.t = 0.0
+    box.on_payload(encode(_state(0, 0.0)))
+    assert box.received == 1

@@ -15,6 +15,7 @@ sample locked out).
 
 from __future__ import annotations
 
+import math
 import threading
 from typing import NamedTuple
 
@@ -76,6 +77,9 @@ class LeaderInbox:
         """Zenoh callback: validate, then offer to the impairment queue. Never raises."""
         try:
             now = self.clock.now()
+            if not math.isfinite(now):  # no run yet: no robot publishes before its start
+                self._refuse("state before the run's start")
+                return
             try:
                 msg = decode_state(payload, self.formation, self.leader)
             except WireError as exc:
@@ -137,6 +141,10 @@ class LeaderInbox:
             if self.newest is None or item.state.seq > self.newest.state.seq:
                 self.newest = item
         return self.newest
+
+    def contested(self, now: float) -> bool:
+        """Whether two streams claim this leader's name (a forger): its data is not trusted."""
+        return self._guard.contested(now)
 
     def stats(self, now: float) -> LinkStats:
         """Link statistics at run time ``now`` (for telemetry)."""

@@ -68,9 +68,11 @@ class LinkStats(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
 class Telemetry(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """What a follower perceived and decided at one tick, and how its loop and links fare.
 
-    ``status`` is ``"ok"``, ``"waiting"`` (no leader data yet), ``"stale:<id>"`` or
-    ``"lost:<id>"`` (braking), ``"fault"`` (the tick failed; braking), or a control-law status
-    such as ``"near-singular"``. ``faults``: ticks that failed so far (each one braked).
+    ``status`` is ``"ok"``, ``"waiting"`` (no leader data yet), ``"stale:<id>"``,
+    ``"lost:<id>"`` or ``"contested:<id>"`` (two senders claim the leader's name; see
+    :mod:`swarm.net.sequence`) (braking), ``"fault"`` (the tick failed; braking), or a
+    control-law status such as ``"near-singular"``. ``faults``: ticks that failed so far (each
+    one braked).
     ``innovation`` and ``nis``: the observer's range innovation (m) and normalized innovation
     squared at this tick (``None`` without an observer; ``nis`` also for Luenberger).
     """

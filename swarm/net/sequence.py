@@ -8,19 +8,29 @@ in run time, so between two of its samples
 
     seq_b - seq_a <= (t_b - t_a) / dt + SLACK.
 
-A sample that breaks this is refused however new it claims to be. And a stream that the guard
-keeps refusing, but which is consistent in itself (:data:`RESYNC` samples in a row, each one
-sequence number and at least one period after the last), is a sender that restarted or was
+A sample that breaks this is refused however new it claims to be. A stream that the guard
+keeps refusing but which is consistent in itself (:data:`RESYNC` samples in a row, each one
+sequence number and at least one period after the last) is a sender that restarted or was
 locked out by someone else's sample: the guard resynchronises on it and bumps
 :attr:`SequenceGuard.generation`, so consumers drop what they kept of the old stream.
+
+Two streams that keep displacing each other are two senders claiming one name: a forger
+that outruns the real robot sample by sample would otherwise be followed on most ticks. A
+resync within :data:`CONTEST_WINDOW` of the previous one marks the stream *contested* until
+:data:`CONTEST_HOLD` after the last: its data is then not to be trusted at all (the follower
+brakes). Without authentication that is the best a receiver can do; with it, a second sender
+cannot exist (docs/security.md).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 SLACK = 2  # sequence numbers: rounding of tick times to slots, a tick exactly on a boundary
 RESYNC = 3  # consistent refused samples in a row that replace the stream being followed
+CONTEST_WINDOW = 1.0  # s of sender time: two resyncs closer than this are a contest
+CONTEST_HOLD = 1.0  # s after the last resync of a contest during which the stream is distrusted
 
 
 @dataclass
@@ -43,6 +53,9 @@ class SequenceGuard:
         self.dt = dt
         self.last: _Mark | None = None
         self.generation = 0
+        self.resyncs = 0
+        self.contested_until = -math.inf  # sender time (s)
+        self._last_resync = -math.inf
         self._run: list[_Mark] = []
 
     def _follows(self, a: _Mark, seq: int, t: float) -> bool:
@@ -57,18 +70,28 @@ class SequenceGuard:
         """True if the sample ``(seq, t)`` (t in s) is accepted as the sender's newest."""
         if self.last is None or self._follows(self.last, seq, t):
             self.last = _Mark(seq, t)
-            self._run.clear()
             return True
+        # Refused: does it continue the refused stream (kept across admissions, so a forger
+        # that interleaves with the real sender cannot keep it from ever completing)?
         if self._run and not (seq == self._run[-1].seq + 1 and self._follows(self._run[-1],
                                                                             seq, t)):
             self._run.clear()
         self._run.append(_Mark(seq, t))
-        if len(self._run) >= RESYNC:
-            self.last = self._run[-1]
-            self._run.clear()
-            self.generation += 1
-            return True
-        return False
+        if len(self._run) < RESYNC:
+            return False
+        self.last = self._run[-1]
+        self._run.clear()
+        self.generation += 1
+        self.resyncs += 1
+        if t - self._last_resync < CONTEST_WINDOW:
+            self.contested_until = t + CONTEST_HOLD
+        self._last_resync = t
+        return True
+
+    def contested(self, now: float) -> bool:
+        """Whether two streams under this sender's name fought within the last
+        :data:`CONTEST_HOLD` s (``now`` in the sender's run time, s)."""
+        return now < self.contested_until
 
     def reset(self) -> None:
         """Forget the stream (its sender restarted: a new liveliness token)."""

@@ -127,6 +127,8 @@ class FollowerRole(_Braking):
             newest = box.pull(t)
             if box.alive is False:
                 trouble = trouble or f"lost:{box.leader}"
+            elif box.contested(t):
+                trouble = trouble or f"contested:{box.leader}"
             elif newest is None:
                 trouble = trouble or WAITING
             elif t - newest.state.t > link.stale_after:
