@@ -13,7 +13,8 @@ states:
   follower's own count of delivered samples. Per second, each delivered sample counts in the
   bin of its *send* stamp (see :func:`loss_over_time`), so a sample sent at the end of one
   second and used at the start of the next is not lost in either;
-- **staleness episodes**: intervals where the follower reported ``stale:`` or ``lost:``;
+- **staleness episodes**: intervals where the follower braked for want of trustworthy leader
+  data (``stale:``, ``lost:``, ``contested:``) or because its tick failed (``fault``);
 - **saturation time**: how long the follower's inputs were limited;
 - **filter consistency** of an EKF follower (its NIS), set by the analysis
   (:mod:`swarm.analysis.consistency`).
@@ -85,13 +86,16 @@ class FollowerReport:
         }
 
 
+BRAKING = ("stale:", "lost:", "contested:")  # statuses of a follower braking for its data
+
+
 def _episodes(t: np.ndarray, codes: np.ndarray, names: list[str],
               dt: float) -> list[tuple[float, float, str]]:
     """``(start, end, status)`` of each run of ticks whose status (``names[codes]``) is
-    ``stale:...`` or ``lost:...``; times in s."""
+    ``stale:...``, ``lost:...``, ``contested:...`` or ``fault`` (braking); times in s."""
     if not len(t):
         return []
-    bad = np.array([s.startswith(("stale:", "lost:")) for s in names], dtype=bool)[codes]
+    bad = np.array([s.startswith(BRAKING) or s == "fault" for s in names], dtype=bool)[codes]
     edge = np.diff(bad.astype(np.int8), prepend=0, append=0)
     starts, ends = np.flatnonzero(edge == 1), np.flatnonzero(edge == -1)
     out = []
