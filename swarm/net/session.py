@@ -15,14 +15,48 @@ import re
 import signal
 import socket
 import threading
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import zenoh
 
 
 class ZenohConfigError(ValueError):
-    """A ``--zenoh-config`` file that is missing or that Zenoh refuses (one-line message)."""
+    """A ``--zenoh-config`` file that is missing or that Zenoh refuses, or an endpoint that is
+    not one (one-line message)."""
+
+
+class SessionError(RuntimeError):
+    """A session that could not be opened: no router answered in time (one-line message)."""
+
+
+# Zenoh's link protocols whose address is HOST:PORT (unix sockets, serial, vsock are paths).
+_IP_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
+_PATH_PROTOCOLS = ("unixsock-stream", "unixpipe", "serial", "vsock")
+_HOST_PORT = re.compile(r"^(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.\-]+):(\d{1,5})$")
+
+
+def check_endpoint(endpoint: str, flag: str) -> None:
+    """Refuse ``endpoint`` unless it reads ``<proto>/<host>:<port>`` (or ``<proto>/<path>``).
+
+    Zenoh's own refusal is a Rust error naming its source files; this one names the option.
+
+    Raises
+    ------
+    ZenohConfigError
+        ``"{flag} 127.0.0.1:7447: not an endpoint; write PROTO/HOST:PORT ..."``.
+    """
+    proto, _, rest = endpoint.partition("/")
+    address = re.split(r"[?#]", rest, maxsplit=1)[0]  # Zenoh's ?metadata and #config
+    if proto in _PATH_PROTOCOLS and address:
+        return
+    match = _HOST_PORT.match(address) if proto in _IP_PROTOCOLS else None
+    if match and 0 < int(match[2]) < 65536:
+        return
+    why = ("port must be 1-65535" if match else f"unknown protocol {proto!r}"
+           if rest and proto not in _IP_PROTOCOLS else "not an endpoint")
+    raise ZenohConfigError(f"{flag} {endpoint}: {why}; write PROTO/HOST:PORT with PROTO one of "
+                           f"{', '.join(_IP_PROTOCOLS)}, e.g. tcp/127.0.0.1:7447")
 
 
 def error_text(exc: Exception) -> str:
@@ -90,6 +124,9 @@ def zenoh_config(
     conf = load_zenoh_file(config_file) if config_file else zenoh.Config()
     if mode is not None or not config_file:
         conf.insert_json5("mode", json.dumps(mode or "client"))
+    for flag, endpoints in (("--connect", connect), ("--listen", listen)):
+        for e in endpoints:
+            check_endpoint(e, flag)
     origin = f"--zenoh-config {config_file}"
     _check_protocols(conf, [*connect, *listen], origin)
     if connect:
@@ -122,10 +159,57 @@ def free_port(host: str = "127.0.0.1") -> int:
         return s.getsockname()[1]
 
 
+def _connect_plan(conf: zenoh.Config) -> tuple[list[str], float] | None:
+    """The endpoints a client must reach and for how long it retries them (s), if it must."""
+    if json.loads(conf.get_json("mode") or "null") != "client":
+        return None
+    endpoints = json.loads(conf.get_json("connect/endpoints"))
+    if isinstance(endpoints, dict):  # endpoints per mode, as Zenoh's defaults are written
+        endpoints = endpoints.get("client", [])
+    timeout = json.loads(conf.get_json("connect/timeout_ms"))
+    if isinstance(timeout, dict):
+        timeout = timeout.get("client", -1)
+    return (endpoints, timeout / 1000) if endpoints and timeout and timeout > 0 else None
+
+
 @contextlib.contextmanager
-def open_session(conf: zenoh.Config) -> Iterator[zenoh.Session]:
-    """Open a session and close it however the block ends (return, exception, signal)."""
-    session = zenoh.open(conf)
+def open_session(
+    conf: zenoh.Config, on_wait: Callable[[str], None] | None = None, wait_notice: float = 0.5,
+) -> Iterator[zenoh.Session]:
+    """Open a session and close it however the block ends (return, exception, signal).
+
+    Parameters
+    ----------
+    conf : zenoh.Config
+        From :func:`zenoh_config`.
+    on_wait : callable, optional
+        Called once with a line such as ``"waiting for a Zenoh router at tcp/...:7447 (up to
+        30 s)"`` if a client has not reached its router after ``wait_notice`` s, so that a
+        missing router is not silence.
+
+    Raises
+    ------
+    SessionError
+        A client reached none of its endpoints within its retry time (one-line message).
+    """
+    plan = _connect_plan(conf)
+    notice = None
+    if plan is not None and on_wait is not None:
+        where, timeout = ", ".join(plan[0]), plan[1]
+        notice = threading.Timer(wait_notice, on_wait,
+                                 (f"waiting for a Zenoh router at {where} (up to {timeout:g} s)",))
+        notice.daemon = True
+        notice.start()
+    try:
+        session = zenoh.open(conf)
+    except zenoh.ZError as exc:
+        if plan is None or "Unable to connect" not in str(exc):
+            raise
+        raise SessionError(f"no Zenoh router answered at {', '.join(plan[0])} within "
+                           f"{plan[1]:g} s") from None
+    finally:
+        if notice is not None:
+            notice.cancel()
     try:
         yield session
     finally:

@@ -28,6 +28,25 @@ def add_zenoh_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--zenoh-config", metavar="FILE",
                    help="Zenoh JSON5 config loaded first, e.g. this client's file from "
                         "swarm secrets (credentials, TLS)")
+    p.add_argument("--connect-timeout", type=_positive, default=30.0, metavar="S",
+                   help="how long a client keeps trying its router before it fails "
+                        "(default 30 s)")
+
+
+def _positive(text: str) -> float:
+    """An argparse type: a finite number of seconds > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a number of seconds > 0, got {text!r}")
+    return value
+
+
+def waiting_notice(who: str):
+    """A callback for :func:`swarm.net.session.open_session` that says ``who`` is waiting."""
+    return lambda line: sys.stderr.write(f"{who}: {line}\n")
 
 
 def add_parser(sub) -> None:
@@ -57,7 +76,13 @@ def main(args: argparse.Namespace) -> int:
     from swarm.config import ConfigError, load_config, with_overrides
     from swarm.net.acl import robot_user
     from swarm.net.secrets import credential_name
-    from swarm.net.session import ZenohConfigError, error_text, open_session, zenoh_config
+    from swarm.net.session import (
+        SessionError,
+        ZenohConfigError,
+        error_text,
+        open_session,
+        zenoh_config,
+    )
     from swarm.node.clock import RunClock
     from swarm.node.robot import RobotNode
 
@@ -78,7 +103,8 @@ def main(args: argparse.Namespace) -> int:
     import zenoh
 
     try:
-        conf = zenoh_config(args.mode, args.connect, args.listen, config_file=args.zenoh_config)
+        conf = zenoh_config(args.mode, args.connect, args.listen, config_file=args.zenoh_config,
+                            connect_timeout=args.connect_timeout)
     except ZenohConfigError as exc:
         sys.stderr.write(f"swarm: error: {exc}\n")
         return 2
@@ -89,10 +115,10 @@ def main(args: argparse.Namespace) -> int:
                          f"credentials of {user}, not of robot {args.id}\n")
         return 2
     try:
-        with open_session(conf) as session:
+        with open_session(conf, waiting_notice(f"swarm robot {args.id}")) as session:
             node = RobotNode(config, args.id, session, RunClock(epoch), stop)
             loop = node.run(start_timeout=args.start_timeout)
-    except TimeoutError as exc:
+    except (TimeoutError, SessionError) as exc:
         sys.stderr.write(f"swarm robot {args.id}: {exc}\n")
         return 1
     except zenoh.ZError as exc:

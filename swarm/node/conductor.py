@@ -18,6 +18,7 @@ import zenoh
 from swarm.net import keys
 from swarm.net.messages import Start, encode
 from swarm.net.session import (
+    SessionError,
     StopFlag,
     ZenohConfigError,
     error_text,
@@ -114,6 +115,7 @@ def router_main(args: argparse.Namespace) -> int:
 
 def start_main(args: argparse.Namespace) -> int:
     from swarm.config import ConfigError, load_config
+    from swarm.node.cli import waiting_notice
 
     try:
         config = load_config(args.config)
@@ -122,13 +124,13 @@ def start_main(args: argparse.Namespace) -> int:
         return 2
     try:
         conf = zenoh_config(args.mode, args.connect, args.listen,
-                            config_file=args.zenoh_config)
+                            config_file=args.zenoh_config, connect_timeout=args.connect_timeout)
     except ZenohConfigError as exc:
         sys.stderr.write(f"swarm: error: {exc}\n")
         return 2
     stop = StopFlag()
     try:
-        with open_session(conf) as session:
+        with open_session(conf, waiting_notice("swarm start")) as session:
             missing = wait_alive(session, config.name, {r.id for r in config.robots},
                                  not args.no_recorder, args.timeout, stop)
             if missing:
@@ -136,6 +138,9 @@ def start_main(args: argparse.Namespace) -> int:
                                  f"{', '.join(sorted(missing))}\n")
                 return 1
             epoch = send_start(session, config.name)
+    except SessionError as exc:
+        sys.stderr.write(f"swarm start: {exc}\n")
+        return 1
     except zenoh.ZError as exc:
         sys.stderr.write(f"swarm start: zenoh: {error_text(exc)}\n")
         return 1

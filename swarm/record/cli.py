@@ -88,7 +88,14 @@ def run(args: argparse.Namespace) -> int:
         except (OSError, UnicodeDecodeError) as exc:
             return _fail(f"--config {args.config}: {exc}")
 
-    from swarm.net.session import StopFlag, open_session, zenoh_config
+    from swarm.net.session import (
+        SessionError,
+        StopFlag,
+        error_text,
+        open_session,
+        zenoh_config,
+    )
+    from swarm.node.cli import waiting_notice
     from swarm.record.recorder import record
 
     stop = StopFlag()
@@ -98,21 +105,23 @@ def run(args: argparse.Namespace) -> int:
         threading.Thread(target=watch_parent, args=(stop,), daemon=True).start()
     try:
         conf = zenoh_config(mode=args.mode, connect=args.connect, listen=args.listen,
-                            config_file=args.zenoh_config)
+                            config_file=args.zenoh_config, connect_timeout=args.connect_timeout)
     except Exception as exc:  # noqa: BLE001 - zenoh raises its own error types
-        return _fail(f"zenoh config: {exc}")
+        return _fail(error_text(exc))
     timer = None
     if args.duration is not None:
         timer = threading.Timer(args.duration, stop.set)
         timer.daemon = True
     try:
-        with open_session(conf) as session:
+        with open_session(conf, waiting_notice("swarm record")) as session:
             if timer is not None:
                 timer.start()
             stats = record(
                 session, args.formation, args.out, stop, config_text=config_text,
                 flush_every=args.flush_every, epoch_ns=args.epoch_ns,
             )
+    except SessionError as exc:
+        return _fail(str(exc), 1)
     except OSError as exc:
         return _fail(f"--out {args.out}: {exc}", 1)
     except Exception as exc:  # noqa: BLE001 - zenoh.ZError when no router answers
