@@ -23,6 +23,17 @@ def _fail(message: str) -> int:
     return 2
 
 
+def _out_problem(out: Path) -> str | None:
+    """Why ``out`` cannot be an output directory (created here if it can), or ``None``."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        return f"--out {out}: exists and is not a directory"
+    except OSError as exc:
+        return f"--out {out}: cannot create this directory: {exc.strerror}"
+    return None
+
+
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(
         prog="swarm", description="Leader-follower formation control: simulate, run, analyse."
@@ -30,7 +41,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"swarm {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
-    s = sub.add_parser("sim", help="run a formation in the in-process deterministic simulator")
+    s = sub.add_parser("sim", help="run a formation in the in-process deterministic simulator",
+                       description="Simulate a formation in this process. Exit code 0, or 1 "
+                                   "if the formation diverged (the metrics are still printed "
+                                   "and written), 2 on bad usage or a bad config.")
     s.add_argument("config", type=Path, help="formation config (TOML)")
     s.add_argument("--json", action="store_true", help="print the metrics document on stdout")
     s.add_argument("--out", type=Path,
@@ -57,14 +71,22 @@ def _parser() -> argparse.ArgumentParser:
 
     analysis_cli.add_parser(sub)
 
-    la = sub.add_parser("launch", help="run a formation as real processes over Zenoh")
+    la = sub.add_parser(
+        "launch", help="run a formation as real processes over Zenoh",
+        description="Run a formation as one process per robot, a recorder and an embedded "
+                    "router; write run.mcap, summary.json, links.json, report.md, plots, "
+                    "processes.json and logs/ into --out. Exit code 0 if the run is as asked; "
+                    "1 if it diverged or a robot did not keep its control rate (more than "
+                    "1 %% of its ticks missed); 128 + the signal if interrupted (130 Ctrl-C, "
+                    "143 SIGTERM); 2 on bad usage or a bad config. The outputs are written in "
+                    "every case.")
     la.add_argument("config", type=Path, help="formation config (TOML)")
     la.add_argument("--duration", type=float, help="override the config's duration, s")
     la.add_argument("--out", type=Path, help="output directory (default out/<name>)")
     la.add_argument("--no-live", action="store_true", help="no live status display")
     la.add_argument("--foxglove", action="store_true",
                     help="serve a live Foxglove WebSocket view (ws://127.0.0.1:PORT)")
-    la.add_argument("--foxglove-port", type=int, default=8765, metavar="PORT",
+    la.add_argument("--foxglove-port", type=_port, default=8765, metavar="PORT",
                     help="port of the Foxglove WebSocket server (default 8765)")
     sec = la.add_mutually_exclusive_group()
     sec.add_argument("--insecure", action="store_true",
@@ -126,25 +148,41 @@ def _cmd_secrets(args: argparse.Namespace) -> int:
     return 0
 
 
+def _port(text: str) -> int:
+    """An argparse type: a TCP port, 0 (any free one) to 65535."""
+    if not text.isdigit() or int(text) > 65535:
+        raise argparse.ArgumentTypeError(f"not a TCP port (0-65535): {text!r}")
+    return int(text)
+
+
 def _cmd_launch(args: argparse.Namespace) -> int:
     from swarm.config import ConfigError, load_config, with_overrides
-    from swarm.node.launch import Interrupted, launch
+    from swarm.node.launch import launch
 
     try:
         config = with_overrides(load_config(args.config), duration=args.duration)
     except ConfigError as exc:
         return _fail(str(exc))
     out = args.out or Path("out") / config.name
+    if problem := _out_problem(out):
+        return _fail(problem)
+    sys.stderr.write(f"swarm launch: {config.name}, {len(config.robots)} robots at "
+                     f"{config.rate:g} Hz for {config.duration:g} s; writing {out}/\n")
     try:
-        launch(config, args.config, out, live=not args.no_live,
-               foxglove_port=args.foxglove_port if args.foxglove else None,
-               security="insecure" if args.insecure else "tls" if args.tls else "auth")
-    except (RuntimeError, ValueError) as exc:
+        result = launch(config, args.config, out, live=not args.no_live,
+                        foxglove_port=args.foxglove_port if args.foxglove else None,
+                        security="insecure" if args.insecure else "tls" if args.tls else "auth")
+    except ValueError as exc:
         return _fail(str(exc))
-    except Interrupted:
-        sys.stderr.write(f"swarm: interrupted; what was recorded is in {out}\n")
-        return 130
-    return 0
+    except RuntimeError as exc:  # the processes did not come up
+        sys.stderr.write(f"swarm launch: {exc}; logs in {out / 'logs'}\n")
+        return 1
+    wrote = ("run.mcap, summary.json, links.json, report.md, plots, " if result.doc else
+             "run.mcap, ")
+    sys.stderr.write(f"swarm launch: wrote {out}/: {wrote}processes.json, logs/\n")
+    for problem in result.problems:
+        sys.stderr.write(f"swarm launch: {problem}\n")
+    return result.exit_code
 
 
 def _cmd_sim(args: argparse.Namespace) -> int:
@@ -158,13 +196,12 @@ def _cmd_sim(args: argparse.Namespace) -> int:
         )
     except ConfigError as exc:
         return _fail(str(exc))
-    if args.out is not None and args.out.exists() and not args.out.is_dir():
-        return _fail(f"--out {args.out}: exists and is not a directory")
+    if args.out is not None and (problem := _out_problem(args.out)):
+        return _fail(problem)
     runner = simulate
     if args.out is not None:
         from swarm.record.simrun import record_simulation
 
-        args.out.mkdir(parents=True, exist_ok=True)
         text = args.config.read_text()
 
         def runner(c, progress=None):
@@ -176,6 +213,11 @@ def _cmd_sim(args: argparse.Namespace) -> int:
         sys.stdout.write(json.dumps(doc, indent=2) + "\n")
     else:
         print_summary(doc)
+    if args.out is not None:
+        sys.stderr.write(f"swarm sim: wrote {args.out}/: run.mcap, metrics.json, plots\n")
+    if doc["diverged"]:  # the run cannot give what was asked; its document stands
+        sys.stderr.write(f"swarm sim: {config.name} diverged\n")
+        return 1
     return 0
 
 

@@ -141,13 +141,59 @@ def test_bad_usage_exits_2_with_one_line(capsys, args):
     assert len(err.strip().splitlines()) == 1, err
 
 
-def test_diverged_run_still_gives_valid_finite_json(tmp_path, metrics_schema):
+def test_diverged_run_still_gives_valid_finite_json_and_exits_1(tmp_path, metrics_schema):
     # The paper's law at 50 Hz leaves its region of attraction on Exp 2 (docs/reproduction.md).
     r = run_swarm("sim", str(ROOT / "configs/paper/exp2.toml"), "--json", "--rate", "50")
-    assert r.returncode == 0, r.stderr
+    assert r.returncode == 1, r.stderr
+    assert r.stderr.strip().splitlines()[-1] == "swarm sim: paper-exp2 diverged"
     doc = json.loads(r.stdout)
     jsonschema.validate(doc, metrics_schema)
     assert doc["diverged"] is True
     link = doc["links"][0]
     assert link["settle_time"] is None
     assert all(math.isfinite(x) for x in link["rms_tail"] + link["max_abs"] + link["final"])
+
+
+def test_diverged_run_with_out_still_writes_everything_and_exits_1(tmp_path):
+    out = tmp_path / "run"
+    r = run_swarm("sim", str(ROOT / "configs/paper/exp2.toml"), "--rate", "50", "--quiet",
+                  "--out", str(out))
+    assert r.returncode == 1, r.stderr
+    assert json.loads((out / "metrics.json").read_text())["diverged"] is True
+    assert (out / "run.mcap").stat().st_size > 0 and (out / "errors.png").exists()
+    assert "DIVERGED" in r.stdout
+
+
+@pytest.mark.parametrize("where", ["file", "/proc/swarm-x", "/dev/null/x"])
+def test_out_that_cannot_be_a_directory_is_one_line_and_exit_2(tmp_path, where):
+    if where == "file":
+        where = str(tmp_path / "a-file")
+        Path(where).write_text("")
+    cfg = write(tmp_path, GOOD)
+    for command in (["sim", str(cfg), "--quiet"], ["launch", str(cfg), "--no-live"]):
+        r = run_swarm(*command, "--out", where, timeout=60)
+        assert r.returncode == 2, (command, r.stderr)
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and f"--out {where}" in lines[0], r.stderr
+        assert "Traceback" not in r.stderr and r.stdout == ""
+
+
+def test_sim_out_says_where_it_wrote(tmp_path):
+    out = tmp_path / "run"
+    r = run_swarm("sim", str(write(tmp_path, GOOD)), "--quiet", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert f"wrote {out}/: run.mcap, metrics.json, plots" in r.stderr
+
+
+def test_the_table_fits_80_columns_through_a_pipe():
+    # run_swarm reads stdout through a pipe: no terminal, so rich assumes 80 columns.
+    for args in (["configs/chain5.toml", "--duration", "3"],
+                 ["configs/paper/exp3.toml", "--duration", "3"],  # estimates, not settled
+                 ["configs/paper/exp2.toml", "--rate", "50"]):  # diverged: large errors
+        r = run_swarm("sim", *args, "--quiet")
+        lines = r.stdout.splitlines()
+        assert max(len(line) for line in lines) <= 80, r.stdout
+        rows = [line for line in lines if "<-" in line]
+        # One line per link: no cell wrapped onto a second line, none cut short.
+        assert len(rows) == (4 if "chain5" in args[0] else 1), r.stdout
+        assert all("…" not in line for line in lines), r.stdout

@@ -84,12 +84,14 @@ def _mentioning(text: str) -> list[int]:
     return [pid for pid, (_, cmd) in _procs().items() if text in cmd and pid != os.getpid()]
 
 
-def _launch(tmp_path: Path, duration: float, out: Path) -> subprocess.Popen:
+def _launch(tmp_path: Path, duration: float, out: Path, text: str = TRIO,
+            *extra: str) -> subprocess.Popen:
     cfg = tmp_path / "trio.toml"
-    cfg.write_text(TRIO.format(duration=duration))
+    cfg.write_text(text.format(duration=duration))
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     return subprocess.Popen(
-        [sys.executable, "-m", "swarm", "launch", str(cfg), "--out", str(out), "--no-live"],
+        [sys.executable, "-m", "swarm", "launch", str(cfg), "--out", str(out), "--no-live",
+         *extra],
         cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         start_new_session=True,  # its own process group, as a terminal's foreground job
     )
@@ -130,9 +132,20 @@ def test_launch_of_three_robots_records_and_converges(tmp_path, metrics_schema):
     assert not doc["diverged"]
     for link in doc["links"]:
         assert link["settle_time"] is not None and link["settle_time"] < 4.0, link
-    procs = json.loads((out / "processes.json").read_text())["processes"]
-    assert set(procs.values()) == {"exited normally"}
+    processes = json.loads((out / "processes.json").read_text())
+    assert set(processes["processes"].values()) == {"exited normally"}
+    assert processes["interrupted"] is None
+    for rid in ("r1", "r2", "r3"):  # every robot's own loop, leader included
+        loop = processes["loops"][rid]
+        assert loop["ticks"] >= 0.99 * 600 and loop["missed"] <= 6, (rid, loop)
+        assert 97.0 <= loop["rate_hz"] <= 101.0 and loop["faults"] == 0, (rid, loop)
     assert "trio" in stdout  # the summary table
+    # The final table through a pipe: one line per link and per robot, within 80 columns.
+    lines = stdout.splitlines()
+    assert max(map(len, lines)) <= 80, stdout
+    assert len([ln for ln in lines if "<-" in ln]) == 2, stdout
+    assert len([ln for ln in lines if "exited normally" in ln]) == 3, stdout
+    assert f"wrote {out}/" in stderr
     for png in ("overview.png", "errors.png", "trajectories.png"):
         assert (out / png).stat().st_size > 10_000
 
@@ -186,7 +199,12 @@ def test_sigstop_leader_makes_its_follower_brake(tmp_path):
     finally:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
-    assert p.returncode == 0, stderr
+    # 1.5 s frozen: the leader did not keep its rate, and the verdict says so.
+    assert p.returncode == 1, stderr
+    loop = json.loads((out / "processes.json").read_text())["loops"]["r1"]
+    assert loop["missed"] >= 120, loop
+    assert "swarm launch: r1 did not keep its rate" in stderr
+    assert any("r1" in note for note in json.loads((out / "summary.json").read_text())["notes"])
     run = read_run(out / "run.mcap")
     t_stop = stopped_at - run.epoch_ns / 1e9
     stale = [m for m in run.telemetry["r2"] if m["status"] == "stale:r1"]
@@ -208,15 +226,70 @@ def test_ctrl_c_on_launch_leaves_no_process_behind(tmp_path):
     finally:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
-    assert p.returncode == 130 and "interrupted" in stderr
+    assert p.returncode == 130 and "interrupted by SIGINT" in stderr
     time.sleep(0.5)
     assert _mentioning(marker) == []
     assert _mentioning(str(out / "run.mcap")) == []  # the recorder too
     run = read_run(out / "run.mcap")
     assert not run.truncated  # the recorder finished its file cleanly
-    procs = json.loads((out / "processes.json").read_text())["processes"]
+    processes = json.loads((out / "processes.json").read_text())
+    procs = processes["processes"]
     assert set(procs.values()) == {"exited normally"}, procs  # each stopped cleanly
-    assert (out / "summary.json").exists()
+    assert processes["interrupted"] == "SIGINT"
+    notes = json.loads((out / "summary.json").read_text())["notes"]
+    assert any("interrupted by SIGINT" in n for n in notes), notes
+    assert "interrupted by SIGINT" in (out / "report.md").read_text()
     # The recorder was stopped after the robots: it holds their last states.
     last = {rid: s.t[-1] for rid, s in run.states.items()}
     assert max(last.values()) - min(last.values()) < 0.5
+
+
+def test_sigterm_on_launch_exits_143_and_says_so_everywhere(tmp_path):
+    out = tmp_path / "run"
+    p = _launch(tmp_path, 30.0, out)
+    try:
+        _wait_started(out)
+        os.kill(p.pid, signal.SIGTERM)  # what a service manager or `kill` sends
+        stdout, stderr = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    assert p.returncode == 143, stderr
+    assert "interrupted by SIGTERM" in stderr.strip().splitlines()[-1]
+    processes = json.loads((out / "processes.json").read_text())
+    assert processes["interrupted"] == "SIGTERM"
+    assert any("SIGTERM" in e for e in processes["events"])
+    assert any("interrupted by SIGTERM" in n
+               for n in json.loads((out / "summary.json").read_text())["notes"])
+    assert "trio" in stdout  # the final table of what ran
+
+
+def test_a_diverged_launch_exits_1_with_its_outputs(tmp_path):
+    # The leader drives at 8 m/s, its follower may not exceed 0.5: the distance error passes
+    # ten times its target (1 m) after about 1.5 s, whatever the machine's timing.
+    text = TRIO.replace('v = "0.5"', 'v = "8.0"').replace(
+        "phi = 3.0\n[robots.link]", "phi = 3.0\n[robots.limits]\nv_max = 0.5\n[robots.link]", 1)
+    out = tmp_path / "run"
+    p = _launch(tmp_path, 3.0, out, text)
+    stdout, stderr = p.communicate(timeout=120)
+    assert json.loads((out / "summary.json").read_text())["diverged"] is True
+    assert p.returncode == 1, stderr
+    assert "swarm launch: the formation diverged" in stderr and "DIVERGED" in stdout
+
+
+def test_an_unservable_foxglove_port_fails_before_any_robot(tmp_path):
+    import socket
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        out = tmp_path / "run"
+        p = _launch(tmp_path, 3.0, out, TRIO, "--foxglove", "--foxglove-port", str(port))
+        stdout, stderr = p.communicate(timeout=60)
+    assert p.returncode == 2, stderr
+    assert stderr.strip().splitlines()[-1] == (
+        f"swarm: error: --foxglove-port {port}: cannot serve the live view on "
+        f"127.0.0.1:{port}: Failed to bind port: Address already in use")
+    assert "Traceback" not in stderr and "FoxgloveError" not in stderr
+    assert list((out / "logs").iterdir()) == []  # no process was started

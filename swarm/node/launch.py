@@ -5,7 +5,9 @@ one ``swarm robot`` process per robot and one ``swarm record`` process connect t
 clients. Once every robot and the recorder hold their liveliness tokens, the launcher sends
 the run's epoch on ``swarm/<formation>/start`` (repeated until the run is under way), shows a
 live status, and at the end stops everything, reads the recording back and writes
-``summary.json`` and plots.
+``summary.json``, ``links.json``, ``report.md``, plots and ``processes.json``, and returns the
+verdict (:mod:`swarm.node.outcome`): interrupted, diverged, or a robot that did not keep its
+rate.
 
 Secure by default: the launcher writes per-run secrets (:func:`swarm.net.secrets.write_secrets`:
 user/password per process and the formation's access control; ``security="tls"`` for mutual
@@ -17,7 +19,6 @@ access control. ``security="insecure"`` runs without authentication, as before.
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import signal
@@ -29,6 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import zenoh
+from rich import box
 from rich.console import Console, Group
 from rich.live import Live
 from rich.progress import BarColumn, Progress, TextColumn
@@ -39,17 +41,11 @@ from swarm.net import keys
 from swarm.net.messages import Start, Telemetry, WireError, decode_telemetry, encode
 from swarm.net.secrets import write_secrets
 from swarm.net.session import StopFlag, free_port, open_session, zenoh_config
+from swarm.node import outcome
+from swarm.node.outcome import Outcome
 
 SECURITY = {"insecure": "none (insecure)", "auth": "user/password + access control",
             "tls": "mutual TLS + access control"}
-
-
-class Interrupted(Exception):
-    """The launch was stopped by SIGINT/SIGTERM; its outputs were still written."""
-
-    def __init__(self, doc: dict) -> None:
-        super().__init__("interrupted")
-        self.doc = doc
 
 
 @dataclass
@@ -64,12 +60,14 @@ class Child:
 
 @dataclass
 class Board:
-    """What the live status shows: newest telemetry per follower, liveliness, deaths."""
+    """What the live status shows: newest telemetry per robot, liveliness, deaths; the run
+    time (s) at which a signal stopped the run, if one did."""
 
     telemetry: dict[str, Telemetry] = field(default_factory=dict)
     alive: set[str] = field(default_factory=set)
     recorder_alive: bool = False
     events: list[str] = field(default_factory=list)
+    stopped_at: float | None = None
 
 
 def _spawn(name: str, args: list[str], logs: Path) -> Child:
@@ -88,26 +86,29 @@ def _spawn(name: str, args: list[str], logs: Path) -> Child:
 
 
 def _status_table(config: cfg.Config, board: Board, children: list[Child]) -> Table:
-    table = Table(title=f"swarm launch: {config.name}", expand=False)
-    for col in ("robot", "status", "e1", "e2", "loop Hz", "missed", "leader age (ms)",
-                "drops", "rejected"):
+    # Short headers and no vertical rules: nine columns fit in 80 (a pipe, a small terminal).
+    table = Table(title=f"swarm launch: {config.name}", expand=False, box=box.SIMPLE_HEAD)
+    for col in ("robot", "status", "e1", "e2", "loop Hz", "missed", "age ms", "drops", "rej"):
         table.add_column(col, justify="left" if col in ("robot", "status") else "right")
     procs = {c.name: c for c in children}
     for r in config.robots:
         child = procs.get(r.id)
         dead = child is not None and child.proc.poll() is not None
         tel = board.telemetry.get(r.id)
-        if r.follow is None or tel is None:
-            status = "[red]exited[/]" if dead else ("leader" if r.follow is None else "waiting")
-            table.add_row(r.id, status, "", "", "", "", "", "", "")
+        if tel is None:
+            table.add_row(r.id, "[red]exited[/]" if dead else "waiting", *[""] * 7)
+            continue
+        status = "[red]exited[/]" if dead else ("leader" if r.follow is None else tel.status)
+        if tel.status.startswith(("stale", "lost", "fault")):
+            status = f"[yellow]{tel.status}[/]"
+        loop = (f"{tel.loop_hz:.1f}", str(tel.missed))
+        if r.follow is None:
+            table.add_row(r.id, status, "", "", *loop, "", "", "")
             continue
         e = tel.errors or (float("nan"), float("nan"))
         ages = [s.age for s in tel.links.values() if s.age is not None]
-        status = tel.status if not dead else "[red]exited[/]"
-        if tel.status.startswith(("stale", "lost")):
-            status = f"[yellow]{tel.status}[/]"
         table.add_row(
-            r.id, status, f"{e[0]:+.3f}", f"{e[1]:+.3f}", f"{tel.loop_hz:.1f}", str(tel.missed),
+            r.id, status, f"{e[0]:+.3f}", f"{e[1]:+.3f}", *loop,
             f"{1000 * max(ages):.0f}" if ages else "-",
             str(sum(s.dropped for s in tel.links.values())),
             str(sum(s.rejected for s in tel.links.values())),
@@ -119,7 +120,7 @@ def launch(
     config: cfg.Config, config_path: Path, out: Path, duration: float | None = None,
     console: Console | None = None, live: bool = True, ready_timeout: float = 60.0,
     foxglove_port: int | None = None, security: str = "auth",
-) -> dict:
+) -> Outcome:
     """Run ``config`` as processes; write ``out/run.mcap``, ``out/summary.json`` and plots.
 
     With ``foxglove_port``, also serve a live Foxglove WebSocket view on that loopback port
@@ -127,8 +128,10 @@ def launch(
     and access control, the default), ``"tls"`` (per-run CA, mutual TLS and access control)
     or ``"insecure"`` (no authentication).
 
-    Returns the metrics document. Raises ``RuntimeError`` if the processes do not come up,
-    ``ValueError`` for a config that cannot be launched (a reserved robot id under secrets).
+    Returns the metrics document and the verdict; SIGINT and SIGTERM end the run early, and
+    the outcome says so. Raises ``RuntimeError`` if the processes do not come up,
+    ``ValueError`` for a config that cannot be launched (a reserved robot id under secrets, a
+    Foxglove port that cannot be served), before any robot starts.
     """
     if security not in SECURITY:
         raise ValueError(f"launch: security must be one of {', '.join(SECURITY)}")
@@ -170,7 +173,7 @@ def _zenoh_args(secrets_dir: Path | None, name: str, endpoint: str) -> list[str]
 
 
 def _launch(config, config_path, out, console, live, ready_timeout, foxglove_port, endpoint,
-            secrets_dir, security) -> dict:
+            secrets_dir, security) -> Outcome:
     duration = config.duration
     logs = out / "logs"
     stop = StopFlag()
@@ -214,6 +217,7 @@ def _launch(config, config_path, out, console, live, ready_timeout, foxglove_por
                 board.events.append(f"t={t:.2f} s: {rid} lost its liveliness token")
 
     router_file = secrets_dir / "router.json5" if secrets_dir else None
+    started = False
     with open_session(zenoh_config("router", listen=[endpoint],
                                    config_file=router_file)) as router:
         subs = [
@@ -222,6 +226,9 @@ def _launch(config, config_path, out, console, live, ready_timeout, foxglove_por
                                                    history=True),
         ]
         try:
+            if foxglove_port is not None:  # a port it cannot serve fails before any robot
+                view = _live_view(config, router, foxglove_port)
+                console.print(f"foxglove: live view at {view.url}")
             children.append(_spawn("recorder", [
                 "record", "--formation", formation,
                 *_zenoh_args(secrets_dir, "recorder", endpoint),
@@ -232,37 +239,50 @@ def _launch(config, config_path, out, console, live, ready_timeout, foxglove_por
                     "robot", str(config_path), "--id", r.id,
                     *_zenoh_args(secrets_dir, r.id, endpoint), "--duration", repr(duration),
                 ], logs))
-            if foxglove_port is not None:
-                from swarm.node.live import LiveView
-
-                view = LiveView(config, router, port=foxglove_port)
-                console.print(f"foxglove: live view at {view.url}")
-            _wait_ready(config, board, children, ready_timeout, stop, console)
-            epoch = time.time() + 0.5
-            run_end[0] = epoch + duration
-            start = encode(Start(formation, epoch))
-            _run_live(config, board, children, router, start, epoch, duration, stop,
-                      console, live)
+            started = _wait_ready(config, board, children, ready_timeout, stop, console)
+            if started:
+                epoch = time.time() + 0.5
+                run_end[0] = epoch + duration
+                start = encode(Start(formation, epoch))
+                _run_live(config, board, children, router, start, epoch, duration, stop,
+                          console, live)
         finally:
             if view is not None:
                 view.close()
             _stop_all(children, board)
             for s in subs:
                 s.undeclare()
-    doc = _summarize(config, out, board, children, console, echo_events=not live,
-                     security=SECURITY[security])
-    if stop.is_set():
-        raise Interrupted(doc)
-    return doc
+    signal_name = outcome.signal_name(stop.signal)
+    loops = outcome.board_loops(config, board.telemetry)
+    exits = {c.name: c.exit_note for c in children}
+    outcome.write_processes(out, exits, board.events, SECURITY[security], loops, signal_name)
+    if not started:
+        return Outcome(None, [f"interrupted by {signal_name} during start-up; nothing ran"],
+                       stop.signal)
+    return _summarize(config, out, board, loops, exits, console, echo_events=not live,
+                      signal=stop.signal)
 
 
-def _wait_ready(config, board, children, timeout, stop, console) -> None:
+def _live_view(config: cfg.Config, router: zenoh.Session, port: int):
+    """The Foxglove live view on ``port``; ``ValueError`` in one line if it cannot serve."""
+    from swarm.node.live import LiveView
+
+    try:
+        return LiveView(config, router, port=port)
+    except RuntimeError as exc:  # foxglove-sdk raises "FoxgloveError: Failed to bind port..."
+        why = str(exc).removeprefix("FoxgloveError: ").split(" (os error")[0]
+        raise ValueError(f"--foxglove-port {port}: cannot serve the live view on "
+                         f"127.0.0.1:{port}: {why}") from None
+
+
+def _wait_ready(config, board, children, timeout, stop, console) -> bool:
+    """Until every robot and the recorder are alive: ``True``; ``False`` if a signal came."""
     ids = {r.id for r in config.robots}
     t0 = time.monotonic()
     with console.status("starting robots and recorder..."):
         while not (ids <= board.alive and board.recorder_alive):
             if stop.is_set():
-                raise KeyboardInterrupt
+                return False
             dead = [c for c in children if c.proc.poll() is not None]
             if dead:
                 tail = dead[0].log.read_text(errors="replace").strip().splitlines()[-3:]
@@ -271,6 +291,7 @@ def _wait_ready(config, board, children, timeout, stop, console) -> None:
                 missing = sorted(ids - board.alive) + ([] if board.recorder_alive else ["recorder"])
                 raise RuntimeError(f"not alive after {timeout:g} s: {', '.join(missing)}")
             time.sleep(0.05)
+    return True
 
 
 def _run_live(config, board, children, router, start, epoch, duration, stop, console, live):
@@ -289,7 +310,12 @@ def _run_live(config, board, children, router, start, epoch, duration, stop, con
                     c.exit_note = _describe_exit(code)
                     if not (code == 0 and t >= duration - 0.5):
                         board.events.append(f"t={max(t, 0):.2f} s: {c.name} {c.exit_note}")
-            if all(c.proc.poll() is not None for c in robots) or stop.is_set():
+            if stop.is_set():
+                board.stopped_at = max(t, 0.0)
+                board.events.append(f"t={max(t, 0):.2f} s: interrupted by "
+                                    f"{outcome.signal_name(stop.signal)}")
+                break
+            if all(c.proc.poll() is not None for c in robots):
                 break
             if t > duration + 15.0:
                 board.events.append("robots did not finish in time; stopping them")
@@ -333,20 +359,40 @@ def _stop_all(children: list[Child], board: Board) -> None:
                 c.exit_note = _describe_exit(c.proc.returncode)
 
 
-def _summarize(config, out: Path, board: Board, children: list[Child], console,
-               echo_events: bool = True, security: str = "") -> dict:
-    """Analyse the recording like ``swarm analyze --out`` and add the processes' fates."""
-    from swarm.analysis.analyze import analyze
+def _summarize(config, out: Path, board: Board, loops: dict, exits: dict, console,
+               echo_events: bool, signal: int | None) -> Outcome:
+    """Analyse the recording like ``swarm analyze --out``, add what only the launcher knows
+    (an interruption), print the final table and return the verdict."""
+    from swarm.analysis.analyze import AnalysisError, analyze, write_outputs
     from swarm.sim.run import print_summary
 
-    report = {"processes": {c.name: c.exit_note for c in children}, "events": board.events,
-              "security": security}
-    (out / "processes.json").write_text(json.dumps(report, indent=2) + "\n")
-    result = analyze(out / "run.mcap", config, out=out, console=console)
-    print_summary(result.doc, Console())
-    for note in result.notes:
-        console.print(f"[yellow]note:[/] {note}", soft_wrap=True)
+    mcap = out / "run.mcap"
+    try:
+        result = analyze(mcap, config, console=console)
+    except AnalysisError as exc:
+        return Outcome(None, [f"cannot analyse the recording: {exc}"], signal)
+    problems, notes = [], list(result.notes)
+    if signal is not None:
+        problems.append(f"interrupted by {outcome.signal_name(signal)} at t = "
+                        f"{board.stopped_at or 0:.2f} s of {config.duration:g} s; the metrics "
+                        "cover what ran")
+        notes.append(problems[-1])
+    if result.doc["diverged"]:
+        problems.append("the formation diverged")
+    loops = outcome.merged_loops(result.doc, loops)
+    rates = outcome.rate_problems(loops, config.rate)
+    problems += rates
+    if "loops" not in result.doc:  # the analysis did not look at the loops: say it here
+        notes += rates
+    doc = {**result.doc, "notes": notes} if notes else result.doc
+    write_outputs(out, doc, result.trace, result.reports, notes, mcap)
+    stdout = Console()
+    print_summary(doc, stdout)
+    outcome.print_loops(loops, exits, config.rate, stdout)
+    for note in notes:
+        if note not in problems:  # those end the output, as the verdict
+            console.print(f"[yellow]note:[/] {note}", soft_wrap=True)
     if echo_events:  # the live view already showed them
         for e in board.events:
             console.print(f"[yellow]{e}[/]", soft_wrap=True)
-    return result.doc
+    return Outcome(doc, problems, signal)

@@ -7,6 +7,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from rich import box
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
@@ -48,39 +49,35 @@ def run_sim(
     return trace, doc
 
 
-def _fmt_pair(p: list[float] | None, units: tuple[str, str]) -> str:
-    if p is None:
-        return "-"
-    return f"{p[0]:.4f} {units[0]}, {p[1]:.4f} {units[1]}"
+def _num(x: float) -> str:
+    return f"{x:.4f}" if abs(x) < 100 else f"{x:.3g}"
+
+
+def _fmt_pair(p: list[float] | None) -> str:
+    return "-" if p is None else f"{_num(p[0])}, {_num(p[1])}"
 
 
 def print_summary(doc: dict[str, Any], console: Console | None = None) -> None:
-    """A table of the metrics document, one row per link."""
+    """A table of the metrics document, one row per link; then its notes, if it has any.
+
+    Narrow enough for 80 columns (units in the caption, no vertical rules), so a pipe or a
+    small terminal gets whole rows instead of cells wrapped over several lines.
+    """
     console = console or Console()
     title = f"{doc['name']}: {doc['duration']:g} s" + (
         "  [bold red]DIVERGED[/]" if doc["diverged"] else ""
     )
-    table = Table(title=title)
-    for col in (
-        "follower",
-        "leaders",
-        "scheme",
-        "settle (s)",
-        "tail RMS",
-        "max |e|",
-        "est tail RMS",
-    ):
-        table.add_column(col)
+    table = Table(title=title, box=box.SIMPLE_HEAD, pad_edge=False,
+                  caption="l-phi errors and estimates in m, rad; l-l errors in m, m")
+    for col in ("link", "settle s", "tail RMS", "max |e|", "est tail RMS"):
+        table.add_column(col, justify="left" if col == "link" else "right", no_wrap=True)
     for link in doc["links"]:
-        units = ("m", "rad") if link["scheme"] == "l-phi" else ("m", "m")
         st = link["settle_time"]
         table.add_row(
-            link["follower"],
-            ",".join(link["leaders"]),
-            link["scheme"],
-            "[red]not settled[/]" if st is None else f"{st:.2f}",
-            _fmt_pair(link["rms_tail"], units),
-            _fmt_pair(link["max_abs"], units),
-            _fmt_pair(link["est_rms_tail"], ("m", "rad")),
+            f"{link['follower']} <- {','.join(link['leaders'])}",
+            "[red]unsettled[/]" if st is None else f"{st:.2f}",
+            _fmt_pair(link["rms_tail"]),
+            _fmt_pair(link["max_abs"]),
+            _fmt_pair(link["est_rms_tail"]),
         )
     console.print(table)

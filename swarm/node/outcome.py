@@ -1,0 +1,130 @@
+"""What a launch gives: each robot's loop statistics, whether the run was interrupted, and the
+verdict that ``swarm launch`` writes (``processes.json``), prints (the final table) and returns
+(the exit code).
+
+A run is *as asked* when it was not interrupted, did not diverge, and every robot kept its
+control rate: at most :data:`MISSED_SLACK` of its tick slots missed. The loop statistics come
+from the robots' own telemetry (every robot publishes ``seq``, ``loop_hz``, ``missed`` and
+``faults`` each tick): the analysis's ``doc["loops"]`` (from the recording) where it has them,
+else the last telemetry the launcher received.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rich import box
+from rich.console import Console
+from rich.table import Table
+
+from swarm import config as cfg
+from swarm.net.messages import Telemetry
+
+# Fraction of a robot's tick slots it may miss (and at least MISSED_FLOOR ticks, for short
+# runs) and still count as keeping its rate: a loaded machine delays a tick now and then; Exp 2
+# at 1000 Hz on 2 cores missed 7 % to 28 %.
+MISSED_SLACK = 0.01
+MISSED_FLOOR = 2
+
+
+@dataclass
+class Outcome:
+    """A launch's result: the metrics document (``None`` if there is none) and its verdict.
+
+    ``problems`` lists, one line each, why the run is not the run asked for (empty when it
+    is); ``signal`` is the signal that interrupted it, if one did.
+    """
+
+    doc: dict | None
+    problems: list[str] = field(default_factory=list)
+    signal: int | None = None
+
+    @property
+    def exit_code(self) -> int:
+        """128 + the signal if interrupted (130 Ctrl-C, 143 SIGTERM), 1 if not as asked, else 0."""
+        if self.signal is not None:
+            return 128 + self.signal
+        return 1 if self.problems else 0
+
+
+def signal_name(signum: int | None) -> str | None:
+    """``"SIGTERM"`` for 15; ``None`` for ``None``."""
+    if signum is None:
+        return None
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"
+
+
+def board_loops(config: cfg.Config, telemetry: dict[str, Telemetry]) -> dict[str, dict]:
+    """Each robot's loop statistics from the last telemetry it sent.
+
+    Returns ``{robot: {"ticks", "missed", "rate_hz", "loop_hz", "faults", "t"}}``: ticks run
+    (``seq + 1``), deadlines missed, mean rate over the run (Hz), the robot's own smoothed rate
+    at its last tick (Hz), failed ticks and the run time of that tick (s). Robots that sent
+    nothing are absent.
+    """
+    loops = {}
+    for r in config.robots:
+        tel = telemetry.get(r.id)
+        if tel is None:
+            continue
+        loops[r.id] = {"ticks": tel.seq + 1, "missed": tel.missed,
+                       "rate_hz": round(tel.seq / tel.t, 3) if tel.t > 0 else 0.0,
+                       "loop_hz": round(tel.loop_hz, 3), "faults": tel.faults,
+                       "t": round(tel.t, 4)}
+    return loops
+
+
+def merged_loops(doc: dict, board: dict[str, dict]) -> dict[str, dict]:
+    """``board``'s statistics with the analysis's (``doc["loops"]``, from the recording) over
+    them where it has them: the recording is what the metrics were computed from."""
+    recorded = doc.get("loops") or {}
+    return {rid: {**board.get(rid, {}), **recorded.get(rid, {})}
+            for rid in dict.fromkeys([*board, *recorded])}
+
+
+def rate_problems(loops: dict[str, dict], rate: float) -> list[str]:
+    """One line per robot that missed more than :data:`MISSED_SLACK` of its tick slots (and
+    more than :data:`MISSED_FLOOR` ticks)."""
+    problems = []
+    for rid, loop in loops.items():
+        slots = loop.get("ticks", 0) + loop.get("missed", 0)
+        if loop.get("missed", 0) > max(MISSED_FLOOR, MISSED_SLACK * slots):
+            problems.append(
+                f"{rid} did not keep its rate: {loop['missed']} of {slots} ticks missed "
+                f"({100 * loop['missed'] / slots:.1f} %), {loop.get('rate_hz', 0):.1f} Hz run "
+                f"of {rate:g} Hz asked")
+    return problems
+
+
+def write_processes(out: Path, exits: dict[str, str | None], events: list[str], security: str,
+                    loops: dict[str, dict], interrupted: str | None) -> None:
+    """``out/processes.json``: how each process ended, what happened, each robot's loop."""
+    report = {"processes": exits, "interrupted": interrupted, "loops": loops,
+              "events": events, "security": security}
+    (out / "processes.json").write_text(json.dumps(report, indent=2) + "\n")
+
+
+def print_loops(loops: dict[str, dict], exits: dict[str, str | None], rate: float,
+                console: Console) -> None:
+    """The final table's second half: one row per robot, its loop and how it ended."""
+    table = Table(title=f"robot loops ({rate:g} Hz asked)", box=box.SIMPLE_HEAD)
+    for col in ("robot", "ticks", "missed", "rate Hz", "faults", "process"):
+        table.add_column(col, justify="left" if col in ("robot", "process") else "right")
+    for rid, exit_note in exits.items():
+        if rid == "recorder":
+            continue
+        loop = loops.get(rid)
+        if loop is None:
+            table.add_row(rid, "-", "-", "-", "-", exit_note or "")
+            continue
+        missed = f"{loop['missed']}" + (" [red]![/]" if rate_problems({rid: loop}, rate) else "")
+        table.add_row(rid, str(loop["ticks"]), missed,
+                      f"{loop.get('rate_hz', 0):.1f}", str(loop.get("faults", "-")),
+                      exit_note or "")
+    console.print(table)
