@@ -202,12 +202,14 @@ def test_a_tick_that_raises_brakes_and_is_counted():
 # -- the recorder's admission ---------------------------------------------------------------------
 
 
-def test_seen_keeps_one_copy_per_sequence_number():
-    s = Seen(window=100)
-    assert [s.admit(q) for q in (1, 2, 2, 1, 3)] == [True, True, False, False, True]
-    assert s.admit(1000) and not s.admit(3)  # fell out of the window behind the newest
-    assert all(s.admit(q) for q in range(1001, 1500))
-    assert len(s._seqs) <= 200
+def test_seen_keeps_one_copy_per_sequence_number_and_flags_conflicts():
+    s = Seen(capacity=100)
+    assert [s.admit(q, 7) for q in (1, 2, 2, 1, 3)] == ["new", "new", "copy", "copy", "new"]
+    assert s.admit(2, 8) == "conflict"  # another message under a kept number
+    # No number, however large, makes the real ones that follow refused (the review's attack).
+    assert s.admit(2**63 - 1, 9) == "new" and s.admit(4, 7) == "new"
+    assert all(s.admit(q, 7) == "new" for q in range(1000, 1500))
+    assert len(s._seen) == 100 and s.admit(1, 7) == "new"  # forgotten first in, first out
 
 
 def test_throttle_writes_one_event_per_second_per_source():
@@ -321,3 +323,39 @@ def test_samples_before_the_run_starts_are_refused():
     clock.t = 0.0
     box.on_payload(encode(_state(0, 0.0)))
     assert box.received == 1
+
+
+@pytest.mark.parametrize("with_config", [True, False])
+def test_no_message_makes_the_recorder_drop_the_real_ones(tmp_path, with_config):
+    # The review's attacks on the recorder's one-copy rule: a forged state before the start
+    # (t = 1e7, seq = 1e9), then one with seq = 2^63 - 1 at a plausible stamp, then another
+    # message under a real sequence number. Every real state must still be recorded.
+    from swarm.net.messages import Start
+
+    out = tmp_path / "run.mcap"
+    stats = RecordStats(str(out))
+    wall = 1_700_000_000.0
+    with RunWriter(out, fsync=False) as w:
+        sink = _Sink(w, "pair", 0, stats, PAIR.format(duration=30.0) if with_config else None)
+        key = "swarm/pair/r1/state"
+        sink.handle(int(wall * 1e9), 0, key, encode(_state(10**9, 1e7)))
+        sink.handle(int(wall * 1e9), 0, "swarm/pair/start", encode(Start("pair", wall + 0.1)))
+        epoch_ns = int((wall + 0.1) * 1e9)
+        for k in range(100):
+            ns = epoch_ns + int(k * DT * 1e9) + 500_000
+            sink.handle(ns, 0, key, encode(_state(k, k * DT)))
+            if k == 10:
+                sink.handle(ns, 0, key, encode(_state(2**63 - 1, k * DT)))
+            if k == 20:
+                sink.handle(ns, 0, key, encode(_state(30, 0.3, x=5.0)))  # claims seq 30 first
+        sink.tick(epoch_ns + 2 * 10**9, final=True)
+    with open(out, "rb") as f:
+        seqs = [json.loads(m.data)["seq"] for _, c, m in
+                make_reader(f, validate_crcs=True).iter_messages() if c.topic == key]
+    assert sorted(s for s in seqs if s < 100) == list(range(100))  # nothing real lost...
+    # ...but seq 30 was claimed first by the forger: kept (first wins), the real one reported
+    assert stats.conflicts == 1
+    assert 10**9 not in seqs  # refused: before the run's start
+    # Without a config the rate is unknown, so an absurd number at a plausible stamp is
+    # recorded (once); with it, it is refused as impossible for its stamp.
+    assert (2**63 - 1 in seqs) is (not with_config)

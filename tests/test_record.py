@@ -23,7 +23,7 @@ from mcap.reader import make_reader
 from mcap.writer import Writer
 
 from swarm.net import keys
-from swarm.net.messages import LinkStats, State, Telemetry, encode
+from swarm.net.messages import LinkStats, Start, State, Telemetry, encode
 from swarm.net.session import StopFlag, free_port, open_session, zenoh_config
 from swarm.record import schemas
 from swarm.record.reader import read_run
@@ -423,8 +423,13 @@ def test_cli_records_until_sigterm_and_closes_the_file(tmp_path):
                                       congestion_control=zenoh.CongestionControl.BLOCK)
             _wait(lambda: proc.poll() is not None or p.matching_status.matching, 15, "the recorder")
             assert proc.poll() is None, proc.communicate()
+            # Nothing is recorded before the run's start signal gives the recorder its epoch.
+            p.put(encode(_state("A", 0, 0.0)))
+            epoch = time.time()
+            pub.put(keys.start_key(F), encode(Start(F, epoch)))
+            time.sleep(0.3)
             for i in range(20):
-                p.put(encode(_state("A", i, 0.01 * i)))
+                p.put(encode(_state("A", i, time.time() - epoch)))
             _wait(lambda: len(read_run(out).states.get("A", [])) == 20, 10, "20 states")
             proc.send_signal(signal.SIGTERM)
             stdout, stderr = proc.communicate(timeout=15)
@@ -433,7 +438,7 @@ def test_cli_records_until_sigterm_and_closes_the_file(tmp_path):
                 proc.kill()
                 proc.communicate(timeout=10)
     assert proc.returncode == 0, stderr
-    assert "swarm/rec/A/state: 20" in stdout
+    assert "swarm/rec/A/state: 20" in stdout and "rejected 1" in stdout
     run_ = read_run(out)
     assert not run_.truncated and len(run_.states["A"]) == 20 and run_.config_text == CFG
 

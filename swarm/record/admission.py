@@ -13,7 +13,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-WINDOW = 4096  # sequence numbers behind the newest that are still told apart (~40 s at 100 Hz)
+WINDOW = 4096  # sequence numbers remembered per stream (~40 s at 100 Hz)
 PERIOD_NS = 1_000_000_000  # one event per source per second
 MAX_NAMES = 256  # robot names kept apart when the config does not say which exist
 REASONS = 3  # distinct reasons quoted in a count of refusals
@@ -21,24 +21,30 @@ REASON_CHARS = 60
 
 
 class Seen:
-    """One copy of each sequence number per stream; anything older than the window is refused."""
+    """One copy of each sequence number per stream, among the last ``capacity`` seen.
 
-    def __init__(self, window: int = WINDOW) -> None:
-        self.window = window
-        self.newest: int | None = None
-        self._seqs: set[int] = set()
+    :meth:`admit` tells a new sequence number from an exact copy of a message already kept and
+    from a *conflict*: a different message under a sequence number already kept (a second
+    sender under one name; the first one kept stays). Only recent sequence numbers are
+    remembered, first in first out, so no message, however large its number, can make the
+    recorder refuse the real ones that follow.
+    """
 
-    def admit(self, seq: int) -> bool:
-        """True the first time ``seq`` is seen (and it is within the window of the newest)."""
-        if self.newest is not None and (seq <= self.newest - self.window or seq in self._seqs):
-            return False
-        self._seqs.add(seq)
-        if self.newest is None or seq > self.newest:
-            self.newest = seq
-        if len(self._seqs) > 2 * self.window:
-            floor = self.newest - self.window
-            self._seqs = {s for s in self._seqs if s > floor}
-        return True
+    NEW, COPY, CONFLICT = "new", "copy", "conflict"
+
+    def __init__(self, capacity: int = WINDOW) -> None:
+        self.capacity = capacity
+        self._seen: dict[int, int] = {}  # seq -> digest of its payload, oldest first
+
+    def admit(self, seq: int, digest: int = 0) -> str:
+        """``"new"`` (keep it), ``"copy"`` or ``"conflict"`` for ``seq`` with ``digest``."""
+        known = self._seen.get(seq)
+        if known is not None:
+            return self.COPY if known == digest else self.CONFLICT
+        self._seen[seq] = digest
+        if len(self._seen) > self.capacity:
+            del self._seen[next(iter(self._seen))]
+        return self.NEW
 
 
 @dataclass

@@ -71,6 +71,7 @@ class RecordStats:
     counts: dict[str, int] = field(default_factory=dict)
     rejected: int = 0
     duplicates: int = 0
+    conflicts: int = 0
     events: int = 0
     ignored: dict[str, int] = field(default_factory=dict)
     overflow: int = 0
@@ -116,10 +117,12 @@ class _Inbox:
 class _Sink:
     """Decodes queued samples, admits them (:mod:`swarm.record.admission`) and writes them.
 
-    Admission: the payload's form (:mod:`swarm.net.messages`), its plausibility
-    (:class:`swarm.net.bounds.Bounds` of the recorded config, or the default bounds without
-    one; stamps are checked against the receive time once the run's epoch is known), one copy
-    per ``(robot, kind, seq)``, and robots of the formation only (when the config is known).
+    Admission: the run's epoch is known (from the start signal or ``epoch_ns``; nothing is
+    recorded before it), the payload's form (:mod:`swarm.net.messages`), its plausibility at
+    its receive time (:class:`swarm.net.bounds.Bounds` of the recorded config, or the default
+    bounds without one), one copy per ``(robot, kind, seq)`` (a different message under a kept
+    one is a conflict, refused and reported), and robots of the formation only (when the config
+    is known).
     """
 
     def __init__(
@@ -213,7 +216,13 @@ class _Sink:
             self._refuse(log_ns, "", key, f"{what} of {robot[:DETAIL_MAX]!r}, not a robot of "
                          "the formation")
             return
-        now = (recv_ns - self.epoch_ns) / 1e9 if self.epoch_ns else None
+        if not self.epoch_ns:
+            # Robots publish only once started: data before the run's epoch is known is not
+            # theirs, and its stamps could not be checked against anything.
+            self._refuse(log_ns, source, key, f"{what} before the run's start signal (no epoch "
+                         "yet; give --epoch-ns if the robots were given --epoch)")
+            return
+        now = (recv_ns - self.epoch_ns) / 1e9
         try:
             if what == "state":
                 msg: Any = decode_state(payload, self.formation, robot)
@@ -226,8 +235,14 @@ class _Sink:
         if why is not None:
             self._refuse(log_ns, source, key, f"{what}: {why}")
             return
-        if not self.seen.setdefault((source, what), Seen()).admit(msg.seq):
+        verdict = self.seen.setdefault((source, what), Seen()).admit(msg.seq, hash(payload))
+        if verdict == Seen.COPY:
             self.stats.duplicates += 1
+            return
+        if verdict == Seen.CONFLICT:
+            self.stats.conflicts += 1
+            self._refuse(log_ns, source, key, f"{what}: a different message already claimed "
+                         f"seq {msg.seq} (two senders under one name?)")
             return
         publish_ns = max(0, self.epoch_ns + round(msg.t * 1e9))
         self.writer.write(key, name, msgspec.to_builtins(msg), log_ns, publish_ns)
