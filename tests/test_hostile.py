@@ -326,7 +326,7 @@ def test_samples_before_the_run_starts_are_refused():
 
 
 @pytest.mark.parametrize("with_config", [True, False])
-def test_no_message_makes_the_recorder_drop_the_real_ones(tmp_path, with_config):
+def test_no_message_locks_the_recorder_out_of_the_real_ones(tmp_path, with_config):
     # The review's attacks on the recorder's one-copy rule: a forged state before the start
     # (t = 1e7, seq = 1e9), then one with seq = 2^63 - 1 at a plausible stamp, then another
     # message under a real sequence number. Every real state must still be recorded.
