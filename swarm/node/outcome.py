@@ -3,10 +3,11 @@ verdict that ``swarm launch`` writes (``processes.json``), prints (the final tab
 (the exit code).
 
 A run is *as asked* when it was not interrupted, did not diverge, and every robot kept its
-control rate: at most :data:`MISSED_SLACK` of its tick slots missed. The loop statistics come
-from the robots' own telemetry (every robot publishes ``seq``, ``loop_hz``, ``missed`` and
-``faults`` each tick): the analysis's ``doc["loops"]`` (from the recording) where it has them,
-else the last telemetry the launcher received.
+control rate as the analysis judges it (:mod:`swarm.analysis.loops`: at most 1 % of its tick
+slots missed, a mean rate within 1 % of the asked one). The loop statistics come from the
+robots' own telemetry (every robot publishes ``seq``, ``loop_hz``, ``missed`` and ``faults``
+each tick): the analysis's ``doc["loops"]`` (from the recording) where it has them, else the
+last telemetry the launcher received.
 """
 
 from __future__ import annotations
@@ -21,13 +22,8 @@ from rich.console import Console
 from rich.table import Table
 
 from swarm import config as cfg
+from swarm.analysis.loops import MISSED_SHARE
 from swarm.net.messages import Telemetry
-
-# Fraction of a robot's tick slots it may miss (and at least MISSED_FLOOR ticks, for short
-# runs) and still count as keeping its rate: a loaded machine delays a tick now and then; Exp 2
-# at 1000 Hz on 2 cores missed 7 % to 28 %.
-MISSED_SLACK = 0.01
-MISSED_FLOOR = 2
 
 
 @dataclass
@@ -89,16 +85,16 @@ def merged_loops(doc: dict, board: dict[str, dict]) -> dict[str, dict]:
 
 
 def rate_problems(loops: dict[str, dict], rate: float) -> list[str]:
-    """One line per robot that missed more than :data:`MISSED_SLACK` of its tick slots (and
-    more than :data:`MISSED_FLOOR` ticks)."""
+    """One line per robot that did not keep ``rate`` (Hz): the analysis's criterion, so that
+    the exit code and the notes of ``summary.json`` agree."""
     problems = []
     for rid, loop in loops.items():
-        slots = loop.get("ticks", 0) + loop.get("missed", 0)
-        if loop.get("missed", 0) > max(MISSED_FLOOR, MISSED_SLACK * slots):
+        missed, slots = loop.get("missed", 0), loop.get("ticks", 0) + loop.get("missed", 0)
+        run = loop.get("rate_hz", 0.0)
+        if slots and (missed > MISSED_SHARE * slots or run < (1 - MISSED_SHARE) * rate):
             problems.append(
-                f"{rid} did not keep its rate: {loop['missed']} of {slots} ticks missed "
-                f"({100 * loop['missed'] / slots:.1f} %), {loop.get('rate_hz', 0):.1f} Hz run "
-                f"of {rate:g} Hz asked")
+                f"{rid} did not keep its rate: {missed} of {slots} ticks missed "
+                f"({100 * missed / slots:.1f} %), {run:.1f} Hz run of {rate:g} Hz asked")
     return problems
 
 
