@@ -43,8 +43,11 @@ impaired
     Exp 2 at 100 Hz, IOL k = (2, 2) (the paper's linearized law fails at 100 Hz, see
     docs/reproduction.md), 30 s, follower link ``latency = 0.1 s, loss = 0.2``, once with
     ``predict = true`` and once ``false``: tail RMS errors from ``summary.json`` side by side,
-    and their ratio off / on. The simulator has no link model, so no simulated counterpart of
-    the impaired cases exists; the ideal-link simulation is printed as a reference.
+    and their ratio off / on. The simulator applies ``[robots.link]`` with the same code (on
+    simulated time, the config's seed), so each impaired case has a simulated counterpart,
+    printed under it, and the ideal-link simulation is printed as a reference. Simulation and
+    processes draw different losses (a process's clock is not the simulator's), so they agree
+    in distribution, not sample by sample.
 agreement
     ``configs/chain5.toml`` (60 s, no impairment) launched as processes versus simulated
     (:func:`swarm.sim.engine.simulate` + :func:`swarm.sim.metrics.trace_document`): per-link
@@ -192,9 +195,13 @@ def run_launch(config: cfg.Config, out: Path, cfgdir: Path, path: Path | None = 
     t0 = time.monotonic()
     console.print(f"[cyan]launching {config.name}: {len(config.robots)} robots, "
                   f"{config.rate:g} Hz, {config.duration:g} s, security {security} -> {out}[/]")
-    doc = launch(config, path, out, duration=config.duration, live=False, security=security)
+    result = launch(config, path, out, duration=config.duration, live=False, security=security)
     console.print(f"[cyan]{config.name} done in {time.monotonic() - t0:.1f} s wall[/]")
-    return doc
+    for problem in result.problems:  # a benchmark of a run that was not as asked says so
+        console.print(f"[red]{config.name}: {problem}[/]")
+    if result.doc is None:
+        raise SystemExit(f"{config.name}: no metrics document; see {out / 'processes.json'}")
+    return result.doc
 
 
 # ---- small statistics helpers ----------------------------------------------------------------
@@ -564,12 +571,13 @@ def part_chain10(out: Path, cfgdir: Path) -> None:
 
 def part_impaired(out: Path, cfgdir: Path) -> None:
     base = exp2_iol(IMPAIRED_DURATION)
-    docs = {}
+    docs, sims = {}, {}
     impaired_stats = {}
     for predict in (True, False):
         label = "on" if predict else "off"
         c = cfg.with_robot(base, "r2", link=cfg.Link(latency=0.1, loss=0.2, predict=predict))
         c = renamed(c, f"bench-impaired-predict-{label}")
+        sims[label] = trace_document(simulate(c))["links"][0]
         docs[label] = run_launch(c, out / f"predict-{label}", cfgdir)
         run = read_run(out / f"predict-{label}" / "run.mcap")
         tel = run.telemetry.get("r2", [])
@@ -599,6 +607,7 @@ def part_impaired(out: Path, cfgdir: Path) -> None:
         extra = (f"{100 * s[0]:.1f} %", f"{1e3 * s[1]:.0f}", f"{s[2]} / {s[3]}") if s else \
             ("", "", "")
         row(f"predict = {'true' if label == 'on' else 'false'}", docs[label]["links"][0], extra)
+        row("  simulator, same link", sims[label])
     row("simulator, ideal link (reference only)", ref)
     on, off = docs["on"]["links"][0]["rms_tail"], docs["off"]["links"][0]["rms_tail"]
     table.add_row("ratio off / on", "", f"{off[0] / on[0]:.1f}x" if on[0] else "-",
@@ -607,14 +616,18 @@ def part_impaired(out: Path, cfgdir: Path) -> None:
                   "[dim]on <= 0.02; ratio >= 5x[/]", "", "", "", "")
     console.print(table)
     hit = [on[0] <= 0.01, on[1] <= 0.02, off[0] >= 5 * on[0], off[1] >= 5 * on[1]]
+    sim_ratio = [o / n if n else math.nan
+                 for o, n in zip(sims["off"]["rms_tail"], sims["on"]["rms_tail"], strict=True)]
     console.print(
         f"  targets: RMS l with prediction {on[0]:.4g} m vs <= 0.01 m "
         f"({'met' if hit[0] else 'MISSED'}); RMS phi {on[1]:.4g} rad vs <= 0.02 rad "
         f"({'met' if hit[1] else 'MISSED'}); off/on {off[0] / on[0]:.1f}x, "
         f"{off[1] / on[1]:.1f}x vs >= 5x "
         f"({'met' if hit[2] and hit[3] else 'MISSED'}).\n"
-        "  The simulator has no link model (leaders' true poses reach followers instantly), so "
-        "the impaired cases have no simulated counterpart.")
+        f"  Simulated with the same impaired link: off/on {sim_ratio[0]:.1f}x, "
+        f"{sim_ratio[1]:.1f}x (the simulator "
+        "applies [robots.link] with the processes' code; its losses are drawn on simulated "
+        "time, so the two agree in distribution, not sample by sample).")
 
 
 # ---- part 4: agreement ------------------------------------------------------------------------
