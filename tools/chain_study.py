@@ -27,6 +27,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from _stages import Stages  # noqa: E402  (tools/, the script's own directory)
 from matplotlib.colors import TwoSlopeNorm  # noqa: E402
 
 from swarm import config as cfg  # noqa: E402
@@ -659,10 +660,13 @@ def main() -> int:
     ap.add_argument("--raw", type=Path, help=argparse.SUPPRESS)  # dev: cache of run results
     args = ap.parse_args()
     n_seeds = 2 if args.quick else args.seeds
+    stage = Stages("tools/chain-study", "docs/chain-study.md and docs/figures/chain-*.png",
+                   "about 2.5 min with 2 workers (--quick: under 1 min)")
     FIGS.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
 
     # one run timed alone, to say what a run costs here
+    stage("one 10-robot run timed alone", 1)
     t1 = time.time()
     study_run(scenario_config(max(CHAINS), max(LATENCIES), max(LOSSES), False, 0))
     t_single = time.time() - t1
@@ -676,6 +680,7 @@ def main() -> int:
         results = json.loads(args.raw.read_text())
         print(f"results loaded from {args.raw} (not run now)", file=sys.stderr)
     else:
+        stage(f"the scenarios on {args.workers} worker(s)", len(configs))
         results = run_all(configs, args.workers, f"chain study ({len(configs)} runs)")
         if args.raw is not None:
             args.raw.write_text(json.dumps(results))
@@ -691,6 +696,7 @@ def main() -> int:
     fig_amp(sc, "chain-amplification.png")
     ts_keys = [(FIG_CHAIN, max(LATENCIES), 0.0, False), (FIG_CHAIN, max(LATENCIES), 0.0, True),
                (FIG_CHAIN, max(LATENCIES), max(LOSSES), True)]
+    stage("time series for the figures", len(ts_keys))
     ts = {k: simulate(scenario_config(*k, seed=0)) for k in ts_keys}
     fig_timeseries(ts, "chain-timeseries.png")
     fast = {k: ripple(tr) for k, tr in ts.items()}
@@ -790,8 +796,8 @@ def main() -> int:
       f"{len(configs)} runs in {t_runs:.0f} s with {args.workers} worker(s), {elapsed:.0f} s in "
       f"all; one {max(CHAINS)}-robot {DURATION:g} s run alone took {t_single:.1f} s.\n")
     (DOCS / "chain-study.md").write_text("\n".join(out))
-    print(f"wrote {DOCS / 'chain-study.md'} and 5 figures (docs/figures/chain-*.png); "
-          f"{len(configs)} runs in {t_runs:.0f} s, {elapsed:.0f} s in all")
+    stage.done(f"{DOCS / 'chain-study.md'} and 5 figures (docs/figures/chain-*.png); "
+               f"{len(configs)} runs in {t_runs:.0f} s")
     return 0
 
 

@@ -17,6 +17,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from _stages import Stages  # noqa: E402  (tools/, the script's own directory)
 
 from swarm import config as cfg  # noqa: E402
 from swarm.analysis.plots import plot_overview  # noqa: E402
@@ -144,6 +145,13 @@ def main() -> int:
     ap.add_argument("--quick", action="store_true", help="10 seeds, for a smoke run")
     args = ap.parse_args()
     n_seeds = 10 if args.quick else args.seeds
+    stage = Stages("tools/reproduce", "docs/reproduction.md and docs/figures/{exp*,rates}.png",
+                   "about 4 min on 2 cores (--quick: about 2 min)")
+
+    def runs(configs: list[cfg.Config], label: str) -> list[dict]:
+        stage(label, len(configs))
+        return run_many(configs, label=label)
+
     FIGS.mkdir(parents=True, exist_ok=True)
     t_start = time.time()
     out: list[str] = []
@@ -173,7 +181,7 @@ def main() -> int:
         w(figure(c0, f"exp{exp}.png", f"Exp {exp}: paper's law, a = {PAPER_A[exp]:g}, "
                  f"{c0.rate:g} Hz (cf. paper Fig. {4 + exp})", traces) + "\n")
         ctrls = controllers(exp)
-        docs = run_many([variant(exp, controller=c) for c in ctrls.values()],
+        docs = runs([variant(exp, controller=c) for c in ctrls.values()],
                         label=f"exp{exp} controllers")
         w(f"At the pinned {c0.rate:g} Hz, no input limits:\n")
         w(HEADER)
@@ -181,7 +189,7 @@ def main() -> int:
             w(row(label, doc))
         w("")
         grid = [variant(exp, controller=c, rate=r) for c in ctrls.values() for r in RATES]
-        flat = run_many(grid, label=f"exp{exp} rates")
+        flat = runs(grid, label=f"exp{exp} rates")
         rate_results[exp] = {lbl: flat[i * len(RATES):(i + 1) * len(RATES)]
                              for i, lbl in enumerate(ctrls)}
 
@@ -205,7 +213,7 @@ def main() -> int:
       "input on its own.\n")
     ctrls = controllers(2)
     lim_grid = [(lbl, lname, r) for lbl in ctrls for lname in LIMITS for r in (1000.0, 100.0)]
-    lim_docs = run_many(
+    lim_docs = runs(
         [variant(2, controller=ctrls[lbl], limits=LIMITS[ln], rate=r) for lbl, ln, r in lim_grid],
         label="limits",
     )
@@ -237,7 +245,7 @@ def main() -> int:
       "| median settle (s) |\n|---|---|---|---|---|---|---|")
     dists: dict[str, list[dict]] = {}
     for label, (cv, ev) in combos.items():
-        docs = run_many(seeds(variant(3, controller=cv, observer=ev), n_seeds, rate=100.0),
+        docs = runs(seeds(variant(3, controller=cv, observer=ev), n_seeds, rate=100.0),
                         label=label)
         dists[label] = docs
         d = Distribution.of(docs, "r2")
@@ -249,7 +257,7 @@ def main() -> int:
     mc_figure(dists, "exp3-montecarlo.png")
     w("![Exp 3 Monte Carlo](figures/exp3-montecarlo.png)\n")
     n_paper = max(5, n_seeds // 5)
-    paper_docs = run_many(seeds(c3, n_paper), label="exp3 paper 1000 Hz")
+    paper_docs = runs(seeds(c3, n_paper), label="exp3 paper 1000 Hz")
     d = Distribution.of(paper_docs, "r2")
     w(f"The paper's own setting (linearized a = 15 + Luenberger h1 = 10) at {c3.rate:g} Hz over "
       f"{n_paper} seeds: kept {d.kept}/{d.runs}, diverged {d.diverged}, median tail RMS "
@@ -263,7 +271,7 @@ def main() -> int:
         "iol k=(2, 2) + ekf, noise-free": variant(3, sensor=cfg.Sensor(), controller=cfg.IOL(),
                                                   observer=cfg.EKF()),
     }
-    diag_docs = dict(zip(diag, run_many(list(diag.values()), label="exp3 diagnostics"),
+    diag_docs = dict(zip(diag, runs(list(diag.values()), label="exp3 diagnostics"),
                          strict=True))
     for label, doc in diag_docs.items():
         w(row(label, doc))
@@ -275,8 +283,7 @@ def main() -> int:
     w(f"\n---\nRegenerate with `tools/reproduce` (about {time.time() - t_start:.0f} s here; "
       "`--quick` for 10 Monte-Carlo seeds).\n")
     (DOCS / "reproduction.md").write_text("\n".join(out))
-    print(f"wrote {DOCS / 'reproduction.md'} and {len(list(FIGS.glob('*.png')))} figures "
-          f"in {time.time() - t_start:.0f} s")
+    stage.done(f"{DOCS / 'reproduction.md'} and {len(list(FIGS.glob('*.png')))} figures")
     return 0
 
 
