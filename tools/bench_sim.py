@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import resource
+import sys
 import time
 from pathlib import Path
 
@@ -58,7 +59,8 @@ def main() -> None:
         ticks = int(round(c.duration * c.rate)) + 1
         table.add_row(label, str(len(c.robots)), str(ticks), f"{wall:.3f}", f"{rate:,.0f}",
                       f"{c.duration / wall:,.1f}")
-    Console().print(table)
+    # Through a pipe rich assumes 80 columns and would fold every row: give it the room it needs.
+    Console(width=None if sys.stdout.isatty() else 120).print(table)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak resident memory: {peak:.0f} MiB")
 
