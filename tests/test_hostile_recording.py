@@ -157,3 +157,55 @@ def test_only_hostile_messages_fail_with_one_line(tmp_path):
     if r.returncode != 0:  # states that survive the bounds can still be analysed
         assert r.returncode == 1 and r.stdout == ""
         assert r.stderr.startswith("swarm: error: ") and r.stderr.count("\n") <= 5, r.stderr
+
+
+def _sparse(path: Path, config_text: str, formation: str) -> None:
+    from swarm.record.writer import RunWriter
+
+    base = 1_800_000_000 * 10**9
+    with RunWriter(path, fsync=False) as w:
+        w.write_meta(formation, config_text, base)
+        for k in range(500):  # one state every 200 s, up to 1e5 s
+            for rid in ("r1", "r2"):
+                t = k * 200.0
+                w.write(f"swarm/{formation}/{rid}/state", schemas.STATE,
+                        _state(rid, k, t=t) | {"formation": formation}, base + int(t * 1e9),
+                        base + int(t * 1e9))
+
+
+PAIR_TEXT = """name = "duo"
+duration = 100000.0
+rate = 100.0
+d = 0.1
+[[robots]]
+id = "r1"
+pose = [0.0, 0.0, 0.0]
+[robots.leader]
+v = "0.5"
+[[robots]]
+id = "r2"
+pose = [-1.0, 0.0, 0.0]
+[robots.follow]
+scheme = "l-phi"
+leader = "r1"
+l = 1.0
+phi = 3.14
+"""
+
+
+def test_a_tiny_recording_cannot_make_the_analysis_fill_gigabytes(tmp_path):
+    # The review's attack: 25 KB of states 200 s apart under a config of 1e5 s at 100 Hz
+    # (1e7 ticks) took 97 s and 4.4 GB. Now refused at once, in one line.
+    path = tmp_path / "sparse.mcap"
+    _sparse(path, PAIR_TEXT, "duo")
+    res = run_swarm("analyze", str(path), "--json", timeout=60)
+    assert res.returncode == 1, res.stderr
+    assert "not a recording of this run" in res.stderr and "Traceback" not in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_a_recorded_config_of_another_formation_is_refused(tmp_path):
+    path = tmp_path / "other.mcap"
+    _sparse(path, PAIR_TEXT.replace('"duo"', '"other"'), "duo")
+    res = run_swarm("analyze", str(path), "--json", timeout=60)
+    assert res.returncode == 1 and "formation 'other'" in res.stderr, res.stderr

@@ -119,6 +119,10 @@ def _config(path: Path, run, given: cfg.Config | None, given_name: str) -> tuple
         if recorded is None:
             raise AnalysisError(f"{path}: no formation config recorded in the file; "
                                 "pass one with --config")
+        if run.formation is not None and recorded.name != run.formation:
+            raise AnalysisError(f"{path}: the recorded config is formation {recorded.name!r} "
+                                f"but the recording's messages are {run.formation!r}'s; pass "
+                                "the right one with --config")
         return recorded, []
     problem = identity_problem(given, given_name, recorded, run.formation, run.robots,
                                str(path))
@@ -149,6 +153,9 @@ def _load(path: Path, given: cfg.Config | None, given_name: str, progress):
     return run, config, notes
 
 
+SPARSE = 10  # a robot records one state per tick: ten ticks per state at most is a recording
+
+
 def _span(path: Path, run, config: cfg.Config,
           duration_hint: float | None) -> tuple[cfg.Config, list[str]]:
     """The config with the duration to analyse (what was recorded), and the notes on it."""
@@ -170,6 +177,15 @@ def _span(path: Path, run, config: cfg.Config,
         duration = round(end / config.dt) * config.dt
         notes.append(f"the robots ran to {end:.2f} s, past the {asked:g} s of the config; "
                      f"metrics use all {duration:g} s recorded")
+    # The analysis grid has one point per tick; a recording far too sparse to fill it (a
+    # hostile one: states 200 s apart under a config of 1e5 s) is not a recording of the run,
+    # and aligning it would take gigabytes.
+    ticks = duration * config.rate
+    densest = max(len(s.t) for s in run.states.values())
+    if ticks > SPARSE * densest + 10_000:
+        raise AnalysisError(f"{path}: {densest} states per robot at most cannot describe "
+                            f"{duration:g} s at {config.rate:g} Hz ({ticks:.3g} ticks); not a "
+                            "recording of this run")
     if duration != config.duration:
         try:
             config = cfg.with_overrides(config, duration=duration)
