@@ -52,6 +52,7 @@ def test_analyze_of_sim_recording_equals_the_simulator(sim_recording, metrics_sc
     assert {f["follower"] for f in links} == {"r2", "r3", "r4", "r5"}
 
 
+@pytest.mark.slow
 def test_sim_and_launch_agree_on_every_link(sim_recording, tmp_path, metrics_schema):
     """Same verdict per link and settle times within 10 %, sim against a real launch; the
     launch's document carries every robot's loop statistics, and its lossless links lose
@@ -80,6 +81,7 @@ def test_sim_and_launch_agree_on_every_link(sim_recording, tmp_path, metrics_sch
     assert json.loads(again.stdout)["links"] == launched["links"]
 
 
+@pytest.mark.slow
 def test_recorder_killed_with_sigkill_loses_at_most_the_last_half_second(tmp_path):
     out = tmp_path / "run"
     cfg_path = tmp_path / "chain5.toml"

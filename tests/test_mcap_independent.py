@@ -293,7 +293,8 @@ def _swarm_sim(tmp: Path) -> Path:
     return out / "run.mcap"
 
 
-@pytest.mark.parametrize("name", list(RECORDING_PRODUCERS))
+@pytest.mark.parametrize("name", [
+    pytest.param(n, marks=pytest.mark.slow) if "launch" in n else n for n in RECORDING_PRODUCERS])
 def test_recording_reads_back_independently(name, tmp_path, mcapcheck):
     path = RECORDING_PRODUCERS[name](tmp_path)
     assert path.is_file(), f"{name} wrote no {path}"

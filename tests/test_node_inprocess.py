@@ -228,6 +228,7 @@ def test_predict_flag_reaches_the_follower():
     assert c.robot("r2").link.latency == 0.05
 
 
+@pytest.mark.slow
 def test_chain5_runs_over_zenoh_like_the_simulator():
     c = cfg.with_overrides(cfg.load_config(ROOT / "configs/chain5.toml"), duration=6.0)
     with Swarm(c, epoch_in=1.5) as sw:

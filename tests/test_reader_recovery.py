@@ -100,6 +100,7 @@ def test_a_damaged_summary_costs_nothing(recording, tmp_path):
         assert run.messages == sum(sizes) and not run.damaged, run.error
 
 
+@pytest.mark.slow
 def test_a_flipped_bit_in_a_chunk_header_costs_nothing(recording, tmp_path):
     """Opcode, length and records-length fields: a chunk carries its own lengths and CRC."""
     sizes, _ = chunk_sizes(recording)
