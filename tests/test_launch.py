@@ -293,3 +293,32 @@ def test_an_unservable_foxglove_port_fails_before_any_robot(tmp_path):
         f"127.0.0.1:{port}: Failed to bind port: Address already in use")
     assert "Traceback" not in stderr and "FoxgloveError" not in stderr
     assert list((out / "logs").iterdir()) == []  # no process was started
+
+
+def test_sigterm_during_start_up_is_recorded_too(tmp_path):
+    out = tmp_path / "run"
+    p = _launch(tmp_path, 30.0, out)
+    try:
+        t0 = time.monotonic()
+        while not (out / "logs" / "r3.log").exists() and time.monotonic() - t0 < 30:
+            time.sleep(0.01)
+        os.kill(p.pid, signal.SIGTERM)  # the robots are still importing: nothing has run
+        _, stderr = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    assert p.returncode == 143, stderr
+    assert "interrupted by SIGTERM during start-up; nothing ran" in stderr
+    assert json.loads((out / "processes.json").read_text())["interrupted"] == "SIGTERM"
+    assert _mentioning(str(tmp_path / "trio.toml")) == []
+
+
+def test_duration_override_is_analysed_against_the_file_the_robots_read(tmp_path):
+    out = tmp_path / "run"
+    p = _launch(tmp_path, 30.0, out, TRIO, "--duration", "3")
+    _, stderr = p.communicate(timeout=120)
+    assert p.returncode == 0, stderr
+    doc = json.loads((out / "summary.json").read_text())
+    assert doc["duration"] == 3.0
+    # Not "a config that differs from the recorded one", nor "cut short": the run was 3 s.
+    assert not any("differs" in n or "cut short" in n for n in doc["notes"]), doc["notes"]

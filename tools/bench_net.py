@@ -626,7 +626,7 @@ def part_impaired(out: Path, cfgdir: Path) -> None:
         f"({'met' if hit[2] and hit[3] else 'MISSED'}).\n"
         f"  Simulated with the same impaired link: off/on {sim_ratio[0]:.1f}x, "
         f"{sim_ratio[1]:.1f}x (the simulator "
-        "applies [robots.link] with the processes' code; its losses are drawn on simulated "
+        "applies \\[robots.link] with the processes' code; its losses are drawn on simulated "
         "time, so the two agree in distribution, not sample by sample).")
 
 

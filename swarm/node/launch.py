@@ -93,13 +93,14 @@ def _status_table(config: cfg.Config, board: Board, children: list[Child]) -> Ta
     procs = {c.name: c for c in children}
     for r in config.robots:
         child = procs.get(r.id)
-        dead = child is not None and child.proc.poll() is not None
+        code = child.proc.poll() if child is not None else None
+        ended = "done" if code == 0 else "[red]exited[/]"
         tel = board.telemetry.get(r.id)
         if tel is None:
-            table.add_row(r.id, "[red]exited[/]" if dead else "waiting", *[""] * 7)
+            table.add_row(r.id, "waiting" if code is None else ended, *[""] * 7)
             continue
-        status = "[red]exited[/]" if dead else ("leader" if r.follow is None else tel.status)
-        if tel.status.startswith(("stale", "lost", "fault")):
+        status = ended if code is not None else "leader" if r.follow is None else tel.status
+        if code is None and tel.status.startswith(("stale", "lost", "fault")):
             status = f"[yellow]{tel.status}[/]"
         loop = (f"{tel.loop_hz:.1f}", str(tel.missed))
         if r.follow is None:
@@ -259,8 +260,8 @@ def _launch(config, config_path, out, console, live, ready_timeout, foxglove_por
     if not started:
         return Outcome(None, [f"interrupted by {signal_name} during start-up; nothing ran"],
                        stop.signal)
-    return _summarize(config, out, board, loops, exits, console, echo_events=not live,
-                      signal=stop.signal)
+    return _summarize(config, config_path, out, board, loops, exits, console,
+                      echo_events=not live, signum=stop.signal)
 
 
 def _live_view(config: cfg.Config, router: zenoh.Session, port: int):
@@ -307,7 +308,7 @@ def _run_live(config, board, children, router, start, epoch, duration, stop, con
             for c in children:
                 code = c.proc.poll()
                 if code is not None and c.exit_note is None:
-                    c.exit_note = _describe_exit(code)
+                    c.exit_note = outcome.describe_exit(code)
                     if not (code == 0 and t >= duration - 0.5):
                         board.events.append(f"t={max(t, 0):.2f} s: {c.name} {c.exit_note}")
             if stop.is_set():
@@ -330,15 +331,6 @@ def _run_live(config, board, children, router, start, epoch, duration, stop, con
                               *board.events[-5:]), refresh=True)
 
 
-def _describe_exit(code: int) -> str:
-    if code < 0:
-        try:
-            return f"killed by {signal.Signals(-code).name}"
-        except ValueError:
-            return f"killed by signal {-code}"
-    return "exited normally" if code == 0 else f"exited with code {code}"
-
-
 def _stop_all(children: list[Child], board: Board) -> None:
     """Robots first, then the recorder, so it records to the end: SIGINT, then SIGKILL."""
     robots = [c for c in children if c.name != "recorder"]
@@ -356,11 +348,11 @@ def _stop_all(children: list[Child], board: Board) -> None:
                 c.proc.wait(5)
                 board.events.append(f"{c.name} did not stop on SIGINT; killed")
             if c.exit_note is None:
-                c.exit_note = _describe_exit(c.proc.returncode)
+                c.exit_note = outcome.describe_exit(c.proc.returncode)
 
 
-def _summarize(config, out: Path, board: Board, loops: dict, exits: dict, console,
-               echo_events: bool, signal: int | None) -> Outcome:
+def _summarize(config, config_path: Path, out: Path, board: Board, loops: dict, exits: dict,
+               console, echo_events: bool, signum: int | None) -> Outcome:
     """Analyse the recording like ``swarm analyze --out``, add what only the launcher knows
     (an interruption), print the final table and return the verdict."""
     from swarm.analysis.analyze import AnalysisError, analyze, write_outputs
@@ -368,12 +360,15 @@ def _summarize(config, out: Path, board: Board, loops: dict, exits: dict, consol
 
     mcap = out / "run.mcap"
     try:
-        result = analyze(mcap, config, console=console)
+        # Against the file the processes read, for the duration they were given: a --duration
+        # override is a note of its own, not a config that differs from the recorded one.
+        result = analyze(mcap, cfg.load_config(config_path), console=console,
+                         config_name=str(config_path), duration_hint=config.duration)
     except AnalysisError as exc:
-        return Outcome(None, [f"cannot analyse the recording: {exc}"], signal)
+        return Outcome(None, [f"cannot analyse the recording: {exc}"], signum)
     problems, notes = [], list(result.notes)
-    if signal is not None:
-        problems.append(f"interrupted by {outcome.signal_name(signal)} at t = "
+    if signum is not None:
+        problems.append(f"interrupted by {outcome.signal_name(signum)} at t = "
                         f"{board.stopped_at or 0:.2f} s of {config.duration:g} s; the metrics "
                         "cover what ran")
         notes.append(problems[-1])
@@ -395,4 +390,4 @@ def _summarize(config, out: Path, board: Board, loops: dict, exits: dict, consol
     if echo_events:  # the live view already showed them
         for e in board.events:
             console.print(f"[yellow]{e}[/]", soft_wrap=True)
-    return Outcome(doc, problems, signal)
+    return Outcome(doc, problems, signum)

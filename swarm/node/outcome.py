@@ -56,6 +56,13 @@ def signal_name(signum: int | None) -> str | None:
         return f"signal {signum}"
 
 
+def describe_exit(code: int) -> str:
+    """How a process ended, from its return code: ``"killed by SIGKILL"``, ``"exited normally"``."""
+    if code < 0:
+        return f"killed by {signal_name(-code)}"
+    return "exited normally" if code == 0 else f"exited with code {code}"
+
+
 def board_loops(config: cfg.Config, telemetry: dict[str, Telemetry]) -> dict[str, dict]:
     """Each robot's loop statistics from the last telemetry it sent.
 
