@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from swarm.record.reader import read_run
 from tests.conftest import ROOT
@@ -112,6 +113,7 @@ def _status_times(run, robot: str, status: str) -> np.ndarray:
     return np.array([m["t"] for m in run.telemetry.get(robot, []) if m["status"] == status])
 
 
+@pytest.mark.slow
 def test_launch_of_three_robots_records_and_converges(tmp_path, metrics_schema):
     import jsonschema
 
@@ -150,6 +152,7 @@ def test_launch_of_three_robots_records_and_converges(tmp_path, metrics_schema):
         assert (out / png).stat().st_size > 10_000
 
 
+@pytest.mark.slow
 def test_kill_9_follower_then_its_follower_stops_and_the_rest_go_on(tmp_path):
     out = tmp_path / "run"
     p = _launch(tmp_path, 8.0, out)
@@ -184,6 +187,7 @@ def test_kill_9_follower_then_its_follower_stops_and_the_rest_go_on(tmp_path):
     assert "stopped sending" in stderr  # the analysis says why
 
 
+@pytest.mark.slow
 def test_sigstop_leader_makes_its_follower_brake(tmp_path):
     out = tmp_path / "run"
     p = _launch(tmp_path, 7.0, out)
