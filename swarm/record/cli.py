@@ -36,7 +36,8 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, required=True, help="output MCAP file")
     p.add_argument(
         "--epoch-ns", type=int, default=0, metavar="N",
-        help="run epoch, ns since the Unix epoch (message stamps count from it); default 0",
+        help="run epoch, ns since the Unix epoch (message stamps count from it); by default "
+             "it comes from the run's start signal, and nothing is recorded before it",
     )
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
     p.add_argument(
