@@ -16,7 +16,7 @@ from mcap.reader import make_reader
 from swarm import config as cfg
 from swarm.net.bounds import EPOCH_FUTURE, Bounds, epoch_problem
 from swarm.net.messages import MAX_PAYLOAD, State, WireError, decode_start, decode_state, encode
-from swarm.net.sequence import RESYNC, SequenceGuard
+from swarm.net.sequence import CONTEST_HOLD, RESYNC, SequenceGuard
 from swarm.node.role import FAULT, FollowerRole, LeaderRole
 from swarm.record.admission import Names, Seen, Throttle
 from swarm.record.recorder import RecordStats, _Sink
@@ -66,8 +66,10 @@ def test_a_real_state_passes_and_each_bound_names_its_field():
     assert "speed v" in b.state(_state(400, 4.0, "r2", v=1.5), now=4.0)
     assert "omega" in b.state(_state(400, 4.0, "r2", omega=-2.5), now=4.0)
     assert b.state(_state(400, 4.0, "r2", v=1.0, omega=-2.0), now=4.0) is None  # at limits
-    assert b.state(_state(400, 4.0, v=99.0, omega=999.0), now=4.0) is None  # r1: defaults
-    assert "speed v" in b.state(_state(400, 4.0, v=101.0), now=4.0)
+    # r1 is a leader: its bounds are its profile's (v = 0.6, |omega| <= 0.2), with a margin
+    assert b.state(_state(400, 4.0, v=0.7, omega=0.25), now=4.0) is None
+    assert "speed v" in b.state(_state(400, 4.0, v=0.8), now=4.0)
+    assert "omega" in b.state(_state(400, 4.0, omega=0.3), now=4.0)
     assert "outside" in b.state(_state(0, 1e8), now=None)
 
 
@@ -163,7 +165,8 @@ def test_10000_hostile_payloads_never_raise_out_of_an_inbox_or_a_tick():
         assert all(math.isfinite(x) for x in d.u)
     assert sent == 10_000
     assert box.rejected >= 0.9 * sent
-    for _ in range(RESYNC + 2):  # the real leader is followed again at once
+    # The real leader is followed again once the contest the forgeries raised is over.
+    for _ in range(RESYNC + int(CONTEST_HOLD / DT) + 2):
         clock.t = k * DT
         box.on_payload(encode(_state(k, clock.t)))
         d = role.tick(clock.t, role_pose(k))
@@ -359,3 +362,39 @@ def test_no_message_locks_the_recorder_out_of_the_real_ones(tmp_path, with_confi
     # Without a config the rate is unknown, so an absurd number at a plausible stamp is
     # recorded (once); with it, it is refused as impossible for its stamp.
     assert (2**63 - 1 in seqs) is (not with_config)
+
+
+def test_copies_of_real_samples_are_replays_not_a_rival_stream():
+    # A flood of copies of the leader's newest real states (one copy each, the worst case for
+    # the resync rule) must neither resynchronise nor contest the stream.
+    g = SequenceGuard(DT)
+    for k in range(300):
+        assert g.admit(k, k * DT)
+        if k:
+            assert not g.admit(k - 1, (k - 1) * DT)  # the copy arrives after the next one
+        assert not g.admit(k, k * DT)
+    assert g.resyncs == 0 and not g.contested(3.0)
+
+
+def test_a_forged_pose_the_leader_cannot_reach_is_refused_and_never_followed():
+    # The live test's forgery: the next plausible numbers, 0.4 s ahead, at (5, 5) m. The
+    # leader (0.6 m/s) cannot be there: refused by its motion, so the follower never acts on
+    # it (an unlimited IOL follower once commanded 20 m/s on one such sample).
+    from swarm.model.unicycle import step as kstep
+
+    config = _pair()
+    clock = Clock()
+    role = FollowerRole(config, config.robot("r2"), clock)
+    box = role.inboxes[0]
+    pose = (0.0, 0.0, 0.0)
+    for k in range(200):
+        clock.t = k * DT
+        x, y, th = pose
+        box.on_payload(encode(_state(k, clock.t, x=x, y=y, theta=th)))
+        if k % 25 == 0:
+            box.on_payload(encode(_state(k + 40, clock.t + 0.4, x=5.0, y=5.0)))
+        d = role.tick(clock.t, role_pose(k))
+        assert d.status in ("ok", "waiting"), (k, d.status)
+        assert box.newest.state.x != 5.0
+        pose = kstep(pose, 0.6, 0.0, DT, config.d)
+    assert "pose" in box.last_reject and box.rejected == 8

@@ -14,8 +14,11 @@ Bounds, with ``now`` the receiver's run time (s since the run's epoch, its own c
 - a state's sequence number is at most ``t * rate + SLACK`` (it counts ticks, one per period
   from ``t = 0``; :mod:`swarm.net.sequence` bounds the jumps between samples);
 - positions within :data:`POSITION` m of the origin; speeds within the robot's own
-  ``[robots.limits]`` (a follower publishes its saturated inputs), or within :data:`SPEED` m/s
-  and :data:`TURN` rad/s when the robot has none (no differential-drive robot goes faster);
+  ``[robots.limits]`` (a follower publishes its saturated inputs), a leader's within its
+  profile's, or within :data:`SPEED` m/s and :data:`TURN` rad/s when the robot has none (no
+  differential-drive robot goes faster);
+- a state continues the robot's last one by its motion (:meth:`Bounds.continuity`): a forged
+  pose metres away from where the robot can be is refused, however plausible its stamp;
 - a start epoch lies in ``[wall - EPOCH_PAST, wall + EPOCH_FUTURE]`` of the receiver's wall
   clock: a run starts within seconds of its start signal, so a forged epoch can delay a run by
   ``EPOCH_FUTURE`` at most, never freeze it or end it at once.
@@ -27,6 +30,10 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
+import numpy as np
+
+from swarm.model.angles import wrap
+from swarm.model.unicycle import Pose, step
 from swarm.net.messages import State, Telemetry
 from swarm.net.sequence import SLACK
 
@@ -42,6 +49,7 @@ SPEED = 100.0  # m/s
 TURN = 1000.0  # rad/s
 NUMBER = 1e6  # bound of telemetry's errors, estimates and inputs (m, rad, m/s, rad/s)
 LATEST_STAMP = 1e7  # s (115 days): a stamp beyond is implausible even with no clock to compare
+JUMP = 0.01  # m and rad: rounding and clock jitter of one robot's own consecutive states
 
 
 def _ceiling(limit: float, default: float) -> float:
@@ -68,12 +76,47 @@ class Bounds:
     past: float = PAST
     future: float = FUTURE
 
+    d: float = 0.0
+
     @classmethod
     def from_config(cls, config: Config) -> Bounds:
-        """Bounds of ``config``'s formation: its rate and each robot's limits."""
-        speeds = {r.id: (_ceiling(r.limits.v_max, SPEED), _ceiling(r.limits.omega_max, TURN))
-                  if r.limits is not None else (SPEED, TURN) for r in config.robots}
-        return cls(rate=config.rate, speeds=speeds)
+        """Bounds of ``config``'s formation: its rate, offset, and each robot's speeds (its
+        limits; a leader's profile)."""
+        speeds = {}
+        for r in config.robots:
+            if r.leader is not None:
+                speeds[r.id] = _profile_bound(r, config.duration)
+            elif r.limits is not None:
+                speeds[r.id] = (_ceiling(r.limits.v_max, SPEED),
+                                _ceiling(r.limits.omega_max, TURN))
+            else:
+                speeds[r.id] = (SPEED, TURN)
+        return cls(rate=config.rate, speeds=speeds, d=config.d)
+
+    def continuity(self, prev: State, msg: State) -> str | None:
+        """Why ``msg`` cannot follow ``prev`` of the same robot by its motion, or None.
+
+        A robot's pose at its next tick is exactly its pose stepped with the inputs it
+        reported (it holds them, :mod:`swarm.node.robot`), so one period later the two agree to
+        rounding; over a gap the unseen inputs can have moved it by at most twice its speed
+        bound (its reference point: ``v + d omega``) times the time beyond one period.
+        """
+        dt = 1.0 / self.rate if self.rate else 0.0
+        span = msg.t - prev.t
+        if not span > 0:
+            return None  # the sequence guard's question
+        v_max, w_max = self.speeds.get(msg.robot, (SPEED, TURN))
+        extra = max(0.0, span - dt)
+        x, y, th = step(Pose(prev.x, prev.y, prev.theta), prev.v, prev.omega, span, self.d)
+        off = math.hypot(msg.x - x, msg.y - y)
+        allowed = JUMP + 2.0 * (v_max + self.d * w_max) * extra
+        if off > allowed:
+            return (f"pose {off:.3g} m from where its last state puts it {span:.3g} s later "
+                    f"(at most {allowed:.3g} m)")
+        turn = abs(wrap(msg.theta - th))
+        if turn > JUMP + 2.0 * w_max * extra:
+            return f"heading {turn:.3g} rad from where its last state puts it"
+        return None
 
     def stamp(self, t: float, now: float | None) -> str | None:
         """Why the stamp ``t`` (s) is implausible at run time ``now`` (None: unknown), or None."""
@@ -119,6 +162,19 @@ class Bounds:
             if value is not None and any(abs(x) > NUMBER for x in value):
                 return f"{name} {value!r} beyond {NUMBER:g}"
         return None
+
+
+def _profile_bound(robot, duration: float) -> tuple[float, float]:
+    """A leader's largest ``|v|`` and ``|omega|`` over its profile (10 % and a little more),
+    sampled to twice the run (a run given a longer duration), else to the run, else none."""
+    profile = robot.profile()
+    for end in (2.0 * duration + 10.0, duration):
+        try:
+            v, w = profile.arrays(np.linspace(0.0, end, 20_001))
+        except Exception:  # noqa: BLE001 - the profile overflows that far: try the run alone
+            continue
+        return (1.1 * float(np.max(np.abs(v))) + 0.05, 1.1 * float(np.max(np.abs(w))) + 0.05)
+    return SPEED, TURN
 
 
 def epoch_problem(epoch: float, wall: float) -> str | None:

@@ -59,6 +59,7 @@ class LeaderInbox:
         self.bounds = bounds
         dt = 1.0 / bounds.rate if bounds is not None and bounds.rate else None
         self._guard = SequenceGuard(dt)
+        self._last_state: State | None = None  # the last accepted (network path)
         self._lock = threading.Lock()
         self.received = 0
         self.rejected = 0
@@ -89,13 +90,21 @@ class LeaderInbox:
             if why is not None:
                 self._refuse(why)
                 return
+            last = self._last_state
+            jump = None if self.bounds is None or last is None else \
+                self.bounds.continuity(last, msg)
             with self._lock:
-                if not self._guard.admit(msg.seq, msg.t):
+                if not self._guard.admit(msg.seq, msg.t, hash(msg), jump is None):
+                    if jump is not None:
+                        self.rejected += 1
+                        self.last_reject = jump[:REASON_MAX]
+                        return
                     self.rejected += 1
                     self.last_reject = f"sequence {msg.seq} at t = {msg.t:.3f} s does not follow"
                     return
                 self.received += 1
                 generation = self._guard.generation
+                self._last_state = msg
             self.impairment.offer(Received(msg, now, generation), now)
         except Exception as exc:  # noqa: BLE001 - a callback that raises would kill nothing
             # but lose the sample silently; count it like any other refusal.
@@ -104,7 +113,7 @@ class LeaderInbox:
     def offer_state(self, msg: State, now: float) -> None:
         """Hand over an already validated state (the in-process simulator's path)."""
         with self._lock:
-            if not self._guard.admit(msg.seq, msg.t):
+            if not self._guard.admit(msg.seq, msg.t, hash(msg)):
                 self.rejected += 1
                 return
             self.received += 1
@@ -121,6 +130,7 @@ class LeaderInbox:
             with self._lock:
                 self._guard.reset()
                 self.newest = None
+                self._last_state = None
         self.alive = alive
 
     # -- robot loop ------------------------------------------------------------------------

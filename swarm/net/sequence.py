@@ -8,18 +8,20 @@ in run time, so between two of its samples
 
     seq_b - seq_a <= (t_b - t_a) / dt + SLACK.
 
-A sample that breaks this is refused however new it claims to be. A stream that the guard
-keeps refusing but which is consistent in itself (:data:`RESYNC` samples in a row, each one
-sequence number and at least one period after the last) is a sender that restarted or was
-locked out by someone else's sample: the guard resynchronises on it and bumps
-:attr:`SequenceGuard.generation`, so consumers drop what they kept of the old stream.
+A sample that breaks this is refused however new it claims to be. An exact copy of a sample
+already taken (same sequence number, stamp and content) is a replay and is simply refused.
+A stream that the guard keeps refusing but which is consistent in itself (:data:`RESYNC`
+samples in a row, each one sequence number and at least one period after the last) is a
+sender that restarted or was locked out by someone else's sample: the guard resynchronises
+on it and bumps :attr:`SequenceGuard.generation`, so consumers drop what they kept of the
+old stream.
 
-Two streams that keep displacing each other are two senders claiming one name: a forger
-that outruns the real robot sample by sample would otherwise be followed on most ticks. A
-resync within :data:`CONTEST_WINDOW` of the previous one marks the stream *contested* until
-:data:`CONTEST_HOLD` after the last: its data is then not to be trusted at all (the follower
-brakes). Without authentication that is the best a receiver can do; with it, a second sender
-cannot exist (docs/security.md).
+A resync means two streams claimed one name (a forger that outran the real robot, or the
+real robot against a forger's stream): either way the name's data cannot be trusted for a
+while, so a resync marks the stream *contested* until :data:`CONTEST_HOLD` after it, and the
+follower brakes rather than follow either (a forger that keeps outrunning the real robot
+keeps it contested). Without authentication that is the best a receiver can do; with it, a
+second sender cannot exist (docs/security.md).
 """
 
 from __future__ import annotations
@@ -29,8 +31,8 @@ from dataclasses import dataclass
 
 SLACK = 2  # sequence numbers: rounding of tick times to slots, a tick exactly on a boundary
 RESYNC = 3  # consistent refused samples in a row that replace the stream being followed
-CONTEST_WINDOW = 1.0  # s of sender time: two resyncs closer than this are a contest
 CONTEST_HOLD = 1.0  # s after the last resync of a contest during which the stream is distrusted
+ACCEPTED = 64  # accepted samples remembered, so that their copies are known as copies
 
 
 @dataclass
@@ -57,6 +59,7 @@ class SequenceGuard:
         self.contested_until = -math.inf  # sender time (s)
         self._last_resync = -math.inf
         self._run: list[_Mark] = []
+        self._accepted: dict[int, tuple] = {}  # the last ACCEPTED samples: seq -> (t, digest)
 
     def _follows(self, a: _Mark, seq: int, t: float) -> bool:
         """Whether ``(seq, t)`` can come after ``a`` from the same sender."""
@@ -66,11 +69,23 @@ class SequenceGuard:
             return True
         return t > a.t and seq - a.seq <= (t - a.t) / self.dt + SLACK
 
-    def admit(self, seq: int, t: float = 0.0) -> bool:
-        """True if the sample ``(seq, t)`` (t in s) is accepted as the sender's newest."""
-        if self.last is None or self._follows(self.last, seq, t):
+    def admit(self, seq: int, t: float = 0.0, digest: object = None,
+              continues: bool = True) -> bool:
+        """True if the sample ``(seq, t)`` (t in s) is accepted as the sender's newest.
+
+        ``digest`` identifies the sample's content (e.g. its hash), so that an exact copy of
+        a sample already taken is told from a different sample under the same number;
+        ``continues`` is False when the caller found the sample's content inconsistent with
+        the last accepted one (it is then refused, but may still belong to a rival stream).
+        """
+        if self.last is None or (continues and self._follows(self.last, seq, t)):
             self.last = _Mark(seq, t)
+            self._accepted[seq] = (t, digest)
+            if len(self._accepted) > ACCEPTED:
+                del self._accepted[next(iter(self._accepted))]
             return True
+        if self._accepted.get(seq) == (t, digest):
+            return False  # a copy of a sample already taken: a replay, not a rival stream
         # Refused: does it continue the refused stream (kept across admissions, so a forger
         # that interleaves with the real sender cannot keep it from ever completing)?
         if self._run and not (seq == self._run[-1].seq + 1 and self._follows(self._run[-1],
@@ -83,8 +98,8 @@ class SequenceGuard:
         self._run.clear()
         self.generation += 1
         self.resyncs += 1
-        if t - self._last_resync < CONTEST_WINDOW:
-            self.contested_until = t + CONTEST_HOLD
+        # Whichever stream won, the name had two: trust neither for a while.
+        self.contested_until = t + CONTEST_HOLD
         self._last_resync = t
         return True
 
@@ -97,4 +112,5 @@ class SequenceGuard:
         """Forget the stream (its sender restarted: a new liveliness token)."""
         self.last = None
         self._run.clear()
+        self._accepted.clear()
         self.generation += 1
