@@ -11,6 +11,7 @@ import subprocess
 import sys
 import time
 
+import pytest
 import yaml
 
 from swarm import config as cfg
@@ -84,6 +85,7 @@ def test_every_swarm_command_parses():
         assert callable(args.func), name
 
 
+@pytest.mark.slow
 def test_compose_commands_run_as_local_processes(tmp_path):
     """The same commands with secrets made by the header's ``swarm secrets`` (router on
     loopback, the /secrets mounts mapped to the local directory) and a short duration."""

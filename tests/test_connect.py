@@ -50,6 +50,7 @@ def _timed_lines(p: subprocess.Popen, t0: float, into: list) -> None:
         into.append((time.monotonic() - t0, line))
 
 
+@pytest.mark.slow
 def test_no_router_is_said_at_once_then_one_line_and_exit_1(tmp_path):
     from swarm.net.session import free_port
 

@@ -218,6 +218,7 @@ def test_sigstop_leader_makes_its_follower_brake(tmp_path):
     assert speeds[-1] == 0.0  # braked to a stop
 
 
+@pytest.mark.slow
 def test_ctrl_c_on_launch_leaves_no_process_behind(tmp_path):
     out = tmp_path / "run"
     p = _launch(tmp_path, 30.0, out)
@@ -248,6 +249,7 @@ def test_ctrl_c_on_launch_leaves_no_process_behind(tmp_path):
     assert max(last.values()) - min(last.values()) < 0.5
 
 
+@pytest.mark.slow
 def test_sigterm_on_launch_exits_143_and_says_so_everywhere(tmp_path):
     out = tmp_path / "run"
     p = _launch(tmp_path, 30.0, out)
@@ -268,6 +270,7 @@ def test_sigterm_on_launch_exits_143_and_says_so_everywhere(tmp_path):
     assert "trio" in stdout  # the final table of what ran
 
 
+@pytest.mark.slow
 def test_a_diverged_launch_exits_1_with_its_outputs(tmp_path):
     # The leader drives at 8 m/s, its follower may not exceed 0.5: the distance error passes
     # ten times its target (1 m) after about 1.5 s, whatever the machine's timing.
@@ -317,6 +320,7 @@ def test_sigterm_during_start_up_is_recorded_too(tmp_path):
     assert _mentioning(str(tmp_path / "trio.toml")) == []
 
 
+@pytest.mark.slow
 def test_duration_override_is_analysed_against_the_file_the_robots_read(tmp_path):
     out = tmp_path / "run"
     p = _launch(tmp_path, 30.0, out, TRIO, "--duration", "3")

@@ -127,6 +127,7 @@ def test_leader_and_follower_converge_over_zenoh():
     assert last.links["r1"].delivered >= 0.95 * last.links["r1"].received
 
 
+@pytest.mark.slow
 def test_hostile_publisher_is_counted_and_ignored():
     c = pair(duration=8.0)
     rng = np.random.default_rng(7)
@@ -167,6 +168,7 @@ def test_hostile_publisher_is_counted_and_ignored():
     assert all(m.status in ("ok", "waiting") for m in tel)
 
 
+@pytest.mark.slow
 def test_stale_leader_makes_follower_brake_then_resume():
     """A leader that keeps its token but stops publishing (frozen) for a while, then resumes.
 
@@ -206,6 +208,7 @@ def test_stale_leader_makes_follower_brake_then_resume():
     assert resumed and all(m.status == "ok" for m in resumed)
 
 
+@pytest.mark.slow
 def test_lost_leader_token_is_noticed_within_0_2_s():
     c = pair(duration=6.0)
     with Swarm(c) as sw:
@@ -242,6 +245,7 @@ def test_chain5_runs_over_zenoh_like_the_simulator():
         assert np.max(np.abs(e)) < 0.05, r.id
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("latency", [0.1])
 def test_injected_latency_shows_in_link_age(latency):
     c = pair(duration=4.0, latency=latency)

@@ -65,6 +65,7 @@ def flip_losses(data: bytes, work: Path, flips: int, seed: int) -> list[tuple[in
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("footer", [True, False], ids=["summary", "no-footer"])
 def test_one_flipped_bit_loses_at_most_one_chunk(recording, tmp_path, footer):
     sizes, data_end = chunk_sizes(recording)
@@ -142,6 +143,7 @@ def test_channels_lost_with_the_first_chunk_are_recovered_by_content(recording, 
     assert run.other_topics and all(t.startswith("(lost channel") for t in run.other_topics)
 
 
+@pytest.mark.slow
 def test_a_flipped_bit_in_the_magic_or_header_costs_nothing(recording, tmp_path):
     sizes, _ = chunk_sizes(recording)
     data = recording.read_bytes()

@@ -239,6 +239,7 @@ def test_without_credentials_there_is_no_session(tmp_path):
             zenoh.open(wrong)
 
 
+@pytest.mark.slow
 def test_fake_liveliness_tokens_do_not_start_a_run(tmp_path):
     """With r1's credentials, tokens for the others (and the recorder) reach nobody."""
     (tmp_path / "sec.toml").write_text(TRIO)
@@ -276,6 +277,7 @@ def test_stolen_credentials_still_lie_about_their_own_robot(tmp_path):
     assert replies == []
 
 
+@pytest.mark.slow
 def test_the_swarm_runs_and_rogues_reach_nobody(tmp_path):
     """Real router, robots, recorder and starter under the ACL, attacked during start-up and
     the run by clients holding r1's and the recorder's credentials."""
@@ -335,6 +337,7 @@ def test_the_swarm_runs_and_rogues_reach_nobody(tmp_path):
         assert abs(e[0]) < 0.05 and abs(e[1]) < 0.05, (rid, e)
 
 
+@pytest.mark.slow
 def test_mutual_tls_refuses_strangers_and_keys_the_acl_on_certificate_names(tmp_path):
     with _router(tmp_path, tls=True) as (secrets, port):
         with pytest.raises(ZenohConfigError, match="allows only tls"):
