@@ -9,9 +9,11 @@ late) and ``faults`` (cumulative failed ticks, each one braked the robot). Per r
 - ``rate_hz``: the mean rate over the recording, ``(seq_last - seq_first) / (t_last -
   t_first)`` (= ``(ticks - 1) / (t_last - t_first)`` when the first tick is recorded).
 
-A robot **did not keep its rate** when it missed more than :data:`MISSED_SHARE` of its slots
-(``missed > 1 % of ticks + missed``) or its mean rate is below ``1 - MISSED_SHARE`` of the
-configured rate; either gives a note, as do faults.
+A robot **did not keep its rate** (:func:`kept_rate`) when the ticks it lost (its missed
+deadlines, or the shortfall of its mean rate, whichever is more) are more than
+:data:`MISSED_SHARE` of its slots *and* at least :data:`MISSED_FLOOR_S` worth of ticks: a
+loop that keeps 99 % of its deadlines keeps its rate, and so does a short run whose start-up
+cost it a few ticks. Either gives a note, as do faults.
 """
 
 from __future__ import annotations
@@ -21,6 +23,18 @@ import numpy as np
 from swarm.analysis.span import credible
 
 MISSED_SHARE = 0.01  # share of a loop's slots it may miss and still count as keeping its rate
+MISSED_FLOOR_S = 0.5  # s worth of ticks it may always miss (start-up, a busy moment)
+
+
+def kept_rate(loop: dict, rate: float) -> bool:
+    """Whether a robot's loop statistics (``ticks``, ``missed``, ``rate_hz``) kept ``rate``
+    (Hz); see the module docstring."""
+    slots = loop.get("ticks", 0) + loop.get("missed", 0)
+    if not slots:
+        return True
+    shortfall = slots * max(0.0, 1.0 - loop.get("rate_hz", rate) / rate) if rate else 0.0
+    lost = max(loop.get("missed", 0), shortfall)
+    return lost <= max(MISSED_SHARE * slots, MISSED_FLOOR_S * rate)
 
 
 def loop_stats(telemetry: dict, robots: list[str], offset: float = 0.0) -> dict[str, dict]:
@@ -54,8 +68,7 @@ def loop_notes(loops: dict[str, dict], telemetry: dict, rate: float) -> list[str
     notes = []
     for rid, s in loops.items():
         slots = s["ticks"] + s["missed"]
-        slow = s["missed"] > MISSED_SHARE * slots or s["rate_hz"] < (1 - MISSED_SHARE) * rate
-        if slow and slots:
+        if not kept_rate(s, rate):
             notes.append(f"{rid} ran at {s['rate_hz']:,.0f} Hz of {rate:,.0f} Hz "
                          f"({s['missed']:,} missed ticks, {100 * s['missed'] / slots:.1f} % "
                          f"of its slots): it did not keep its rate")

@@ -22,7 +22,7 @@ from rich.console import Console
 from rich.table import Table
 
 from swarm import config as cfg
-from swarm.analysis.loops import MISSED_SHARE
+from swarm.analysis.loops import kept_rate
 from swarm.net.messages import Telemetry
 
 
@@ -98,7 +98,7 @@ def rate_problems(loops: dict[str, dict], rate: float) -> list[str]:
     for rid, loop in loops.items():
         missed, slots = loop.get("missed", 0), loop.get("ticks", 0) + loop.get("missed", 0)
         run = loop.get("rate_hz", 0.0)
-        if slots and (missed > MISSED_SHARE * slots or run < (1 - MISSED_SHARE) * rate):
+        if slots and not kept_rate(loop, rate):
             problems.append(
                 f"{rid} did not keep its rate: {missed} of {slots} ticks missed "
                 f"({100 * missed / slots:.1f} %), {run:.1f} Hz run of {rate:g} Hz asked")
