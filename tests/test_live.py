@@ -111,3 +111,27 @@ def test_live_view_serves_robots_to_a_foxglove_client():
             pub.join(5)
     assert not pub.is_alive()
     view.close()  # idempotent
+
+
+def test_made_up_robots_and_far_future_stamps_do_not_reach_or_mute_the_view():
+    config = cfg.load_config(ROOT / "configs" / "chain5.toml")
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    with open_session(zenoh_config("router", listen=[endpoint])) as router, \
+            open_session(zenoh_config("client", connect=[endpoint])) as client, \
+            LiveView(config, router, port=free_port()) as view:
+        def tel(robot: str, seq: int, t: float) -> bytes:
+            return encode(Telemetry(config.name, robot, seq, t, "ok", None, None, (0.0, 0.0),
+                                    (0.0, 0.0), False, {}, 100.0, 0))
+
+        for i in range(50):  # made-up names: no channel each
+            client.put(f"swarm/{config.name}/x{i}/telemetry", tel(f"x{i}", 0, 0.0))
+            client.put(f"swarm/{config.name}/x{i}/state",
+                       encode(State(config.name, f"x{i}", 0, 0.0, 0, 0, 0, 0, 0)))
+        client.put(f"swarm/{config.name}/r2/telemetry", tel("r2", 1, 1e8))  # far future
+        time.sleep(0.3)
+        client.put(f"swarm/{config.name}/r2/telemetry", tel("r2", 2, 0.5))
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline and view._relayed("r2") < 2:
+            time.sleep(0.05)
+        assert view._relayed("r2") == 2  # the real one after the forged one still shows
+        assert not any("/x" in topic for topic in view._channels)

@@ -27,7 +27,7 @@ from swarm.net.messages import WireError, decode_state, decode_telemetry
 from swarm.record import schemas
 from swarm.record.foxglove import FoxgloveTap
 
-TELEMETRY_PERIOD = 0.1  # s of run time between relayed telemetry messages of one follower
+TELEMETRY_PERIOD = 0.1  # s between relayed telemetry messages of one robot
 
 
 class LiveView:
@@ -53,6 +53,8 @@ class LiveView:
         self._context = foxglove.Context()
         self._channels: dict[str, foxglove.Channel] = {}
         self._next_telemetry: dict[str, float] = {}
+        self._ids = {r.id for r in config.robots}  # made-up names get no channel
+        self._count: dict[str, int] = {}  # telemetry messages relayed per robot
         self._tap = FoxgloveTap(config, self._write)
         self._server = foxglove.start_server(name=f"swarm {config.name}", host=host, port=port,
                                              context=self._context)
@@ -67,6 +69,11 @@ class LiveView:
             self.close()
             raise
 
+    def _relayed(self, robot: str) -> int:
+        """Telemetry messages of ``robot`` relayed so far (for tests and the status line)."""
+        with self._lock:
+            return self._count.get(robot, 0)
+
     @property
     def url(self) -> str:
         """``ws://host:port`` of the server."""
@@ -76,7 +83,7 @@ class LiveView:
 
     def _on_state(self, sample: zenoh.Sample) -> None:
         parsed = keys.parse(str(sample.key_expr))
-        if parsed is None:
+        if parsed is None or parsed[1] not in self._ids:
             return
         try:
             s = decode_state(sample.payload.to_bytes(), self.formation, parsed[1])
@@ -89,7 +96,7 @@ class LiveView:
 
     def _on_telemetry(self, sample: zenoh.Sample) -> None:
         parsed = keys.parse(str(sample.key_expr))
-        if parsed is None:
+        if parsed is None or parsed[1] not in self._ids:
             return
         try:
             tel = decode_telemetry(sample.payload.to_bytes(), self.formation, parsed[1])
@@ -97,9 +104,11 @@ class LiveView:
             return
         now = time.time_ns()
         with self._lock:
-            if self._closed or tel.t < self._next_telemetry.get(tel.robot, -float("inf")):
+            # Paced by receive time: a forged far-future stamp must not mute the real ones.
+            if self._closed or now < self._next_telemetry.get(tel.robot, -float("inf")):
                 return
-            self._next_telemetry[tel.robot] = tel.t + TELEMETRY_PERIOD
+            self._next_telemetry[tel.robot] = now + TELEMETRY_PERIOD * 1e9
+            self._count[tel.robot] = self._count.get(tel.robot, 0) + 1
             self._write(f"/telemetry/{tel.robot}", schemas.TELEMETRY, msgspec.to_builtins(tel),
                         now)
 
