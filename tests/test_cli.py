@@ -197,3 +197,28 @@ def test_the_table_fits_80_columns_through_a_pipe():
         # One line per link: no cell wrapped onto a second line, none cut short.
         assert len(rows) == (4 if "chain5" in args[0] else 1), r.stdout
         assert all("…" not in line for line in lines), r.stdout
+
+
+def test_sim_and_analyze_load_neither_zenoh_nor_scipy(tmp_path):
+    # Issue 9: an IOL/linearized run needs neither; every robot process used to pay ~0.2 s
+    # for scipy, and `swarm sim` loaded Zenoh to build its parser.
+    import subprocess
+    import sys
+
+    out = tmp_path / "o"
+    probe = (
+        "import sys\n"
+        "from swarm.cli import main\n"
+        "code = main(sys.argv[1:])\n"
+        "heavy = sorted(m for m in ('zenoh', 'scipy') if m in sys.modules)\n"
+        "sys.stderr.write(f'HEAVY={heavy}\\n')\n"
+        "raise SystemExit(code)\n"
+    )
+    runs = [["sim", str(ROOT / "configs" / "paper" / "exp1.toml"), "--duration", "0.5",
+             "--out", str(out)],
+            ["analyze", str(out / "run.mcap"), "--json"]]
+    for args in runs:
+        res = subprocess.run([sys.executable, "-c", probe, *args], capture_output=True,
+                             text=True, cwd=ROOT, timeout=120)
+        assert res.returncode == 0, res.stderr
+        assert "HEAVY=[]" in res.stderr, (args[0], res.stderr[-300:])

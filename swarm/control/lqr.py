@@ -28,7 +28,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.linalg import solve_continuous_are, solve_discrete_are
 
 from swarm.control.linearized import errors, feedforward, linearization
 from swarm.control.relative import Relative, Target
@@ -111,12 +110,16 @@ def _hewer(
 
 def dlqr(ad: np.ndarray, bd: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Discrete LQR gain from scipy's Riccati solver."""
+    from scipy.linalg import solve_discrete_are  # only when Hewer's iteration cannot start
+
     p = solve_discrete_are(ad, bd, q, r)
     return np.linalg.solve(r + bd.T @ p @ bd, bd.T @ p @ ad)
 
 
 def clqr(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Continuous LQR gain from scipy's Riccati solver."""
+    from scipy.linalg import solve_continuous_are
+
     p = solve_continuous_are(a, b, q, r)
     return np.linalg.solve(r, b.T @ p)
 

@@ -19,7 +19,6 @@ control period (zero-order hold), so at tick ``k`` the estimate uses measurement
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import expm
 
 from swarm.control.linearized import feedforward, linearization
 from swarm.control.relative import Relative, Target
@@ -88,6 +87,8 @@ def zoh_pair(f: np.ndarray, g: np.ndarray, dt: float) -> tuple[np.ndarray, np.nd
     block[:n, :n] = f * dt
     block[:n, n:] = g * dt
     if np.abs(block).sum(axis=1).max() > 0.5:
+        from scipy.linalg import expm  # rarely: the series is cheaper and enough
+
         full = expm(block)
     else:
         full = np.eye(n + m)

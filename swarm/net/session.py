@@ -12,13 +12,14 @@ from __future__ import annotations
 import contextlib
 import json
 import re
-import signal
 import socket
 import threading
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import zenoh
+
+from swarm.net.stop import StopFlag  # noqa: F401 - re-exported: callers import it here
 
 
 class ZenohConfigError(ValueError):
@@ -215,32 +216,3 @@ def open_session(
     finally:
         with contextlib.suppress(Exception):
             session.close()
-
-
-class StopFlag:
-    """Set by SIGINT/SIGTERM (when installed in the main thread) or by :meth:`set`.
-
-    Process loops poll it (or wait on it) so they end their loop, and sessions are closed by
-    the ``finally`` of :func:`open_session`, instead of dying with a subscriber still holding
-    the process open.
-    """
-
-    def __init__(self, install: bool = True) -> None:
-        self._event = threading.Event()
-        self.signal: int | None = None
-        if install and threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                signal.signal(sig, self._handle)
-
-    def _handle(self, signum: int, _frame: object) -> None:
-        self.signal = signum
-        self._event.set()
-
-    def set(self) -> None:
-        self._event.set()
-
-    def is_set(self) -> bool:
-        return self._event.is_set()
-
-    def wait(self, timeout: float | None) -> bool:
-        return self._event.wait(timeout)

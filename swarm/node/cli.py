@@ -8,7 +8,7 @@ import sys
 import threading
 import time
 
-from swarm.net.session import StopFlag
+from swarm.net.stop import StopFlag
 
 
 def add_zenoh_args(p: argparse.ArgumentParser) -> None:

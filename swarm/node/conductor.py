@@ -12,20 +12,14 @@ import argparse
 import json
 import sys
 import time
-
-import zenoh
+from typing import TYPE_CHECKING
 
 from swarm.net import keys
 from swarm.net.messages import Start, encode
-from swarm.net.session import (
-    SessionError,
-    StopFlag,
-    ZenohConfigError,
-    error_text,
-    listens_by_default,
-    open_session,
-    zenoh_config,
-)
+from swarm.net.stop import StopFlag
+
+if TYPE_CHECKING:  # Zenoh loads only when a router or a starter runs, not for `swarm sim`
+    import zenoh
 
 # Loopback unless told otherwise: a router on every interface is a decision, not a default.
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
@@ -34,6 +28,8 @@ DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 def wait_alive(session: zenoh.Session, formation: str, robots: set[str], recorder: bool,
                timeout: float, stop: StopFlag) -> set[str]:
     """Block until ``robots`` (and the recorder) are alive; returns who is still missing."""
+    import zenoh
+
     alive: set[str] = set()
     want = set(robots) | ({".recorder"} if recorder else set())
 
@@ -89,6 +85,15 @@ def add_parsers(sub) -> None:
 
 
 def router_main(args: argparse.Namespace) -> int:
+    import zenoh
+
+    from swarm.net.session import (
+        ZenohConfigError,
+        error_text,
+        listens_by_default,
+        open_session,
+        zenoh_config,
+    )
     try:
         conf = zenoh_config("router", connect=args.connect, listen=args.listen,
                             config_file=args.zenoh_config)
@@ -114,7 +119,16 @@ def router_main(args: argparse.Namespace) -> int:
 
 
 def start_main(args: argparse.Namespace) -> int:
+    import zenoh
+
     from swarm.config import ConfigError, load_config
+    from swarm.net.session import (
+        SessionError,
+        ZenohConfigError,
+        error_text,
+        open_session,
+        zenoh_config,
+    )
     from swarm.node.cli import waiting_notice
 
     try:
