@@ -57,7 +57,7 @@ def _rule(rid: str, flow: str, messages: list[str], key_exprs: list[str]) -> dic
 def _grants(formation: str, client: str, leaders: Sequence[str]) -> list[tuple]:
     """(name, flow, messages, key expressions) that ``client`` is allowed."""
     f = formation
-    alive_all = f"{keys.PREFIX}/{f}/*/alive"
+    alive_all = keys.alive_glob(f)
     watch_all = [("watch-alive", "ingress", _WATCH_IN, [alive_all]),
                  ("see-alive", "egress", _WATCH_OUT, [alive_all])]
     if client == RECORDER:

@@ -1,4 +1,5 @@
-"""Zenoh key expressions of a formation (DESIGN.md section 5)."""
+"""Zenoh key expressions of a formation (DESIGN.md section 5), and the globs over them: every
+key, glob and recording name of the system is built here."""
 
 from __future__ import annotations
 
@@ -45,3 +46,28 @@ def start_key(formation: str) -> str:
 def recorder_alive_key(formation: str) -> str:
     """``swarm/<formation>/.recorder/alive``: the recorder's liveliness token."""
     return f"{PREFIX}/{formation}/.recorder/alive"
+
+
+def states_glob(formation: str) -> str:
+    """``swarm/<formation>/*/state``: every robot's state."""
+    return f"{PREFIX}/{formation}/*/state"
+
+
+def telemetry_glob(formation: str) -> str:
+    """``swarm/<formation>/*/telemetry``: every robot's telemetry."""
+    return f"{PREFIX}/{formation}/*/telemetry"
+
+
+def alive_glob(formation: str) -> str:
+    """``swarm/<formation>/*/alive``: every liveliness token (robots and the recorder)."""
+    return f"{PREFIX}/{formation}/*/alive"
+
+
+def events_topic(formation: str) -> str:
+    """``swarm/<formation>/events``: the recorder's own event channel (MCAP only)."""
+    return f"{PREFIX}/{formation}/events"
+
+
+def meta_name(formation: str) -> str:
+    """``swarm/<formation>/meta``: the recording's metadata record (MCAP only)."""
+    return f"{PREFIX}/{formation}/meta"

@@ -38,7 +38,7 @@ def wait_alive(session: zenoh.Session, formation: str, robots: set[str], recorde
         if parsed is not None and parsed[1] in want:  # made-up names are not kept
             (alive.add if sample.kind == zenoh.SampleKind.PUT else alive.discard)(parsed[1])
 
-    sub = session.liveliness().declare_subscriber(f"{keys.PREFIX}/{formation}/*/alive",
+    sub = session.liveliness().declare_subscriber(keys.alive_glob(formation),
                                                   on_alive, history=True)
     t0 = time.monotonic()
     try:

@@ -222,8 +222,8 @@ def _launch(config, config_path, out, console, live, ready_timeout, foxglove_por
     with open_session(zenoh_config("router", listen=[endpoint],
                                    config_file=router_file)) as router:
         subs = [
-            router.declare_subscriber(f"{keys.PREFIX}/{formation}/*/telemetry", on_telemetry),
-            router.liveliness().declare_subscriber(f"{keys.PREFIX}/{formation}/**", on_alive,
+            router.declare_subscriber(keys.telemetry_glob(formation), on_telemetry),
+            router.liveliness().declare_subscriber(keys.formation_glob(formation), on_alive,
                                                    history=True),
         ]
         try:

@@ -62,9 +62,9 @@ class LiveView:
         self._subs = []
         try:
             self._subs.append(session.declare_subscriber(
-                f"{keys.PREFIX}/{self.formation}/*/state", self._on_state))
+                keys.states_glob(self.formation), self._on_state))
             self._subs.append(session.declare_subscriber(
-                f"{keys.PREFIX}/{self.formation}/*/telemetry", self._on_telemetry))
+                keys.telemetry_glob(self.formation), self._on_telemetry))
         except BaseException:
             self.close()
             raise

@@ -46,12 +46,12 @@ _DATA, _ALIVE, _GONE = 0, 1, 2
 
 def events_topic(formation: str) -> str:
     """``swarm/<formation>/events``: the recorder's own event channel."""
-    return f"{keys.PREFIX}/{formation}/events"
+    return keys.events_topic(formation)
 
 
 def alive_glob(formation: str) -> str:
     """``swarm/<formation>/*/alive``: every robot's liveliness token."""
-    return f"{keys.PREFIX}/{formation}/*/alive"
+    return keys.alive_glob(formation)
 
 
 @dataclass

@@ -27,6 +27,7 @@ from typing import Any
 import msgspec
 from mcap.writer import CompressionType, Writer
 
+from swarm.net import keys
 from swarm.record import schemas
 
 MESSAGE_ENCODING = "json"
@@ -43,7 +44,7 @@ _COMPRESSION = {
 
 def meta_name(formation: str) -> str:
     """Name of the run's metadata record: ``swarm/<formation>/meta``."""
-    return f"swarm/{formation}/meta"
+    return keys.meta_name(formation)
 
 
 class RunWriter:
