@@ -17,7 +17,8 @@ from swarm import config as cfg
 from swarm.net.bounds import EPOCH_FUTURE, Bounds, epoch_problem
 from swarm.net.messages import MAX_PAYLOAD, State, WireError, decode_start, decode_state, encode
 from swarm.net.sequence import CONTEST_HOLD, RESYNC, SequenceGuard
-from swarm.node.role import FAULT, FollowerRole, LeaderRole
+from swarm.net.status import FAULT
+from swarm.node.role import FollowerRole, LeaderRole
 from swarm.record.admission import Names, Seen, Throttle
 from swarm.record.recorder import RecordStats, _Sink
 from swarm.record.writer import RunWriter
@@ -398,3 +399,15 @@ def test_a_forged_pose_the_leader_cannot_reach_is_refused_and_never_followed():
         assert box.newest.state.x != 5.0
         pose = kstep(pose, 0.6, 0.0, DT, config.d)
     assert "pose" in box.last_reject and box.rejected == 8
+
+
+def test_one_rule_says_which_statuses_brake():
+    from swarm.net import status
+
+    assert status.parse("stale:r1") == ("stale", "r1") and status.parse("ok") == ("ok", None)
+    for s in ("waiting", "stale:r1", "lost:r2", "contested:r1", "fault"):
+        assert status.brakes(s)
+    assert not any(status.brakes(s) for s in ("ok", "near-singular"))
+    assert not status.is_episode("waiting") and status.is_episode("contested:r1")
+    with pytest.raises(ValueError):
+        status.for_leader("ok", "r1")

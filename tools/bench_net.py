@@ -92,6 +92,7 @@ from rich.table import Table
 from swarm import config as cfg
 from swarm.net.messages import State, encode
 from swarm.net.session import free_port, zenoh_config
+from swarm.net.status import brakes
 from swarm.node.launch import launch
 from swarm.record.reader import read_run
 from swarm.sim.engine import simulate
@@ -585,7 +586,7 @@ def part_impaired(out: Path, cfgdir: Path) -> None:
             last = tel[-1]["links"]["r1"]
             ages = np.array([m["links"]["r1"]["age"] for m in tel
                              if m["links"]["r1"]["age"] is not None])
-            stale = sum(1 for m in tel if m["status"].startswith(("stale", "lost", "waiting")))
+            stale = sum(1 for m in tel if brakes(m["status"]))
             impaired_stats[label] = (
                 last["dropped"] / max(1, last["received"]), float(np.median(ages)), stale,
                 len(tel))

@@ -32,6 +32,7 @@ from matplotlib.colors import TwoSlopeNorm  # noqa: E402
 
 from swarm import config as cfg  # noqa: E402
 from swarm.net.messages import Telemetry  # noqa: E402
+from swarm.net.status import is_episode  # noqa: E402
 from swarm.sim.engine import simulate  # noqa: E402
 from swarm.sim.formations import triangle_strip  # noqa: E402
 from swarm.sim.metrics import tail_mask, trace_document  # noqa: E402
@@ -118,7 +119,7 @@ def study_run(config: cfg.Config) -> dict[str, Any]:
             "initial": float(np.max(np.abs(lt.errors[0, cols]))),
             "bearing_rms": lm["rms_tail"][1] if lt.scheme == "l-phi" else None,
             "settle": lm["settle_time"],
-            "braking": sum(s.startswith(("stale", "lost")) for s in st),
+            "braking": sum(is_episode(s) for s in st),
             "waiting": sum(s == "waiting" for s in st),
             "near_singular": sum(s == "near-singular" for s in st),
             "saturated": int(np.sum(lt.saturated)),

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from swarm.analysis.consistency import FilterConsistency
+from swarm.net.status import is_episode
 
 MAX_BINS = 1_000_000  # loss-over-time bins; a longer span (hostile times) gets wider bins
 
@@ -86,16 +87,13 @@ class FollowerReport:
         }
 
 
-BRAKING = ("stale:", "lost:", "contested:")  # statuses of a follower braking for its data
-
-
 def _episodes(t: np.ndarray, codes: np.ndarray, names: list[str],
               dt: float) -> list[tuple[float, float, str]]:
     """``(start, end, status)`` of each run of ticks whose status (``names[codes]``) is
     ``stale:...``, ``lost:...``, ``contested:...`` or ``fault`` (braking); times in s."""
     if not len(t):
         return []
-    bad = np.array([s.startswith(BRAKING) or s == "fault" for s in names], dtype=bool)[codes]
+    bad = np.array([is_episode(s) for s in names], dtype=bool)[codes]
     edge = np.diff(bad.astype(np.int8), prepend=0, append=0)
     starts, ends = np.flatnonzero(edge == 1), np.flatnonzero(edge == -1)
     out = []

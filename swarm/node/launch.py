@@ -41,6 +41,7 @@ from swarm.net import keys
 from swarm.net.messages import Start, Telemetry, WireError, decode_telemetry, encode
 from swarm.net.secrets import write_secrets
 from swarm.net.session import StopFlag, free_port, open_session, zenoh_config
+from swarm.net.status import brakes
 from swarm.node import outcome
 from swarm.node.outcome import Outcome
 
@@ -100,7 +101,7 @@ def _status_table(config: cfg.Config, board: Board, children: list[Child]) -> Ta
             table.add_row(r.id, "waiting" if code is None else ended, *[""] * 7)
             continue
         status = ended if code is not None else "leader" if r.follow is None else tel.status
-        if code is None and tel.status.startswith(("stale", "lost", "fault")):
+        if code is None and brakes(tel.status):
             status = f"[yellow]{tel.status}[/]"
         loop = (f"{tel.loop_hz:.1f}", str(tel.missed))
         if r.follow is None:

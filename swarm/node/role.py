@@ -26,13 +26,11 @@ from swarm.control.factory import build_follower
 from swarm.control.follower import Command, LeaderView, LLFollower
 from swarm.estimation.prediction import predict_pose
 from swarm.model.unicycle import Pose
+from swarm.net import status
 from swarm.net.bounds import Bounds
 from swarm.net.impairment import Impairment, link_rng
 from swarm.net.inbox import LeaderInbox
 from swarm.net.messages import Telemetry
-
-WAITING = "waiting"
-FAULT = "fault"
 
 
 class Decision(NamedTuple):
@@ -72,7 +70,7 @@ class _Braking:
         """A failed tick: count it, keep ``why``, brake."""
         self.faults += 1
         self.last_fault = why[:200]
-        return self.braked(FAULT)
+        return self.braked(status.FAULT)
 
 
 class LeaderRole(_Braking):
@@ -126,13 +124,13 @@ class FollowerRole(_Braking):
         for box in self.inboxes:
             newest = box.pull(t)
             if box.alive is False:
-                trouble = trouble or f"lost:{box.leader}"
+                trouble = trouble or status.for_leader(status.LOST, box.leader)
             elif box.contested(t):
-                trouble = trouble or f"contested:{box.leader}"
+                trouble = trouble or status.for_leader(status.CONTESTED, box.leader)
             elif newest is None:
-                trouble = trouble or WAITING
+                trouble = trouble or status.WAITING
             elif t - newest.state.t > link.stale_after:
-                trouble = trouble or f"stale:{box.leader}"
+                trouble = trouble or status.for_leader(status.STALE, box.leader)
             if newest is not None:
                 s = newest.state
                 pose = Pose(s.x, s.y, s.theta)
