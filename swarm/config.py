@@ -299,6 +299,32 @@ def load_config(path: str | Path) -> Config:
     return parse_config(text, str(path))
 
 
+def dumps(cfg: Config) -> str:
+    """TOML text of ``cfg`` (``tomli-w``) that :func:`parse_config` reads back into ``cfg``.
+
+    Unset optional tables are left out; each robot is a ``[[robots]]`` table with its own
+    ``[robots.<table>]`` sub-tables, as configs are written by hand.
+    """
+    import tomli_w
+
+    def drop_none(obj: Any) -> Any:
+        if isinstance(obj, dict):
+            return {k: drop_none(v) for k, v in obj.items() if v is not None}
+        if isinstance(obj, list):
+            return [drop_none(v) for v in obj]
+        return obj
+
+    data = drop_none(msgspec.to_builtins(cfg))
+    robots = data.pop("robots")
+    parts = [tomli_w.dumps(data)]
+    for robot in robots:
+        body = tomli_w.dumps(robot)
+        # tomli-w writes a robot's sub-tables as [leader], [link.burst]: nest them in robots.
+        body = re.sub(r"^\[(?!\[)", "[robots.", body, flags=re.M)
+        parts.append("[[robots]]\n" + body)
+    return "\n".join(parts)
+
+
 def parse_config(text: str, source: str) -> Config:
     """Validate TOML ``text``; ``source`` names it in errors. Raises :class:`ConfigError`."""
     try:

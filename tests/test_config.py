@@ -31,6 +31,7 @@ from swarm.config import (
 )
 from swarm.model.expr import ExprError
 from swarm.model.profile import LeaderProfile
+from tests.conftest import ROOT
 
 EXAMPLE = Path(__file__).parents[1] / "../shared/contracts/exp1.example.toml"
 
@@ -348,3 +349,15 @@ def test_misspelt_tag_names_the_stray_key(old, new, stray):
     msg = str(exc.value)
     assert msg.startswith("typo.toml: robots[1].") and "missing required key" in msg
     assert f"`{stray}`" in msg
+
+
+def test_dumps_round_trips_every_shipped_config_and_a_generated_formation() -> None:
+    from swarm.config import dumps, parse_config
+    from swarm.sim.formations import triangle_strip
+
+    configs = [load_config(p) for p in sorted((ROOT / "configs").rglob("*.toml"))]
+    configs.append(triangle_strip(9))
+    for c in configs:
+        text = dumps(c)
+        assert parse_config(text, "dumped") == c, c.name
+        assert "[[robots]]" in text and "None" not in text

@@ -112,58 +112,10 @@ CLK_TCK = os.sysconf("SC_CLK_TCK")
 console = Console(width=None if sys.stdout.isatty() else 150)
 
 
-# ---- configs as TOML text ------------------------------------------------------------------
-
-
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise TypeError(f"no TOML for {v!r}")
-
-
-def _toml_table(header: str, d: dict, lines: list[str]) -> None:
-    lines.append(header)
-    subs = []
-    for k, v in d.items():
-        if v is None:
-            continue
-        if isinstance(v, dict):
-            subs.append((k, v))
-        else:
-            lines.append(f"{k} = {_toml_value(v)}")
-    for k, v in subs:
-        _toml_table(f"[{header.strip('[]')}.{k}]", v, lines)
-
-
 def config_toml(config: cfg.Config) -> str:
-    """TOML text of ``config``; checked to parse back into the same config."""
-    b = msgspec.to_builtins(config)
-    lines = [f"{k} = {_toml_value(v)}" for k, v in b.items() if k != "robots" and v is not None]
-    for r in b["robots"]:
-        lines += ["", "[[robots]]"]
-        subs = []
-        for k, v in r.items():
-            if v is None:
-                continue
-            if isinstance(v, dict):
-                subs.append((k, v))
-            else:
-                lines.append(f"{k} = {_toml_value(v)}")
-        for k, v in subs:
-            _toml_table(f"[robots.{k}]", v, lines)
-    text = "\n".join(lines) + "\n"
-    back = cfg.parse_config(text, "<bench_net>")
-    if back != config:
+    """TOML text of ``config`` (:func:`swarm.config.dumps`), checked to parse back into it."""
+    text = cfg.dumps(config)
+    if cfg.parse_config(text, "<bench_net>") != config:
         raise RuntimeError("config did not survive the TOML round trip")
     return text
 
