@@ -30,10 +30,11 @@ from mcap.reader import make_reader
 from mcap.writer import Writer
 
 from swarm.net import keys
+from swarm.net.keys import events_topic
 from swarm.net.messages import LinkStats, State, Telemetry, encode
 from swarm.net.session import StopFlag, free_port, open_session, zenoh_config
 from swarm.record import schemas
-from swarm.record.recorder import events_topic, record
+from swarm.record.recorder import record
 from swarm.record.writer import RunWriter
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -94,17 +94,14 @@ class LeaderInbox:
             jump = None if self.bounds is None or last is None else \
                 self.bounds.continuity(last, msg)
             with self._lock:
-                if not self._guard.admit(msg.seq, msg.t, hash(msg), jump is None):
-                    if jump is not None:
-                        self.rejected += 1
-                        self.last_reject = jump[:REASON_MAX]
-                        return
-                    self.rejected += 1
-                    self.last_reject = f"sequence {msg.seq} at t = {msg.t:.3f} s does not follow"
-                    return
-                self.received += 1
-                generation = self._guard.generation
-                self._last_state = msg
+                admitted = self._guard.admit(msg.seq, msg.t, hash(msg), jump is None)
+                if admitted:
+                    self.received += 1
+                    generation = self._guard.generation
+                    self._last_state = msg
+            if not admitted:
+                self._refuse(jump or f"sequence {msg.seq} at t = {msg.t:.3f} s does not follow")
+                return
             self.impairment.offer(Received(msg, now, generation), now)
         except Exception as exc:  # noqa: BLE001 - a callback that raises would kill nothing
             # but lose the sample silently; count it like any other refusal.
@@ -113,7 +110,8 @@ class LeaderInbox:
     def offer_state(self, msg: State, now: float) -> None:
         """Hand over an already validated state (the in-process simulator's path)."""
         with self._lock:
-            if not self._guard.admit(msg.seq, msg.t, hash(msg)):
+            # No digest: the simulator's states are never copied or forged.
+            if not self._guard.admit(msg.seq, msg.t):
                 self.rejected += 1
                 return
             self.received += 1

@@ -3,11 +3,10 @@ verdict that ``swarm launch`` writes (``processes.json``), prints (the final tab
 (the exit code).
 
 A run is *as asked* when it was not interrupted, did not diverge, and every robot kept its
-control rate as the analysis judges it (:mod:`swarm.analysis.loops`: at most 1 % of its tick
-slots missed, a mean rate within 1 % of the asked one). The loop statistics come from the
-robots' own telemetry (every robot publishes ``seq``, ``loop_hz``, ``missed`` and ``faults``
-each tick): the analysis's ``doc["loops"]`` (from the recording) where it has them, else the
-last telemetry the launcher received.
+control rate as the analysis judges it (:func:`swarm.analysis.loops.kept_rate`). The loop
+statistics come from the robots' own telemetry (every robot publishes ``seq``, ``loop_hz``,
+``missed`` and ``faults`` each tick): the analysis's ``doc["loops"]`` (from the recording)
+where it has them, else the last telemetry the launcher received.
 """
 
 from __future__ import annotations

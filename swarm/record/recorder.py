@@ -44,16 +44,6 @@ LIVELINESS_PER_S = 5  # liveliness events per robot per second; more are counted
 _DATA, _ALIVE, _GONE = 0, 1, 2
 
 
-def events_topic(formation: str) -> str:
-    """``swarm/<formation>/events``: the recorder's own event channel."""
-    return keys.events_topic(formation)
-
-
-def alive_glob(formation: str) -> str:
-    """``swarm/<formation>/*/alive``: every robot's liveliness token."""
-    return keys.alive_glob(formation)
-
-
 @dataclass
 class RecordStats:
     """What :func:`record` wrote.
@@ -144,7 +134,7 @@ class _Sink:
         self.formation = formation
         self.epoch_ns = int(epoch_ns)
         self.stats = stats
-        self.events = events_topic(formation)
+        self.events = keys.events_topic(formation)
         self._last_log = 0
         self._warned = -PERIOD_NS
 
@@ -330,7 +320,7 @@ def record(
         sub = session.declare_subscriber(keys.formation_glob(formation), inbox.on_sample)
         try:
             live = session.liveliness().declare_subscriber(
-                alive_glob(formation), inbox.on_liveliness, history=True,
+                keys.alive_glob(formation), inbox.on_liveliness, history=True,
             )
             # Declared once subscribed: whoever waits for the recorder may start the run.
             token = session.liveliness().declare_token(keys.recorder_alive_key(formation))

@@ -42,11 +42,6 @@ _COMPRESSION = {
 }
 
 
-def meta_name(formation: str) -> str:
-    """Name of the run's metadata record: ``swarm/<formation>/meta``."""
-    return keys.meta_name(formation)
-
-
 class RunWriter:
     """Writes one run's MCAP file.
 
@@ -172,7 +167,7 @@ class RunWriter:
             data["epoch_ns"] = str(int(epoch_ns))
         if config_text is not None:
             data["config"] = config_text
-        self.add_metadata(meta_name(formation), data)
+        self.add_metadata(keys.meta_name(formation), data)
 
     # -- durability -------------------------------------------------------------------------
 
