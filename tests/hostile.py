@@ -18,7 +18,7 @@ from collections.abc import Iterator
 import msgspec
 import numpy as np
 
-from swarm.net.messages import LinkStats, Start, State, Telemetry, encode
+from swarm.wire.messages import LinkStats, Start, State, Telemetry, encode
 
 EXTREMES = [1e308, -1e308, 1e12, -1e12, 1e9 + 1, math.nan, math.inf, -math.inf, 5e-324, -0.0,
             2**63 - 1, 2**63, 2**64 - 1, -1, -(2**63)]

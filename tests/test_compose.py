@@ -15,7 +15,7 @@ import pytest
 import yaml
 
 from swarm import config as cfg
-from swarm.cli import _parser
+from swarm.cli import parser as _parser
 from swarm.net.session import free_port
 from swarm.record.reader import read_run
 from tests.conftest import ROOT

@@ -16,15 +16,15 @@ from hypothesis import Phase, assume, given, settings
 from hypothesis import strategies as st
 from scipy.linalg import expm
 
-from swarm.control.follower import LeaderView, Limits, LLFollower, LPhiFollower
+from swarm.agent.follower import LeaderView, Limits, LLFollower, LPhiFollower
 from swarm.control.iol import IOL, invert_l_phi
-from swarm.control.linearized import Linearized, feedforward, linearization
+from swarm.control.linearized import Linearized
 from swarm.control.ll import LL, NEAR_SINGULAR, OK, LeaderLink
 from swarm.control.lqr import LQR, _hewer, clqr, dlqr, zoh
-from swarm.control.relative import Relative, Target
 from swarm.control.saturation import saturate
 from swarm.model.angles import wrap
 from swarm.model.geometry import l_phi, l_phi_rates, place_follower, theta12
+from swarm.model.pair import Relative, Target, feedforward, linearization
 from swarm.model.unicycle import Pose, step
 
 SETTINGS = settings(max_examples=100, deadline=None)
@@ -562,7 +562,7 @@ def test_ll_follower_is_frame_and_permutation_invariant(pa, pb, pf, va, wa, vb, 
 
 def test_a_noise_free_range_is_the_truth_below_the_noisy_floor():
     """Issue 8: the 5 cm floor of noisy ranges once also bent exact ones (wrong error)."""
-    from swarm.control.follower import MIN_RANGE
+    from swarm.agent.follower import MIN_RANGE
 
     leader = LeaderView(Pose(0.0, 0.0, 0.0), 0.0, 0.0)
     own = Pose(-0.02, 0.0, 0.0)  # 2 cm behind, inside the noisy floor

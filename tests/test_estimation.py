@@ -17,15 +17,14 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from swarm.control.follower import LeaderView, LPhiFollower
+from swarm.agent.follower import LeaderView, LPhiFollower
 from swarm.control.iol import IOL
-from swarm.control.linearized import feedforward, linearization
-from swarm.control.relative import Relative, Target
 from swarm.estimation.ekf import EKF, propagate
 from swarm.estimation.luenberger import Luenberger
 from swarm.estimation.prediction import predict_pose
 from swarm.model.angles import wrap
 from swarm.model.geometry import l_phi, l_phi_rates, place_follower, theta12
+from swarm.model.pair import Relative, Target, feedforward, linearization
 from swarm.model.unicycle import Pose, step
 
 angles = st.floats(-math.pi, math.pi, allow_nan=False)
@@ -395,8 +394,8 @@ def test_ekf_innovation_is_consistent_on_exp3_and_reaches_telemetry():
     # NIS = y^2 / S of a consistent filter is chi-square(1): mean 1, 5 % above 3.84. An EKF
     # whose R or P were off by a factor of two would be far outside these bands.
     from swarm import config as cfg
-    from swarm.net.messages import Telemetry
     from swarm.sim.engine import simulate
+    from swarm.wire.messages import Telemetry
     from tests.conftest import ROOT
 
     tel: list[Telemetry] = []

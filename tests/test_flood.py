@@ -13,8 +13,8 @@ import pytest
 from mcap.reader import make_reader
 
 from swarm.net import keys
-from swarm.net.messages import Start, encode
 from swarm.net.session import free_port, open_session, zenoh_config
+from swarm.wire.messages import Start, encode
 from tests.test_hostile_live import Procs, _wait_alive
 from tests.test_node_inprocess import PAIR
 

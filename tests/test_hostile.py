@@ -14,14 +14,14 @@ import pytest
 from mcap.reader import make_reader
 
 from swarm import config as cfg
-from swarm.net.bounds import EPOCH_FUTURE, Bounds, epoch_problem
-from swarm.net.messages import MAX_PAYLOAD, State, WireError, decode_start, decode_state, encode
-from swarm.net.sequence import CONTEST_HOLD, RESYNC, SequenceGuard
-from swarm.net.status import FAULT
-from swarm.node.role import FollowerRole, LeaderRole
+from swarm.agent.role import FollowerRole, LeaderRole
 from swarm.record.admission import Names, Seen, Throttle
 from swarm.record.recorder import RecordStats, _Sink
 from swarm.record.writer import RunWriter
+from swarm.wire.bounds import EPOCH_FUTURE, Bounds, epoch_problem
+from swarm.wire.messages import MAX_PAYLOAD, State, WireError, decode_start, decode_state, encode
+from swarm.wire.sequence import CONTEST_HOLD, RESYNC, SequenceGuard
+from swarm.wire.status import FAULT
 from tests.hostile import start_payloads, state_payloads, telemetry_payloads
 from tests.test_node_inprocess import PAIR
 
@@ -239,7 +239,7 @@ def test_recorder_admits_each_real_message_once_and_survives_10000_hostile_ones(
     stats = RecordStats(str(out))
     rng = np.random.default_rng(5)
     epoch_ns = 1_700_000_000 * 10**9
-    from swarm.node.role import telemetry as make_telemetry
+    from swarm.agent.role import telemetry as make_telemetry
 
     with RunWriter(out, fsync=False) as w:
         sink = _Sink(w, "pair", epoch_ns, stats, config_text)
@@ -334,7 +334,7 @@ def test_no_message_locks_the_recorder_out_of_the_real_ones(tmp_path, with_confi
     # The review's attacks on the recorder's one-copy rule: a forged state before the start
     # (t = 1e7, seq = 1e9), then one with seq = 2^63 - 1 at a plausible stamp, then another
     # message under a real sequence number. Every real state must still be recorded.
-    from swarm.net.messages import Start
+    from swarm.wire.messages import Start
 
     out = tmp_path / "run.mcap"
     stats = RecordStats(str(out))
@@ -402,7 +402,7 @@ def test_a_forged_pose_the_leader_cannot_reach_is_refused_and_never_followed():
 
 
 def test_one_rule_says_which_statuses_brake():
-    from swarm.net import status
+    from swarm.wire import status
 
     assert status.parse("stale:r1") == ("stale", "r1") and status.parse("ok") == ("ok", None)
     for s in ("waiting", "stale:r1", "lost:r2", "contested:r1", "fault"):

@@ -18,8 +18,8 @@ import pytest
 import zenoh
 
 from swarm.net import keys
-from swarm.net.messages import Start, State, encode
 from swarm.net.session import free_port, open_session, zenoh_config
+from swarm.wire.messages import Start, State, encode
 from tests.conftest import ROOT, run_swarm
 from tests.hostile import start_payloads, state_payloads, telemetry_payloads
 from tests.test_hostile import _pair, role_pose
@@ -98,7 +98,7 @@ def test_10000_hostile_payloads_kill_nothing_and_the_formation_holds(tmp_path):
             # -- while they run: 3,750 on the leader's state key, 3,750 on the follower's
             # telemetry key, in bursts over the first 6 s ------------------------------------
             config = _pair()
-            from swarm.node.role import FollowerRole, telemetry
+            from swarm.agent.role import FollowerRole, telemetry
 
             role = FollowerRole(config, config.robot("r2"), None)
             tel = telemetry("pair", "r2", 0, 0.0, role.tick(0.0, role_pose(0)), role.inboxes,

@@ -1,4 +1,4 @@
-"""Link impairment (swarm.net.impairment): loss models, delay distribution, determinism, threads.
+"""Link impairment (swarm.wire.impairment): loss models, delay distribution, determinism, threads.
 
 Every statistical test is seeded (so deterministic) and compares against a bound derived from
 the model (binomial / Markov-chain standard errors, KS tests), so a wrong model fails.
@@ -17,7 +17,7 @@ from scipy import stats
 
 from swarm.config import GilbertElliott as GEConfig
 from swarm.config import Link
-from swarm.net.impairment import (
+from swarm.wire.impairment import (
     Bernoulli,
     GilbertElliott,
     Impairment,

@@ -11,8 +11,8 @@ import time
 import pytest
 
 from swarm import config as cfg
-from swarm.net.messages import LinkStats, State, Telemetry, encode
 from swarm.net.session import free_port, open_session, zenoh_config
+from swarm.wire.messages import LinkStats, State, Telemetry, encode
 from tests.conftest import ROOT
 
 websockets_client = pytest.importorskip("websockets.sync.client")

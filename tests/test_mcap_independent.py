@@ -31,11 +31,11 @@ from mcap.writer import Writer
 
 from swarm.net import keys
 from swarm.net.keys import events_topic
-from swarm.net.messages import LinkStats, State, Telemetry, encode
 from swarm.net.session import StopFlag, free_port, open_session, zenoh_config
 from swarm.record import schemas
 from swarm.record.recorder import record
 from swarm.record.writer import RunWriter
+from swarm.wire.messages import LinkStats, State, Telemetry, encode
 
 ROOT = Path(__file__).resolve().parents[1]
 MCAPCHECK = ROOT / "tools" / "mcapcheck"

@@ -13,10 +13,10 @@ import pytest
 
 from swarm import config as cfg
 from swarm.net import keys
-from swarm.net.messages import State, Telemetry, decode_telemetry, encode
 from swarm.net.session import StopFlag, free_port, open_session, zenoh_config
 from swarm.node.clock import RunClock
 from swarm.node.robot import RobotNode
+from swarm.wire.messages import State, Telemetry, decode_telemetry, encode
 from tests.conftest import ROOT
 
 PAIR = """

@@ -24,12 +24,12 @@ from mcap.writer import Writer
 
 from swarm.net import keys
 from swarm.net.keys import events_topic
-from swarm.net.messages import LinkStats, Start, State, Telemetry, encode
 from swarm.net.session import StopFlag, free_port, open_session, zenoh_config
 from swarm.record import schemas
 from swarm.record.reader import read_run
 from swarm.record.recorder import record
 from swarm.record.writer import RunWriter
+from swarm.wire.messages import LinkStats, Start, State, Telemetry, encode
 
 ROOT = Path(__file__).resolve().parents[1]
 F = "rec"
@@ -415,7 +415,7 @@ def test_cli_records_until_sigterm_and_closes_the_file(tmp_path):
     with open_session(zenoh_config("router", listen=[ep])) as _router, \
             open_session(zenoh_config("client", connect=[ep])) as pub:
         proc = subprocess.Popen(
-            [sys.executable, "-m", "swarm.record.cli", "--formation", F, "--connect", ep,
+            [sys.executable, "-m", "swarm", "record", "--formation", F, "--connect", ep,
              "--out", str(out), "--config", str(cfg)],
             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )
@@ -445,7 +445,10 @@ def test_cli_records_until_sigterm_and_closes_the_file(tmp_path):
 
 
 def test_cli_bad_usage_exits_2(tmp_path):
-    from swarm.record.cli import main
+    from swarm.cli import main as swarm
+
+    def main(argv):
+        return swarm(["record", *argv])
 
     with pytest.raises(SystemExit) as exc:
         main(["--formation", F])  # --out missing

@@ -26,9 +26,9 @@ import pytest
 import zenoh
 
 from swarm.net import keys
-from swarm.net.messages import Start, State, decode_start, encode
 from swarm.net.session import ZenohConfigError, free_port, zenoh_config
 from swarm.record.reader import read_run
+from swarm.wire.messages import Start, State, decode_start, encode
 from tests.conftest import ROOT
 
 TRIO = """

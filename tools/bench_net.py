@@ -90,14 +90,14 @@ from rich.console import Console
 from rich.table import Table
 
 from swarm import config as cfg
-from swarm.net.messages import State, encode
 from swarm.net.session import free_port, zenoh_config
-from swarm.net.status import brakes
 from swarm.node.launch import launch
 from swarm.record.reader import read_run
 from swarm.sim.engine import simulate
 from swarm.sim.formations import triangle_strip
 from swarm.sim.metrics import trace_document
+from swarm.wire.messages import State, encode
+from swarm.wire.status import brakes
 
 ROOT = Path(__file__).resolve().parents[1]
 RATE = 100.0

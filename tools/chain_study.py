@@ -31,12 +31,12 @@ from _stages import Stages  # noqa: E402  (tools/, the script's own directory)
 from matplotlib.colors import TwoSlopeNorm  # noqa: E402
 
 from swarm import config as cfg  # noqa: E402
-from swarm.net.messages import Telemetry  # noqa: E402
-from swarm.net.status import is_episode  # noqa: E402
 from swarm.sim.engine import simulate  # noqa: E402
 from swarm.sim.formations import triangle_strip  # noqa: E402
 from swarm.sim.metrics import tail_mask, trace_document  # noqa: E402
 from swarm.sim.sweep import run_many  # noqa: E402
+from swarm.wire.messages import Telemetry  # noqa: E402
+from swarm.wire.status import is_episode  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"

@@ -1,7 +1,7 @@
 """What the data path did to each follower: delays, losses, staleness, saturation.
 
 Computed from a recording's follower telemetry (:class:`swarm.record.columns.TelemetryLog`:
-the follower's :class:`swarm.net.messages.Telemetry` as arrays) and the leaders' recorded
+the follower's :class:`swarm.wire.messages.Telemetry` as arrays) and the leaders' recorded
 states:
 
 - **delivery delay** of leader samples: the age (tick time minus stamp) of each sample at the
@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from swarm.analysis.consistency import FilterConsistency
-from swarm.net.status import is_episode
+from swarm.wire.status import is_episode
 
 MAX_BINS = 1_000_000  # loss-over-time bins; a longer span (hostile times) gets wider bins
 

@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import math
 
-from swarm.control.relative import Relative, Target
 from swarm.model.angles import wrap
+from swarm.model.pair import Relative, Target
 
 
 def invert_l_phi(rel: Relative, ldot: float, phidot: float, d: float) -> tuple[float, float]:

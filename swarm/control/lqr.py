@@ -29,8 +29,7 @@ import math
 
 import numpy as np
 
-from swarm.control.linearized import errors, feedforward, linearization
-from swarm.control.relative import Relative, Target
+from swarm.model.pair import Relative, Target, errors, feedforward, linearization
 
 
 def zoh(w1: float, ld: float, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:

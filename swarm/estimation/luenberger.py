@@ -20,8 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarm.control.linearized import feedforward, linearization
-from swarm.control.relative import Relative, Target
+from swarm.model.pair import Relative, Target, feedforward, linearization
 
 
 class Luenberger:

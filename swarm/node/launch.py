@@ -38,12 +38,12 @@ from rich.table import Table
 
 from swarm import config as cfg
 from swarm.net import keys
-from swarm.net.messages import Start, Telemetry, WireError, decode_telemetry, encode
 from swarm.net.secrets import write_secrets
 from swarm.net.session import StopFlag, free_port, open_session, zenoh_config
-from swarm.net.status import brakes
 from swarm.node import outcome
 from swarm.node.outcome import Outcome
+from swarm.wire.messages import Start, Telemetry, WireError, decode_telemetry, encode
+from swarm.wire.status import brakes
 
 SECURITY = {"insecure": "none (insecure)", "auth": "user/password + access control",
             "tls": "mutual TLS + access control"}
@@ -357,7 +357,7 @@ def _summarize(config, config_path: Path, out: Path, board: Board, loops: dict, 
     """Analyse the recording like ``swarm analyze --out``, add what only the launcher knows
     (an interruption), print the final table and return the verdict."""
     from swarm.analysis.analyze import AnalysisError, analyze, write_outputs
-    from swarm.sim.run import print_summary
+    from swarm.analysis.summary import print_summary
 
     mcap = out / "run.mcap"
     try:

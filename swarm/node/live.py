@@ -23,9 +23,9 @@ import zenoh
 
 from swarm import config as cfg
 from swarm.net import keys
-from swarm.net.messages import WireError, decode_state, decode_telemetry
 from swarm.record import schemas
 from swarm.record.foxglove import FoxgloveTap
+from swarm.wire.messages import WireError, decode_state, decode_telemetry
 
 TELEMETRY_PERIOD = 0.1  # s between relayed telemetry messages of one robot
 

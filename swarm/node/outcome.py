@@ -22,7 +22,7 @@ from rich.table import Table
 
 from swarm import config as cfg
 from swarm.analysis.loops import kept_rate
-from swarm.net.messages import Telemetry
+from swarm.wire.messages import Telemetry
 
 
 @dataclass

@@ -4,8 +4,8 @@ Each tick at run time ``t`` (``k / rate`` on the shared epoch, monotonic clock):
 
 1. integrate the robot's own model over the time since the last tick with the inputs held
    (exact zero-order hold, :func:`swarm.model.unicycle.step`);
-2. decide the inputs: :meth:`swarm.node.role.LeaderRole.tick` (profile of ``t``) or
-   :meth:`swarm.node.role.FollowerRole.tick` (newest leader data, predicted to ``t``, into
+2. decide the inputs: :meth:`swarm.agent.role.LeaderRole.tick` (profile of ``t``) or
+   :meth:`swarm.agent.role.FollowerRole.tick` (newest leader data, predicted to ``t``, into
    the follower's brain; braking when the data is stale or the leader is gone), the same
    code the simulator runs;
 3. publish the state and the telemetry (a leader's: its loop statistics and faults).
@@ -14,9 +14,9 @@ Ticks that start more than one period late are skipped and counted as missed dea
 model is still integrated over the real elapsed time, so the physics stays in real time.
 
 Nothing a message carries stops the loop: the start signal is taken only with an epoch near
-this machine's clock (:func:`swarm.net.bounds.epoch_problem`), a tick that fails or decides
+this machine's clock (:func:`swarm.wire.bounds.epoch_problem`), a tick that fails or decides
 inputs that are not finite brakes the robot and is counted as a fault
-(:mod:`swarm.node.role`), and a publication that fails is counted and skipped.
+(:mod:`swarm.agent.role`), and a publication that fails is counted and skipped.
 """
 
 from __future__ import annotations
@@ -29,13 +29,13 @@ from dataclasses import dataclass
 import zenoh
 
 from swarm import config as cfg
+from swarm.agent.role import FollowerRole, LeaderRole, telemetry
 from swarm.model.unicycle import Pose, step
 from swarm.net import keys
-from swarm.net.bounds import epoch_problem
-from swarm.net.messages import State, WireError, decode_start, encode
 from swarm.net.session import StopFlag
 from swarm.node.clock import RunClock
-from swarm.node.role import FollowerRole, LeaderRole, telemetry
+from swarm.wire.bounds import epoch_problem
+from swarm.wire.messages import State, WireError, decode_start, encode
 
 
 @dataclass

@@ -45,7 +45,7 @@ class RobotStates:
 
 @dataclass
 class LinkLog:
-    """One leader's link statistics as a follower reported them (swarm.net.messages.LinkStats).
+    """One leader's link statistics as a follower reported them (swarm.wire.messages.LinkStats).
 
     ``rows``: indices into the follower's :class:`TelemetryLog` of the messages that carried
     this link (ascending); the other arrays are aligned with ``rows``. ``age``, ``latency`` (s)

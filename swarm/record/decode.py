@@ -11,7 +11,7 @@ arithmetic and plots downstream), wrong types (a string where a number goes), ov
 strings and dicts. :func:`decode` returns ``None`` for anything refused;
 the reader counts it as undecodable.
 
-Unlike the wire types (:mod:`swarm.net.messages`) unknown fields are ignored, so recordings of a
+Unlike the wire types (:mod:`swarm.wire.messages`) unknown fields are ignored, so recordings of a
 newer version still read.
 """
 
@@ -37,7 +37,7 @@ Pair = tuple[Real, Real]
 
 
 class RState(msgspec.Struct, frozen=True):
-    """A recorded :class:`swarm.net.messages.State` (s, m, rad, m/s, rad/s)."""
+    """A recorded :class:`swarm.wire.messages.State` (s, m, rad, m/s, rad/s)."""
 
     formation: Name
     robot: Name
@@ -51,7 +51,7 @@ class RState(msgspec.Struct, frozen=True):
 
 
 class RLinkStats(msgspec.Struct, frozen=True):
-    """A recorded :class:`swarm.net.messages.LinkStats` (counts; ``age``, ``latency`` in s)."""
+    """A recorded :class:`swarm.wire.messages.LinkStats` (counts; ``age``, ``latency`` in s)."""
 
     received: Seq = 0
     rejected: Seq = 0
@@ -63,7 +63,7 @@ class RLinkStats(msgspec.Struct, frozen=True):
 
 
 class RTelemetry(msgspec.Struct, frozen=True):
-    """The fields of a recorded :class:`swarm.net.messages.Telemetry` the reader keeps."""
+    """The fields of a recorded :class:`swarm.wire.messages.Telemetry` the reader keeps."""
 
     formation: Name
     robot: Name

@@ -28,13 +28,13 @@ import zenoh
 
 from swarm import config as cfg
 from swarm.net import keys
-from swarm.net.bounds import Bounds, epoch_problem
-from swarm.net.messages import WireError, decode_start, decode_state, decode_telemetry
 from swarm.net.session import StopFlag
 from swarm.record import schemas
 from swarm.record.admission import PERIOD_NS, Names, Seen, Throttle
 from swarm.record.foxglove import FoxgloveTap
 from swarm.record.writer import RunWriter
+from swarm.wire.bounds import Bounds, epoch_problem
+from swarm.wire.messages import WireError, decode_start, decode_state, decode_telemetry
 
 log = logging.getLogger("swarm.record")
 
@@ -108,8 +108,8 @@ class _Sink:
     """Decodes queued samples, admits them (:mod:`swarm.record.admission`) and writes them.
 
     Admission: the run's epoch is known (from the start signal or ``epoch_ns``; nothing is
-    recorded before it), the payload's form (:mod:`swarm.net.messages`), its plausibility at
-    its receive time (:class:`swarm.net.bounds.Bounds` of the recorded config, or the default
+    recorded before it), the payload's form (:mod:`swarm.wire.messages`), its plausibility at
+    its receive time (:class:`swarm.wire.bounds.Bounds` of the recorded config, or the default
     bounds without one), one copy per ``(robot, kind, seq)`` (a different message under a kept
     one is a conflict, refused and reported), and robots of the formation only (when the config
     is known).

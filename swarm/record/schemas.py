@@ -21,8 +21,8 @@ from typing import Any, Literal
 
 import msgspec
 
-from swarm.net.messages import State, Telemetry
 from swarm.record.foxglove import SCHEMAS as FOXGLOVE_SCHEMAS
+from swarm.wire.messages import State, Telemetry
 
 DRAFT = "https://json-schema.org/draft/2020-12/schema"
 

@@ -14,11 +14,11 @@ import msgspec
 
 from swarm import config as cfg
 from swarm.net import keys
-from swarm.net.messages import State, Telemetry
 from swarm.record import schemas
 from swarm.record.foxglove import FoxgloveTap
 from swarm.record.writer import RunWriter
 from swarm.sim.engine import Trace, simulate
+from swarm.wire.messages import State, Telemetry
 
 
 def record_simulation(

@@ -2,7 +2,7 @@
 
 Every robot is stepped with the exact zero-order-hold kinematics at the config's control
 rate. Within a tick, robots are visited leaders first (topological order of the follow graph)
-and each runs the same role code as a robot process (:mod:`swarm.node.role`): a leader
+and each runs the same role code as a robot process (:mod:`swarm.agent.role`): a leader
 evaluates its profile; its state, stamped with this tick, goes into the inbox each follower
 keeps for it, which applies the follower's ``[robots.link]`` (latency, jitter, loss) on
 simulated time; a follower takes the newest delivered data (on an ideal link, this tick's),
@@ -21,11 +21,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from swarm import config as cfg
+from swarm.agent.role import FollowerRole, LeaderRole, telemetry
 from swarm.model.angles import wrap
 from swarm.model.geometry import l_phi
 from swarm.model.unicycle import Pose, step
-from swarm.net.messages import State, Telemetry
-from swarm.node.role import FollowerRole, LeaderRole, telemetry
+from swarm.wire.messages import State, Telemetry
 
 
 @dataclass

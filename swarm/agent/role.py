@@ -2,10 +2,10 @@
 the simulator.
 
 A :class:`LeaderRole` evaluates its profile. A :class:`FollowerRole` pulls the newest
-delivered sample of each leader from its inboxes (:class:`swarm.net.inbox.LeaderInbox`, which
+delivered sample of each leader from its inboxes (:class:`swarm.wire.inbox.LeaderInbox`, which
 apply the link's latency, jitter and loss), decides whether the data is usable, predicts each
 leader forward to now (unless the link says ``predict = false``) and calls its brain
-(:mod:`swarm.control.follower`); with no usable data it brakes to a stop within its limits.
+(:mod:`swarm.agent.follower`); with no usable data it brakes to a stop within its limits.
 Nothing here touches the network or a clock: callers pass the run time ``t``.
 
 A tick that fails (an exception anywhere in the law, the estimator or the prediction, or, in
@@ -22,15 +22,15 @@ from typing import NamedTuple
 import numpy as np
 
 from swarm import config as cfg
-from swarm.control.factory import build_follower
-from swarm.control.follower import Command, LeaderView, LLFollower
+from swarm.agent.brain import build_follower
+from swarm.agent.follower import Command, LeaderView, LLFollower
 from swarm.estimation.prediction import predict_pose
 from swarm.model.unicycle import Pose
-from swarm.net import status
-from swarm.net.bounds import Bounds
-from swarm.net.impairment import Impairment, link_rng
-from swarm.net.inbox import LeaderInbox
-from swarm.net.messages import Telemetry
+from swarm.wire import status
+from swarm.wire.bounds import Bounds
+from swarm.wire.impairment import Impairment, link_rng
+from swarm.wire.inbox import LeaderInbox
+from swarm.wire.messages import Telemetry
 
 
 class Decision(NamedTuple):

@@ -12,11 +12,11 @@ from typing import NamedTuple
 import numpy as np
 
 from swarm.control.ll import LL, OK, LeaderLink
-from swarm.control.relative import Relative, Target
 from swarm.control.saturation import saturate
 from swarm.estimation.base import BearingEstimator
 from swarm.model.angles import wrap
 from swarm.model.geometry import l_phi, theta12
+from swarm.model.pair import Relative, Target
 from swarm.model.unicycle import Pose
 
 MIN_RANGE = 0.05  # m: smallest noisy range a follower acts on (see swarm.estimation.ekf)

@@ -12,7 +12,7 @@ longer than :data:`MAX_NAME`, more than :data:`MAX_LINKS` links, a sequence numb
 one that names another formation or robot than its key raises :class:`WireError` with the
 reason; callers count it and drop the sample. Whether a well-formed message is *plausible*
 (its stamp near the receiver's clock, its speeds within the formation's limits, its sequence
-number consistent with its stamp) is :mod:`swarm.net.bounds`' question.
+number consistent with its stamp) is :mod:`swarm.wire.bounds`' question.
 """
 
 from __future__ import annotations
@@ -70,7 +70,7 @@ class Telemetry(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
 
     ``status`` is ``"ok"``, ``"waiting"`` (no leader data yet), ``"stale:<id>"``,
     ``"lost:<id>"`` or ``"contested:<id>"`` (two senders claim the leader's name; see
-    :mod:`swarm.net.sequence`) (braking), ``"fault"`` (the tick failed; braking), or a
+    :mod:`swarm.wire.sequence`) (braking), ``"fault"`` (the tick failed; braking), or a
     control-law status such as ``"near-singular"``. ``faults``: ticks that failed so far (each
     one braked).
     ``innovation`` and ``nis``: the observer's range innovation (m) and normalized innovation
@@ -160,7 +160,7 @@ class Start(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """The start signal of a run: its shared ``epoch`` (Unix time, s).
 
     Only its form is checked here; whether the epoch is near the receiver's wall clock is
-    :func:`swarm.net.bounds.epoch_problem`'s question.
+    :func:`swarm.wire.bounds.epoch_problem`'s question.
     """
 
     formation: Name

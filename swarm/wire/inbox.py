@@ -1,15 +1,15 @@
 """A follower's inbox for one leader: validated, impaired, newest-first leader data.
 
 The Zenoh callback thread only decodes, validates and hands the sample to the link's
-impairment queue (:class:`swarm.net.impairment.Impairment`); the robot's loop pulls what is
+impairment queue (:class:`swarm.wire.impairment.Impairment`); the robot's loop pulls what is
 due each tick. Nothing here sleeps in a Zenoh callback, and nothing here imports Zenoh: the
 simulator feeds the same inbox with :meth:`LeaderInbox.offer_state` on simulated time.
 
 Validation is in three steps, each refusal counted in :attr:`LeaderInbox.rejected` with its
 reason in :attr:`LeaderInbox.last_reject`, never raised: the payload's form
-(:func:`swarm.net.messages.decode_state`), its plausibility at the receiver's run time
-(:class:`swarm.net.bounds.Bounds`), and its place in the leader's stream
-(:class:`swarm.net.sequence.SequenceGuard`, which also recovers a stream that someone else's
+(:func:`swarm.wire.messages.decode_state`), its plausibility at the receiver's run time
+(:class:`swarm.wire.bounds.Bounds`), and its place in the leader's stream
+(:class:`swarm.wire.sequence.SequenceGuard`, which also recovers a stream that someone else's
 sample locked out).
 """
 
@@ -19,10 +19,10 @@ import math
 import threading
 from typing import NamedTuple
 
-from swarm.net.bounds import Bounds
-from swarm.net.impairment import Impairment
-from swarm.net.messages import LinkStats, State, WireError, decode_state
-from swarm.net.sequence import SequenceGuard
+from swarm.wire.bounds import Bounds
+from swarm.wire.impairment import Impairment
+from swarm.wire.messages import LinkStats, State, WireError, decode_state
+from swarm.wire.sequence import SequenceGuard
 
 REASON_MAX = 200  # characters of the last refusal kept for the status display
 

@@ -5,7 +5,7 @@
   sample, for bursty loss.
 
 Both draw only from the :class:`numpy.random.Generator` they are given (see
-:mod:`swarm.net.impairment` for the order of draws per sample).
+:mod:`swarm.wire.impairment` for the order of draws per sample).
 """
 
 from __future__ import annotations

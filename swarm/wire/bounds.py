@@ -1,6 +1,6 @@
 """Plausibility of a well-formed message: what a receiver accepts as physically meaningful.
 
-:mod:`swarm.net.messages` checks a payload's form (schema, finite numbers, sizes). A message
+:mod:`swarm.wire.messages` checks a payload's form (schema, finite numbers, sizes). A message
 can have the right form and still be impossible, and one impossible message used to be
 enough to kill a process or lock a robot out (a stamp of ``-1e308`` s, an epoch a year away).
 This module states the bounds every receiver applies (robots, the recorder, robots waiting for
@@ -12,7 +12,7 @@ Bounds, with ``now`` the receiver's run time (s since the run's epoch, its own c
   to a controller (``stale_after`` is far shorter), and ``FUTURE`` is the clock offset between
   machines that a deployment may have (see docs/security.md);
 - a state's sequence number is at most ``t * rate + SLACK`` (it counts ticks, one per period
-  from ``t = 0``; :mod:`swarm.net.sequence` bounds the jumps between samples);
+  from ``t = 0``; :mod:`swarm.wire.sequence` bounds the jumps between samples);
 - positions within :data:`POSITION` m of the origin; speeds within the robot's own
   ``[robots.limits]`` (a follower publishes its saturated inputs), a leader's within its
   profile's, or within :data:`SPEED` m/s and :data:`TURN` rad/s when the robot has none (no
@@ -34,8 +34,8 @@ import numpy as np
 
 from swarm.model.angles import wrap
 from swarm.model.unicycle import Pose, step
-from swarm.net.messages import State, Telemetry
-from swarm.net.sequence import SLACK
+from swarm.wire.messages import State, Telemetry
+from swarm.wire.sequence import SLACK
 
 if TYPE_CHECKING:
     from swarm.config import Config

@@ -51,7 +51,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
-from swarm.net.loss import Bernoulli, GilbertElliott, LossModel
+from swarm.wire.loss import Bernoulli, GilbertElliott, LossModel
 
 if TYPE_CHECKING:
     from swarm.config import Link

@@ -7,13 +7,13 @@ import math
 import numpy as np
 
 from swarm import config as cfg
-from swarm.control.follower import Limits, LLFollower, LPhiFollower
+from swarm.agent.follower import Limits, LLFollower, LPhiFollower
 from swarm.control.iol import IOL
 from swarm.control.linearized import Linearized
 from swarm.control.ll import LL
 from swarm.control.lqr import LQR
-from swarm.control.relative import Target
 from swarm.estimation.luenberger import Luenberger
+from swarm.model.pair import Target
 
 DEFAULT_CONTROLLER = cfg.IOL()
 

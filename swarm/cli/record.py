@@ -11,27 +11,21 @@ code 0. Bad usage: one-line message, exit 2. The router cannot be reached: exit 
 from __future__ import annotations
 
 import argparse
-import os
 import re
 import sys
 import threading
+from functools import partial
 from pathlib import Path
 
+from swarm.cli.common import fail
+from swarm.net.options import add_zenoh_args, waiting_notice, watch_parent_if_launched
+
 _NAME = re.compile(r"^[A-Za-z0-9_.\-]+$")
-
-
-class _Parser(argparse.ArgumentParser):
-    """argparse with a one-line message and exit code 2 on bad usage."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        sys.stderr.write(f"{self.prog}: error: {message} (see {self.prog} --help)\n")
-        raise SystemExit(2)
+_fail = partial(fail, who="swarm record")
 
 
 def _add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--formation", required=True, help="formation name (swarm/<NAME>/**)")
-    from swarm.node.cli import add_zenoh_args
-
     add_zenoh_args(p)
     p.add_argument("--out", type=Path, required=True, help="output MCAP file")
     p.add_argument(
@@ -59,11 +53,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     _add_arguments(p)
     p.set_defaults(func=run)
     return p
-
-
-def _fail(message: str, code: int = 2) -> int:
-    sys.stderr.write(f"swarm record: error: {message}\n")
-    return code
 
 
 def run(args: argparse.Namespace) -> int:
@@ -96,14 +85,10 @@ def run(args: argparse.Namespace) -> int:
         open_session,
         zenoh_config,
     )
-    from swarm.node.cli import waiting_notice
     from swarm.record.recorder import record
 
     stop = StopFlag()
-    if os.environ.get("SWARM_WATCH_PARENT") == "1":  # started by swarm launch
-        from swarm.node.cli import watch_parent
-
-        threading.Thread(target=watch_parent, args=(stop,), daemon=True).start()
+    watch_parent_if_launched(stop)
     try:
         conf = zenoh_config(mode=args.mode, connect=args.connect, listen=args.listen,
                             config_file=args.zenoh_config, connect_timeout=args.connect_timeout)
@@ -140,13 +125,3 @@ def run(args: argparse.Namespace) -> int:
     )
     return 0
 
-
-def main(argv: list[str] | None = None) -> int:
-    """``swarm record`` as a standalone command."""
-    p = _Parser(prog="swarm record", description=__doc__.splitlines()[0])
-    _add_arguments(p)
-    return run(p.parse_args(argv))
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+from swarm.cli.common import fail
+
 EPILOG = """\
 exit status:
   0  metrics computed, the formation held
@@ -31,15 +33,11 @@ def add_parser(sub) -> None:
     p.add_argument("--config", type=Path,
                    help="formation config (default: the one recorded in the file)")
     p.add_argument("--quiet", action="store_true", help="no progress display")
-    p.set_defaults(func=main)
+    p.set_defaults(func=run)
 
 
-def _fail(message: str, code: int = 1) -> int:
-    sys.stderr.write(f"swarm: error: {message}\n")
-    return code
-
-
-def main(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
+    """Execute ``swarm analyze`` from parsed arguments; returns the exit code."""
     from rich.console import Console
 
     from swarm import config as cfg
@@ -51,19 +49,19 @@ def main(args: argparse.Namespace) -> int:
         try:
             config = cfg.load_config(args.config)
         except cfg.ConfigError as exc:
-            return _fail(str(exc), 2)
+            return fail(str(exc))
     try:
         result = analyze(args.recording, config, out=args.out,
                          progress=not (args.quiet or args.json), console=console,
                          config_name=None if args.config is None else str(args.config))
     except AnalysisError as exc:
-        return _fail(str(exc), exc.code)
+        return fail(str(exc), exc.code)
     for note in result.notes:
         console.print(f"[yellow]note:[/] {note}", soft_wrap=True, highlight=False)
     if args.json:
         sys.stdout.write(json.dumps(result.doc, indent=2) + "\n")
     else:
-        from swarm.sim.run import print_summary
+        from swarm.analysis.summary import print_summary
 
         print_summary(result.doc, Console())
         if args.out is not None:

@@ -1,0 +1,43 @@
+"""The ``swarm`` command: one module per subcommand, each with ``add_parser`` and ``run``.
+
+A subcommand's module imports what its run needs when it runs, so ``swarm sim`` and
+``swarm analyze`` load neither Zenoh nor scipy unless the config needs them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from swarm import __version__
+from swarm.cli import analyze, launch, record, robot, router, secrets, sim, start
+from swarm.cli.common import Parser
+
+COMMANDS = (sim, launch, robot, record, router, start, analyze, secrets)
+
+
+def parser() -> argparse.ArgumentParser:
+    """The ``swarm`` command line, every subcommand's ``func`` set."""
+    p = Parser(
+        prog="swarm", description="Leader-follower formation control: simulate, run, analyse."
+    )
+    p.add_argument("--version", action="version", version=f"swarm {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)
+    for command in COMMANDS:
+        command.add_parser(sub)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``swarm`` console script; returns the exit code."""
+    args = parser().parse_args(argv)
+    try:
+        code = args.func(args)
+        return code if isinstance(code, int) else 0
+    except KeyboardInterrupt:
+        sys.stderr.write("swarm: interrupted\n")
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,67 @@
+"""``swarm launch``: a formation as real processes over Zenoh, recorded and analysed."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from swarm.cli.common import fail, out_problem, port
+
+
+def add_parser(sub) -> None:
+    la = sub.add_parser(
+        "launch", help="run a formation as real processes over Zenoh",
+        description="Run a formation as one process per robot, a recorder and an embedded "
+                    "router; write run.mcap, summary.json, links.json, report.md, plots, "
+                    "processes.json and logs/ into --out. Exit code 0 if the run is as asked; "
+                    "1 if it diverged or a robot did not keep its control rate (more than "
+                    "1 %% of its ticks missed); 128 + the signal if interrupted (130 Ctrl-C, "
+                    "143 SIGTERM); 2 on bad usage or a bad config. The outputs are written in "
+                    "every case.")
+    la.add_argument("config", type=Path, help="formation config (TOML)")
+    la.add_argument("--duration", type=float, help="override the config's duration, s")
+    la.add_argument("--out", type=Path, help="output directory (default out/<name>)")
+    la.add_argument("--no-live", action="store_true", help="no live status display")
+    la.add_argument("--foxglove", action="store_true",
+                    help="serve a live Foxglove WebSocket view (ws://127.0.0.1:PORT)")
+    la.add_argument("--foxglove-port", type=port, default=8765, metavar="PORT",
+                    help="port of the Foxglove WebSocket server (default 8765)")
+    sec = la.add_mutually_exclusive_group()
+    sec.add_argument("--insecure", action="store_true",
+                     help="no authentication or access control (default: per-run "
+                          "user/password secrets and the formation's access control)")
+    sec.add_argument("--tls", action="store_true",
+                     help="per-run CA and mutual TLS instead of user/password")
+    la.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Execute ``swarm launch`` from parsed arguments; returns the exit code."""
+    from swarm.config import ConfigError, load_config, with_overrides
+    from swarm.node.launch import launch
+
+    try:
+        config = with_overrides(load_config(args.config), duration=args.duration)
+    except ConfigError as exc:
+        return fail(str(exc))
+    out = args.out or Path("out") / config.name
+    if problem := out_problem(out):
+        return fail(problem)
+    sys.stderr.write(f"swarm launch: {config.name}, {len(config.robots)} robots at "
+                     f"{config.rate:g} Hz for {config.duration:g} s; writing {out}/\n")
+    try:
+        result = launch(config, args.config, out, live=not args.no_live,
+                        foxglove_port=args.foxglove_port if args.foxglove else None,
+                        security="insecure" if args.insecure else "tls" if args.tls else "auth")
+    except ValueError as exc:
+        return fail(str(exc))
+    except RuntimeError as exc:  # the processes did not come up
+        sys.stderr.write(f"swarm launch: {exc}; logs in {out / 'logs'}\n")
+        return 1
+    wrote = ("run.mcap, summary.json, links.json, report.md, plots, " if result.doc else
+             "run.mcap, ")
+    sys.stderr.write(f"swarm launch: wrote {out}/: {wrote}processes.json, logs/\n")
+    for problem in result.problems:
+        sys.stderr.write(f"swarm launch: {problem}\n")
+    return result.exit_code

@@ -1,0 +1,62 @@
+"""``swarm secrets``: a formation's Zenoh credentials and the router's access control."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from swarm.cli.common import fail
+
+
+def add_parser(sub) -> None:
+    se = sub.add_parser("secrets", help="write a formation's Zenoh credentials and the router's "
+                                        "access control (docs/security.md)")
+    se.add_argument("config", type=Path, help="formation config (TOML)")
+    se.add_argument("--out", type=Path, required=True, metavar="DIR",
+                    help="directory to write (mode 0700, files 0600)")
+    se.add_argument("--tls", action="store_true",
+                    help="a private CA and mutual TLS; access control by certificate name")
+    se.add_argument("--router-host", default="127.0.0.1", metavar="HOST",
+                    help="where clients find the router (default 127.0.0.1; 'router' in "
+                         "docker compose)")
+    se.add_argument("--port", type=int, default=7447, help="router port (default 7447)")
+    se.add_argument("--listen-host", metavar="HOST",
+                    help="router listen address (default: --router-host if loopback, else "
+                         "0.0.0.0)")
+    se.add_argument("--files-at", metavar="PATH",
+                    help="absolute path at which the processes see DIR (a container mount, "
+                         "e.g. /secrets); default DIR itself")
+    se.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Execute ``swarm secrets`` from parsed arguments; returns the exit code."""
+    from swarm.config import ConfigError, load_config
+    from swarm.net.secrets import write_secrets
+
+    try:
+        config = load_config(args.config)
+    except ConfigError as exc:
+        return fail(str(exc))
+    if not 0 < args.port < 65536:
+        return fail(f"--port {args.port}: not a TCP port (1-65535)")
+    if args.files_at is not None and not args.files_at.startswith("/"):
+        return fail(f"--files-at {args.files_at}: must be an absolute path")
+    if args.out.exists() and not args.out.is_dir():
+        return fail(f"--out {args.out}: exists and is not a directory")
+    try:
+        files = write_secrets(args.out, config.name,
+                              {r.id: config.leaders_of(r) for r in config.robots},
+                              tls=args.tls, router_host=args.router_host, port=args.port,
+                              listen_host=args.listen_host, files_at=args.files_at)
+    except ValueError as exc:
+        return fail(f"{args.config}: {exc}")
+    except OSError as exc:
+        return fail(f"--out {args.out}: {exc.strerror}")
+    how = "mutual TLS" if args.tls else "user/password"
+    sys.stderr.write(
+        f"swarm secrets: {len(files)} files for {config.name} ({how}, access control) in "
+        f"{args.out}\n  router: swarm router --zenoh-config {args.out / 'router.json5'}\n"
+        f"  robot:  swarm robot {args.config} --id ID --zenoh-config {args.out}/ID.json5\n")
+    return 0

@@ -1,0 +1,60 @@
+"""``swarm start``: wait for every robot and the recorder of a formation, then start the run."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from swarm.cli.common import fail
+from swarm.net.options import add_zenoh_args, waiting_notice
+from swarm.net.stop import StopFlag
+
+
+def add_parser(sub) -> None:
+    s = sub.add_parser("start", help="wait for every robot and the recorder, then start the run")
+    s.add_argument("config", help="formation config (TOML)")
+    add_zenoh_args(s)
+    s.add_argument("--no-recorder", action="store_true", help="do not wait for a recorder")
+    s.add_argument("--timeout", type=float, default=120.0, help="give up after this many s")
+    s.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Execute ``swarm start`` from parsed arguments; returns the exit code."""
+    import zenoh
+
+    from swarm.config import ConfigError, load_config
+    from swarm.net.session import (
+        SessionError,
+        ZenohConfigError,
+        error_text,
+        open_session,
+        zenoh_config,
+    )
+    from swarm.node.conductor import send_start, wait_alive
+
+    try:
+        config = load_config(args.config)
+    except ConfigError as exc:
+        return fail(str(exc))
+    try:
+        conf = zenoh_config(args.mode, args.connect, args.listen,
+                            config_file=args.zenoh_config, connect_timeout=args.connect_timeout)
+    except ZenohConfigError as exc:
+        return fail(str(exc))
+    stop = StopFlag()
+    who = "swarm start"
+    try:
+        with open_session(conf, waiting_notice(who)) as session:
+            missing = wait_alive(session, config.name, {r.id for r in config.robots},
+                                 not args.no_recorder, args.timeout, stop)
+            if missing:
+                return fail(f"not alive after {args.timeout:g} s: "
+                            f"{', '.join(sorted(missing))}", 1, who)
+            epoch = send_start(session, config.name)
+    except SessionError as exc:
+        return fail(str(exc), 1, who)
+    except zenoh.ZError as exc:
+        return fail(f"zenoh: {error_text(exc)}", 1, who)
+    sys.stderr.write(f"{who}: {config.name} started at epoch {epoch:.3f}\n")
+    return 0

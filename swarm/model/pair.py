@@ -1,0 +1,77 @@
+"""An ``l-phi`` leader-follower pair: its state, its target, and its error dynamics.
+
+The quantities every ``l-phi`` law and observer share (paper Sec. 3, with the errata of
+DESIGN.md). Feed-forward ``u_ss`` holds the pair at the desired formation ``(l_d, phi_d)``:
+
+    v_ss = v1 cos(theta12) - d w1 sin(theta12) - l_d w1 sin(theta12 + phi_d)
+    w_ss = (v1 sin(theta12) + d w1 cos(theta12) + l_d w1 cos(theta12 + phi_d)) / d
+
+The error ``e = [l - l_d, wrap(phi - phi_d)]`` obeys, linearized about ``e = 0``,
+``e' = A e + B u0`` with ``u0 = u - u_ss`` and
+
+    A = [[0, l_d w1], [-w1 / l_d, 0]]
+    B = [[cos g0, d sin g0], [-sin g0 / l_d, d cos g0 / l_d]],   g0 = theta12 + phi_d.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from swarm.model.angles import wrap
+
+
+class Relative(NamedTuple):
+    """The ``l-phi`` state of a leader-follower pair and the leader's inputs.
+
+    Attributes
+    ----------
+    l : float
+        Distance between the offset points, m (measured or estimated).
+    phi : float
+        Bearing of the follower from the leader's heading, rad (measured or estimated).
+    theta12 : float
+        ``wrap(theta1 - theta2)``, rad.
+    v1, w1 : float
+        Leader's linear (m/s) and angular (rad/s) velocity.
+    """
+
+    l: float
+    phi: float
+    theta12: float
+    v1: float
+    w1: float
+
+
+class Target(NamedTuple):
+    """Desired ``l-phi`` formation: distance ``l`` (m) and bearing ``phi`` (rad)."""
+
+    l: float
+    phi: float
+
+
+def feedforward(rel: Relative, target: Target, d: float) -> tuple[float, float]:
+    """Steady-state inputs ``u_ss = (v_ss, w_ss)`` (m/s, rad/s) that hold ``(l_d, phi_d)``."""
+    th12, v1, w1 = rel.theta12, rel.v1, rel.w1
+    c12, s12 = math.cos(th12), math.sin(th12)
+    g0 = th12 + target.phi
+    v_ss = v1 * c12 - d * w1 * s12 - target.l * w1 * math.sin(g0)
+    w_ss = (v1 * s12 + d * w1 * c12 + target.l * w1 * math.cos(g0)) / d
+    return v_ss, w_ss
+
+
+def linearization(rel: Relative, target: Target, d: float) -> tuple[np.ndarray, np.ndarray]:
+    """The matrices ``(A, B)`` of the error dynamics linearized at ``e = 0, u0 = 0``."""
+    w1, ld = rel.w1, target.l
+    g0 = rel.theta12 + target.phi
+    c, s = math.cos(g0), math.sin(g0)
+    a = np.array([[0.0, ld * w1], [-w1 / ld, 0.0]])
+    b = np.array([[c, d * s], [-s / ld, d * c / ld]])
+    return a, b
+
+
+def errors(rel: Relative, target: Target) -> tuple[float, float]:
+    """Formation errors ``(l - l_d, wrap(phi - phi_d))`` in m and rad."""
+    return rel.l - target.l, wrap(rel.phi - target.phi)
