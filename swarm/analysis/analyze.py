@@ -32,25 +32,13 @@ from rich.progress import BarColumn, Progress, TextColumn
 from swarm import config as cfg
 from swarm.analysis.configmatch import difference_note, identity_problem
 from swarm.analysis.consistency import filter_consistency
+from swarm.analysis.errors import AnalysisError
 from swarm.analysis.links import FollowerReport, follower_report
 from swarm.analysis.loops import loop_notes, loop_stats
 from swarm.analysis.outdir import prepare_out, undo_out
 from swarm.analysis.recording import run_trace
 from swarm.analysis.span import clock_offset, recorded_end
 from swarm.sim.metrics import trace_document
-
-
-class AnalysisError(Exception):
-    """The recording cannot give metrics; ``str`` says what was found instead.
-
-    ``code`` is the exit code for it: 2 for bad usage (a directory, a missing file, a config
-    that is not the recording's formation, an ``--out`` that cannot be written), 1 for a file
-    that cannot give metrics.
-    """
-
-    def __init__(self, message: str, code: int = 1) -> None:
-        super().__init__(message)
-        self.code = code
 
 
 @dataclass

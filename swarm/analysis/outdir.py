@@ -2,7 +2,7 @@
 
 An analysis can take minutes; finding only at the end that ``--out`` is a file, or sits
 under ``/proc`` or ``/dev/null``, would throw that work away with a traceback. So the
-directory is created first (one-line :class:`~swarm.analysis.analyze.AnalysisError`, code 2,
+directory is created first (one-line :class:`~swarm.analysis.errors.AnalysisError`, code 2,
 if it cannot be) and removed again, when this analysis created it and it is still empty, if
 the analysis fails.
 """
@@ -12,14 +12,14 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from swarm.analysis.errors import AnalysisError
+
 
 def prepare_out(out: Path) -> Path | None:
     """Create ``out`` (and its parents); the topmost directory created, ``None`` if none.
 
     Raises ``AnalysisError`` (code 2) if ``out`` cannot be a writable directory.
     """
-    from swarm.analysis.analyze import AnalysisError
-
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise AnalysisError(f"--out {out}: exists and is not a directory", 2)
