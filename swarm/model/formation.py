@@ -1,0 +1,127 @@
+"""A follower's relation to its leaders: its scheme, its target, its true errors, its slot.
+
+The one definition of each formation quantity, used by the simulator, the analysis of
+recordings and the live view alike (DESIGN.md sections 2 and 5). Poses are ``(x, y, theta)``
+of the robots' offset points in one world frame (m, m, rad).
+
+``l-phi`` (follower of one leader): the measured pair is ``q = (l, phi)`` of
+:func:`swarm.model.geometry.l_phi`, the target ``(l_d, phi_d)``, the errors
+``e = (l - l_d, wrap(phi - phi_d))`` in m and rad. The slot is the point at distance ``l_d``
+and bearing ``phi_d`` from the leader.
+
+``l-l`` (follower of two leaders): ``q = (l13, l23)``, the distances to each leader, the
+target ``(l13_d, l23_d)``, the errors ``e = (l13 - l13_d, l23 - l23_d)`` in m and m. The slot
+is the intersection of the two distance circles on the follower's side.
+
+A run *diverges* at the first tick where an error is not finite or a distance error exceeds
+:data:`DIVERGENCE_FACTOR` times its target distance.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Literal, NamedTuple
+
+import numpy as np
+
+from swarm.model.angles import wrap
+from swarm.model.geometry import l_phi, place_follower
+from swarm.model.unicycle import Pose
+
+Scheme = Literal["l-phi", "l-l"]
+DIVERGENCE_FACTOR = 10.0
+
+
+class Relation(NamedTuple):
+    """What a follower keeps to its leaders.
+
+    Attributes
+    ----------
+    scheme : {"l-phi", "l-l"}
+        ``l-phi``: distance and bearing to one leader; ``l-l``: distances to two leaders.
+    leaders : tuple of str
+        The leader ids: one for ``l-phi``, two for ``l-l``.
+    target : tuple of float
+        ``(l_d, phi_d)`` in m and rad for ``l-phi``; ``(l13_d, l23_d)`` in m for ``l-l``.
+    """
+
+    scheme: Scheme
+    leaders: tuple[str, ...]
+    target: tuple[float, float]
+
+
+def measure(rel: Relation, own: Pose, leaders: Sequence[Pose]) -> tuple[float, float]:
+    """The pair's true ``q``: ``(l, phi)`` (m, rad) for ``l-phi``, ``(l13, l23)`` (m) for ``l-l``.
+
+    ``leaders`` are the leaders' poses in the order of ``rel.leaders``.
+    """
+    if rel.scheme == "l-phi":
+        return l_phi(leaders[0], own)
+    return l_phi(leaders[0], own)[0], l_phi(leaders[1], own)[0]
+
+
+def errors(rel: Relation, q: Sequence[float]) -> tuple[float, float]:
+    """Formation errors of a measured ``q`` (see :func:`measure`) against ``rel.target``."""
+    if rel.scheme == "l-phi":
+        return q[0] - rel.target[0], wrap(q[1] - rel.target[1])
+    return q[0] - rel.target[0], q[1] - rel.target[1]
+
+
+def true_errors(rel: Relation, own: Pose, leaders: Sequence[Pose]) -> tuple[float, float]:
+    """Formation errors from true poses: :func:`errors` of :func:`measure`."""
+    return errors(rel, measure(rel, own, leaders))
+
+
+def error_series(rel: Relation, own: np.ndarray, leaders: Sequence[np.ndarray]) -> np.ndarray:
+    """Errors ``(K, 2)`` from pose series ``(K, 3)``; NaN rows where any pose is NaN."""
+    out = np.full((len(own), 2), np.nan)
+    for i in range(len(own)):
+        poses = [own[i], *(p[i] for p in leaders)]
+        if any(math.isnan(p[0]) for p in poses):
+            continue
+        out[i] = true_errors(rel, Pose(*own[i]), [Pose(*p[i]) for p in leaders])
+    return out
+
+
+def slot(rel: Relation, own: Pose, leaders: Sequence[Pose]) -> tuple[float, float] | None:
+    """Where the follower should be (m, world frame) given its leaders' poses.
+
+    ``None`` for an ``l-l`` follower whose leaders are too far apart, too close, or on one
+    point for the two circles to meet. ``own`` decides which of the two ``l-l`` intersections
+    (the one nearer the follower).
+    """
+    if rel.scheme == "l-phi":
+        p = place_follower(leaders[0], rel.target[0], rel.target[1], 0.0)
+        return p[0], p[1]
+    a, b = leaders
+    ra, rb = rel.target
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    dist = math.hypot(dx, dy)
+    if dist == 0 or dist > ra + rb or dist < abs(ra - rb):
+        return None
+    along = (ra * ra - rb * rb + dist * dist) / (2 * dist)
+    h = math.sqrt(max(ra * ra - along * along, 0.0))
+    mx, my = a[0] + along * dx / dist, a[1] + along * dy / dist
+    c1 = (mx - h * dy / dist, my + h * dx / dist)
+    c2 = (mx + h * dy / dist, my - h * dx / dist)
+    d1 = math.hypot(c1[0] - own[0], c1[1] - own[1])
+    d2 = math.hypot(c2[0] - own[0], c2[1] - own[1])
+    return c1 if d1 <= d2 else c2
+
+
+def divergence_bounds(rel: Relation) -> tuple[float, float]:
+    """Largest error magnitudes before a run counts as diverged: distances only.
+
+    ``l-phi``: ``(10 l_d, inf)`` (a bearing error is bounded by pi anyway); ``l-l``:
+    ``(10 l13_d, 10 l23_d)``.
+    """
+    first = DIVERGENCE_FACTOR * rel.target[0]
+    second = DIVERGENCE_FACTOR * rel.target[1] if rel.scheme == "l-l" else math.inf
+    return first, second
+
+
+def is_diverged(rel: Relation, errors: np.ndarray | Sequence[float]) -> bool:
+    """Whether errors ``(2,)`` or ``(K, 2)`` hold a non-finite value or exceed the bounds."""
+    e = np.abs(np.asarray(errors, dtype=float))
+    return not (np.isfinite(e).all() and (e <= divergence_bounds(rel)).all())
