@@ -13,7 +13,7 @@ from typing import Any
 import msgspec
 import numpy as np
 
-from swarm.config import (
+from swarm.config.schema import (
     _DEFAULTS,
     _FOLLOWER_KEYS,
     IOL,

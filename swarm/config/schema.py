@@ -30,7 +30,7 @@ from typing import Annotated, Any, Literal
 
 import msgspec
 
-from swarm.config_messages import translate
+from swarm.config.errors import translate
 from swarm.model.profile import LeaderProfile
 
 __all__ = [
@@ -337,7 +337,7 @@ def parse_config(text: str, source: str) -> Config:
         cfg = msgspec.convert(raw, Config)
     except msgspec.ValidationError as exc:
         raise ConfigError(f"{source}: {translate(str(exc), raw, Config)}") from None
-    from swarm.config_checks import Bad, check
+    from swarm.config.checks import Bad, check
 
     try:
         return check(cfg)
@@ -370,7 +370,7 @@ def with_overrides(
         changes[key] = value
     if not changes:
         return cfg
-    from swarm.config_checks import Bad, check
+    from swarm.config.checks import Bad, check
 
     try:
         return check(msgspec.structs.replace(cfg, **changes))
@@ -386,7 +386,7 @@ def with_robot(cfg: Config, robot_id: str, **changes: Any) -> Config:
     robots = [msgspec.structs.replace(r, **changes) if r.id == robot_id else r for r in cfg.robots]
     if not any(r.id == robot_id for r in cfg.robots):
         raise ConfigError(f"with_robot: no robot {robot_id!r}")
-    from swarm.config_checks import Bad, check
+    from swarm.config.checks import Bad, check
 
     try:
         return check(msgspec.structs.replace(cfg, robots=robots))
