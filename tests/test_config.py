@@ -6,6 +6,7 @@ import json
 import math
 from pathlib import Path
 
+import msgspec
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -17,17 +18,25 @@ from swarm.config import (
     DEFAULT_OBSERVER,
     DEFAULT_SENSOR,
     EKF,
+    FOLLOWER_DEFAULTS,
     IOL,
     LL,
     LQR,
     Config,
     ConfigError,
     GilbertElliott,
+    Leader,
     Linearized,
+    Link,
     LPhi,
     Luenberger,
+    Robot,
+    Sensor,
+    from_builtins,
     load_config,
     parse_config,
+    with_overrides,
+    with_robot,
 )
 from swarm.model.expr import ExprError
 from swarm.model.profile import LeaderProfile
@@ -163,7 +172,7 @@ def test_topological_order_is_stable(tmp_path: Path) -> None:
         (HEAD + LEADER + follower(extra='[robots.controller]\nkind = "pid"\n'),
          "robots[1].controller.kind", "expected one of 'iol', 'linearized', 'lqr', got 'pid'"),
         (HEAD + LEADER + follower(extra='[robots.limits]\nsaturation = "wrap"\n'),
-         "robots[1].limits.saturation", "one of 'curvature', 'clip'"),
+         "robots[1].limits.saturation", "expected one of 'clip', 'curvature', got 'wrap'"),
         (HEAD + LEADER + follower(extra="[robots.link]\nloss = 1.5\n"),
          "robots[1].link.loss", "expected float in [0, 1], got 1.5"),
         (HEAD + LEADER.replace("[0.0, 0.0, 0.0]", "[0.0, 0.0]"), "robots[0].pose",
@@ -198,7 +207,8 @@ def test_topological_order_is_stable(tmp_path: Path) -> None:
          "unknown robot id 'r9' (known: r1, r2)"),
         (HEAD + LEADER + ll("r3", "r1", "rx"), "robots[1].follow.leaders[1]", "unknown robot id"),
         (HEAD + LEADER + follower("r2", "r2"), "robots[1].follow.leader", "cannot follow itself"),
-        (HEAD + LEADER + ll("r3", "r1", "r1"), "robots[1].follow.leaders", "must differ"),
+        (HEAD + LEADER + ll("r3", "r1", "r1"), "robots[1].follow: ",
+         "the two leaders must differ, got 'r1' twice"),
         (HEAD + LEADER + follower("r2", "r3") + follower("r3", "r2"), "robots[1].follow",
          "follow graph has a cycle: r2 -> r3 -> r2"),
         (HEAD + LEADER + follower("r5", "r2") + follower("r2", "r4") + follower("r3", "r2")
@@ -213,25 +223,26 @@ def test_topological_order_is_stable(tmp_path: Path) -> None:
         (HEAD + LEADER + '[[robots]]\nid = "r2"\npose = [0.0, 0.0, 0.0]\n', "robots[1]: ",
          "neither"),
         # follower settings on a leader; l-l restrictions; link
-        (HEAD + LEADER + '[robots.controller]\nkind = "iol"\n', "robots[0].controller",
-         "follower setting"),
-        (HEAD + LEADER + "[robots.link]\nlatency = 0.1\n", "robots[0].link", "follower setting"),
+        (HEAD + LEADER + '[robots.controller]\nkind = "iol"\n', "robots[0]: ",
+         "controller is a follower setting; a leader takes none"),
+        (HEAD + LEADER + "[robots.link]\nlatency = 0.1\n", "robots[0]: ",
+         "link is a follower setting"),
         (HEAD + LEADER + follower() + ll("r3", "r1", "r2", '[robots.controller]\nkind = "lqr"\n'),
          "robots[2].controller.kind", "'lqr' is not defined for l-l"),
         (HEAD + LEADER + follower() + ll("r3", "r1", "r2", '[robots.observer]\nkind = "ekf"\n'),
          "robots[2].observer.kind", "l-phi"),
         (HEAD + LEADER + follower(extra="[robots.link]\nloss = 0.1\n[robots.link.burst]\n"
-                                  "p_gb = 0.1\np_bg = 0.5\n"), "robots[1].link.loss",
-         "either loss or burst"),
+                                  "p_gb = 0.1\np_bg = 0.5\n"), "robots[1].link: ",
+         "set either loss (0.1) or burst, not both"),
         (HEAD + LEADER + follower(extra="[robots.link.burst]\np_gb = 0.1\n"),
          "robots[1].link.burst.p_bg", "missing required key"),
         # what cannot be run, said before running (issue 8)
         (HEAD.replace("rate = 100.0", "rate = 1e9") + LEADER, ": rate: ", "beyond 10000 Hz"),
         (HEAD.replace("10.0", "1e12") + LEADER, ": duration: ", "more than 1e+07"),
-        (HEAD + LEADER + follower().replace("l = 1.0", "l = 0.03"), "robots[1].follow.l",
-         "below 0.1 m"),
+        (HEAD + LEADER + follower().replace("l = 1.0", "l = 0.03"), "robots[1].follow: ",
+         "target distance l = 0.03 m is below 0.1 m"),
         (HEAD + LEADER + ll("r3", "r1", "r2").replace("[1.0, 1.5]", "[1.0, 0.001]")
-         + follower(), "robots[1].follow.l[1]", "below 0.1 m"),
+         + follower(), "robots[1].follow: ", "target distance l[1] = 0.001 m is below 0.1 m"),
         (HEAD + LEADER + follower().replace("[-1.0, 0.0, 0.0]", "[-30.0, 0.0, 0.0]"),
          "robots[1].pose", "would count as diverged at t = 0"),
     ],
@@ -361,3 +372,69 @@ def test_dumps_round_trips_every_shipped_config_and_a_generated_formation() -> N
         text = dumps(c)
         assert parse_config(text, "dumped") == c, c.name
         assert "[[robots]]" in text and "None" not in text
+
+
+# ---- the package's own rules: one validation path, checks in msgspec, one defaults table -----
+
+def test_from_builtins_validates_like_a_file() -> None:
+    import tomllib
+
+    text = HEAD + LEADER + follower()
+    assert from_builtins(tomllib.loads(text), "data") == parse_config(text, "file")
+    raw = tomllib.loads(HEAD + LEADER + follower(extra="[robots.link]\nloss = 2.0\n"))
+    with pytest.raises(ConfigError, match=r"^data: robots\[1\]\.link\.loss: expected float in"):
+        from_builtins(raw, "data")
+
+
+def test_follower_defaults_are_one_table() -> None:
+    cfg = parse_config(HEAD + LEADER + follower(), "ok.toml")
+    r2 = cfg.robot("r2")
+    assert set(FOLLOWER_DEFAULTS) == {"controller", "observer", "sensor", "limits", "link"}
+    assert {k: getattr(r2, k) for k in FOLLOWER_DEFAULTS} == dict(FOLLOWER_DEFAULTS)
+    assert DEFAULT_CONTROLLER is FOLLOWER_DEFAULTS["controller"]
+    assert DEFAULT_LINK is FOLLOWER_DEFAULTS["link"]
+
+
+def test_table_rules_hold_for_structs_built_in_code() -> None:
+    """``__post_init__`` runs on construction too: a bad table cannot be built at all."""
+    with pytest.raises(ValueError, match="either loss"):
+        Link(loss=0.1, burst=GilbertElliott(p_gb=0.1, p_bg=0.5))
+    with pytest.raises(ValueError, match="must differ"):
+        LL(leaders=("a", "a"), l=(1.0, 1.0))
+    with pytest.raises(ValueError, match=r"l = 0.01 m is below"):
+        LPhi(leader="a", l=0.01, phi=0.0)
+    with pytest.raises(ValueError, match="neither"):
+        Robot(id="x", pose=(0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="sensor is a follower setting"):
+        Robot(id="x", pose=(0.0, 0.0, 0.0), leader=Leader(v="1"), sensor=Sensor())
+
+
+def test_with_robot_and_overrides_validate_through_msgspec() -> None:
+    cfg = parse_config(HEAD + LEADER + follower(), "ok.toml")
+    # Field bounds are msgspec's: a Struct built in code is checked when it joins a config.
+    with pytest.raises(ConfigError, match=r"^with_robot\('r2'\): robots\[1\]\.controller\.q\[0\]: "
+                                          r"expected float > 0, got -1\.0$"):
+        with_robot(cfg, "r2", controller=LQR(q=(-1.0, 1.0)))
+    with pytest.raises(ConfigError, match=r"^with_robot\('r1'\): robots\[0\]: link is a follower"):
+        with_robot(cfg, "r1", link=Link())
+    assert with_robot(cfg, "r2", controller=LQR()).robot("r2").controller == LQR()
+    assert with_overrides(cfg, rate=50.0, seed=3) == msgspec.structs.replace(cfg, rate=50.0, seed=3)
+
+
+def test_translator_keeps_the_words_of_a_table_check() -> None:
+    """A ``__post_init__`` message is the user's wording: the key is added, nothing else."""
+    with pytest.raises(ConfigError) as info:
+        parse_config(HEAD + LEADER + follower(extra="[robots.link]\nloss = 0.1\n"
+                                              "[robots.link.burst]\np_gb = 0.1\np_bg = 0.5\n"),
+                     "x.toml")
+    assert str(info.value) == "x.toml: robots[1].link: set either loss (0.1) or burst, not both"
+
+
+@pytest.mark.parametrize("lines, key", [
+    ("v = nan\n", "robots[0].leader.v"),
+    ('v = "1"\nomega = -inf\n', "robots[0].leader.omega"),
+])
+def test_numeric_leader_profile_must_be_finite(tmp_path: Path, lines: str, key: str) -> None:
+    message = error(tmp_path, HEAD + LEADER.replace('v = "1"\n', lines))
+    assert f"{key}: expected string or finite float, got " in message
+

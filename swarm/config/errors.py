@@ -1,158 +1,171 @@
-"""Turn msgspec's validation messages into the config's one-line ``key: what`` form.
+"""Config errors, and msgspec's validation messages in the config's ``key: what`` form.
 
-msgspec reports ``"Expected `float` > 0.0 - at `$.robots[1].controller.a`"``; users are better
-served by ``"robots[1].controller.a: expected float > 0, got 'abc'"``, with the allowed keys
-listed for an unknown one. This walks the annotated Struct types along the key path to say
-what was expected, which msgspec's message leaves terse.
+msgspec says where a value is wrong (``$.robots[1].controller.a``) and, tersely, why:
+``Expected `float`, got `str```. It does not say the value it got, the bounds of a field whose
+type was wrong, the keys a table allows, the values a tag or an enum allows, nor which stray key
+of a table is the misspelt tag it reports as missing. :func:`translate` adds those from
+msgspec's own description of the schema (:mod:`msgspec.inspect`) and the decoded TOML. Other
+messages, those of the schema's ``__post_init__`` checks, are already in the user's words and
+keep them.
 """
 
 from __future__ import annotations
 
+import math
 import re
-import types
-import typing
-from typing import Annotated, Any, Literal, Union
+import sys
+from typing import Any
 
 import msgspec
+import msgspec.inspect as mi
 
 
-def translate(message: str, raw: Any, root: Any) -> str:
-    msg, _, where = message.partition(" - at `")
-    segs: list = [
-        int(x[1:-1]) if x[0] == "[" else x
-        for x in re.findall(r"\[\d+\]|[^.\[\]]+", where.rstrip("`").removeprefix("$"))
-    ]
-    tp, got = _type_at(segs, raw, root), _value_at(segs, raw)
-    m = re.match(r"Object (contains unknown|missing required) field `(.+)`$", msg)
-    if m:
-        key = _key(segs + [m.group(2)])
-        if m.group(1).startswith("missing"):
-            return f"{key}: missing required key" + _typo_hint(m.group(2), segs, raw, tp)
-        tp = _split(tp)[0]
-        allowed = [tp.__struct_config__.tag_field] if _tag_field(tp) else []
-        allowed += getattr(tp, "__struct_fields__", ())
-        return f"{key}: unknown key (allowed: {', '.join(allowed) or 'none'})"
-    expected = _describe(tp) if tp is not None else None
-    if expected is None or got is _MISSING:
-        return f"{_key(segs)}: {msg[:1].lower()}{msg[1:].replace('`', '')}"
-    return f"{_key(segs)}: expected {expected}, got {_show(got)}"
+class ConfigError(ValueError):
+    """A bad config; ``str()`` is one line ``"<file>: <key path>: <what is wrong>"``."""
+
+    def __init__(self, message: str) -> None:
+        super().__init__(" ".join(str(message).split()))
 
 
 _MISSING = object()
+_FLOAT_MAX = sys.float_info.max  # a bound this wide only says "finite" (schema.Finite)
 
 
-def _typo_hint(missing: str, segs: list, raw: Any, tp: Any) -> str:
+def translate(error: msgspec.ValidationError, raw: Any, root: type) -> str:
+    """``"<key path>: <what is wrong>"`` for msgspec's ``error`` decoding ``raw`` into ``root``."""
+    text, _, where = str(error).partition(" - at `$")
+    segs: list[str | int] = [
+        int(index) if index else name
+        for index, name in re.findall(r"\[(\d+)\]|\.([^.\[`]+)", where)
+    ]
+    key = "".join(f"[{s}]" if isinstance(s, int) else f".{s}" for s in segs).lstrip(".") or "$"
+    node, value = _walk(mi.type_info(root), raw, segs)
+    m = re.match(r"Object (contains unknown|missing required) field `(.+)`$", text)
+    if m:
+        field = m.group(2)
+        key = f"{key}.{field}" if segs else field
+        if m.group(1) == "missing required":
+            return f"{key}: missing required key{_typo_hint(field, node, value)}"
+        node = _choose(node, value)
+        allowed = [node.tag_field] if isinstance(node, mi.StructType) and node.tag_field else []
+        allowed += [f.encode_name for f in getattr(node, "fields", ())]
+        return f"{key}: unknown key (allowed: {', '.join(allowed) or 'none'})"
+    if text.startswith(("Expected ", "Invalid ")):
+        expected = None if node is None or value is _MISSING else _describe(node, value)
+        if expected is None:
+            return f"{key}: {text[:1].lower()}{text[1:].replace('`', '')}"
+        return f"{key}: expected {expected}, got {_show(value)}"
+    return f"{key}: {text}"
+
+
+def _members(node: mi.Type) -> tuple[mi.Type, ...]:
+    """The types a node may be, ``None`` left out."""
+    types = node.types if isinstance(node, mi.UnionType) else (node,)
+    return tuple(t for t in types if not isinstance(t, mi.NoneType))
+
+
+def _tagged(node: mi.Type) -> tuple[mi.StructType, ...]:
+    """The members of a tagged union (``kind``, ``scheme``), else ``()``."""
+    members = _members(node)
+    if members and all(isinstance(t, mi.StructType) and t.tag_field for t in members):
+        return members  # type: ignore[return-value]
+    return ()
+
+
+def _choose(node: mi.Type, value: Any) -> mi.Type:
+    """The member of a union that ``value`` is: by its tag, or the only one besides ``None``."""
+    tagged = _tagged(node)
+    if tagged and isinstance(value, dict):
+        for t in tagged:
+            if value.get(t.tag_field) == t.tag:
+                return t
+    members = _members(node)
+    return members[0] if len(members) == 1 else node
+
+
+def _walk(node: mi.Type, raw: Any, segs: list[str | int]) -> tuple[mi.Type | None, Any]:
+    """The schema node and the raw value at a key path (``None`` / ``_MISSING`` if unknown)."""
+    for s in segs:
+        tagged = _tagged(node)
+        node = _choose(node, raw)
+        if tagged and s == tagged[0].tag_field:
+            node = mi.LiteralType(tuple(t.tag for t in tagged))
+        elif isinstance(node, mi.StructType):
+            node = next((f.type for f in node.fields if f.encode_name == s), None)
+        elif isinstance(node, mi.TupleType) and isinstance(s, int) and s < len(node.item_types):
+            node = node.item_types[s]
+        elif isinstance(node, mi.ListType):
+            node = node.item_type
+        else:
+            node = None
+        try:
+            raw = raw[s]
+        except (KeyError, IndexError, TypeError):
+            raw = _MISSING
+        if node is None:
+            return None, raw
+    return node, raw
+
+
+def _typo_hint(missing: str, node: mi.Type | None, table: Any) -> str:
     """`` (unknown key `knd` here: a typo?)`` when the table holds keys its type does not know.
 
     msgspec checks a tagged table's tag (``kind``, ``scheme``) before its other keys, so a
     misspelt tag is reported as missing; naming the stray key points at the real mistake.
     """
-    table = _value_at(segs, raw)
-    if not isinstance(table, dict):
+    if node is None or not isinstance(table, dict):
         return ""
     known = {missing}
-    for member in _split(tp)[2] or (tp,):
-        known |= set(getattr(member, "__struct_fields__", ()))
-        config = getattr(member, "__struct_config__", None)
-        if config is not None and config.tag_field:
-            known.add(config.tag_field)
+    for t in _members(node):
+        if isinstance(t, mi.StructType):
+            known |= {f.encode_name for f in t.fields} | {t.tag_field} - {None}
     stray = sorted(k for k in table if k not in known)
     if not stray:
         return ""
     return f" (unknown key {', '.join(f'`{k}`' for k in stray)} here: a typo?)"
 
 
-def _key(segs: list) -> str:
-    return "".join(f"[{s}]" if isinstance(s, int) else f".{s}" for s in segs).lstrip(".") or "$"
+def _describe(node: mi.Type, value: Any = None, plural: bool = False) -> str | None:
+    """Human wording of a schema node, e.g. ``float > 0`` or ``one of 'a', 'b'``.
 
-
-def _value_at(segs: list, raw: Any) -> Any:
-    for s in segs:
-        try:
-            raw = raw[s]
-        except (KeyError, IndexError, TypeError):
-            return _MISSING
-    return raw
-
-
-def _split(tp: Any) -> tuple[Any, list, tuple]:
-    """``(base type, msgspec.Meta list, union members without None)`` of an annotation."""
-    meta: list = []
-    while typing.get_origin(tp) is Annotated:
-        tp, *extra = typing.get_args(tp)
-        meta += extra
-    members = (
-        tuple(a for a in typing.get_args(tp) if a is not type(None))
-        if typing.get_origin(tp) in (Union, types.UnionType)
-        else (tp,)
-    )
-    return (members[0] if len(members) == 1 else tp), meta, members
-
-
-def _tag_field(tp: Any) -> str | None:
-    if isinstance(tp, type) and issubclass(tp, msgspec.Struct):
-        return tp.__struct_config__.tag_field
-    return None
-
-
-def _type_at(segs: list, raw: Any, root: Any) -> Any:
-    """The annotation at a key path; tagged unions resolve by the raw tag (None if unknown)."""
-    tp: Any = root
-    for s in [*segs, None]:
-        base, _, members = _split(tp)
-        if len(members) > 1 and all(_tag_field(c) for c in members):
-            field = members[0].__struct_config__.tag_field
-            if s == field:
-                return Literal[tuple(c.__struct_config__.tag for c in members)]
-            tag = raw.get(field) if isinstance(raw, dict) else None
-            base = tp = next((c for c in members if c.__struct_config__.tag == tag), tp)
-        if s is None:
-            return tp
-        if isinstance(s, int):
-            args = typing.get_args(base)
-            tp = args[min(s, len(args) - 1)] if args else None
-        elif isinstance(base, type) and issubclass(base, msgspec.Struct):
-            tp = {f.name: f.type for f in msgspec.structs.fields(base)}.get(s)
-        else:
-            return None
-        raw = _value_at([s], raw)
-    return tp
-
-
-def _describe(tp: Any) -> str | None:
-    """Human wording of an annotation, e.g. ``float > 0`` or ``one of 'a', 'b'``."""
-    base, meta, members = _split(tp)
+    ``finite`` is said only when ``value`` is a non-finite float, where it is what is wrong.
+    """
+    members = _members(node)
     if len(members) > 1:
-        parts = ["a table" if _tag_field(c) else _describe(c) for c in members]
+        parts = ["a table" if isinstance(t, mi.StructType) else _describe(t, value)
+                 for t in members]
         return None if None in parts else " or ".join(dict.fromkeys(parts))
-    origin, args = typing.get_origin(base), typing.get_args(base)
-    names = {float: "float", int: "int", str: "string", bool: "boolean"}
-    if isinstance(base, type) and issubclass(base, msgspec.Struct):
-        return "a table"
-    if origin is Literal:
-        return "one of " + ", ".join(repr(a) for a in args)
-    if origin in (list, tuple):
-        inner = _describe(args[0]) if args else None
-        text = f"an array of {len(args)} " if origin is tuple else "an array of "
-        text += (
-            "tables"
-            if inner in (None, "a table")
-            else f"{inner}s"
-            if " " not in inner
-            else f"({inner})"
-        )
-    elif base in names:
-        text = names[base]
-    else:
+    node = members[0]
+    if isinstance(node, mi.StructType):
+        return "tables" if plural else "a table"
+    if isinstance(node, mi.LiteralType):
+        return "one of " + ", ".join(repr(v) for v in node.values)
+    if isinstance(node, (mi.ListType, mi.TupleType)):
+        items = node.item_types if isinstance(node, mi.TupleType) else (node.item_type,)
+        inner = _describe(items[0], plural=True)
+        if inner is None:
+            return None
+        count = f"{len(items)} " if isinstance(node, mi.TupleType) else ""
+        least = getattr(node, "min_length", None)
+        at_least = f" (at least {least})" if least else ""
+        return f"an array of {count}{inner}{at_least}"
+    words = {mi.FloatType: "float", mi.IntType: "int", mi.StrType: "string", mi.BoolType: "boolean"}
+    word = words.get(type(node))
+    if word is None:
         return None
-    for m in meta:
-        lo = f"> {m.gt:g}" if m.gt is not None else f">= {m.ge:g}" if m.ge is not None else ""
-        text += (
-            f" in [{m.ge:g}, {m.le:g}]"
-            if m.ge is not None and m.le is not None
-            else (f" {lo}" if lo else "")
-        )
-        text += f" matching {m.pattern.strip('^$')}" if m.pattern else ""
+    text = word + ("s" if plural else "")
+    if isinstance(node, (mi.FloatType, mi.IntType)):
+        ge = None if node.ge == -_FLOAT_MAX else node.ge
+        le = None if node.le == _FLOAT_MAX else node.le
+        if isinstance(value, float) and not math.isfinite(value):
+            text = "finite " + text
+        if ge is not None and le is not None:
+            text += f" in [{ge:g}, {le:g}]"
+        else:
+            bounds = [(">", node.gt), (">=", ge), ("<", node.lt), ("<=", le)]
+            text += "".join(f" {op} {b:g}" for op, b in bounds if b is not None)
+    if isinstance(node, mi.StrType) and node.pattern:
+        text += f" matching {node.pattern.strip('^$')}"
     return text
 
 
