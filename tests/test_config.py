@@ -438,3 +438,18 @@ def test_numeric_leader_profile_must_be_finite(tmp_path: Path, lines: str, key: 
     message = error(tmp_path, HEAD + LEADER.replace('v = "1"\n', lines))
     assert f"{key}: expected string or finite float, got " in message
 
+
+def test_triangle_strip_is_pinned() -> None:
+    """docs/chain-study.md's figures come from these exact configs."""
+    from swarm.sim.formations import triangle_strip
+
+    c = triangle_strip(4)
+    assert (c.name, c.duration, c.rate, c.d, c.seed) == ("chain4", 60.0, 100.0, 0.1, 0)
+    assert [r.pose for r in c.robots] == [(0.0, 0.0, 0.0), (-1.05, -1.449038105676658, 0.1),
+                                          (-1.8, 0.15, -0.1), (-2.55, -1.449038105676658, 0.1)]
+    assert [r.follow for r in c.robots[1:]] == [
+        LPhi(leader="r1", l=1.5, phi=-2.0943951023931953),
+        LL(leaders=("r1", "r2"), l=(1.5, 1.5)), LL(leaders=("r2", "r3"), l=(1.5, 1.5))]
+    assert {r.controller for r in c.robots[1:]} == {IOL(k=(1.5, 1.5))}
+    assert {(r.limits.v_max, r.limits.omega_max) for r in c.robots[1:]} == {(2.0, 3.0)}
+    assert c.robots[0].leader == Leader(v="0.8", omega="0.2*sin(0.25*t)")

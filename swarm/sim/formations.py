@@ -8,6 +8,7 @@ the leader, alternately on its left row (odd ids) and right row (even ids).
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from swarm import config as cfg
 
@@ -27,33 +28,29 @@ def triangle_strip(
 
     The offsets alternate in direction but keep every ``l-l`` follower on the same side of its
     two leaders as its slot, so each converges to its own slot and not to the mirror one.
+    Followers run IOL with ``k = (1.5, 1.5)`` and inputs bounded to 2 m/s and 3 rad/s.
     """
     if n < 3:
         raise ValueError("a triangle strip needs at least 3 robots")
-    slots = strip_slots(n, side)
-    lines = [
-        f'name = "{name or f"chain{n}"}"',
-        f'description = "Triangle strip of {n} robots: one l-phi link, then l-l links"',
-        f"duration = {duration!r}", f"rate = {rate!r}", "d = 0.1", f"seed = {seed}", "",
-    ]
-    for i, (x, y) in enumerate(slots):
-        rid = f"r{i + 1}"
+    robots: list[dict[str, Any]] = []
+    for i, (x, y) in enumerate(strip_slots(n, side)):
+        robot: dict[str, Any] = {"id": f"r{i + 1}"}
         if i == 0:
-            pose = (0.0, 0.0, 0.0)
+            robot |= {"pose": [0.0, 0.0, 0.0], "leader": {"v": str(v), "omega": str(omega)}}
         else:
             s = 1.0 if i % 2 else -1.0
-            pose = (x - offset, y + s * -offset * 0.5, s * 0.1)
-        lines += ["[[robots]]", f'id = "{rid}"', f"pose = [{pose[0]!r}, {pose[1]!r}, {pose[2]!r}]"]
-        if i == 0:
-            lines += ["[robots.leader]", f'v = "{v}"', f'omega = "{omega}"']
-        elif i == 1:
-            lines += ["[robots.follow]", 'scheme = "l-phi"', 'leader = "r1"', f"l = {side!r}",
-                      f"phi = {-2.0 * math.pi / 3.0!r}"]
-        else:
-            lines += ["[robots.follow]", 'scheme = "l-l"', f'leaders = ["r{i - 1}", "r{i}"]',
-                      f"l = [{side!r}, {side!r}]"]
-        if i > 0:
-            lines += ["[robots.controller]", 'kind = "iol"', "k = [1.5, 1.5]",
-                      "[robots.limits]", "v_max = 2.0", "omega_max = 3.0"]
-        lines.append("")
-    return cfg.parse_config("\n".join(lines), f"<triangle_strip({n})>")
+            robot["pose"] = [x - offset, y + s * -offset * 0.5, s * 0.1]
+            robot["follow"] = (
+                {"scheme": "l-phi", "leader": "r1", "l": side, "phi": -2.0 * math.pi / 3.0}
+                if i == 1
+                else {"scheme": "l-l", "leaders": [f"r{i - 1}", f"r{i}"], "l": [side, side]}
+            )
+            robot["controller"] = {"kind": "iol", "k": [1.5, 1.5]}
+            robot["limits"] = {"v_max": 2.0, "omega_max": 3.0}
+        robots.append(robot)
+    data = {
+        "name": name or f"chain{n}",
+        "description": f"Triangle strip of {n} robots: one l-phi link, then l-l links",
+        "duration": duration, "rate": rate, "d": 0.1, "seed": seed, "robots": robots,
+    }
+    return cfg.from_builtins(data, f"<triangle_strip({n})>")
