@@ -113,6 +113,36 @@ def test_simulated_recording_has_loops_and_no_notes(tmp_path, metrics_schema):
     assert doc["notes"] == []
 
 
+def test_old_and_new_status_forms_read_alike(tmp_path):
+    """A recording made before the leader had its own field (``"stale:r1"``) reads like one
+    made after (status ``"stale"``, leader ``"r1"``): the same columns, the same episodes."""
+    c = cfg.parse_config(FAST, "fast")
+    path = tmp_path / "mixed.mcap"
+    with RunWriter(path) as w:
+        w.write_meta(c.name, FAST, 0)
+        for seq in range(300):
+            t = seq / 1000
+            form = {"status": "ok"}
+            if 100 <= seq < 150:
+                form = {"status": "stale:r1"}  # as recorded before
+            elif 200 <= seq < 250:
+                form = {"status": "stale", "leader": "r1", "late": 3}
+            w.write(f"swarm/{c.name}/r2/telemetry", TELEMETRY, {
+                "formation": c.name, "robot": "r2", "seq": seq, "t": t, "errors": [0.0, 0.0],
+                "estimate": None, "command": [0.5, 0.0], "applied": [0.5, 0.0],
+                "saturated": False, "links": {}, "loop_hz": 1000.0, "missed": 0, **form},
+                round(t * 1e9))
+    run = read_run(path)
+    tel = run.telemetry["r2"]
+    assert sorted(tel.statuses) == ["ok", "stale"] and tel.leaders == ["r1"]
+    assert (tel[120]["status"], tel[120]["leader"], tel[120]["late"]) == ("stale", "r1", 0)
+    assert (tel[220]["status"], tel[220]["leader"], tel[220]["late"]) == ("stale", "r1", 3)
+    assert tel[0]["leader"] is None
+    episodes = follower_report(run, "r2", ["r1"], 0.001).episodes
+    assert [why for _, _, why in episodes] == ["stale:r1", "stale:r1"]
+    assert [x for a, b, _ in episodes for x in (a, b)] == pytest.approx([0.1, 0.15, 0.2, 0.25])
+
+
 class _NisLog(SimpleNamespace):
     """The two telemetry columns the consistency check reads (t in s, NIS)."""
 

@@ -21,7 +21,7 @@ from swarm.record.writer import RunWriter
 from swarm.wire.bounds import EPOCH_FUTURE, Bounds, epoch_problem
 from swarm.wire.messages import MAX_PAYLOAD, State, WireError, decode_start, decode_state, encode
 from swarm.wire.sequence import CONTEST_HOLD, RESYNC, SequenceGuard
-from swarm.wire.status import FAULT
+from swarm.wire.status import Status
 from tests.hostile import start_payloads, state_payloads, telemetry_payloads
 from tests.test_node_inprocess import PAIR
 
@@ -199,7 +199,7 @@ def test_a_tick_that_raises_brakes_and_is_counted():
     clock.t = 50 * DT
     box.on_payload(encode(_state(50, clock.t)))
     d = role.tick(clock.t, role_pose(50))
-    assert d.status == FAULT and role.faults == 1 and "injected" in role.last_fault
+    assert d.status == Status.FAULT and role.faults == 1 and "injected" in role.last_fault
     assert abs(d.u[0]) <= abs(u_before[0]) and abs(d.u[1]) <= abs(u_before[1])
 
 
@@ -303,11 +303,12 @@ def test_a_forger_that_outruns_every_real_sample_is_a_contest_not_a_leader():
         box.on_payload(encode(_state(k, clock.t)))
         if k >= 100:
             box.on_payload(encode(_state(k + 40, clock.t + 0.4, y=3.0)))
-        statuses.append(role.tick(clock.t, role_pose(k)).status)
+        d = role.tick(clock.t, role_pose(k))
+        statuses.append((d.status, d.leader))
     during = statuses[110:]
     followed_forgery = sum(1 for k in range(110, 400) if box.newest is not None
-                           and statuses[k] == "ok")
-    assert during.count("contested:r1") >= 0.95 * len(during), set(during)
+                           and statuses[k] == (Status.OK, None))
+    assert during.count((Status.CONTESTED, "r1")) >= 0.95 * len(during), set(during)
     assert followed_forgery <= 0.05 * len(during)
     for k in range(400, 400 + int(1.2 / DT)):  # the forger stops: back to ok within ~1 s
         clock.t = k * DT
@@ -404,10 +405,47 @@ def test_a_forged_pose_the_leader_cannot_reach_is_refused_and_never_followed():
 def test_one_rule_says_which_statuses_brake():
     from swarm.wire import status
 
-    assert status.parse("stale:r1") == ("stale", "r1") and status.parse("ok") == ("ok", None)
-    for s in ("waiting", "stale:r1", "lost:r2", "contested:r1", "fault"):
-        assert status.brakes(s)
-    assert not any(status.brakes(s) for s in ("ok", "near-singular"))
-    assert not status.is_episode("waiting") and status.is_episode("contested:r1")
-    with pytest.raises(ValueError):
-        status.for_leader("ok", "r1")
+    for s in ("waiting", "stale", "lost", "contested", "fault"):
+        assert status.is_braking(Status(s)) and status.is_braking(s)
+    assert not any(status.is_braking(s) for s in ("ok", "near-singular", "non-finite-command"))
+    assert not status.is_braking("stale:r1")  # a recorded label is no status
+    assert not status.is_episode(Status.WAITING) and status.is_episode(Status.CONTESTED)
+    assert status.brakes is status.is_braking  # until launch.py switches
+    assert status.label(Status.STALE, "r1") == "stale:r1" and status.label(Status.OK, None) == "ok"
+
+
+def test_every_status_a_control_law_returns_is_a_status():
+    from swarm.control import ll
+
+    assert {ll.OK, ll.NEAR_SINGULAR} <= set(Status)
+
+
+def test_old_recordings_give_the_status_and_its_leader_apart():
+    from swarm.wire.status import from_recorded
+
+    assert from_recorded("stale:r1", None) == ("stale", "r1")
+    assert from_recorded("stale", "r1") == ("stale", "r1")
+    assert from_recorded("ok", None) == ("ok", None)
+    assert from_recorded("lost:", None) == ("lost", None)
+
+
+def test_telemetry_carries_the_leader_beside_its_status_and_refuses_other_statuses():
+    import msgspec
+
+    from swarm.agent.role import Decision
+    from swarm.agent.role import telemetry as make_telemetry
+    from swarm.wire.messages import decode_telemetry
+
+    decision = Decision((0.1, 0.0), None, Status.STALE, "r1")
+    tel = make_telemetry("pair", "r2", 5, 0.05, decision, [], 100.0, 2, late=3)
+    back = decode_telemetry(encode(tel), "pair", "r2")
+    assert (back.status, back.leader, back.missed, back.late) == (Status.STALE, "r1", 2, 3)
+    assert back.status is Status.STALE
+    obj = msgspec.to_builtins(tel)
+    for bad in ("stale:r1", "STALE", "", "s" * 65, 5):
+        with pytest.raises(WireError, match="undecodable"):
+            decode_telemetry(msgspec.msgpack.encode(obj | {"status": bad}), "pair", "r2")
+    with pytest.raises(WireError, match="undecodable"):
+        decode_telemetry(msgspec.msgpack.encode(obj | {"leader": "r" * 65}), "pair", "r2")
+    del obj["leader"], obj["late"]  # both optional on the wire
+    assert decode_telemetry(msgspec.msgpack.encode(obj), "pair", "r2").leader is None

@@ -17,6 +17,7 @@ from swarm.net.session import StopFlag, free_port, open_session, zenoh_config
 from swarm.node.clock import RunClock
 from swarm.node.robot import RobotNode
 from swarm.wire.messages import State, Telemetry, decode_telemetry, encode
+from swarm.wire.status import Status
 from tests.conftest import ROOT
 
 PAIR = """
@@ -123,7 +124,7 @@ def test_leader_and_follower_converge_over_zenoh():
     e = tail_errors(tel, 5.0)
     assert np.max(np.abs(e[:, 0])) < 0.02 and np.max(np.abs(e[:, 1])) < 0.02
     last = tel[-1]
-    assert last.status == "ok" and last.links["r1"].rejected == 0
+    assert last.status == Status.OK and last.leader is None and last.links["r1"].rejected == 0
     assert last.links["r1"].delivered >= 0.95 * last.links["r1"].received
 
 
@@ -165,7 +166,7 @@ def test_hostile_publisher_is_counted_and_ignored():
     assert link.rejected == sent["bad"]
     e = tail_errors(tel, 5.0)
     assert np.max(np.abs(e)) < 0.02  # kept its formation throughout the attack's aftermath
-    assert all(m.status in ("ok", "waiting") for m in tel)
+    assert all(m.status in (Status.OK, Status.WAITING) for m in tel)
 
 
 @pytest.mark.slow
@@ -196,7 +197,7 @@ def test_stale_leader_makes_follower_brake_then_resume():
             token.undeclare()
             pub.undeclare()
         tel = sw.telemetry["r2"]
-    stale = [m for m in tel if m.status == "stale:r1" and m.t < 4.1]  # the freeze
+    stale = [m for m in tel if (m.status, m.leader) == (Status.STALE, "r1") and m.t < 4.1]
     assert stale, "follower never reported stale leader data"
     # stale_after = 0.3 s after the last sample, noticed at the next tick (10 ms) or so
     assert 0.3 <= stale[0].t - last_before_freeze <= 0.36
@@ -205,7 +206,7 @@ def test_stale_leader_makes_follower_brake_then_resume():
     assert all(b <= a + 1e-12 for a, b in zip(speeds, speeds[1:], strict=False))
     assert speeds[-1] == 0.0  # braked to a stop within its limits
     resumed = [m for m in tel if 4.1 < m.t < 6.5]
-    assert resumed and all(m.status == "ok" for m in resumed)
+    assert resumed and all(m.status == Status.OK and m.leader is None for m in resumed)
 
 
 @pytest.mark.slow
@@ -220,8 +221,8 @@ def test_lost_leader_token_is_noticed_within_0_2_s():
         time.sleep(1.0)
         tel = list(sw.telemetry["r2"])
         sw.join()
-    lost = [m for m in tel if m.status == "lost:r1"]
-    assert lost, [m.status for m in tel[-5:]]
+    lost = [m for m in tel if (m.status, m.leader) == (Status.LOST, "r1")]
+    assert lost, [(m.status, m.leader) for m in tel[-5:]]
     assert lost[0].t - t_kill < 0.2
 
 
@@ -240,7 +241,7 @@ def test_chain5_runs_over_zenoh_like_the_simulator():
         sw.join()
         tel = sw.telemetry
     for r in c.followers():
-        assert tel[r.id][-1].status == "ok", (r.id, tel[r.id][-1].status)
+        assert tel[r.id][-1].status == Status.OK, (r.id, tel[r.id][-1].status)
         e = tail_errors(tel[r.id], 4.0)
         assert np.max(np.abs(e)) < 0.05, r.id
 

@@ -82,6 +82,9 @@ def test_schemas_are_valid_2020_12_and_self_contained():
     tel.validate(as_json(_telemetry("A", 0, 0.0)))
     with pytest.raises(jsonschema.ValidationError):
         tel.validate({**as_json(_telemetry("A", 3, 1.0)), "errors": [1.0]})
+    tel.validate({**as_json(_telemetry("A", 3, 1.0)), "status": "stale", "leader": "L"})
+    with pytest.raises(jsonschema.ValidationError):  # the leader has its own field
+        tel.validate({**as_json(_telemetry("A", 3, 1.0)), "status": "stale:L"})
     ev = jsonschema.Draft202012Validator(schemas.EVENT_SCHEMA)
     ev.validate({"t": 1.0, "robot": "A", "event": "gone", "detail": ""})
     with pytest.raises(jsonschema.ValidationError):

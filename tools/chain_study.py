@@ -36,7 +36,7 @@ from swarm.sim.formations import triangle_strip  # noqa: E402
 from swarm.sim.metrics import tail_mask, trace_document  # noqa: E402
 from swarm.sim.sweep import run_many  # noqa: E402
 from swarm.wire.messages import Telemetry  # noqa: E402
-from swarm.wire.status import is_episode  # noqa: E402
+from swarm.wire.status import Status, is_episode  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -120,8 +120,8 @@ def study_run(config: cfg.Config) -> dict[str, Any]:
             "bearing_rms": lm["rms_tail"][1] if lt.scheme == "l-phi" else None,
             "settle": lm["settle_time"],
             "braking": sum(is_episode(s) for s in st),
-            "waiting": sum(s == "waiting" for s in st),
-            "near_singular": sum(s == "near-singular" for s in st),
+            "waiting": sum(s == Status.WAITING for s in st),
+            "near_singular": sum(s == Status.NEAR_SINGULAR for s in st),
             "saturated": int(np.sum(lt.saturated)),
             "loss": sum(s.dropped for s in stats) / received if received else math.nan,
             "max_age": max_age.get(lt.follower, math.nan),

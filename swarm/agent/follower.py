@@ -11,16 +11,20 @@ from typing import NamedTuple
 
 import numpy as np
 
-from swarm.control.ll import LL, OK, LeaderLink
+from swarm.control.ll import LL, LeaderLink
 from swarm.control.saturation import saturate
 from swarm.estimation.base import BearingEstimator
 from swarm.model.angles import wrap
 from swarm.model.geometry import l_phi, theta12
 from swarm.model.pair import Relative, Target
 from swarm.model.unicycle import Pose
+from swarm.wire.status import Status
 
 MIN_RANGE = 0.05  # m: smallest noisy range a follower acts on (see swarm.estimation.ekf)
 EXACT_FLOOR = 1e-6  # m: a noise-free range is the truth down to this
+# A law's status string (swarm.control sits below swarm.wire) as a Status; a dict, not
+# Status(s), because it is looked up every tick (0.03 against 0.6 us).
+LAW_STATUS = {s.value: s for s in Status}
 
 
 class LeaderView(NamedTuple):
@@ -55,8 +59,8 @@ class Command(NamedTuple):
         ``(l13 - l13_d, l23 - l23_d)`` for ``l-l`` (m, m), from measurements or estimates.
     estimate : (float, float) or None
         Estimated ``(l, phi)`` when an observer runs.
-    status : str
-        ``"ok"``, or why the command is degraded (e.g. ``"near-singular"``).
+    status : Status
+        ``ok``, or why the command is degraded (e.g. ``near-singular``).
     innovation : (float, float or None) or None
         The observer's range innovation (m) and its NIS at this tick (see
         :mod:`swarm.estimation.base`), when an observer runs.
@@ -69,7 +73,7 @@ class Command(NamedTuple):
     saturated: bool
     errors: tuple[float, float]
     estimate: tuple[float, float] | None
-    status: str
+    status: Status
     innovation: tuple[float, float | None] | None = None
 
 
@@ -128,7 +132,8 @@ class LPhiFollower:
         v, w, sat = saturate(v_cmd, w_cmd, *self.limits)
         if self.estimator is not None:
             self.estimator.applied(v, w)
-        status = OK if math.isfinite(v_cmd) and math.isfinite(w_cmd) else "non-finite-command"
+        finite = math.isfinite(v_cmd) and math.isfinite(w_cmd)
+        status = Status.OK if finite else Status.NON_FINITE_COMMAND
         errors = (l - self.target.l, wrap(phi - self.target.phi))
         innovation = None if self.estimator is None else self.estimator.innovation
         return Command(v, w, v_cmd, w_cmd, sat, errors, estimate, status, innovation)
@@ -162,4 +167,4 @@ class LLFollower:
         v_cmd, w_cmd, status = self.law(a, b, *self.targets)
         v, w, sat = saturate(v_cmd, w_cmd, *self.limits)
         errors = (a.l - self.targets[0], b.l - self.targets[1])
-        return Command(v, w, v_cmd, w_cmd, sat, errors, None, status)
+        return Command(v, w, v_cmd, w_cmd, sat, errors, None, LAW_STATUS[status])

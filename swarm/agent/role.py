@@ -10,7 +10,7 @@ Nothing here touches the network or a clock: callers pass the run time ``t``.
 
 A tick that fails (an exception anywhere in the law, the estimator or the prediction, or, in
 the robot process, inputs that are not finite numbers) is a *fault*: the robot brakes as if
-its data were stale, the fault is counted and shown as status ``"fault"``, and the next tick
+its data were stale, the fault is counted and shown as status ``fault``, and the next tick
 tries again. No input a message can carry makes a tick raise out of a role.
 """
 
@@ -26,19 +26,21 @@ from swarm.agent.brain import build_follower
 from swarm.agent.follower import Command, LeaderView, LLFollower
 from swarm.estimation.prediction import predict_pose
 from swarm.model.unicycle import Pose
-from swarm.wire import status
 from swarm.wire.bounds import Bounds
 from swarm.wire.impairment import Impairment, link_rng
 from swarm.wire.inbox import LeaderInbox
 from swarm.wire.messages import Telemetry
+from swarm.wire.status import Status
 
 
 class Decision(NamedTuple):
-    """A role's output at one tick: inputs (m/s, rad/s), the brain's command if it ran, status."""
+    """A role's output at one tick: inputs (m/s, rad/s), the brain's command if it ran, status
+    and the leader it concerns (``stale``, ``lost``, ``contested``; else ``None``)."""
 
     u: tuple[float, float]
     command: Command | None
-    status: str
+    status: Status
+    leader: str | None = None
 
 
 def brake(u: tuple[float, float], limits: cfg.Limits, dt: float) -> tuple[float, float]:
@@ -58,19 +60,20 @@ class _Braking:
     faults: int
     last_fault: str
 
-    def braked(self, status: str) -> Decision:
-        """Inputs one period closer to standstill, with ``status`` saying why."""
+    def braked(self, status: Status, leader: str | None = None) -> Decision:
+        """Inputs one period closer to standstill, with ``status`` (about ``leader``) saying
+        why."""
         v, w = self.u
         if not (math.isfinite(v) and math.isfinite(w)):
             v = w = 0.0
         self.u = brake((v, w), self.robot.limits or cfg.Limits(), self.dt)
-        return Decision(self.u, None, status)
+        return Decision(self.u, None, status, leader)
 
     def fault(self, why: str) -> Decision:
         """A failed tick: count it, keep ``why``, brake."""
         self.faults += 1
         self.last_fault = why[:200]
-        return self.braked(status.FAULT)
+        return self.braked(Status.FAULT)
 
 
 class LeaderRole(_Braking):
@@ -87,7 +90,7 @@ class LeaderRole(_Braking):
             self.u = self.profile(t)
         except Exception as exc:  # noqa: BLE001 - a profile that fails must not stop the robot
             return self.fault(f"profile at t = {t:.3f} s: {type(exc).__name__}: {exc}")
-        return Decision(self.u, None, "ok")
+        return Decision(self.u, None, Status.OK)
 
 
 class FollowerRole(_Braking):
@@ -118,19 +121,21 @@ class FollowerRole(_Braking):
         self.u = (0.0, 0.0)
         self.faults, self.last_fault = 0, ""
 
-    def _views(self, t: float) -> tuple[list[LeaderView], str | None]:
+    def _views(self, t: float) -> tuple[list[LeaderView], tuple[Status, str | None] | None]:
+        """The leaders as seen now, and the first trouble with them (status, leader)."""
         views, trouble = [], None
         link = self.robot.link
         for box in self.inboxes:
             newest = box.pull(t)
-            if box.alive is False:
-                trouble = trouble or status.for_leader(status.LOST, box.leader)
-            elif box.contested(t):
-                trouble = trouble or status.for_leader(status.CONTESTED, box.leader)
-            elif newest is None:
-                trouble = trouble or status.WAITING
-            elif t - newest.state.t > link.stale_after:
-                trouble = trouble or status.for_leader(status.STALE, box.leader)
+            if trouble is None:
+                if box.alive is False:
+                    trouble = Status.LOST, box.leader
+                elif box.contested(t):
+                    trouble = Status.CONTESTED, box.leader
+                elif newest is None:
+                    trouble = Status.WAITING, None
+                elif t - newest.state.t > link.stale_after:
+                    trouble = Status.STALE, box.leader
             if newest is not None:
                 s = newest.state
                 pose = Pose(s.x, s.y, s.theta)
@@ -144,7 +149,7 @@ class FollowerRole(_Braking):
         try:
             views, trouble = self._views(t)
             if trouble is not None:
-                return self._hold(self.braked(trouble))
+                return self._hold(self.braked(*trouble))
             brain = self.brain
             cmd = brain.tick(pose, (views[0], views[1]) if isinstance(brain, LLFollower)
                              else views[0])
@@ -166,20 +171,22 @@ class FollowerRole(_Braking):
 
 def telemetry(
     formation: str, robot: str, seq: int, t: float, decision: Decision,
-    inboxes: list[LeaderInbox], loop_hz: float, missed: int, faults: int = 0,
+    inboxes: list[LeaderInbox], loop_hz: float, missed: int, faults: int = 0, late: int = 0,
 ) -> Telemetry:
     """The telemetry message of a robot's tick (robot process and simulator alike; a leader
     has no inboxes and no command)."""
     links = {box.leader: box.stats(t) for box in inboxes}
     cmd = decision.command
+    loop = {"loop_hz": loop_hz, "missed": missed, "faults": faults, "late": late,
+            "leader": decision.leader}
     if cmd is None:
         return Telemetry(formation, robot, seq, t, decision.status, None, None, decision.u,
-                         decision.u, False, links, loop_hz, missed, faults)
+                         decision.u, False, links, **loop)
     finite = math.isfinite(cmd.v_cmd) and math.isfinite(cmd.w_cmd)
     innovation, nis = cmd.innovation if cmd.innovation is not None else (None, None)
     return Telemetry(
         formation, robot, seq, t, decision.status, tuple(cmd.errors),
         None if cmd.estimate is None else tuple(cmd.estimate),
         (cmd.v_cmd, cmd.w_cmd) if finite else (0.0, 0.0), decision.u, cmd.saturated, links,
-        loop_hz, missed, faults, innovation, nis,
+        innovation=innovation, nis=nis, **loop,
     )

@@ -14,7 +14,8 @@ states:
   bin of its *send* stamp (see :func:`loss_over_time`), so a sample sent at the end of one
   second and used at the start of the next is not lost in either;
 - **staleness episodes**: intervals where the follower braked for want of trustworthy leader
-  data (``stale:``, ``lost:``, ``contested:``) or because its tick failed (``fault``);
+  data (``stale``, ``lost``, ``contested``) or because its tick failed (``fault``), each with
+  the label of its first tick (``"stale:r1"``: :func:`swarm.wire.status.label`);
 - **saturation time**: how long the follower's inputs were limited;
 - **filter consistency** of an EKF follower (its NIS), set by the analysis
   (:mod:`swarm.analysis.consistency`).
@@ -27,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from swarm.analysis.consistency import FilterConsistency
-from swarm.wire.status import is_episode
+from swarm.wire.status import is_episode, label
 
 MAX_BINS = 1_000_000  # loss-over-time bins; a longer span (hostile times) gets wider bins
 
@@ -87,10 +88,11 @@ class FollowerReport:
         }
 
 
-def _episodes(t: np.ndarray, codes: np.ndarray, names: list[str],
-              dt: float) -> list[tuple[float, float, str]]:
-    """``(start, end, status)`` of each run of ticks whose status (``names[codes]``) is
-    ``stale:...``, ``lost:...``, ``contested:...`` or ``fault`` (braking); times in s."""
+def _episodes(tel, dt: float) -> list[tuple[float, float, str]]:
+    """``(start, end, label)`` of each run of ticks of ``tel`` (a
+    :class:`~swarm.record.columns.TelemetryLog`) whose status is an episode's
+    (:func:`swarm.wire.status.is_episode`); times in s."""
+    t, codes, names = tel.t, tel.status, tel.statuses
     if not len(t):
         return []
     bad = np.array([is_episode(s) for s in names], dtype=bool)[codes]
@@ -99,7 +101,9 @@ def _episodes(t: np.ndarray, codes: np.ndarray, names: list[str],
     out = []
     for a, b in zip(starts, ends, strict=True):
         end = t[b] if b < len(t) else t[-1] + dt  # still stale or lost at the last tick
-        out.append((float(t[a]), float(end), names[codes[a]]))
+        who = int(tel.leader[a])
+        out.append((float(t[a]), float(end),
+                    label(names[codes[a]], tel.leaders[who] if who >= 0 else None)))
     return out
 
 
@@ -119,7 +123,7 @@ def follower_report(run, follower: str, leaders: list[str], dt: float,
     t = tel.t
     report.duration_s = float(t[-1] - t[0] + dt)
     report.saturated_s = float(int(np.count_nonzero(tel.saturated)) * dt)
-    report.episodes = _episodes(t, tel.status, tel.statuses, dt)
+    report.episodes = _episodes(tel, dt)
     bin_s = max(bin_s, float(t[-1] - t[0]) / MAX_BINS)
     edges = np.arange(t[0], t[-1] + bin_s, bin_s)
     last_row = len(tel) - 1

@@ -3,10 +3,10 @@
 States and telemetry are appended to growable typed buffers (``array.array``, 8 bytes a value)
 as messages are decoded, and become numpy arrays, sorted by log time, when reading ends. So a
 recording's memory is that of the arrays the analysis uses, not of its messages as objects.
-Telemetry keeps what the analysis (and the tests of a run) use: times, sequence, status
-(categorical), saturation, errors, estimate, commanded and applied inputs, loop rate, missed
-ticks, failed ticks, the observer's innovation and NIS and, per leader link, its counters,
-age, latency and sequence. :class:`TelemetryLog`
+Telemetry keeps what the analysis (and the tests of a run) use: times, sequence, status and
+the leader it concerns (both categorical), saturation, errors, estimate, commanded and applied
+inputs, loop rate, missed, late and failed ticks, the observer's innovation and NIS and, per
+leader link, its counters, age, latency and sequence. :class:`TelemetryLog`
 still reads like the list of message dicts it replaces.
 """
 
@@ -20,9 +20,10 @@ from typing import Any
 import numpy as np
 
 from swarm.record.decode import RState, RTelemetry
+from swarm.wire.status import from_recorded
 
 NAN2 = (math.nan, math.nan)
-MAX_STATUSES = 4096  # distinct status strings per robot (a hostile file could invent more)
+MAX_STATUSES = 4096  # distinct statuses and leaders per robot (a hostile file could invent more)
 
 
 @dataclass
@@ -76,9 +77,11 @@ class LinkLog:
 class TelemetryLog:
     """One follower's telemetry, in log-time order.
 
-    ``t`` (s), ``seq``, ``log_time`` (ns), ``status`` (codes into ``statuses``), ``saturated``,
+    ``t`` (s), ``seq``, ``log_time`` (ns), ``status`` (codes into ``statuses``: the
+    :class:`swarm.wire.status.Status` values, as recorded), ``leader`` (codes into ``leaders``,
+    -1 where the status names none), ``saturated``,
     ``errors``, ``estimate``, ``command`` and ``applied`` (N x 2, m/s and rad/s for the inputs;
-    NaN rows where the message had ``None``), ``loop_hz`` (Hz), ``missed``, ``faults``
+    NaN rows where the message had ``None``), ``loop_hz`` (Hz), ``missed``, ``faults``, ``late``
     (cumulative counts), ``innovation`` (m) and ``nis`` (NaN where the message had ``None``);
     ``links[leader]``: a :class:`LinkLog`. Indexing and iteration give the
     messages as dicts of these fields (for tests and scripts; the analysis uses the arrays).
@@ -100,6 +103,9 @@ class TelemetryLog:
     faults: np.ndarray
     innovation: np.ndarray
     nis: np.ndarray
+    leader: np.ndarray
+    leaders: list[str]
+    late: np.ndarray
     links: dict[str, LinkLog] = field(default_factory=dict)
 
     def __len__(self) -> int:
@@ -119,13 +125,16 @@ class TelemetryLog:
             k = int(np.searchsorted(log.rows, i))
             if k < len(log.rows) and log.rows[k] == i:
                 links[lid] = log.entry(k)
+        leader = int(self.leader[i])
         return {"robot": self.robot, "seq": int(self.seq[i]), "t": float(self.t[i]),
-                "status": self.statuses[self.status[i]], "errors": pair(self.errors),
+                "status": self.statuses[self.status[i]],
+                "leader": self.leaders[leader] if leader >= 0 else None,
+                "errors": pair(self.errors),
                 "estimate": pair(self.estimate), "command": pair(self.command),
                 "applied": pair(self.applied), "saturated": bool(self.saturated[i]),
                 "links": links, "loop_hz": float(self.loop_hz[i]), "missed": int(self.missed[i]),
-                "faults": int(self.faults[i]), "innovation": opt(self.innovation),
-                "nis": opt(self.nis)}
+                "faults": int(self.faults[i]), "late": int(self.late[i]),
+                "innovation": opt(self.innovation), "nis": opt(self.nis)}
 
     def __iter__(self):
         return (self[i] for i in range(len(self)))
@@ -169,23 +178,26 @@ class TelemetryBuffer:
         self.robot = robot
         # t, errors, estimate, command, applied (2 each), loop_hz, innovation, nis
         self.floats = array("d")
-        self.ints = array("q")  # seq, log time, status code, saturated, missed, faults
+        # seq, log time, status code, leader code, saturated, missed, faults, late
+        self.ints = array("q")
         self.codes: dict[str, int] = {}
+        self.leader_codes: dict[str, int] = {}
         self.links: dict[str, _LinkBuffer] = {}
 
     def add(self, m: RTelemetry, log_time: int) -> bool:
-        """Append one decoded message (log time in ns); False if refused (too many statuses)."""
-        code = self.codes.get(m.status)
-        if code is None:
-            if len(self.codes) >= MAX_STATUSES:
-                return False
-            code = self.codes[m.status] = len(self.codes)
-        row = len(self.ints) // 6
+        """Append one decoded message (log time in ns); False if refused (too many statuses
+        or leaders)."""
+        status, leader = from_recorded(m.status, m.leader)
+        code = _code(self.codes, status)
+        who = -1 if leader is None else _code(self.leader_codes, leader)
+        if code is None or who is None:
+            return False
+        row = len(self.ints) // 8
         self.floats.extend((m.t, *(m.errors or NAN2), *(m.estimate or NAN2),
                             *(m.command or NAN2), *(m.applied or NAN2), m.loop_hz,
                             math.nan if m.innovation is None else m.innovation,
                             math.nan if m.nis is None else m.nis))
-        self.ints.extend((m.seq, log_time, code, m.saturated, m.missed, m.faults))
+        self.ints.extend((m.seq, log_time, code, who, m.saturated, m.missed, m.faults, m.late))
         for lid, s in m.links.items():
             buf = self.links.get(lid)
             if buf is None:
@@ -199,7 +211,7 @@ class TelemetryBuffer:
     def finish(self) -> TelemetryLog:
         """The columns as arrays sorted by log time (stable)."""
         fl = np.frombuffer(self.floats, dtype=np.float64).reshape(-1, 12)
-        ints = np.frombuffer(self.ints, dtype=np.int64).reshape(-1, 6)
+        ints = np.frombuffer(self.ints, dtype=np.int64).reshape(-1, 8)
         order = np.argsort(ints[:, 1], kind="stable")
         where = np.empty_like(order)
         where[order] = np.arange(len(order))  # old row -> new row
@@ -212,8 +224,17 @@ class TelemetryBuffer:
             li_cols = _columns(li, o)
             links[lid] = LinkLog(rows[o], *li_cols[1:5], *_columns(lf, o), li_cols[5])
         t, *pairs, loop_hz, innovation, nis = _columns(fl, order)
-        seq, log_time, status, saturated, missed, faults = _columns(ints, order)
+        seq, log_time, status, leader, saturated, missed, faults, late = _columns(ints, order)
         return TelemetryLog(
             self.robot, t, seq, log_time, status.astype(np.int32), list(self.codes),
             saturated.astype(bool), *(np.column_stack(pairs[k:k + 2]) for k in range(0, 8, 2)),
-            loop_hz, missed, faults, innovation, nis, links)
+            loop_hz, missed, faults, innovation, nis, leader.astype(np.int32),
+            list(self.leader_codes), late, links)
+
+
+def _code(codes: dict[str, int], value: str) -> int | None:
+    """``value``'s code in ``codes`` (a new one if need be), or None when ``codes`` is full."""
+    code = codes.get(value)
+    if code is None and len(codes) < MAX_STATUSES:
+        code = codes[value] = len(codes)
+    return code

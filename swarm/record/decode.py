@@ -63,7 +63,13 @@ class RLinkStats(msgspec.Struct, frozen=True):
 
 
 class RTelemetry(msgspec.Struct, frozen=True):
-    """The fields of a recorded :class:`swarm.wire.messages.Telemetry` the reader keeps."""
+    """The fields of a recorded :class:`swarm.wire.messages.Telemetry` the reader keeps.
+
+    ``status`` is any short string, not only a :class:`swarm.wire.status.Status`: recordings
+    made before ``leader`` had its own field carry it in the status (``"stale:r1"``, see
+    :func:`swarm.wire.status.from_recorded`), and a newer version may know more statuses.
+    ``late`` is 0 in recordings made before it was counted.
+    """
 
     formation: Name
     robot: Name
@@ -81,6 +87,8 @@ class RTelemetry(msgspec.Struct, frozen=True):
     faults: Seq = 0
     innovation: Real | None = None
     nis: Real | None = None
+    leader: Name | None = None
+    late: Seq = 0
 
 
 class REvent(msgspec.Struct, frozen=True):

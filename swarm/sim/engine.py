@@ -38,7 +38,7 @@ class LinkTrace:
     errors: np.ndarray  # (K, 2): true errors, m and rad (l-phi) or m and m (l-l)
     est_errors: np.ndarray | None  # (K, 2): estimate minus truth of (l, phi), or None
     saturated: np.ndarray  # (K,) bool
-    status: list[str] = field(default_factory=list)  # status per tick
+    status: list[str] = field(default_factory=list)  # per tick: a Status (its leader not kept)
 
 
 @dataclass

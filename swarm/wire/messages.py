@@ -8,11 +8,12 @@ velocities in m/s and rad/s.
 Decoding is strict and bounded, because anyone who reaches the router can send anything: a
 payload longer than :data:`MAX_PAYLOAD`, one that does not decode into the schema (strings
 longer than :data:`MAX_NAME`, more than :data:`MAX_LINKS` links, a sequence number outside
-``[0, 2**63)``), one that carries a non-finite number or one beyond :data:`MAX_MAGNITUDE`, or
-one that names another formation or robot than its key raises :class:`WireError` with the
-reason; callers count it and drop the sample. Whether a well-formed message is *plausible*
-(its stamp near the receiver's clock, its speeds within the formation's limits, its sequence
-number consistent with its stamp) is :mod:`swarm.wire.bounds`' question.
+``[0, 2**63)``, a status that is not a :class:`~swarm.wire.status.Status`), one that carries
+a non-finite number or one beyond :data:`MAX_MAGNITUDE`, or one that names another formation
+or robot than its key raises :class:`WireError` with the reason; callers count it and drop
+the sample. Whether a well-formed message is *plausible* (its stamp near the receiver's
+clock, its speeds within the formation's limits, its sequence number consistent with its
+stamp) is :mod:`swarm.wire.bounds`' question.
 """
 
 from __future__ import annotations
@@ -22,8 +23,10 @@ from typing import Annotated
 
 import msgspec
 
+from swarm.wire.status import Status
+
 MAX_PAYLOAD = 64 * 1024  # bytes; a telemetry message with two links is about 300
-MAX_NAME = 64  # characters of a formation or robot id, a status, a link's key
+MAX_NAME = 64  # characters of a formation or robot id, a link's key
 MAX_LINKS = 8  # leaders of one follower (l-l has two)
 MAX_MAGNITUDE = 1e9  # no float of this system is larger (s, m, rad, m/s, Hz); ns stay in int64
 
@@ -68,11 +71,12 @@ class LinkStats(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
 class Telemetry(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """What a follower perceived and decided at one tick, and how its loop and links fare.
 
-    ``status`` is ``"ok"``, ``"waiting"`` (no leader data yet), ``"stale:<id>"``,
-    ``"lost:<id>"`` or ``"contested:<id>"`` (two senders claim the leader's name; see
-    :mod:`swarm.wire.sequence`) (braking), ``"fault"`` (the tick failed; braking), or a
-    control-law status such as ``"near-singular"``. ``faults``: ticks that failed so far (each
-    one braked).
+    ``status``: the tick's :class:`~swarm.wire.status.Status`; ``leader``: the leader it
+    concerns when it names one (``stale``, ``lost``, ``contested``), else ``None``. ``faults``:
+    ticks that failed so far (each one braked).
+    ``loop_hz``, ``missed``, ``late``: the loop's smoothed rate (Hz), and so far its slots
+    skipped (missed deadlines) and its ticks run more than half a period after their slot
+    (late; the robot process counts them, the simulator's loop is never late).
     ``innovation`` and ``nis``: the observer's range innovation (m) and normalized innovation
     squared at this tick (``None`` without an observer; ``nis`` also for Luenberger).
     """
@@ -81,7 +85,7 @@ class Telemetry(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     robot: Name
     seq: Count
     t: float
-    status: Name
+    status: Status
     errors: tuple[float, float] | None
     estimate: tuple[float, float] | None
     command: tuple[float, float]
@@ -93,6 +97,8 @@ class Telemetry(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     faults: Count = 0
     innovation: float | None = None
     nis: float | None = None
+    leader: Name | None = None
+    late: Count = 0
 
 
 class WireError(ValueError):

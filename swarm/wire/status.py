@@ -1,44 +1,65 @@
-"""A robot's status at one tick: the one place that builds and reads the status strings.
+"""A robot's status at one tick: the kinds it can have and the one rule of which ones brake.
 
-Telemetry carries the status as a string: ``"ok"`` or a control-law status such as
-``"near-singular"`` (the law ran), ``"waiting"`` (no leader data yet), ``"stale:<id>"``,
-``"lost:<id>"`` or ``"contested:<id>"`` (the data of leader ``<id>`` is too old, its
-liveliness token went away, or two senders claim its name), or ``"fault"`` (the tick failed).
-In all but the first case the robot brakes.
+A status is one :class:`Status`; the leader it concerns, for the kinds that name one
+(:data:`LEADER_TROUBLE`), travels beside it (:attr:`swarm.wire.messages.Telemetry.leader`).
+``ok`` and the control-law statuses (``near-singular``, ``non-finite-command``) mean the law
+ran; ``waiting`` (no leader data yet), ``stale``, ``lost``, ``contested`` (the leader's data
+is too old, its liveliness token went away, or two senders claim its name) and ``fault`` (the
+tick failed) mean the robot brakes (:func:`is_braking`).
 """
 
 from __future__ import annotations
 
-OK = "ok"
-WAITING = "waiting"
-FAULT = "fault"
-STALE = "stale"
-LOST = "lost"
-CONTESTED = "contested"
-LEADER_TROUBLE = (STALE, LOST, CONTESTED)  # kinds that name the leader concerned
+from enum import StrEnum
 
 
-def for_leader(kind: str, leader: str) -> str:
-    """The status string of ``kind`` (one of :data:`LEADER_TROUBLE`) about ``leader``."""
-    if kind not in LEADER_TROUBLE:
-        raise ValueError(f"{kind!r} is not a leader status ({', '.join(LEADER_TROUBLE)})")
-    return f"{kind}:{leader}"
+class Status(StrEnum):
+    """Every status a robot's tick can have."""
+
+    # A str: Status.OK == "ok", so recorded strings and members compare alike.
+
+    OK = "ok"
+    NEAR_SINGULAR = "near-singular"  # swarm.control.ll damps its inverse near collinearity
+    NON_FINITE_COMMAND = "non-finite-command"  # the law's inputs are not finite numbers
+    WAITING = "waiting"
+    STALE = "stale"
+    LOST = "lost"
+    CONTESTED = "contested"
+    FAULT = "fault"
 
 
-def parse(status: str) -> tuple[str, str | None]:
-    """``(kind, leader id or None)`` of a status string."""
-    kind, _, leader = status.partition(":")
-    return kind, leader or None
+LEADER_TROUBLE = frozenset({Status.STALE, Status.LOST, Status.CONTESTED})  # name the leader
+BRAKING = LEADER_TROUBLE | {Status.WAITING, Status.FAULT}
 
 
-def brakes(status: str) -> bool:
+def is_braking(status: str) -> bool:
     """Whether a robot with this status brakes at that tick (it has no usable leader data,
-    or its tick failed)."""
-    kind = parse(status)[0]
-    return kind in LEADER_TROUBLE or kind in (WAITING, FAULT)
+    or its tick failed).
+
+    ``status`` is a :class:`Status` or, read from a recording, any string (one this version
+    does not know does not brake).
+    """
+    return status in BRAKING
 
 
 def is_episode(status: str) -> bool:
     """Whether this status belongs to a braking *episode*: braking after leader data had
     arrived (``waiting`` at the start of a run is not one)."""
-    return brakes(status) and parse(status)[0] != WAITING
+    return status in BRAKING and status != Status.WAITING
+
+
+def label(status: str, leader: str | None) -> str:
+    """How a status reads for people: ``"stale:r1"``, or the status alone (``"ok"``)."""
+    return f"{status}:{leader}" if leader is not None else str(status)
+
+
+def from_recorded(status: str, leader: str | None) -> tuple[str, str | None]:
+    """``(status, leader)`` of a recorded telemetry message: recordings made before the leader
+    had its own field carry both in the status (``"stale:r1"``)."""
+    if leader is None and ":" in status:
+        status, _, named = status.partition(":")
+        return status, named or None
+    return status, leader
+
+
+brakes = is_braking  # launch.py switches to is_braking; remove then
