@@ -15,7 +15,9 @@ def add_parser(sub) -> None:
     s.add_argument("config", help="formation config (TOML)")
     add_zenoh_args(s)
     s.add_argument("--no-recorder", action="store_true", help="do not wait for a recorder")
-    s.add_argument("--timeout", type=float, default=120.0, help="give up after this many s")
+    s.add_argument("--timeout", type=float, default=None,
+                   help="give up after this many s (default 120 s, as long as swarm launch "
+                        "waits)")
     s.set_defaults(func=run)
 
 
@@ -31,7 +33,8 @@ def run(args: argparse.Namespace) -> int:
         open_session,
         zenoh_config,
     )
-    from swarm.node.conductor import send_start, wait_alive
+    from swarm.node.outcome import signal_name
+    from swarm.node.start import ALIVE_TIMEOUT, expected, not_alive, send_start, wait_alive
 
     try:
         config = load_config(args.config)
@@ -42,16 +45,19 @@ def run(args: argparse.Namespace) -> int:
                             config_file=args.zenoh_config, connect_timeout=args.connect_timeout)
     except ZenohConfigError as exc:
         return fail(str(exc))
+    timeout = ALIVE_TIMEOUT if args.timeout is None else args.timeout
     stop = StopFlag()
     who = "swarm start"
     try:
         with open_session(conf, waiting_notice(who)) as session:
-            missing = wait_alive(session, config.name, {r.id for r in config.robots},
-                                 not args.no_recorder, args.timeout, stop)
+            missing = wait_alive(session, config.name,
+                                 expected(config, recorder=not args.no_recorder), timeout, stop)
+            if stop.is_set():
+                return fail(f"interrupted by {signal_name(stop.signal)}; the run was not "
+                            "started", 128 + (stop.signal or 0), who)
             if missing:
-                return fail(f"not alive after {args.timeout:g} s: "
-                            f"{', '.join(sorted(missing))}", 1, who)
-            epoch = send_start(session, config.name)
+                return fail(not_alive(missing, timeout), 1, who)
+            epoch = send_start(session, config.name, stop)
     except SessionError as exc:
         return fail(str(exc), 1, who)
     except zenoh.ZError as exc:

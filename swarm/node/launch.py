@@ -2,12 +2,13 @@
 
 An embedded Zenoh router (this process, no external binary) listens on a free loopback port;
 one ``swarm robot`` process per robot and one ``swarm record`` process connect to it as
-clients. Once every robot and the recorder hold their liveliness tokens, the launcher sends
-the run's epoch on ``swarm/<formation>/start`` (repeated until the run is under way), shows a
-live status, and at the end stops everything, reads the recording back and writes
-``summary.json``, ``links.json``, ``report.md``, plots and ``processes.json``, and returns the
-verdict (:mod:`swarm.node.outcome`): interrupted, diverged, or a robot that did not keep its
-rate.
+clients. The run starts as every run does (:mod:`swarm.node.start`, shared with ``swarm
+start`` and docker compose): once every robot and the recorder hold their liveliness tokens,
+the launcher sends the run's epoch on ``swarm/<formation>/start``, repeating it from its live
+status loop while the resend window is open. At the end it stops everything, reads the
+recording back and writes ``summary.json``, ``links.json``, ``report.md``, plots and
+``processes.json``, and returns the verdict (:mod:`swarm.node.outcome`): interrupted,
+diverged, or a robot that did not keep its rate.
 
 Secure by default: the launcher writes per-run secrets (:func:`swarm.net.secrets.write_secrets`:
 user/password per process and the formation's access control; ``security="tls"`` for mutual
@@ -42,7 +43,8 @@ from swarm.net.secrets import write_secrets
 from swarm.net.session import StopFlag, free_port, open_session, zenoh_config
 from swarm.node import outcome
 from swarm.node.outcome import Outcome
-from swarm.wire.messages import Start, Telemetry, WireError, decode_telemetry, encode
+from swarm.node.start import ALIVE_TIMEOUT, StartSignal, expected, not_alive, wait_alive
+from swarm.wire.messages import Telemetry, WireError, decode_telemetry
 from swarm.wire.status import brakes
 
 SECURITY = {"insecure": "none (insecure)", "auth": "user/password + access control",
@@ -61,12 +63,10 @@ class Child:
 
 @dataclass
 class Board:
-    """What the live status shows: newest telemetry per robot, liveliness, deaths; the run
+    """What the live status shows: newest telemetry per robot, deaths and lost tokens; the run
     time (s) at which a signal stopped the run, if one did."""
 
     telemetry: dict[str, Telemetry] = field(default_factory=dict)
-    alive: set[str] = field(default_factory=set)
-    recorder_alive: bool = False
     events: list[str] = field(default_factory=list)
     stopped_at: float | None = None
 
@@ -120,7 +120,7 @@ def _status_table(config: cfg.Config, board: Board, children: list[Child]) -> Ta
 
 def launch(
     config: cfg.Config, config_path: Path, out: Path, duration: float | None = None,
-    console: Console | None = None, live: bool = True, ready_timeout: float = 60.0,
+    console: Console | None = None, live: bool = True, ready_timeout: float = ALIVE_TIMEOUT,
     foxglove_port: int | None = None, security: str = "auth",
 ) -> Outcome:
     """Run ``config`` as processes; write ``out/run.mcap``, ``out/summary.json`` and plots.
@@ -199,19 +199,12 @@ def _launch(config, config_path, out, console, live, ready_timeout, foxglove_por
 
     run_end = [float("inf")]  # epoch + duration once started: tokens leave normally after it
 
+    # Who is alive before the start is the start protocol's to watch; this one tells of robots
+    # that lose their token, at start-up or during the run.
     def on_alive(sample: zenoh.Sample) -> None:
         parsed = keys.parse(str(sample.key_expr))
-        if parsed is None:
-            return
-        rid = parsed[1]
-        if rid not in ids and rid != ".recorder":
-            return
-        if rid == ".recorder":
-            board.recorder_alive = sample.kind == zenoh.SampleKind.PUT
-        elif sample.kind == zenoh.SampleKind.PUT:
-            board.alive.add(rid)
-        else:
-            board.alive.discard(rid)
+        if parsed is not None and parsed[1] in ids and sample.kind == zenoh.SampleKind.DELETE:
+            rid = parsed[1]
             if run_end[0] == float("inf"):
                 board.events.append(f"start-up: {rid} lost its liveliness token")
             elif time.time() < run_end[0] - 0.2 and not stop.is_set():
@@ -241,13 +234,11 @@ def _launch(config, config_path, out, console, live, ready_timeout, foxglove_por
                     "robot", str(config_path), "--id", r.id,
                     *_zenoh_args(secrets_dir, r.id, endpoint), "--duration", repr(duration),
                 ], logs))
-            started = _wait_ready(config, board, children, ready_timeout, stop, console)
+            started = _wait_ready(config, router, children, ready_timeout, stop, console)
             if started:
-                epoch = time.time() + 0.5
-                run_end[0] = epoch + duration
-                start = encode(Start(formation, epoch))
-                _run_live(config, board, children, router, start, epoch, duration, stop,
-                          console, live)
+                start = StartSignal(formation)
+                run_end[0] = start.epoch + duration
+                _run_live(config, board, children, router, start, stop, console, live)
         finally:
             if view is not None:
                 view.close()
@@ -277,26 +268,33 @@ def _live_view(config: cfg.Config, router: zenoh.Session, port: int):
                          f"127.0.0.1:{port}: {why}") from None
 
 
-def _wait_ready(config, board, children, timeout, stop, console) -> bool:
-    """Until every robot and the recorder are alive: ``True``; ``False`` if a signal came."""
-    ids = {r.id for r in config.robots}
-    t0 = time.monotonic()
-    with console.status("starting robots and recorder..."):
-        while not (ids <= board.alive and board.recorder_alive):
-            if stop.is_set():
-                return False
+def _wait_ready(config, router, children, timeout, stop, console) -> bool:
+    """Wait as :func:`swarm.node.start.wait_alive` does, showing who is still awaited:
+    ``True`` once every robot and the recorder are alive, ``False`` if a signal came;
+    ``RuntimeError`` if a child exits first or someone is missing after ``timeout`` s."""
+    want = expected(config)
+    with console.status("starting robots and recorder...") as status:
+        def progress(alive: set[str]) -> None:
             dead = [c for c in children if c.proc.poll() is not None]
-            if dead:
+            if dead:  # sooner than the timeout: its log says why
                 tail = dead[0].log.read_text(errors="replace").strip().splitlines()[-3:]
                 raise RuntimeError(f"{dead[0].name} exited during start-up: " + " | ".join(tail))
-            if time.monotonic() - t0 > timeout:
-                missing = sorted(ids - board.alive) + ([] if board.recorder_alive else ["recorder"])
-                raise RuntimeError(f"not alive after {timeout:g} s: {', '.join(missing)}")
-            time.sleep(0.05)
+            awaited = sorted(want - alive)
+            more = f" and {len(awaited) - 4} more" if len(awaited) > 4 else ""
+            status.update(f"starting: {len(alive)} of {len(want)} alive; waiting for "
+                          f"{', '.join(awaited[:4])}{more}")
+
+        missing = wait_alive(router, config.name, want, timeout, stop, progress)
+    if stop.is_set():
+        return False
+    if missing:
+        raise RuntimeError(not_alive(missing, timeout))
     return True
 
 
-def _run_live(config, board, children, router, start, epoch, duration, stop, console, live):
+def _run_live(config, board, children, router, start: StartSignal, stop, console, live):
+    """The live board until the robots are done, putting the start while its window is open."""
+    duration, epoch = config.duration, start.epoch
     progress = Progress(TextColumn("run time"), BarColumn(), TextColumn("{task.completed:.1f} / "
                                                                         "{task.total:.1f} s"))
     task = progress.add_task("run", total=duration)
@@ -304,8 +302,7 @@ def _run_live(config, board, children, router, start, epoch, duration, stop, con
     with Live(console=console, refresh_per_second=4, transient=False, auto_refresh=False) as view:
         while True:
             t = time.time() - epoch
-            if t < 1.0:
-                router.put(keys.start_key(config.name), start)
+            start.pump(router)
             for c in children:
                 code = c.proc.poll()
                 if code is not None and c.exit_note is None:
