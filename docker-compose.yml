@@ -1,6 +1,9 @@
 # configs/chain5.toml as a distributed swarm: the official Zenoh router image, one container
 # per robot, the recorder, and `swarm start`, which sends the run's epoch once every robot and
-# the recorder are alive. Multicast scouting is off; everything connects to the router by name.
+# the recorder are alive. It starts the run as `swarm launch` does (swarm/node/start.py, the
+# same waiting and resend constants): it waits up to 120 s for every liveliness token, repeats
+# the epoch until 2 s after it, then exits. Multicast scouting is off; everything connects to
+# the router by name.
 #
 # Secure by default (docs/security.md): first write the formation's secrets, once (again to
 # rotate them), then run:

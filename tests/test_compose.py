@@ -76,6 +76,20 @@ def test_one_container_per_robot_plus_recorder_and_starter():
     assert SERVICES["start"]["command"][0] == "start"
 
 
+def test_the_starter_starts_as_launch_does():
+    """No option of its own: the start protocol's timeout and resend window, as launch's."""
+    from swarm.node.start import ALIVE_TIMEOUT, RESEND_UNTIL
+
+    start = SERVICES["start"]
+    assert start["command"][:2] == ["start", "configs/chain5.toml"]
+    assert not {"--timeout", "--no-recorder"} & set(start["command"])
+    assert start["restart"] == "no"  # it exits once the window is over
+    header = (ROOT / "docker-compose.yml").read_text().split("\nx-swarm")[0]
+    said = " ".join(line.lstrip("# ") for line in header.splitlines())
+    assert f"waits up to {ALIVE_TIMEOUT:g} s" in said
+    assert f"repeats the epoch until {RESEND_UNTIL:g} s after it" in said
+
+
 def test_every_swarm_command_parses():
     parser = _parser()
     for name, s in SERVICES.items():
