@@ -8,6 +8,7 @@ distance circles; the divergence rule's bounds are those of DESIGN.md section 5.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -82,6 +83,8 @@ def test_errors_and_slots_do_not_depend_on_the_world_frame(a, b, own, l, phi, al
     for rel, leaders in ((Relation("l-phi", ("a",), (l, phi)), [a]),
                          (Relation("l-l", ("a", "b"), (l, l + 0.5)), [a, b])):
         assume(all(math.dist(p[:2], own[:2]) > 1e-3 for p in leaders))
+        # A follower on the line through its two leaders is as near one l-l slot as the other.
+        assume(abs((b[0] - a[0]) * (own[1] - a[1]) - (b[1] - a[1]) * (own[0] - a[0])) > 1e-3)
         e = true_errors(rel, own, leaders)
         e2 = true_errors(rel, moved(own, alpha, tx, ty), [moved(p, alpha, tx, ty) for p in leaders])
         assert e2 == pytest.approx(e, abs=1e-7)
@@ -132,3 +135,13 @@ def test_divergence_rule(scheme, errors, diverged):
     series[3] = errors
     assert is_diverged(rel, series) is diverged
     assert is_diverged(rel, np.zeros((0, 2))) is False
+
+
+def test_a_configs_follow_tables_are_relations():
+    from swarm import config as cfg
+
+    c = cfg.load_config(Path(__file__).resolve().parents[1] / "configs" / "chain5.toml")
+    r2, r3 = c.robot("r2").relation, c.robot("r3").relation
+    assert r2 == Relation("l-phi", ("r1",), (c.robot("r2").follow.l, c.robot("r2").follow.phi))
+    assert r3.scheme == "l-l" and r3.leaders == tuple(c.leaders_of("r3"))
+    assert c.robot("r1").relation is None

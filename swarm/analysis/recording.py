@@ -17,11 +17,9 @@ import math
 import numpy as np
 
 from swarm import config as cfg
-from swarm.model.angles import wrap
-from swarm.model.geometry import l_phi
+from swarm.model import formation
 from swarm.model.unicycle import Pose, step
 from swarm.sim.engine import LinkTrace, Trace
-from swarm.sim.metrics import is_diverged
 
 
 def _hold_index(stamps: np.ndarray, grid: np.ndarray) -> np.ndarray:
@@ -52,34 +50,13 @@ def resample_states(states, grid: np.ndarray, d: float, gap: float) -> tuple[np.
     return poses, inputs
 
 
-def _link_errors(robot: cfg.Robot, poses: dict[str, np.ndarray]) -> np.ndarray:
-    f = robot.follow
-    own = poses[robot.id]
-    out = np.full((len(own), 2), np.nan)
-    for i in range(len(own)):
-        if isinstance(f, cfg.LPhi):
-            lead = poses[f.leader][i]
-            if np.isnan(lead[0]) or np.isnan(own[i, 0]):
-                continue
-            l, phi = l_phi(Pose(*lead), Pose(*own[i]))
-            out[i] = (l - f.l, wrap(phi - f.phi))
-        else:
-            a, b = poses[f.leaders[0]][i], poses[f.leaders[1]][i]
-            if np.isnan(a[0]) or np.isnan(b[0]) or np.isnan(own[i, 0]):
-                continue
-            la, _ = l_phi(Pose(*a), Pose(*own[i]))
-            lb, _ = l_phi(Pose(*b), Pose(*own[i]))
-            out[i] = (la - f.l[0], lb - f.l[1])
-    return out
-
-
 def _estimate_errors(robot: cfg.Robot, run, d: float, gap: float, grid: np.ndarray):
     """Estimate minus truth of ``(l, phi)`` at the follower's telemetry stamps, held on grid."""
-    tel = run.telemetry.get(robot.id)
-    if tel is None or not isinstance(robot.follow, cfg.LPhi):
+    tel, rel = run.telemetry.get(robot.id), robot.relation
+    if tel is None or rel.scheme != "l-phi":
         return None
     has = ~np.isnan(tel.estimate[:, 0])  # NaN marks a message without an estimate
-    leader = run.states.get(robot.follow.leader)
+    leader = run.states.get(rel.leaders[0])
     if not has.any() or leader is None:
         return None
     own = run.states[robot.id]
@@ -90,8 +67,8 @@ def _estimate_errors(robot: cfg.Robot, run, d: float, gap: float, grid: np.ndarr
     for i in range(len(stamps)):
         if np.isnan(lp[i, 0]) or np.isnan(fp[i, 0]):
             continue
-        l, phi = l_phi(Pose(*lp[i]), Pose(*fp[i]))
-        errs[i] = (float(est[i, 0]) - l, wrap(float(est[i, 1]) - phi))
+        q = formation.measure(rel, Pose(*fp[i]), [Pose(*lp[i])])
+        errs[i] = formation.difference(rel, (float(est[i, 0]), float(est[i, 1])), q)
     idx = _hold_index(stamps, grid)
     out = np.full((len(grid), 2), np.nan)
     ok = idx >= 0
@@ -116,13 +93,12 @@ def run_trace(run, config: cfg.Config, gap: float | None = None) -> Trace:
             poses[r.id], inputs[r.id] = resample_states(states, grid, d, gap)
     links, targets, diverged = [], {}, False
     for r in config.followers():
-        f = r.follow
-        errors = _link_errors(r, poses)
-        scheme = "l-phi" if isinstance(f, cfg.LPhi) else "l-l"
-        targets[r.id] = (f.l, f.phi) if scheme == "l-phi" else (f.l[0], f.l[1])
+        rel = r.relation
+        errors = formation.error_series(rel, poses[r.id], [poses[lid] for lid in rel.leaders])
+        targets[r.id] = rel.target
         # Missing data (NaN rows) is not divergence here; the metrics mark such links unsettled.
         ok = np.all(np.isfinite(errors), axis=1)
-        diverged |= is_diverged(errors[ok], scheme, targets[r.id])
+        diverged |= formation.is_diverged(rel, errors[ok])
         tel = run.telemetry.get(r.id)
         sat = np.zeros(len(grid), dtype=bool)
         status = ["none"] * len(grid)
@@ -133,6 +109,6 @@ def run_trace(run, config: cfg.Config, gap: float | None = None) -> Trace:
             sat[ok] = tel.saturated[idx[ok]]
             names = np.array([*tel.statuses, "none"], dtype=object)
             status = names[np.where(ok, tel.status[idx], len(tel.statuses))].tolist()
-        links.append(LinkTrace(r.id, config.leaders_of(r), scheme, errors,
+        links.append(LinkTrace(r.id, config.leaders_of(r), rel.scheme, errors,
                                _estimate_errors(r, run, d, gap, grid), sat, status))
     return Trace(config.name, config.duration, d, grid, poses, inputs, links, targets, diverged)

@@ -10,17 +10,17 @@ the follower defaults.
 
 from __future__ import annotations
 
-import math
-
 import msgspec
 import numpy as np
 
 from swarm.config.schema import FOLLOWER_DEFAULTS, IOL, LL, Config, LPhi, NoObserver, Robot
+from swarm.model import formation
 from swarm.model.expr import ExprError
+from swarm.model.formation import divergence_bounds, true_errors
+from swarm.model.unicycle import Pose
 
 MAX_RATE = 10_000.0  # Hz: a control loop faster than this cannot be kept by a Python process
 MAX_TICKS = 10_000_000  # duration x rate: about 28 h at 100 Hz, 1 GB and more of simulator logs
-DIVERGENCE = 10.0  # a distance error beyond this many targets is divergence (sim.metrics)
 
 
 class Invalid(Exception):
@@ -94,15 +94,20 @@ def _check_robot(cfg: Config, r: Robot, at: str, ids: dict[str, int]) -> None:
 
 
 def _check_start(cfg: Config, r: Robot, at: str) -> None:
-    """A start that is not already divergence (as :mod:`swarm.sim.metrics` counts it)."""
-    targets = [r.follow.l] if isinstance(r.follow, LPhi) else list(r.follow.l)
-    for lid, l_d in zip(r.leader_ids, targets, strict=True):
-        leader = cfg.robot(lid).pose
-        l0 = math.hypot(leader[0] - r.pose[0], leader[1] - r.pose[1])
-        if abs(l0 - l_d) > DIVERGENCE * l_d:
-            raise Invalid(f"{at}.pose", f"starts {l0:.3g} m from {lid!r}, {abs(l0 - l_d):.3g} m "
-                          f"off its target {l_d:g} m: beyond {DIVERGENCE:g} x the target, the "
-                          "run would count as diverged at t = 0; start it closer")
+    """A start that is not already divergence (:func:`swarm.model.formation.is_diverged`)."""
+    rel = r.relation
+    own = Pose(*r.pose)
+    e = true_errors(rel, own, [Pose(*cfg.robot(lid).pose) for lid in rel.leaders])
+    if not formation.is_diverged(rel, e):
+        return
+    # Only distance errors can diverge: the first for l-phi, either for l-l (one per leader).
+    bounds = divergence_bounds(rel)
+    i = next(i for i in range(2) if not abs(e[i]) <= bounds[i])
+    lid, l_d = rel.leaders[i], rel.target[i]
+    l0 = l_d + e[i]
+    raise Invalid(f"{at}.pose", f"starts {l0:.3g} m from {lid!r}, {abs(e[i]):.3g} m "
+                  f"off its target {l_d:g} m: beyond {formation.DIVERGENCE_FACTOR:g} x the "
+                  "target, the run would count as diverged at t = 0; start it closer")
 
 
 def _sample_times(cfg: Config) -> np.ndarray:

@@ -25,6 +25,7 @@ from typing import Annotated, Literal
 
 import msgspec
 
+from swarm.model.formation import Relation
 from swarm.model.profile import LeaderProfile
 
 FLOAT_MAX = sys.float_info.max
@@ -158,6 +159,11 @@ class LPhi(Table, tag_field="scheme", tag="l-phi"):
     def leader_ids(self) -> tuple[str]:
         return (self.leader,)
 
+    @property
+    def relation(self) -> Relation:
+        """This table as the formation's :class:`~swarm.model.formation.Relation`."""
+        return Relation("l-phi", (self.leader,), (self.l, self.phi))
+
     def __post_init__(self) -> None:
         _check_targets((self.l,), ("l",))
 
@@ -172,6 +178,11 @@ class LL(Table, tag_field="scheme", tag="l-l"):
     @property
     def leader_ids(self) -> tuple[str, str]:
         return self.leaders
+
+    @property
+    def relation(self) -> Relation:
+        """This table as the formation's :class:`~swarm.model.formation.Relation`."""
+        return Relation("l-l", self.leaders, self.l)
 
     def __post_init__(self) -> None:
         if self.leaders[0] == self.leaders[1]:
@@ -215,6 +226,12 @@ class Robot(Table):
     def leader_ids(self) -> tuple[str, ...]:
         """Ids this robot follows: none for a leader, 1 for l-phi, 2 for l-l (file order)."""
         return () if self.follow is None else self.follow.leader_ids
+
+    @property
+    def relation(self) -> Relation | None:
+        """What this robot keeps to its leaders (:mod:`swarm.model.formation`); ``None`` for a
+        leader."""
+        return None if self.follow is None else self.follow.relation
 
     def profile(self) -> LeaderProfile:
         """The leader's compiled profile; ``ValueError`` for a follower."""

@@ -61,11 +61,20 @@ def measure(rel: Relation, own: Pose, leaders: Sequence[Pose]) -> tuple[float, f
     return l_phi(leaders[0], own)[0], l_phi(leaders[1], own)[0]
 
 
+def difference(rel: Relation, a: Sequence[float], b: Sequence[float]) -> tuple[float, float]:
+    """``a - b`` of two pair quantities (see :func:`measure`), the bearing wrapped for ``l-phi``.
+
+    The formation errors are ``difference(rel, q, rel.target)``; an estimate's error is
+    ``difference(rel, estimate, q)``.
+    """
+    if rel.scheme == "l-phi":
+        return a[0] - b[0], wrap(a[1] - b[1])
+    return a[0] - b[0], a[1] - b[1]
+
+
 def errors(rel: Relation, q: Sequence[float]) -> tuple[float, float]:
     """Formation errors of a measured ``q`` (see :func:`measure`) against ``rel.target``."""
-    if rel.scheme == "l-phi":
-        return q[0] - rel.target[0], wrap(q[1] - rel.target[1])
-    return q[0] - rel.target[0], q[1] - rel.target[1]
+    return difference(rel, q, rel.target)
 
 
 def true_errors(rel: Relation, own: Pose, leaders: Sequence[Pose]) -> tuple[float, float]:
@@ -84,12 +93,14 @@ def error_series(rel: Relation, own: np.ndarray, leaders: Sequence[np.ndarray]) 
     return out
 
 
-def slot(rel: Relation, own: Pose, leaders: Sequence[Pose]) -> tuple[float, float] | None:
+def slot(
+    rel: Relation, own: Pose | None, leaders: Sequence[Pose]
+) -> tuple[float, float] | None:
     """Where the follower should be (m, world frame) given its leaders' poses.
 
     ``None`` for an ``l-l`` follower whose leaders are too far apart, too close, or on one
-    point for the two circles to meet. ``own`` decides which of the two ``l-l`` intersections
-    (the one nearer the follower).
+    point for the two circles to meet. ``own``, the follower's pose, decides which of the two
+    ``l-l`` intersections (the one nearer the follower); ``l-phi`` does not need it.
     """
     if rel.scheme == "l-phi":
         p = place_follower(leaders[0], rel.target[0], rel.target[1], 0.0)

@@ -21,6 +21,7 @@ import math
 from collections import deque
 
 from swarm import config as cfg
+from swarm.model import formation
 from swarm.model.unicycle import Pose
 
 FRAME_TRANSFORMS = "foxglove.FrameTransforms"
@@ -123,31 +124,13 @@ def _empty_entity(ns: int, frame: str, eid: str) -> dict:
 
 def desired_slot(robot: cfg.Robot, poses: dict[str, Pose]) -> tuple[float, float] | None:
     """Where ``robot`` should be (m, world frame) given its leaders' poses; None if unknown."""
-    f = robot.follow
-    if isinstance(f, cfg.LPhi):
-        p = poses.get(f.leader)
-        if p is None:
-            return None
-        a = p[2] + f.phi
-        return p[0] + f.l * math.cos(a), p[1] + f.l * math.sin(a)
-    if isinstance(f, cfg.LL):
-        a, b, own = poses.get(f.leaders[0]), poses.get(f.leaders[1]), poses.get(robot.id)
-        if a is None or b is None or own is None:
-            return None
-        dx, dy = b[0] - a[0], b[1] - a[1]
-        dist = math.hypot(dx, dy)
-        ra, rb = f.l
-        if dist == 0 or dist > ra + rb or dist < abs(ra - rb):
-            return None  # the circles do not meet: no slot
-        along = (ra * ra - rb * rb + dist * dist) / (2 * dist)
-        h = math.sqrt(max(ra * ra - along * along, 0.0))
-        mx, my = a[0] + along * dx / dist, a[1] + along * dy / dist
-        c1 = (mx - h * dy / dist, my + h * dx / dist)
-        c2 = (mx + h * dy / dist, my - h * dx / dist)
-        d1 = math.hypot(c1[0] - own[0], c1[1] - own[1])
-        d2 = math.hypot(c2[0] - own[0], c2[1] - own[1])
-        return c1 if d1 <= d2 else c2
-    return None
+    rel = robot.relation
+    if rel is None:
+        return None
+    leaders, own = [poses.get(lid) for lid in rel.leaders], poses.get(robot.id)
+    if None in leaders or (own is None and rel.scheme == "l-l"):  # l-l: own picks the side
+        return None
+    return formation.slot(rel, own, leaders)
 
 
 class FoxgloveTap:

@@ -89,15 +89,6 @@ def link_metrics(
     }
 
 
-def is_diverged(errors: np.ndarray, scheme: str, targets: tuple[float, float]) -> bool:
-    """True if an error is not finite or a distance error exceeds ten times its target."""
-    if not np.all(np.isfinite(errors)):
-        return True
-    if np.any(np.abs(errors[:, 0]) > 10 * targets[0]):
-        return True
-    return scheme == "l-l" and bool(np.any(np.abs(errors[:, 1]) > 10 * targets[1]))
-
-
 def document(name: str, duration: float, diverged: bool, links: list[dict]) -> dict[str, Any]:
     """Assemble the metrics document; non-finite numbers become ``None``-free finite JSON.
 
