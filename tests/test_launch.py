@@ -109,8 +109,13 @@ def _wait_started(out: Path, timeout: float = 60.0) -> None:
     raise AssertionError("run did not start")
 
 
-def _status_times(run, robot: str, status: str) -> np.ndarray:
-    return np.array([m["t"] for m in run.telemetry.get(robot, []) if m["status"] == status])
+def _about(m: dict, status: str, leader: str) -> bool:
+    """Whether recorded telemetry ``m`` has ``status`` about ``leader`` (``stale``, ``r1``)."""
+    return m["status"] == status and m["leader"] == leader
+
+
+def _status_times(run, robot: str, status: str, leader: str) -> np.ndarray:
+    return np.array([m["t"] for m in run.telemetry.get(robot, []) if _about(m, status, leader)])
 
 
 @pytest.mark.slow
@@ -169,7 +174,7 @@ def test_kill_9_follower_then_its_follower_stops_and_the_rest_go_on(tmp_path):
     assert p.returncode == 0, stderr
     run = read_run(out / "run.mcap")
     t_kill = killed_at - run.epoch_ns / 1e9
-    lost = _status_times(run, "r3", "lost:r2")
+    lost = _status_times(run, "r3", "lost", "r2")
     assert len(lost) and lost[0] - t_kill < 0.2, (lost[:1], t_kill)
     after = [m for m in run.telemetry["r3"] if m["t"] > t_kill + 1.5]
     assert after and all(m["applied"] == [0.0, 0.0] for m in after)  # stopped safely
@@ -211,7 +216,7 @@ def test_sigstop_leader_makes_its_follower_brake(tmp_path):
     assert any("r1" in note for note in json.loads((out / "summary.json").read_text())["notes"])
     run = read_run(out / "run.mcap")
     t_stop = stopped_at - run.epoch_ns / 1e9
-    stale = [m for m in run.telemetry["r2"] if m["status"] == "stale:r1"]
+    stale = [m for m in run.telemetry["r2"] if _about(m, "stale", "r1")]
     assert stale, "r2 never saw stale leader data"
     assert 0.25 <= stale[0]["t"] - t_stop <= 0.45  # stale_after = 0.3 s
     speeds = [abs(m["applied"][0]) for m in stale if m["t"] < t_stop + 1.5]
