@@ -14,8 +14,8 @@ import pytest
 from swarm import config as cfg
 from swarm.net import keys
 from swarm.net.session import StopFlag, free_port, open_session, zenoh_config
-from swarm.node.clock import RunClock
-from swarm.node.robot import RobotNode
+from swarm.node.clock import LATE_SHARE, Deadlines, RunClock
+from swarm.node.robot import LoopStats, RobotNode
 from swarm.wire.messages import State, Telemetry, decode_telemetry, encode
 from swarm.wire.status import Status
 from tests.conftest import ROOT
@@ -57,6 +57,7 @@ class Swarm:
         self.stops = {r.id: StopFlag(install=False) for r in config.robots}
         self.threads: list[threading.Thread] = []
         self.telemetry: dict[str, list[Telemetry]] = {r.id: [] for r in config.robots}
+        self.loops: dict[str, LoopStats] = {}  # what each robot's run returned
         self.errors: list[BaseException] = []
 
     def __enter__(self) -> Swarm:
@@ -78,7 +79,8 @@ class Swarm:
         def body() -> None:
             try:
                 with self.client() as s:
-                    RobotNode(self.config, rid, s, self.clock, self.stops[rid]).run()
+                    self.loops[rid] = RobotNode(self.config, rid, s, self.clock,
+                                                self.stops[rid]).run()
                     if hold_session is not None:
                         hold_session.wait(30)  # keep the session (and token) after the loop
             except BaseException as exc:  # noqa: BLE001 - reported by the test
@@ -110,6 +112,25 @@ def pair(duration: float = 8.0, **link: object) -> cfg.Config:
     return c
 
 
+def test_deadlines_count_missed_slots_and_late_ticks_apart():
+    dt = 0.01
+    d = Deadlines(dt)
+    starts = [0.0, 0.0101, 0.0249, 0.0361, 0.0699, 0.0749]
+    # slot:   0    1       2       3       6 (4, 5 missed)  7
+    late = []
+    for t in starts:
+        d.catch_up(t)
+        before = d.late
+        d.begin(t)
+        late.append(d.late > before)
+        d.next()
+    assert d.missed == 2 and d.k == len(starts) + 2
+    # late: more than LATE_SHARE of a period after the slot run (after any skip)
+    assert LATE_SHARE == 0.5
+    assert late == [False, False, False, True, True, False]
+    assert d.late == 2
+
+
 def tail_errors(tel: list[Telemetry], since: float) -> np.ndarray:
     return np.array([m.errors for m in tel if m.t >= since and m.errors is not None])
 
@@ -126,6 +147,12 @@ def test_leader_and_follower_converge_over_zenoh():
     last = tel[-1]
     assert last.status == Status.OK and last.leader is None and last.links["r1"].rejected == 0
     assert last.links["r1"].delivered >= 0.95 * last.links["r1"].received
+    # Every robot's loop statistics travel in its telemetry, the leader's too; its last
+    # message has the loop's own counts (missed slots found only when the loop ends aside).
+    for rid in ("r1", "r2"):
+        final, loop = sw.telemetry[rid][-1], sw.loops[rid]
+        assert (final.seq + 1, final.late) == (loop.ticks, loop.late), (rid, final, loop)
+        assert final.missed <= loop.missed and final.loop_hz > 90.0, (rid, final, loop)
 
 
 @pytest.mark.slow

@@ -31,14 +31,15 @@ latency
     leader and the follower tick on the same grid ``k / rate`` and the follower sees sample
     ``k`` at its tick ``k`` only if it arrived before that tick, else it uses ``k - 1``.
 chain10
-    ``triangle_strip(10)`` at 100 Hz for 30 s. Missed loop deadlines per robot from each
-    robot's exit line in ``logs/<id>.log`` (``N ticks, M missed``), cross-checked with the last
-    telemetry (``missed``, ``seq + 1`` ticks) for followers and with the recorded state count
-    versus ``duration * rate`` for the leader. CPU per process from ``/proc/<pid>/stat``
-    (``utime + stime``; psutil is not in the venv) of this process's children, sampled every
-    0.5 s by a thread; the steady-state CPU is the difference between the samples nearest
-    ``epoch + 1 s`` and ``epoch + duration - 0.5 s``, in % of one core. The launcher row is this
-    process (embedded router, status polling, and this sampler).
+    ``triangle_strip(10)`` at 100 Hz for 30 s. Each robot's loop (ticks, missed deadlines,
+    late ticks, mean and smoothed rate) from its own telemetry as ``processes.json`` has it
+    (the last message the launcher received), cross-checked with the last telemetry in the
+    recording and with the recorded states' last sequence number versus ``duration * rate``.
+    CPU per process from ``/proc/<pid>/stat`` (``utime + stime``; psutil is not in the venv) of
+    this process's children, sampled every 0.5 s by a thread; the steady-state CPU is the
+    difference between the samples nearest ``epoch + 1 s`` and ``epoch + duration - 0.5 s``, in
+    % of one core. The launcher row is this process (embedded router, status polling, and this
+    sampler).
 impaired
     Exp 2 at 100 Hz, IOL k = (2, 2) (the paper's linearized law fails at 100 Hz, see
     docs/reproduction.md), 30 s, follower link ``latency = 0.1 s, loss = 0.2``, once with
@@ -73,7 +74,6 @@ import argparse
 import json
 import math
 import os
-import re
 import shutil
 import signal
 import subprocess
@@ -97,7 +97,7 @@ from swarm.sim.engine import simulate
 from swarm.sim.formations import triangle_strip
 from swarm.sim.metrics import trace_document
 from swarm.wire.messages import State, encode
-from swarm.wire.status import brakes
+from swarm.wire.status import is_braking
 
 ROOT = Path(__file__).resolve().parents[1]
 RATE = 100.0
@@ -436,7 +436,17 @@ class CpuSampler(threading.Thread):
         return 100.0 * (b[1] - a[1]) / CLK_TCK / (b[0] - a[0]), total
 
 
-EXIT_LINE = re.compile(r"swarm robot (\S+): (\d+) ticks, (\d+) missed, ([\d.]+) Hz")
+CHECK = "recorded ticks/missed/late"
+
+
+def recorded_loop(run, rid: str) -> dict | None:
+    """The loop statistics in the last telemetry of ``rid`` recorded in ``run``, or None."""
+    tel = run.telemetry.get(rid)
+    if not tel:
+        return None
+    last = tel[-1]
+    return {"ticks": last["seq"] + 1, "missed": last["missed"], "late": last["late"],
+            "loop_hz": last["loop_hz"]}
 
 
 def part_chain10(out: Path, cfgdir: Path) -> None:
@@ -449,70 +459,53 @@ def part_chain10(out: Path, cfgdir: Path) -> None:
         sampler.stop.set()
         sampler.join()
     run = read_run(out / "run.mcap")
+    loops = json.loads((out / "processes.json").read_text())["loops"]
     epoch = run.epoch_ns / 1e9
     duration = config.duration
     t0, t1 = epoch + 1.0, epoch + duration - 0.5
     expected = int(round(duration * config.rate))
     table = Table(title=f"10-robot chain ({config.name}: triangle_strip(10), {RATE:g} Hz, "
                         f"{duration:g} s), real processes on {os.cpu_count()} cores")
-    for col in ("process", "role", "ticks", "missed", "missed %", "achieved Hz",
-                "loop Hz (EWMA)", "cross-check", "CPU % of a core", "CPU s total"):
-        table.add_column(col, justify="left" if col in ("process", "role", "cross-check")
-                         else "right")
-    tot_ticks = tot_missed = 0
+    for col in ("process", "role", "ticks", "missed", "missed %", "late", "mean Hz",
+                "loop Hz (EWMA)", CHECK, "CPU % of a core", "CPU s total"):
+        table.add_column(col, justify="left" if col in ("process", "role", CHECK) else "right")
+    tot_ticks = tot_missed = tot_late = 0
     for r in config.robots:
-        log = (out / "logs" / f"{r.id}.log").read_text(errors="replace")
-        m = EXIT_LINE.search(log)
-        ticks = missed = None
-        hz = math.nan
-        if m:
-            ticks, missed, hz = int(m.group(2)), int(m.group(3)), float(m.group(4))
+        role = ("leader" if r.follow is None else
+                "l-phi" if isinstance(r.follow, cfg.LPhi) else "l-l")
+        loop, recorded = loops.get(r.id), recorded_loop(run, r.id)
         states = run.states.get(r.id)
-        n_states = len(states) if states is not None else 0
-        if r.follow is None:
-            role = "leader"
-            last_seq = int(states.seq[-1]) + 1 if n_states else 0
-            check = (f"states rec. {n_states}, seq {last_seq}, "
-                     f"{expected - last_seq} short of {expected}")
-        else:
-            role = "l-phi" if isinstance(r.follow, cfg.LPhi) else "l-l"
-            tel = run.telemetry.get(r.id, [])
-            if tel:
-                check = f"telemetry: {tel[-1]['seq'] + 1} ticks, {tel[-1]['missed']} missed"
-            else:
-                check = "no telemetry"
-        if ticks is None:  # no exit line: fall back to what was recorded
-            if r.follow is None:
-                ticks = int(states.seq[-1]) + 1 if n_states else 0
-                missed = max(0, expected - ticks)
-            elif run.telemetry.get(r.id):
-                ticks = run.telemetry[r.id][-1]["seq"] + 1
-                missed = run.telemetry[r.id][-1]["missed"]
-                hz = run.telemetry[r.id][-1]["loop_hz"]
-            check += " (no exit line in log)"
-        tot_ticks += ticks or 0
-        tot_missed += missed or 0
-        slots = (ticks or 0) + (missed or 0)
+        last_seq = int(states.seq[-1]) + 1 if states is not None and len(states) else 0
+        check = ("no telemetry" if recorded is None else
+                 f"{recorded['ticks']}/{recorded['missed']}/{recorded['late']}")
+        check += f"; states {last_seq} of {expected}"
+        if loop is None:  # the launcher got no telemetry of it: what was recorded, if any
+            loop = recorded or {"ticks": 0, "missed": 0, "late": 0, "loop_hz": math.nan}
+            check += " (not in processes.json)"
+        ticks, missed, late = loop["ticks"], loop["missed"], loop["late"]
+        tot_ticks, tot_missed, tot_late = tot_ticks + ticks, tot_missed + missed, tot_late + late
+        slots = ticks + missed
         cpu, total = sampler.cpu(r.id, t0, t1)
         table.add_row(
             r.id, role, str(ticks), str(missed),
-            f"{100 * missed / slots:.2f}" if slots else "-",
-            f"{ticks / duration:.1f}" if ticks is not None else "-", f"{hz:.1f}", check,
-            f"{cpu:.1f}", f"{total:.1f}")
+            f"{100 * missed / slots:.2f}" if slots else "-", str(late),
+            f"{loop['rate_hz']:.1f}" if "rate_hz" in loop else "-", f"{loop['loop_hz']:.1f}",
+            check, f"{cpu:.1f}", f"{total:.1f}")
     slots = tot_ticks + tot_missed
     table.add_row("all robots", "", str(tot_ticks), str(tot_missed),
-                  f"{100 * tot_missed / slots:.2f}" if slots else "-",
+                  f"{100 * tot_missed / slots:.2f}" if slots else "-", str(tot_late),
                   f"{tot_ticks / duration / len(config.robots):.1f} (mean)", "", "",
                   f"{sum(sampler.cpu(r.id, t0, t1)[0] for r in config.robots):.1f} (sum)", "")
     for name in ("recorder", "launcher (router, this process)"):
         cpu, total = sampler.cpu(name, t0, t1)
-        table.add_row(name, "", "", "", "", "", "", "", f"{cpu:.1f}", f"{total:.1f}")
+        table.add_row(name, "", "", "", "", "", "", "", "", f"{cpu:.1f}", f"{total:.1f}")
     console.print(table)
     console.print(
         f"  CPU % over the steady window epoch+1 s .. epoch+{duration - 0.5:g} s from "
         f"/proc/<pid>/stat (clock tick {1e3 / CLK_TCK:.0f} ms); 'CPU s total' includes start-up "
-        "(imports) up to the last sample.\n  missed % = missed / (ticks + missed) slots, from "
-        "each robot's exit line.")
+        "(imports) up to the last sample.\n  ticks, missed, late (started more than half a "
+        "period after their slot) and rates: each robot's own last telemetry, as processes.json "
+        "has it; missed % = missed / (ticks + missed) slots.")
     doc = json.loads((out / "summary.json").read_text())
     settled = sum(1 for l in doc["links"] if l["settle_time"] is not None)
     console.print(f"  formation: {settled}/{len(doc['links'])} links settled, diverged="
@@ -538,7 +531,7 @@ def part_impaired(out: Path, cfgdir: Path) -> None:
             last = tel[-1]["links"]["r1"]
             ages = np.array([m["links"]["r1"]["age"] for m in tel
                              if m["links"]["r1"]["age"] is not None])
-            stale = sum(1 for m in tel if brakes(m["status"]))
+            stale = sum(1 for m in tel if is_braking(m["status"]))
             impaired_stats[label] = (
                 last["dropped"] / max(1, last["received"]), float(np.median(ages)), stale,
                 len(tel))

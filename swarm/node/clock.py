@@ -3,7 +3,8 @@
 The epoch is a wall-clock instant (Unix time, s) that every process of a run agrees on; each
 process maps it once onto its own monotonic clock, so its loop is immune to wall-clock steps
 while its stamps stay comparable with the other processes' (to within their clocks' offset,
-zero on one machine).
+zero on one machine). :class:`Deadlines` keeps a loop's slots on that clock: which one a tick
+runs for, which ones it missed, and which ticks ran late.
 """
 
 from __future__ import annotations
@@ -56,3 +57,48 @@ class RunClock:
     def to_unix_ns(self, t: float) -> int:
         """Run time ``t`` as Unix nanoseconds (for MCAP publish times)."""
         return int(round(((self.epoch or 0.0) + t) * 1e9))
+
+
+LATE_SHARE = 0.5  # of a period: a tick that starts later than this after its slot is late
+
+
+class Deadlines:
+    """Which slot ``k * dt`` (s of run time) each tick of a loop runs for, and how the loop
+    keeps them: ticks *missed* and ticks run *late*.
+
+    A tick that starts one or more whole periods after the slot due skips the slots gone by:
+    they are **missed** (never run; counted here) and the tick runs for the newest slot it has
+    reached. A tick that runs but starts more than :data:`LATE_SHARE` of a period after the
+    slot it runs for (after any skip) is **late**: it is counted, and it still runs.
+
+    Half a period, because that is halfway from on time to missed: such a tick's time rounds
+    to the next slot rather than its own, and its robot held the previous inputs for more than
+    1.5 periods, half again what the discrete-time law was designed for. It is also far above
+    the wake-up jitter of a machine with cores to spare (tens of microseconds against the 5 ms
+    of half a period at 100 Hz), so late ticks count real delays (load, a paused process, a
+    garbage collection) rather than scheduler noise. Missed ticks alone would not show a loop
+    that keeps every slot but runs each one most of a period late.
+    """
+
+    def __init__(self, dt: float) -> None:
+        self.dt = dt
+        self.k = 0  # the slot due
+        self.missed = 0
+        self.late = 0
+
+    def catch_up(self, t: float) -> None:
+        """Skip, and count as missed, the slots wholly gone by at run time ``t`` (s)."""
+        behind = int(t / self.dt) - self.k
+        if behind >= 1:
+            self.missed += behind
+            self.k += behind
+
+    def begin(self, t: float) -> None:
+        """A tick runs from run time ``t`` (s) for the slot due: count it if it is late."""
+        if t - self.k * self.dt > LATE_SHARE * self.dt:
+            self.late += 1
+
+    def next(self) -> float:
+        """The next slot's run time (s), to sleep until."""
+        self.k += 1
+        return self.k * self.dt

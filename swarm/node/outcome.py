@@ -5,8 +5,9 @@ verdict that ``swarm launch`` writes (``processes.json``), prints (the final tab
 A run is *as asked* when it was not interrupted, did not diverge, and every robot kept its
 control rate as the analysis judges it (:func:`swarm.analysis.loops.kept_rate`). The loop
 statistics come from the robots' own telemetry (every robot publishes ``seq``, ``loop_hz``,
-``missed`` and ``faults`` each tick): the analysis's ``doc["loops"]`` (from the recording)
-where it has them, else the last telemetry the launcher received.
+``missed``, ``late`` and ``faults`` each tick), never from their logs: ``processes.json`` has
+the last telemetry the launcher received; the verdict takes the analysis's ``doc["loops"]``
+(from the recording) over it where it has them.
 """
 
 from __future__ import annotations
@@ -65,17 +66,18 @@ def describe_exit(code: int) -> str:
 def board_loops(config: cfg.Config, telemetry: dict[str, Telemetry]) -> dict[str, dict]:
     """Each robot's loop statistics from the last telemetry it sent.
 
-    Returns ``{robot: {"ticks", "missed", "rate_hz", "loop_hz", "faults", "t"}}``: ticks run
-    (``seq + 1``), deadlines missed, mean rate over the run (Hz), the robot's own smoothed rate
-    at its last tick (Hz), failed ticks and the run time of that tick (s). Robots that sent
-    nothing are absent.
+    Returns ``{robot: {"ticks", "missed", "late", "rate_hz", "loop_hz", "faults", "t"}}``:
+    ticks run (``seq + 1``), deadlines missed, ticks run late (started more than half a period
+    after their slot, :class:`swarm.node.clock.Deadlines`), mean rate over the run (Hz), the
+    robot's own smoothed rate at its last tick (Hz), failed ticks and the run time of that tick
+    (s). Robots that sent nothing are absent.
     """
     loops = {}
     for r in config.robots:
         tel = telemetry.get(r.id)
         if tel is None:
             continue
-        loops[r.id] = {"ticks": tel.seq + 1, "missed": tel.missed,
+        loops[r.id] = {"ticks": tel.seq + 1, "missed": tel.missed, "late": tel.late,
                        "rate_hz": round(tel.seq / tel.t, 3) if tel.t > 0 else 0.0,
                        "loop_hz": round(tel.loop_hz, 3), "faults": tel.faults,
                        "t": round(tel.t, 4)}

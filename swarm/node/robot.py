@@ -8,10 +8,16 @@ Each tick at run time ``t`` (``k / rate`` on the shared epoch, monotonic clock):
    :meth:`swarm.agent.role.FollowerRole.tick` (newest leader data, predicted to ``t``, into
    the follower's brain; braking when the data is stale or the leader is gone), the same
    code the simulator runs;
-3. publish the state and the telemetry (a leader's: its loop statistics and faults).
+3. publish the state and the telemetry, which carries the loop's statistics (every robot's,
+   a leader's too): its smoothed rate, ticks missed and ticks run late, and its faults.
 
-Ticks that start more than one period late are skipped and counted as missed deadlines; the
-model is still integrated over the real elapsed time, so the physics stays in real time.
+Slots whose time has wholly passed when a tick starts are skipped and counted as missed;
+ticks that start more than half a period after their slot run and are counted as late
+(:class:`swarm.node.clock.Deadlines`). The model is still integrated over the real elapsed
+time, so the physics stays in real time. Each tick's telemetry has the counts up to and
+including that tick, so the last one recorded is the loop's account of the run; only slots
+found missed when the loop ends (a robot stalled across the end of its run) are not in it,
+but they are in :class:`LoopStats` and the exit line.
 
 Nothing a message carries stops the loop: the start signal is taken only with an epoch near
 this machine's clock (:func:`swarm.wire.bounds.epoch_problem`), a tick that fails or decides
@@ -33,18 +39,20 @@ from swarm.agent.role import FollowerRole, LeaderRole, telemetry
 from swarm.model.unicycle import Pose, step
 from swarm.net import keys
 from swarm.net.session import StopFlag
-from swarm.node.clock import RunClock
+from swarm.node.clock import Deadlines, RunClock
 from swarm.wire.bounds import epoch_problem
 from swarm.wire.messages import State, WireError, decode_start, encode
 
 
 @dataclass
 class LoopStats:
-    """How the loop keeps time: ticks run, deadlines missed, measured rate (Hz); ticks that
-    failed (``faults``, each one braked) and start signals refused (``starts_refused``)."""
+    """How the loop keeps time: ticks run, deadlines missed, ticks run late (see
+    :class:`~swarm.node.clock.Deadlines`), smoothed rate (Hz); ticks that failed (``faults``,
+    each one braked) and start signals refused (``starts_refused``)."""
 
     ticks: int = 0
     missed: int = 0
+    late: int = 0
     rate: float = 0.0
     faults: int = 0
     starts_refused: int = 0
@@ -83,6 +91,7 @@ class RobotNode:
         self.u = (0.0, 0.0)
         self.seq = 0
         self.loop = LoopStats()
+        self.deadlines = Deadlines(self.dt)
         self._period = 0.0
         self.role: LeaderRole | FollowerRole = (
             LeaderRole(self.robot, self.dt) if self.robot.leader is not None
@@ -153,22 +162,21 @@ class RobotNode:
                 if start_timeout is not None and waited > start_timeout:
                     raise TimeoutError(f"no start signal on {keys.start_key(self.formation)}")
             self.clock.sleep_until(0.0, self.stop)
-            k, t_prev = 0, 0.0
+            slots, t_prev = self.deadlines, 0.0
             while not self.stop.is_set():
                 t = self.clock.now()
-                behind = int(t / self.dt) - k  # whole periods already gone past slot k
-                if behind >= 1:
-                    self.loop.missed += behind
-                    k += behind
+                slots.catch_up(t)
+                self.loop.missed = slots.missed
                 if t > self.duration + 1e-9:
                     break
+                slots.begin(t)
+                self.loop.late = slots.late
                 self.pose = step(self.pose, *self.u, t - t_prev, self.d)
                 self.tick(t)
                 self.loop.faults = self.role.faults
                 self._rate(t - t_prev)
                 t_prev = t
-                k += 1
-                self.clock.sleep_until(k * self.dt, self.stop)
+                self.clock.sleep_until(slots.next(), self.stop)
         finally:
             for entity in reversed(self._declared):
                 try:
@@ -201,7 +209,7 @@ class RobotNode:
                 self.formation, self.robot.id, self.seq, t, *self.pose, *self.u)))
             self._telemetry_pub.put(encode(telemetry(
                 self.formation, self.robot.id, self.seq, t, decision, self.inboxes,
-                self.loop.rate, self.loop.missed, role.faults)))
+                self.loop.rate, self.loop.missed, role.faults, self.loop.late)))
         except Exception as exc:  # noqa: BLE001 - the session may be closing under us
             self.loop.publish_errors += 1
             self._complain(f"publish failed: {type(exc).__name__}: {exc}")
