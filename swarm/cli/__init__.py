@@ -11,7 +11,7 @@ import sys
 
 from swarm import __version__
 from swarm.cli import analyze, launch, record, robot, router, secrets, sim, start
-from swarm.cli.common import Parser
+from swarm.cli.common import CommandError, Parser, fail
 
 COMMANDS = (sim, launch, robot, record, router, start, analyze, secrets)
 
@@ -34,6 +34,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         code = args.func(args)
         return code if isinstance(code, int) else 0
+    except CommandError as exc:
+        return fail(str(exc), exc.code, exc.who)
     except KeyboardInterrupt:
         sys.stderr.write("swarm: interrupted\n")
         return 130

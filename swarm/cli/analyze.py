@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from swarm.cli.common import fail
+from swarm.cli.common import fail, load
 
 EPILOG = """\
 exit status:
@@ -40,16 +40,10 @@ def run(args: argparse.Namespace) -> int:
     """Execute ``swarm analyze`` from parsed arguments; returns the exit code."""
     from rich.console import Console
 
-    from swarm import config as cfg
     from swarm.analysis.analyze import AnalysisError, analyze
 
     console = Console(stderr=True)
-    config = None
-    if args.config is not None:
-        try:
-            config = cfg.load_config(args.config)
-        except cfg.ConfigError as exc:
-            return fail(str(exc))
+    config = None if args.config is None else load(args.config)
     try:
         result = analyze(args.recording, config, out=args.out,
                          progress=not (args.quiet or args.json), console=console,

@@ -4,7 +4,15 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import zenoh
+
+    from swarm import config as cfg
 
 
 class Parser(argparse.ArgumentParser):
@@ -42,3 +50,54 @@ def port(text: str) -> int:
         raise argparse.ArgumentTypeError(f"not a TCP port (0-65535): {text!r}")
     return int(text)
 
+
+
+class CommandError(Exception):
+    """Raised by a command to end with a one-line error; :func:`swarm.cli.main` reports it."""
+
+    def __init__(self, message: str, code: int = 2, who: str = "swarm") -> None:
+        super().__init__(message)
+        self.code, self.who = code, who
+
+
+def load(path: Path | str, **overrides: float | int | None) -> cfg.Config:
+    """The formation config at ``path`` with command-line ``overrides`` (``None``: keep).
+
+    Raises :class:`CommandError` (exit 2) naming what is wrong with it.
+    """
+    from swarm.config import ConfigError, load_config, with_overrides
+
+    try:
+        return with_overrides(load_config(path), **overrides)
+    except ConfigError as exc:
+        raise CommandError(str(exc)) from None
+
+
+def session_config(args: argparse.Namespace, mode: str | None = None) -> zenoh.Config:
+    """The Zenoh config of the options of :func:`swarm.net.options.add_zenoh_args`.
+
+    Raises :class:`CommandError` (exit 2) for a bad endpoint or config file.
+    """
+    from swarm.net.session import ZenohConfigError, zenoh_config
+
+    try:
+        return zenoh_config(mode or args.mode, args.connect, args.listen,
+                            config_file=args.zenoh_config,
+                            connect_timeout=getattr(args, "connect_timeout", 30.0))
+    except ZenohConfigError as exc:
+        raise CommandError(str(exc)) from None
+
+
+@contextmanager
+def zenoh_failures(who: str) -> Iterator[None]:
+    """Turn a session that cannot open or a Zenoh error into :class:`CommandError` (exit 1)."""
+    import zenoh
+
+    from swarm.net.session import SessionError, error_text
+
+    try:
+        yield
+    except SessionError as exc:
+        raise CommandError(str(exc), 1, who) from None
+    except zenoh.ZError as exc:
+        raise CommandError(f"zenoh: {error_text(exc)}", 1, who) from None

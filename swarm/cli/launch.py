@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from swarm.cli.common import fail, out_problem, port
+from swarm.cli.common import fail, load, out_problem, port
 
 
 def add_parser(sub) -> None:
@@ -38,13 +38,9 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Execute ``swarm launch`` from parsed arguments; returns the exit code."""
-    from swarm.config import ConfigError, load_config, with_overrides
     from swarm.node.launch import launch
 
-    try:
-        config = with_overrides(load_config(args.config), duration=args.duration)
-    except ConfigError as exc:
-        return fail(str(exc))
+    config = load(args.config, duration=args.duration)
     out = args.out or Path("out") / config.name
     if problem := out_problem(out):
         return fail(problem)

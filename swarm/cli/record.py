@@ -17,8 +17,9 @@ import threading
 from functools import partial
 from pathlib import Path
 
-from swarm.cli.common import fail
+from swarm.cli.common import fail, session_config, zenoh_failures
 from swarm.net.options import add_zenoh_args, waiting_notice, watch_parent_if_launched
+from swarm.net.stop import StopFlag
 
 _NAME = re.compile(r"^[A-Za-z0-9_.\-]+$")
 _fail = partial(fail, who="swarm record")
@@ -78,42 +79,27 @@ def run(args: argparse.Namespace) -> int:
         except (OSError, UnicodeDecodeError) as exc:
             return _fail(f"--config {args.config}: {exc}")
 
-    from swarm.net.session import (
-        SessionError,
-        StopFlag,
-        error_text,
-        open_session,
-        zenoh_config,
-    )
+    from swarm.net.session import open_session
     from swarm.record.recorder import record
 
     stop = StopFlag()
     watch_parent_if_launched(stop)
-    try:
-        conf = zenoh_config(mode=args.mode, connect=args.connect, listen=args.listen,
-                            config_file=args.zenoh_config, connect_timeout=args.connect_timeout)
-    except Exception as exc:  # noqa: BLE001 - zenoh raises its own error types
-        return _fail(error_text(exc))
+    conf = session_config(args)
     timer = None
     if args.duration is not None:
         timer = threading.Timer(args.duration, stop.set)
         timer.daemon = True
     try:
-        with open_session(conf, waiting_notice("swarm record")) as session:
+        with zenoh_failures("swarm record"), open_session(
+                conf, waiting_notice("swarm record")) as session:
             if timer is not None:
                 timer.start()
             stats = record(
                 session, args.formation, args.out, stop, config_text=config_text,
                 flush_every=args.flush_every, epoch_ns=args.epoch_ns,
             )
-    except SessionError as exc:
-        return _fail(str(exc), 1)
     except OSError as exc:
         return _fail(f"--out {args.out}: {exc}", 1)
-    except Exception as exc:  # noqa: BLE001 - zenoh.ZError when no router answers
-        if type(exc).__module__.startswith("zenoh") or "zenoh" in type(exc).__name__.lower():
-            return _fail(f"zenoh: {exc}", 1)
-        raise
     finally:
         if timer is not None:
             timer.cancel()

@@ -6,7 +6,7 @@ import argparse
 import json
 import sys
 
-from swarm.cli.common import fail
+from swarm.cli.common import session_config, zenoh_failures
 from swarm.net.stop import StopFlag
 
 # Loopback unless told otherwise: a router on every interface is a decision, not a default.
@@ -30,21 +30,9 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Execute ``swarm router`` from parsed arguments; returns the exit code."""
-    import zenoh
+    from swarm.net.session import listens_by_default, open_session
 
-    from swarm.net.session import (
-        ZenohConfigError,
-        error_text,
-        listens_by_default,
-        open_session,
-        zenoh_config,
-    )
-
-    try:
-        conf = zenoh_config("router", connect=args.connect, listen=args.listen,
-                            config_file=args.zenoh_config)
-    except ZenohConfigError as exc:
-        return fail(str(exc))
+    conf = session_config(args, mode="router")
     if not args.listen and listens_by_default(conf):
         conf.insert_json5("listen/endpoints", json.dumps([DEFAULT_LISTEN]))
     listen = json.loads(conf.get_json("listen/endpoints"))
@@ -53,10 +41,7 @@ def run(args: argparse.Namespace) -> int:
     secured = "access control" if json.loads(conf.get_json("access_control/enabled")) else \
         "no access control"
     stop = StopFlag()
-    try:
-        with open_session(conf):
-            sys.stderr.write(f"swarm router: listening on {', '.join(listen)} ({secured})\n")
-            stop.wait(args.duration)  # None: until SIGINT or SIGTERM
-    except zenoh.ZError as exc:
-        return fail(f"zenoh: {error_text(exc)}", 1, "swarm router")
+    with zenoh_failures("swarm router"), open_session(conf):
+        sys.stderr.write(f"swarm router: listening on {', '.join(listen)} ({secured})\n")
+        stop.wait(args.duration)  # None: until SIGINT or SIGTERM
     return 0

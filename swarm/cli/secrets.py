@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from swarm.cli.common import fail
+from swarm.cli.common import fail, load
 
 
 def add_parser(sub) -> None:
@@ -32,13 +32,9 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Execute ``swarm secrets`` from parsed arguments; returns the exit code."""
-    from swarm.config import ConfigError, load_config
     from swarm.net.secrets import write_secrets
 
-    try:
-        config = load_config(args.config)
-    except ConfigError as exc:
-        return fail(str(exc))
+    config = load(args.config)
     if not 0 < args.port < 65536:
         return fail(f"--port {args.port}: not a TCP port (1-65535)")
     if args.files_at is not None and not args.files_at.startswith("/"):

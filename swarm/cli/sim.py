@@ -9,7 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from swarm.cli.common import fail, out_problem
+from swarm.cli.common import fail, load, out_problem
 
 if TYPE_CHECKING:
     from swarm import config as cfg
@@ -35,15 +35,9 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     """Execute ``swarm sim`` from parsed arguments; returns the exit code."""
     from swarm.analysis.summary import print_summary
-    from swarm.config import ConfigError, load_config, with_overrides
     from swarm.sim.engine import simulate
 
-    try:
-        config = with_overrides(
-            load_config(args.config), duration=args.duration, rate=args.rate, seed=args.seed
-        )
-    except ConfigError as exc:
-        return fail(str(exc))
+    config = load(args.config, duration=args.duration, rate=args.rate, seed=args.seed)
     if args.out is not None and (problem := out_problem(args.out)):
         return fail(problem)
     runner = simulate

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from swarm.cli.common import fail
+from swarm.cli.common import fail, load, session_config, zenoh_failures
 from swarm.net.options import add_zenoh_args, waiting_notice
 from swarm.net.stop import StopFlag
 
@@ -23,44 +23,23 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Execute ``swarm start`` from parsed arguments; returns the exit code."""
-    import zenoh
-
-    from swarm.config import ConfigError, load_config
-    from swarm.net.session import (
-        SessionError,
-        ZenohConfigError,
-        error_text,
-        open_session,
-        zenoh_config,
-    )
+    from swarm.net.session import open_session
     from swarm.node.outcome import signal_name
     from swarm.node.start import ALIVE_TIMEOUT, expected, not_alive, send_start, wait_alive
 
-    try:
-        config = load_config(args.config)
-    except ConfigError as exc:
-        return fail(str(exc))
-    try:
-        conf = zenoh_config(args.mode, args.connect, args.listen,
-                            config_file=args.zenoh_config, connect_timeout=args.connect_timeout)
-    except ZenohConfigError as exc:
-        return fail(str(exc))
+    config = load(args.config)
+    conf = session_config(args)
     timeout = ALIVE_TIMEOUT if args.timeout is None else args.timeout
     stop = StopFlag()
     who = "swarm start"
-    try:
-        with open_session(conf, waiting_notice(who)) as session:
-            missing = wait_alive(session, config.name,
-                                 expected(config, recorder=not args.no_recorder), timeout, stop)
-            if stop.is_set():
-                return fail(f"interrupted by {signal_name(stop.signal)}; the run was not "
-                            "started", 128 + (stop.signal or 0), who)
-            if missing:
-                return fail(not_alive(missing, timeout), 1, who)
-            epoch = send_start(session, config.name, stop)
-    except SessionError as exc:
-        return fail(str(exc), 1, who)
-    except zenoh.ZError as exc:
-        return fail(f"zenoh: {error_text(exc)}", 1, who)
+    with zenoh_failures(who), open_session(conf, waiting_notice(who)) as session:
+        missing = wait_alive(session, config.name,
+                             expected(config, recorder=not args.no_recorder), timeout, stop)
+        if stop.is_set():
+            return fail(f"interrupted by {signal_name(stop.signal)}; the run was not "
+                        "started", 128 + (stop.signal or 0), who)
+        if missing:
+            return fail(not_alive(missing, timeout), 1, who)
+        epoch = send_start(session, config.name, stop)
     sys.stderr.write(f"{who}: {config.name} started at epoch {epoch:.3f}\n")
     return 0
