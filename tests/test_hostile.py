@@ -410,7 +410,6 @@ def test_one_rule_says_which_statuses_brake():
     assert not any(status.is_braking(s) for s in ("ok", "near-singular", "non-finite-command"))
     assert not status.is_braking("stale:r1")  # a recorded label is no status
     assert not status.is_episode(Status.WAITING) and status.is_episode(Status.CONTESTED)
-    assert status.brakes is status.is_braking  # until launch.py switches
     assert status.label(Status.STALE, "r1") == "stale:r1" and status.label(Status.OK, None) == "ok"
 
 

@@ -133,6 +133,12 @@ def divergence_bounds(rel: Relation) -> tuple[float, float]:
 
 
 def is_diverged(rel: Relation, errors: np.ndarray | Sequence[float]) -> bool:
-    """Whether errors ``(2,)`` or ``(K, 2)`` hold a non-finite value or exceed the bounds."""
-    e = np.abs(np.asarray(errors, dtype=float))
-    return not (np.isfinite(e).all() and (e <= divergence_bounds(rel)).all())
+    """Whether errors ``(2,)`` or ``(K, 2)`` hold a non-finite value or exceed the bounds.
+
+    One tick's errors are checked in plain Python (the simulator asks every tick, where
+    numpy's call overhead would dominate), a series with numpy; the rule is the same.
+    """
+    bounds = divergence_bounds(rel)
+    if isinstance(errors, np.ndarray) and errors.ndim == 2:
+        return not (np.isfinite(errors).all() and (np.abs(errors) <= bounds).all())
+    return not all(math.isfinite(x) and abs(x) <= b for x, b in zip(errors, bounds, strict=True))

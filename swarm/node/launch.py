@@ -45,7 +45,7 @@ from swarm.node import outcome
 from swarm.node.outcome import Outcome
 from swarm.node.start import ALIVE_TIMEOUT, StartSignal, expected, not_alive, wait_alive
 from swarm.wire.messages import Telemetry, WireError, decode_telemetry
-from swarm.wire.status import brakes
+from swarm.wire.status import is_braking, label
 
 SECURITY = {"insecure": "none (insecure)", "auth": "user/password + access control",
             "tls": "mutual TLS + access control"}
@@ -100,9 +100,10 @@ def _status_table(config: cfg.Config, board: Board, children: list[Child]) -> Ta
         if tel is None:
             table.add_row(r.id, "waiting" if code is None else ended, *[""] * 7)
             continue
-        status = ended if code is not None else "leader" if r.follow is None else tel.status
-        if code is None and brakes(tel.status):
-            status = f"[yellow]{tel.status}[/]"
+        said = label(tel.status, tel.leader)
+        status = ended if code is not None else "leader" if r.follow is None else said
+        if code is None and is_braking(tel.status):
+            status = f"[yellow]{said}[/]"
         loop = (f"{tel.loop_hz:.1f}", str(tel.missed))
         if r.follow is None:
             table.add_row(r.id, status, "", "", *loop, "", "", "")

@@ -22,8 +22,7 @@ import numpy as np
 
 from swarm import config as cfg
 from swarm.agent.role import FollowerRole, LeaderRole, telemetry
-from swarm.model.angles import wrap
-from swarm.model.geometry import l_phi
+from swarm.model import formation
 from swarm.model.unicycle import Pose, step
 from swarm.wire.messages import State, Telemetry
 
@@ -54,17 +53,6 @@ class Trace:
     links: list[LinkTrace]
     targets: dict[str, tuple[float, float]]
     diverged: bool = False
-
-
-def _true_errors(robot: cfg.Robot, poses: dict[str, Pose]) -> tuple:
-    f = robot.follow
-    own = poses[robot.id]
-    if isinstance(f, cfg.LPhi):
-        l, phi = l_phi(poses[f.leader], own)
-        return l - f.l, wrap(phi - f.phi), l, phi
-    la, _ = l_phi(poses[f.leaders[0]], own)
-    lb, _ = l_phi(poses[f.leaders[1]], own)
-    return la - f.l[0], lb - f.l[1], la, lb
 
 
 def simulate(
@@ -107,9 +95,8 @@ def simulate(
     est_log: dict[str, list] = {r.id: [] for r in followers}
     sat_log: dict[str, list] = {r.id: [] for r in followers}
     status_log: dict[str, list[str]] = {r.id: [] for r in followers}
-    targets = {r.id: _target(r) for r in followers}
+    relations = {r.id: r.relation for r in followers}
     has_est = {r.id: isinstance(r.observer, (cfg.Luenberger, cfg.EKF)) for r in followers}
-    is_ll = {r.id: isinstance(r.follow, cfg.LL) for r in followers}
     nan2 = (math.nan, math.nan)
     diverged = False
     every = max(1, n_ticks // 100)
@@ -132,18 +119,15 @@ def simulate(
             if r.follow is None:
                 continue
             cmd = decision.command
-            e0, e1, q0, q1 = _true_errors(r, poses)
-            err_log[rid].append((e0, e1))
+            rel = relations[rid]
+            q = formation.measure(rel, poses[rid], [poses[lid] for lid in rel.leaders])
+            e = formation.errors(rel, q)
+            err_log[rid].append(e)
             est = None if cmd is None else cmd.estimate
-            est_log[rid].append((est[0] - q0, wrap(est[1] - q1)) if est is not None else nan2)
+            est_log[rid].append(formation.difference(rel, est, q) if est is not None else nan2)
             sat_log[rid].append(cmd is not None and cmd.saturated)
             status_log[rid].append(decision.status)
-            if (
-                not (math.isfinite(e0) and math.isfinite(e1))
-                or abs(e0) > 10 * targets[rid][0]
-                or (is_ll[rid] and abs(e1) > 10 * targets[rid][1])
-            ):
-                diverged = True
+            diverged = diverged or formation.is_diverged(rel, e)
         for r in order:
             pose_log[r.id].append(poses[r.id])
             input_log[r.id].append(u[r.id])
@@ -159,7 +143,7 @@ def simulate(
         LinkTrace(
             r.id,
             config.leaders_of(r),
-            "l-l" if is_ll[r.id] else "l-phi",
+            relations[r.id].scheme,
             np.array(err_log[r.id], dtype=float).reshape(n, 2),
             np.array(est_log[r.id], dtype=float).reshape(n, 2) if has_est[r.id] else None,
             np.array(sat_log[r.id], dtype=bool),
@@ -177,7 +161,7 @@ def simulate(
         {rid: np.array(a, dtype=float).reshape(n, 3) for rid, a in pose_log.items()},
         {rid: np.array(a, dtype=float).reshape(n, 2) for rid, a in input_log.items()},
         links,
-        targets,
+        {rid: rel.target for rid, rel in relations.items()},
         diverged,
     )
 
@@ -189,8 +173,3 @@ class _SimClock:
 
     def now(self) -> float:
         return self.t
-
-
-def _target(robot: cfg.Robot) -> tuple[float, float]:
-    f = robot.follow
-    return (f.l, f.phi) if isinstance(f, cfg.LPhi) else (f.l[0], f.l[1])

@@ -60,6 +60,3 @@ def from_recorded(status: str, leader: str | None) -> tuple[str, str | None]:
         status, _, named = status.partition(":")
         return status, named or None
     return status, leader
-
-
-brakes = is_braking  # launch.py switches to is_braking; remove then
