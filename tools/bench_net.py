@@ -471,8 +471,7 @@ def part_chain10(out: Path, cfgdir: Path) -> None:
         table.add_column(col, justify="left" if col in ("process", "role", CHECK) else "right")
     tot_ticks = tot_missed = tot_late = 0
     for r in config.robots:
-        role = ("leader" if r.follow is None else
-                "l-phi" if isinstance(r.follow, cfg.LPhi) else "l-l")
+        role = "leader" if r.relation is None else r.relation.scheme
         loop, recorded = loops.get(r.id), recorded_loop(run, r.id)
         states = run.states.get(r.id)
         last_seq = int(states.seq[-1]) + 1 if states is not None and len(states) else 0

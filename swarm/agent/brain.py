@@ -15,8 +15,6 @@ from swarm.control.lqr import LQR
 from swarm.estimation.luenberger import Luenberger
 from swarm.model.pair import Target
 
-DEFAULT_CONTROLLER = cfg.IOL()
-
 
 def _law(c: cfg.Controller, d: float, dt: float):
     if isinstance(c, cfg.IOL):
@@ -47,10 +45,11 @@ def build_follower(
     follow = robot.follow
     if follow is None:
         raise ValueError(f"robot {robot.id!r} is a leader")
-    controller = robot.controller or DEFAULT_CONTROLLER
-    noise_var = robot.sensor.range_noise_var if robot.sensor else 0.0
-    lim = robot.limits
-    limits = Limits(lim.v_max, lim.omega_max, lim.saturation) if lim else Limits()
+    # A loaded config has its defaults filled in; a Robot built in code may not.
+    controller = robot.controller or cfg.DEFAULT_CONTROLLER
+    noise_var = (robot.sensor or cfg.DEFAULT_SENSOR).range_noise_var
+    lim = robot.limits or cfg.DEFAULT_LIMITS
+    limits = Limits(lim.v_max, lim.omega_max, lim.saturation)
     if isinstance(follow, cfg.LPhi):
         target = Target(follow.l, follow.phi)
         return LPhiFollower(

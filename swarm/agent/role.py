@@ -66,7 +66,7 @@ class _Braking:
         v, w = self.u
         if not (math.isfinite(v) and math.isfinite(w)):
             v = w = 0.0
-        self.u = brake((v, w), self.robot.limits or cfg.Limits(), self.dt)
+        self.u = brake((v, w), self.robot.limits or cfg.DEFAULT_LIMITS, self.dt)
         return Decision(self.u, None, status, leader)
 
     def fault(self, why: str) -> Decision:

@@ -203,9 +203,7 @@ class Impairment:
         if not isinstance(link, Link):
             raise TypeError(f"expected swarm.config.Link, got {type(link).__name__}")
         loss_model: LossModel | None
-        if link.burst is not None:
-            if link.loss != 0:
-                raise ValueError("set either loss or burst, not both")
+        if link.burst is not None:  # a Link cannot hold both (swarm.config.schema.Link)
             b = link.burst
             loss_model = GilbertElliott(b.p_gb, b.p_bg, b.loss_good, b.loss_bad, rng)
         elif link.loss > 0:
