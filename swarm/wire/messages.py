@@ -136,14 +136,19 @@ def _bad_number(msg: msgspec.Struct) -> str | None:
     return None
 
 
-def _decode(decoder: msgspec.msgpack.Decoder, what: str, payload: bytes, formation: str,
-            robot: str):
+def _form(decoder: msgspec.msgpack.Decoder, what: str, payload: bytes):
+    """The message of ``payload`` if its size and schema are right, else :class:`WireError`."""
     if len(payload) > MAX_PAYLOAD:
         raise WireError(f"{what} of {len(payload)} bytes exceeds {MAX_PAYLOAD}")
     try:
-        msg = decoder.decode(payload)
+        return decoder.decode(payload)
     except (msgspec.DecodeError, msgspec.ValidationError) as exc:
         raise WireError(f"undecodable {what}: {str(exc)[:120]}") from None
+
+
+def _decode(decoder: msgspec.msgpack.Decoder, what: str, payload: bytes, formation: str,
+            robot: str):
+    msg = _form(decoder, what, payload)
     bad = _bad_number(msg)
     if bad is not None:
         raise WireError(f"{what} carries a non-finite or out-of-range number: {bad[:80]}")
@@ -178,12 +183,7 @@ _start_decoder = msgspec.msgpack.Decoder(Start)
 
 def decode_start(payload: bytes, formation: str) -> Start:
     """Decode and validate a :class:`Start` message."""
-    if len(payload) > MAX_PAYLOAD:
-        raise WireError(f"start of {len(payload)} bytes exceeds {MAX_PAYLOAD}")
-    try:
-        msg = _start_decoder.decode(payload)
-    except (msgspec.DecodeError, msgspec.ValidationError) as exc:
-        raise WireError(f"undecodable start: {str(exc)[:120]}") from None
+    msg = _form(_start_decoder, "start", payload)
     if not math.isfinite(msg.epoch):
         raise WireError(f"start with a non-finite epoch {msg.epoch!r}")
     if msg.formation != formation:
