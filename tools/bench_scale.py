@@ -1,0 +1,217 @@
+"""Scale and soak benchmarks of the distributed swarm: printed figures, never asserted.
+
+Both parts launch real processes the way ``swarm launch`` does (secured, as by default) and
+read the outcome back from ``processes.json`` (each robot's own loop statistics), the MCAP
+recording and ``/proc`` (CPU and resident memory of every process, sampled by a thread).
+
+scale
+    ``triangle_strip(n)`` at 100 Hz for ``--duration`` s (default 20) for each ``n`` of
+    ``--robots`` (default 10, 20, 30, 40, 60): missed ticks in % of all slots, late ticks, the
+    rate of the slowest robot, CPU (% of a core, steady window) and RSS (MiB, at the end) per
+    robot process, of the recorder and of the launcher (the embedded router), and the
+    recording's completeness (the last recorded state of every robot against the duration).
+    Targets of issue 11: < 0.1 % missed and slowest robot >= 99 Hz at 40 robots, recording
+    complete to the end.
+soak
+    ``configs/chain5.toml`` for ``--soak`` minutes: RSS and CPU of every process every 10 s,
+    missed ticks over time from the recorded telemetry, and each process's RSS growth per hour
+    (least-squares slope after the first minute). Target: < 5 MB per hour of chain5.
+
+Usage: ``tools/bench --scale`` or ``.venv/bin/python tools/bench_scale.py [--part scale|soak]
+[--robots 10,20] [--duration S] [--soak MINUTES]``. State the machine's load beside figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import msgspec
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_net import _child_name, _proc_stat, config_toml  # noqa: E402
+
+from swarm import config as cfg  # noqa: E402
+from swarm.node.launch import launch  # noqa: E402
+from swarm.record.reader import read_run  # noqa: E402
+from swarm.sim.formations import triangle_strip  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+RATE = 100.0
+CLK_TCK = os.sysconf("SC_CLK_TCK")
+PAGE = os.sysconf("SC_PAGE_SIZE")
+LAUNCHER = "launcher (router)"
+console = Console(width=None if sys.stdout.isatty() else 150)
+
+
+def _rss(pid: int) -> float | None:
+    """Resident memory of ``pid`` in MiB (``/proc/<pid>/statm``), None if it is gone."""
+    try:
+        return int(Path(f"/proc/{pid}/statm").read_text().split()[1]) * PAGE / 2**20
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+class ProcSampler(threading.Thread):
+    """Samples CPU ticks and RSS of this process and of its ``swarm`` children."""
+
+    def __init__(self, period: float) -> None:
+        super().__init__(daemon=True)
+        self.period = period
+        self.stop = threading.Event()
+        self.samples: dict[str, list[tuple[float, int, float]]] = {}  # name -> (t, ticks, MiB)
+        self.me = os.getpid()
+
+    def _take(self, name: str, pid: int, now: float) -> None:
+        st, rss = _proc_stat(pid), _rss(pid)
+        if st is not None and rss is not None:
+            self.samples.setdefault(name, []).append((now, st[1], rss))
+
+    def run(self) -> None:
+        while not self.stop.is_set():
+            now = time.time()
+            self._take(LAUNCHER, self.me, now)
+            for entry in os.scandir("/proc"):
+                if entry.name.isdigit():
+                    pid = int(entry.name)
+                    st = _proc_stat(pid)
+                    if st is not None and st[0] == self.me and (name := _child_name(pid)):
+                        self._take(name, pid, now)
+            self.stop.wait(self.period)
+
+    def cpu(self, name: str, t0: float, t1: float) -> float:
+        """CPU % of one core of ``name`` between the samples nearest ``[t0, t1]``."""
+        s = self.samples.get(name, [])
+        a = next((x for x in s if x[0] >= t0), None)
+        b = next((x for x in reversed(s) if x[0] <= t1), None)
+        if a is None or b is None or b[0] - a[0] < 1.0:
+            return math.nan
+        return 100.0 * (b[1] - a[1]) / CLK_TCK / (b[0] - a[0])
+
+    def rss(self, name: str) -> float:
+        """The last RSS sample of ``name``, MiB."""
+        s = self.samples.get(name)
+        return s[-1][2] if s else math.nan
+
+    def growth_per_hour(self, name: str, after: float) -> float:
+        """Least-squares slope of RSS (MiB per hour) over the samples after time ``after``."""
+        s = [(t, m) for t, _, m in self.samples.get(name, []) if t >= after]
+        if len(s) < 3:
+            return math.nan
+        t, m = np.array(s).T
+        return float(np.polyfit(t - t[0], m, 1)[0] * 3600.0)
+
+
+def _launch(config: cfg.Config, out: Path, period: float) -> tuple[ProcSampler, dict]:
+    """Launch ``config`` into ``out`` with a sampler; returns it and ``processes.json``."""
+    out.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"{config.name}.toml"
+        path.write_text(config_toml(config))
+        sampler = ProcSampler(period)
+        sampler.start()
+        t0 = time.monotonic()
+        console.print(f"[cyan]launching {config.name}: {len(config.robots)} robots, "
+                      f"{config.rate:g} Hz, {config.duration:g} s -> {out}[/]")
+        try:
+            result = launch(config, path, out, live=False)
+        finally:
+            sampler.stop.set()
+            sampler.join()
+        console.print(f"[cyan]{config.name} done in {time.monotonic() - t0:.1f} s wall[/]")
+    for problem in result.problems:
+        console.print(f"[yellow]{config.name}: {problem}[/]")
+    return sampler, json.loads((out / "processes.json").read_text())
+
+
+def part_scale(out: Path, sizes: list[int], duration: float) -> None:
+    table = Table(title=f"triangle_strip(n) at {RATE:g} Hz for {duration:g} s, real processes "
+                        f"on {os.cpu_count()} cores (load before: {os.getloadavg()[0]:.2f})")
+    for col in ("robots", "missed %", "late", "slowest Hz", "robot CPU % (mean, max)",
+                "robot RSS MiB", "recorder CPU %", "recorder RSS", "router CPU %",
+                "recording ends at (s)"):
+        table.add_column(col, justify="right")
+    for n in sizes:
+        config = triangle_strip(n, rate=RATE, duration=duration, name=f"scale{n}")
+        sampler, procs = _launch(config, out / f"scale{n}", 0.5)
+        loops = procs.get("loops", {})
+        ticks = sum(lp["ticks"] for lp in loops.values())
+        missed = sum(lp["missed"] for lp in loops.values())
+        late = sum(lp.get("late", 0) for lp in loops.values())
+        slowest = min((lp["rate_hz"] for lp in loops.values()), default=math.nan)
+        run = read_run(out / f"scale{n}" / "run.mcap")
+        epoch = run.epoch_ns / 1e9
+        t0, t1 = epoch + 1.0, epoch + duration - 0.5
+        cpus = [sampler.cpu(r.id, t0, t1) for r in config.robots]
+        rss = [sampler.rss(r.id) for r in config.robots]
+        ends = [float(run.states[r.id].t[-1]) if r.id in run.states and len(run.states[r.id])
+                else math.nan for r in config.robots]
+        table.add_row(
+            str(n), f"{100 * missed / max(ticks + missed, 1):.3f}", str(late),
+            f"{slowest:.1f}", f"{np.nanmean(cpus):.1f}, {np.nanmax(cpus):.1f}",
+            f"{np.nanmean(rss):.0f}", f"{sampler.cpu('recorder', t0, t1):.1f}",
+            f"{sampler.rss('recorder'):.0f}", f"{sampler.cpu(LAUNCHER, t0, t1):.1f}",
+            f"{np.nanmin(ends):.2f} of {duration:g}")
+        console.print(table)  # each size as soon as it is measured: the sweep takes minutes
+    console.print("  missed % = missed / (ticks + missed) slots over all robots (each robot's own "
+                  "telemetry, processes.json); CPU over the steady window epoch+1 s .. end-0.5 s; "
+                  "RSS at the last sample; 'recording ends at': the earliest robot's last "
+                  "recorded state.")
+
+
+def part_soak(out: Path, minutes: float) -> None:
+    base = cfg.load_config(ROOT / "configs" / "chain5.toml")
+    config = cfg.with_overrides(msgspec.structs.replace(base, name="soak"),
+                                duration=minutes * 60.0)
+    sampler, procs = _launch(config, out / "soak", 10.0)
+    run = read_run(out / "soak" / "run.mcap")
+    start = run.epoch_ns / 1e9 + 60.0
+    table = Table(title=f"chain5 for {minutes:g} min (samples every 10 s; load now "
+                        f"{os.getloadavg()[0]:.2f})")
+    for col in ("process", "RSS start MiB", "RSS end MiB", "growth MiB/h", "CPU % (mean)",
+                "missed", "late"):
+        table.add_column(col, justify="right")
+    end = time.time()
+    for name in [r.id for r in config.robots] + ["recorder", LAUNCHER]:
+        s = sampler.samples.get(name, [])
+        loop = procs.get("loops", {}).get(name, {})
+        table.add_row(name, f"{s[0][2]:.1f}" if s else "-", f"{s[-1][2]:.1f}" if s else "-",
+                      f"{sampler.growth_per_hour(name, start):+.2f}",
+                      f"{sampler.cpu(name, start, end):.1f}", str(loop.get("missed", "")),
+                      str(loop.get("late", "")))
+    console.print(table)
+    for r in config.followers():
+        tel = run.telemetry.get(r.id)
+        if tel is not None and len(tel):
+            marks = [f"{t:.0f} s: {m}" for t, m in
+                     zip(tel.t[::max(1, len(tel) // 6)], tel.missed[::max(1, len(tel) // 6)],
+                         strict=True)]
+            console.print(f"  {r.id} missed ticks over time: {', '.join(marks)}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--part", choices=("scale", "soak"), default="scale")
+    ap.add_argument("--robots", default="10,20,30,40,60", help="sizes, comma-separated")
+    ap.add_argument("--duration", type=float, default=20.0, help="s per scale run")
+    ap.add_argument("--soak", type=float, default=10.0, metavar="MINUTES")
+    ap.add_argument("--out", type=Path, default=ROOT / "out" / "bench")
+    args = ap.parse_args()
+    if args.part == "scale":
+        part_scale(args.out, [int(n) for n in args.robots.split(",")], args.duration)
+    else:
+        part_soak(args.out, args.soak)
+
+
+if __name__ == "__main__":
+    main()
