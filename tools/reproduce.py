@@ -23,6 +23,7 @@ from swarm import config as cfg  # noqa: E402
 from swarm.analysis.plots import plot_overview  # noqa: E402
 from swarm.sim.engine import simulate  # noqa: E402
 from swarm.sim.sweep import Distribution, run_many, seeds  # noqa: E402
+from swarm.sim.sweep import kept as _kept  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -285,10 +286,6 @@ def main() -> int:
     (DOCS / "reproduction.md").write_text("\n".join(out))
     stage.done(f"{DOCS / 'reproduction.md'} and {len(list(FIGS.glob('*.png')))} figures")
     return 0
-
-
-def _kept(doc: dict) -> bool:
-    return not doc["diverged"] and doc["links"][0]["settle_time"] is not None
 
 
 def failure_text(rate_results, lim_grid, lim_docs, dists, paper_dist, diag, traces) -> str:
