@@ -10,10 +10,10 @@ import argparse
 import sys
 
 from swarm import __version__
-from swarm.cli import analyze, launch, record, robot, router, secrets, sim, start, sweep
+from swarm.cli import analyze, compose, launch, record, robot, router, secrets, sim, start, sweep
 from swarm.cli.common import CommandError, Parser, fail
 
-COMMANDS = (sim, sweep, launch, robot, record, router, start, analyze, secrets)
+COMMANDS = (sim, sweep, launch, robot, record, router, start, analyze, secrets, compose)
 
 
 def parser() -> argparse.ArgumentParser:
