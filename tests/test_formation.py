@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 from swarm.model.formation import (
     DIVERGENCE_FACTOR,
     Relation,
+    difference,
     error_series,
     is_diverged,
     measure,
@@ -87,7 +88,8 @@ def test_errors_and_slots_do_not_depend_on_the_world_frame(a, b, own, l, phi, al
         assume(abs((b[0] - a[0]) * (own[1] - a[1]) - (b[1] - a[1]) * (own[0] - a[0])) > 1e-3)
         e = true_errors(rel, own, leaders)
         e2 = true_errors(rel, moved(own, alpha, tx, ty), [moved(p, alpha, tx, ty) for p in leaders])
-        assert e2 == pytest.approx(e, abs=1e-7)
+        # The same errors; a bearing error of pi may come out as -pi after rounding.
+        assert difference(rel, e2, e) == pytest.approx((0.0, 0.0), abs=1e-7)
         s, s2 = slot(rel, own, leaders), slot(rel, moved(own, alpha, tx, ty),
                                               [moved(p, alpha, tx, ty) for p in leaders])
         if s is not None and s2 is not None:
