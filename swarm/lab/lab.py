@@ -1,0 +1,326 @@
+"""A formation's processes in a :class:`~swarm.lab.netns.NetLab`: routers, robots, the
+recorder and the starter, each a ``swarm`` command in a namespace of its own.
+
+This is what a deployment on several machines runs (docs/security.md, "Setting it up"), with
+namespaces for machines: ``swarm secrets`` for the credentials and the router's ACL, ``swarm
+router --listen tcp/0.0.0.0:7447`` in the router's namespace, ``swarm robot CONFIG --id ID
+--connect tcp/ROUTER:7447`` in each robot's, ``swarm record`` and ``swarm start`` in an
+operator's namespace. Robots reach their router by its address on the lab's bridge, never by
+loopback. No Zenoh in this process: it only starts commands, waits, and reads their outputs.
+
+Typical use::
+
+    with NetLab() as net:
+        lab = SwarmLab(net, Path("configs/chain5.toml"), out, duration=20.0)
+        lab.router()
+        lab.recorder()
+        lab.robots()
+        lab.start()
+        lab.mark("partition r5")
+        ...
+        lab.wait()
+        result = lab.analyze()
+
+Every wall-clock moment the caller marks (:meth:`SwarmLab.mark`) becomes a run time once the
+recording's epoch is known (:meth:`SwarmLab.at`).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from swarm import config as cfg
+from swarm.lab.netns import NetLab
+
+PORT = 7447
+OPS = "ops"  # the operator's node: recorder and starter
+
+
+@dataclass
+class Proc:
+    """One ``swarm`` process of the lab: what it is, where it runs, its log."""
+
+    name: str
+    node: str
+    popen: subprocess.Popen
+    log: Path
+    args: tuple[str, ...] = ()  # after ``swarm``
+
+    def running(self) -> bool:
+        return self.popen.poll() is None
+
+    def text(self) -> str:
+        """Its log so far (stdout and stderr)."""
+        return self.log.read_text(errors="replace") if self.log.exists() else ""
+
+    def listens(self, port: int) -> bool:
+        """Whether a TCP socket of its network namespace listens on ``port`` (read from
+        ``/proc/PID/net/tcp``: the namespace's table, no process spawned to look)."""
+        for table in ("tcp", "tcp6"):
+            try:
+                lines = Path(f"/proc/{self.popen.pid}/net/{table}").read_text().splitlines()[1:]
+            except OSError:
+                return False
+            for line in lines:
+                local, state = line.split()[1], line.split()[3]
+                if state == "0A" and int(local.rsplit(":", 1)[1], 16) == port:
+                    return True
+        return False
+
+    def wait_listening(self, port: int, timeout: float = 30.0) -> float:
+        """Until it listens on ``port`` (polled every 10 ms); returns the Unix time it was
+        seen. ``RuntimeError`` if the process ends first or ``timeout`` s pass."""
+        deadline = time.monotonic() + timeout
+        while not self.listens(port):
+            if not self.running() or time.monotonic() > deadline:
+                raise RuntimeError(f"{self.name}: not listening on port {port}: "
+                                   + " | ".join(self.text().strip().splitlines()[-3:]))
+            time.sleep(0.01)
+        return time.time()
+
+    def wait_for(self, needle: str, timeout: float = 30.0) -> float:
+        """Until its log holds ``needle``; returns the Unix time it was seen (polled every
+        20 ms). ``RuntimeError`` if the process ends first or ``timeout`` s pass."""
+        deadline = time.monotonic() + timeout
+        while needle not in self.text():
+            if not self.running() or time.monotonic() > deadline:
+                raise RuntimeError(f"{self.name}: no {needle!r} in its log "
+                                   f"({'exited' if not self.running() else 'timed out'}): "
+                                   + " | ".join(self.text().strip().splitlines()[-3:]))
+            time.sleep(0.02)
+        return time.time()
+
+
+@dataclass
+class SwarmLab:
+    """The processes of one formation run in a lab network.
+
+    Parameters
+    ----------
+    net : NetLab
+        The namespaces; nodes are added here as processes need them (a robot's node is
+        named after it, the operator's is ``ops``, routers are named by the caller).
+    config_path : Path
+        The formation config every process reads.
+    out : Path
+        Directory for ``run.mcap``, ``logs/``, ``secrets/`` and the analysis.
+    duration : float, optional
+        Run time (s) instead of the config's.
+    secure : bool
+        Per-process credentials and the router's ACL from ``swarm secrets`` (the default),
+        or none.
+    """
+
+    net: NetLab
+    config_path: Path
+    out: Path
+    duration: float | None = None
+    secure: bool = True
+    procs: dict[str, Proc] = field(default_factory=dict)
+    marks: list[tuple[str, float]] = field(default_factory=list)
+    epoch: float | None = None
+
+    def __post_init__(self) -> None:
+        self.config = cfg.load_config(self.config_path)
+        if self.duration is not None:
+            self.config = cfg.with_overrides(self.config, duration=self.duration)
+        self.out.mkdir(parents=True, exist_ok=True)
+        (self.out / "logs").mkdir(exist_ok=True)
+        self.secrets_dir: Path | None = None
+        self.routers: dict[str, str] = {}  # router name -> its node
+        self.robot_router: dict[str, str] = {}  # robot id -> the router it connects to
+
+    # -- nodes and files --------------------------------------------------------------------
+    def node(self, name: str):
+        """Node ``name`` of the lab, added on first use."""
+        return self.net.nodes.get(name) or self.net.add(name)
+
+    def endpoint(self, router: str, proto: str = "tcp") -> str:
+        """Where clients reach router ``router``: its address on the bridge."""
+        return f"{proto}/{self.net.node(self.routers[router]).addr}:{PORT}"
+
+    def write_secrets(self, router: str = "router") -> Path:
+        """``swarm secrets CONFIG --out out/secrets --router-host ADDR`` for ``router``'s
+        address (its node is added if need be); returns the directory."""
+        addr = self.node(router).addr
+        self.secrets_dir = self.out / "secrets"
+        self._swarm_here("secrets", str(self.config_path), "--out", str(self.secrets_dir),
+                         "--router-host", addr, "--port", str(PORT))
+        return self.secrets_dir
+
+    def _swarm_here(self, *args: str) -> str:
+        proc = subprocess.run([sys.executable, "-m", "swarm", *args], capture_output=True,
+                              text=True, timeout=120)
+        if proc.returncode != 0:
+            raise RuntimeError(f"swarm {args[0]}: exit {proc.returncode}: {proc.stderr.strip()}")
+        return proc.stderr
+
+    def _zenoh_file(self, who: str) -> list[str]:
+        if not self.secure:
+            return []
+        if self.secrets_dir is None:
+            self.write_secrets(next(iter(self.routers), "router"))
+        return ["--zenoh-config", str(self.secrets_dir / f"{who}.json5")]
+
+    def _spawn(self, name: str, node: str, args: Sequence[str]) -> Proc:
+        self.node(node)
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        log = self.out / "logs" / f"{name}.log"
+        popen = self.net.spawn(node, [sys.executable, "-m", "swarm", *args], log, env)
+        self.procs[name] = proc = Proc(name, node, popen, log, tuple(args))
+        return proc
+
+    # -- processes --------------------------------------------------------------------------
+    def router(self, name: str = "router", connect: Sequence[str] = (),
+               listen: Sequence[str] = (), zenoh_file: Path | None = None) -> Proc:
+        """``swarm router`` in node ``name``, listening on every address of its namespace
+        (``tcp/0.0.0.0:7447`` unless ``listen`` says otherwise) and connecting to the routers
+        named in ``connect`` (a mesh). Secure: ``router.json5`` of ``swarm secrets``, or
+        ``zenoh_file``."""
+        self.routers[name] = name
+        self.node(name)
+        args = ["router", *(["--zenoh-config", str(zenoh_file)] if zenoh_file else
+                            self._zenoh_file("router"))]
+        for e in listen or [f"tcp/0.0.0.0:{PORT}"]:
+            args += ["--listen", e]
+        for other in connect:
+            args += ["--connect", self.endpoint(other)]
+        return self._spawn(name, name, args)
+
+    def restart_router(self, name: str = "router", down: float = 0.0,
+                       how: int = signal.SIGKILL) -> Proc:
+        """Kill router ``name`` with ``how`` (marked ``"<name> down"``), wait ``down`` s, and
+        start it again with the same command (marked ``"<name> started"``, then ``"<name>
+        up"`` once its port listens: a Python router takes a second or so to import)."""
+        old = self.procs[name]
+        os.killpg(old.popen.pid, how)
+        old.popen.wait(10)
+        self.mark(f"{name} down")
+        time.sleep(down)
+        self.procs[f"{name}-before-restart"] = old
+        old.log = old.log.rename(old.log.with_name(f"{name}-before-restart.log"))
+        proc = self._spawn(name, old.node, old.args)
+        self.mark(f"{name} started")
+        self.mark(f"{name} up", proc.wait_listening(PORT))
+        return proc
+
+    def robot(self, rid: str, router: str = "router", proto: str = "tcp") -> Proc:
+        """``swarm robot CONFIG --id rid`` in node ``rid``, a client of ``router``."""
+        self.robot_router[rid] = router
+        return self._spawn(rid, rid, [
+            "robot", str(self.config_path), "--id", rid, *self._zenoh_file(rid),
+            "--connect", self.endpoint(router, proto), *self._duration()])
+
+    def robots(self, where: dict[str, str] | None = None,
+               proto: dict[str, str] | None = None) -> list[Proc]:
+        """Every robot of the config, each a client of ``where[id]`` (default ``"router"``),
+        over ``proto[id]`` (default ``tcp``)."""
+        where, proto = where or {}, proto or {}
+        return [self.robot(r.id, where.get(r.id, "router"), proto.get(r.id, "tcp"))
+                for r in self.config.robots]
+
+    def recorder(self, router: str = "router") -> Proc:
+        """``swarm record`` in the operator's node, into ``out/run.mcap``."""
+        return self._spawn("recorder", OPS, [
+            "record", "--formation", self.config.name, *self._zenoh_file("recorder"),
+            "--connect", self.endpoint(router), "--out", str(self.out / "run.mcap"),
+            "--config", str(self.config_path)])
+
+    def start(self, router: str = "router", timeout: float = 120.0) -> float:
+        """``swarm start`` in the operator's node: waits until every robot and the recorder
+        are alive, sends the epoch; returns it (Unix s). ``RuntimeError`` with the logs'
+        last lines if it fails or a process died first."""
+        proc = self._spawn("start", OPS, [
+            "start", str(self.config_path), *self._zenoh_file("start"),
+            "--connect", self.endpoint(router), "--timeout", repr(timeout)])
+        deadline = time.monotonic() + timeout + 30.0
+        while proc.running() and time.monotonic() < deadline:
+            dead = [p for p in self.procs.values() if p is not proc and not p.running()]
+            if dead:
+                raise RuntimeError(f"{dead[0].name} exited before the start: "
+                                   + " | ".join(dead[0].text().strip().splitlines()[-3:]))
+            time.sleep(0.05)
+        text = proc.text()
+        found = re.search(r"started at epoch (\d+\.\d+)", text)
+        if proc.running() or proc.popen.returncode != 0 or not found:
+            raise RuntimeError("swarm start failed: "
+                               + " | ".join(text.strip().splitlines()[-3:]))
+        self.epoch = float(found[1])
+        return self.epoch
+
+    def _duration(self) -> list[str]:
+        return ["--duration", repr(self.config.duration)] if self.duration is not None else []
+
+    # -- the run ----------------------------------------------------------------------------
+    def mark(self, what: str, at: float | None = None) -> float:
+        """Note that ``what`` happened now (or at Unix time ``at``); returns that time."""
+        when = time.time() if at is None else at
+        self.marks.append((what, when))
+        return when
+
+    def at(self, what: str) -> float:
+        """Run time (s) of the first mark called ``what``."""
+        if self.epoch is None:
+            raise RuntimeError("the run has no epoch yet")
+        return next(w for m, w in self.marks if m == what) - self.epoch
+
+    def sleep_until(self, t: float) -> None:
+        """Sleep until run time ``t`` (s)."""
+        if self.epoch is None:
+            raise RuntimeError("the run has no epoch yet")
+        time.sleep(max(0.0, self.epoch + t - time.time()))
+
+    def robot_procs(self) -> list[Proc]:
+        return [self.procs[r.id] for r in self.config.robots if r.id in self.procs]
+
+    def wait(self, margin: float = 30.0) -> None:
+        """Until every robot has ended (they stop by themselves at the run's duration), at
+        most ``margin`` s past it; then stop the rest (:meth:`stop`)."""
+        if self.epoch is not None:
+            deadline = self.epoch + self.config.duration + margin
+            while any(p.running() for p in self.robot_procs()) and time.time() < deadline:
+                time.sleep(0.1)
+        self.stop()
+
+    def stop(self) -> None:
+        """Robots first, then the recorder (so it records to the end), then the routers:
+        SIGINT, and SIGKILL for any that does not end within 10 s."""
+        groups: Iterable[list[Proc]] = (
+            self.robot_procs(), [p for p in self.procs.values() if p.name in ("recorder",
+                                                                                "start")],
+            [self.procs[r] for r in self.routers if r in self.procs])
+        for group in groups:
+            live = [p for p in group if p.running()]
+            for p in live:
+                os.killpg(p.popen.pid, signal.SIGINT)
+            deadline = time.monotonic() + 10.0
+            for p in live:
+                try:
+                    p.popen.wait(max(0.1, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    os.killpg(p.popen.pid, signal.SIGKILL)
+                    p.popen.wait(5)
+
+    def exits(self) -> dict[str, int | None]:
+        """Exit code of every process (``None`` while running)."""
+        return {n: p.popen.poll() for n, p in self.procs.items()}
+
+    def analyze(self, name: str = "analysis"):
+        """``swarm analyze out/run.mcap --out out/<name>`` in this process (the same function
+        the command runs), against the config file; returns the
+        :class:`swarm.analysis.analyze.Analysis` (metrics document, trace, link reports)."""
+        from rich.console import Console
+
+        from swarm.analysis.analyze import analyze
+
+        return analyze(self.out / "run.mcap", cfg.load_config(self.config_path),
+                       out=self.out / name, console=Console(stderr=True, quiet=True),
+                       config_name=str(self.config_path), duration_hint=self.config.duration)

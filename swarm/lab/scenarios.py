@@ -1,0 +1,516 @@
+"""Named lab scenarios: a formation in separate network stacks, a fault, and what it did.
+
+Each scenario builds a :class:`~swarm.lab.netns.NetLab` (router, robots and operator each in
+a namespace of its own, on one bridge), runs the formation as ``swarm`` processes
+(:class:`~swarm.lab.lab.SwarmLab`, secure by default: ``swarm secrets`` credentials and ACL),
+injects its fault with nftables on the bridge (:class:`~swarm.lab.filter.Filter`) or by
+killing a process, then analyses the recording and returns a :class:`Result`: the figures
+and the verdicts (:class:`Check`) that ``tools/netlab`` prints and the tests assert.
+
+=================  ===========================================================================
+``chain5``         chain5 across namespaces (every link settles), and a 2 s partition of its
+                   last follower: stale within 0.6 s, brakes to a stop, resumes and
+                   reconverges within 5 s of the heal, the others unaffected
+``loss``           one leader and four identical followers: no loss, in-app loss P, nftables
+                   loss P towards a follower over TCP, and over UDP; in-app and UDP give the
+                   same verdicts and loss, set beside nftables' counters; TCP turns the drops
+                   into retransmission delays (and braking), figures only
+``long-partition`` a 12 s partition of chain5's last follower: the router closes its session
+                   (lease), which re-establishes itself after the heal; it resumes and
+                   reconverges, the others unaffected
+``router-restart`` chain5's router killed (SIGKILL) and restarted 1 s later: every client
+                   reconnects by itself, every follower resumes and reconverges
+``mesh``           two routers (B connects to A), robots split between them, recorder on A:
+                   the formation settles across the mesh, then a 2 s partition between the
+                   routers: the followers of robots across it go stale, brake, resume and
+                   reconverge, the others are unaffected
+=================  ===========================================================================
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shlex
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from swarm import config as cfg
+from swarm.lab import measure
+from swarm.lab.filter import Filter
+from swarm.lab.formations import twins
+from swarm.lab.lab import SwarmLab
+from swarm.lab.mesh import mesh_files
+from swarm.lab.netns import NetLab
+
+# The issue's bounds (issue 12 item 2), and where we measure them from.
+STALE_WITHIN = 0.6  # s from a partition to the follower's stale status (stale_after 0.5 s)
+# s from the heal (or the router's return) to the first tick on fresh data. After a cut,
+# TCP retransmits on a doubling timer (0.2, 0.4, 0.8, 1.6 s... from the first loss), so data
+# flows again up to about 1 s after a 2 s cut heals, plus the backlog.
+RESUME_WITHIN = 2.5
+# s from resuming to settled again: the control part of the recovery. Measured from the heal
+# it is the sum (about 4.5 to 5.1 s for chain5's r5 after a 2 s cut, see docs/deploy.md).
+RECONVERGE_WITHIN = 5.0
+
+
+@dataclass
+class Check:
+    """One verdict: what was checked, whether it held, and the figure behind it."""
+
+    what: str
+    ok: bool
+    detail: str = ""
+
+
+@dataclass
+class Result:
+    """What a scenario measured (``figures``, JSON-ready) and its verdicts."""
+
+    scenario: str
+    out: Path
+    figures: dict[str, Any] = field(default_factory=dict)
+    checks: list[Check] = field(default_factory=list)
+    wall_s: float = 0.0
+    load: tuple[float, float, float] = (0.0, 0.0, 0.0)  # os.getloadavg() at the end
+
+    @property
+    def ok(self) -> bool:
+        return all(c.ok for c in self.checks)
+
+    def failed(self) -> list[str]:
+        return [f"{c.what}: {c.detail}" for c in self.checks if not c.ok]
+
+    def check(self, what: str, ok: bool, detail: str = "") -> bool:
+        self.checks.append(Check(what, bool(ok), detail))
+        return bool(ok)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"scenario": self.scenario, "ok": self.ok, "wall_s": self.wall_s,
+                "load": list(self.load), "figures": self.figures,
+                "checks": [{"what": c.what, "ok": c.ok, "detail": c.detail}
+                           for c in self.checks]}
+
+
+def _r(x: float | None, nd: int = 3) -> float | None:
+    return None if x is None or not math.isfinite(x) else round(float(x), nd)
+
+
+def _after(t: float | None, t0: float) -> float | None:
+    return None if t is None else t - t0
+
+
+def _finish(lab: SwarmLab, result: Result):
+    """Stop the processes, analyse the recording (``out/analysis``) and read it back; the
+    common figures (settle times, divergence, loops, notes) go into ``result``."""
+    from swarm.record.reader import read_run
+
+    lab.wait()
+    result.figures["exits"] = lab.exits()
+    result.figures["commands"] = {n: shlex.join(["swarm", *p.args])
+                                  for n, p in lab.procs.items()}
+    analysis = lab.analyze()
+    run = read_run(lab.out / "run.mcap")
+    doc = analysis.doc
+    result.figures["settle_time"] = {k["follower"]: k["settle_time"] for k in doc["links"]}
+    result.figures["loops"] = doc.get("loops", {})
+    result.figures["notes"] = doc.get("notes", [])
+    result.check("no process failed", all(c == 0 for n, c in lab.exits().items()
+                                          if not n.endswith("-before-restart")),
+                 json.dumps(lab.exits()))
+    result.check("the formation did not diverge", not doc["diverged"])
+    return analysis, run
+
+
+def _settled_before(result: Result, trace, followers, t_end: float) -> None:
+    """Every follower settled before ``t_end`` (the fault), with its settle time."""
+    first = {f: measure.settled(trace, f, 0.0, t_end) for f in followers}
+    result.figures["settled_before_fault"] = {f: _r(t) for f, t in first.items()}
+    result.check("every link settled before the fault", all(t is not None for t in first.values()),
+                 json.dumps(result.figures["settled_before_fault"]))
+
+
+def _unaffected(result: Result, analysis, followers, t_fault: float, end: float) -> None:
+    """Followers with no braking episode that stay within tolerance from the fault on."""
+    for f in followers:
+        episodes = measure.braking_episodes(analysis.reports, f)
+        held = measure.within(analysis.trace, f, t_fault, end)
+        worst = [_r(x, 4) for x in measure.max_error(analysis.trace, f, t_fault, end)]
+        result.check(f"{f} unaffected (no braking, within tolerance)", not episodes and held,
+                     f"episodes {episodes}, max |e| {worst}")
+
+
+def _recovery(result: Result, run, trace, follower: str, t_cut: float, t_heal: float,
+              stale: bool = True) -> dict[str, Any]:
+    """Stale detection, stop, resume and reconvergence of ``follower`` around a cut."""
+    fig: dict[str, Any] = {}
+    if stale:
+        first = measure.first_episode(run, follower, t_cut)
+        fig["stale_after_s"] = _r(_after(first and first[0], t_cut))
+        fig["stale_status"] = first and first[1]
+        result.check(f"{follower} stale within {STALE_WITHIN} s of the cut",
+                     first is not None and first[0] - t_cut <= STALE_WITHIN,
+                     f"{fig['stale_after_s']} s ({fig['stale_status']})")
+        # Seen at rest before it resumed: during the cut, or (where the recorder was cut off
+        # too) on the first ticks it received after the heal.
+        until = measure.resumed(run, follower, t_heal)
+        stop = measure.stopped(run, follower, t_cut, t_heal if until is None else until)
+        fig["stopped_after_s"] = _r(_after(stop, t_cut))
+        result.check(f"{follower} braked to a stop", stop is not None,
+                     f"first seen at rest {fig['stopped_after_s']} s after the cut")
+    fig.update(_resumption(result, run, trace, follower, t_heal, "the heal"))
+    return fig
+
+
+def _resumption(result: Result, run, trace, follower: str, t_back: float, what: str,
+                since: float | None = None) -> dict[str, Any]:
+    """When ``follower`` ran on fresh data again after ``t_back`` (the heal, the router
+    listening again) and when it had reconverged; checked against :data:`RESUME_WITHIN` and
+    :data:`RECONVERGE_WITHIN`. ``since``: look from this earlier time instead (clients can
+    reach a restarted router a moment before it says it listens)."""
+    since = t_back if since is None else since
+    back = measure.resumed(run, follower, since)
+    again = measure.settled(trace, follower, since)
+    fig = {"resumed_after_s": _r(_after(back, t_back)),
+           "reconverged_after_s": _r(_after(again, t_back)),
+           "reconverged_after_resume_s": _r(None if back is None or again is None
+                                            else again - back)}
+    result.check(f"{follower} resumed within {RESUME_WITHIN} s of {what}",
+                 back is not None and back - t_back <= RESUME_WITHIN,
+                 f"{fig['resumed_after_s']} s")
+    result.check(f"{follower} reconverged within {RECONVERGE_WITHIN} s of resuming",
+                 fig["reconverged_after_resume_s"] is not None
+                 and fig["reconverged_after_resume_s"] <= RECONVERGE_WITHIN,
+                 f"settled {fig['reconverged_after_s']} s after {what}, "
+                 f"{fig['reconverged_after_resume_s']} s after resuming")
+    return fig
+
+
+def _scenario(name: str, out: Path, body: Callable[[NetLab, Result], None]) -> Result:
+    result = Result(name, out)
+    t0 = time.monotonic()
+    with NetLab() as net:
+        body(net, result)
+    result.wall_s = round(time.monotonic() - t0, 1)
+    result.load = os.getloadavg()
+    (out / "result.json").write_text(json.dumps(result.to_json(), indent=2) + "\n")
+    return result
+
+
+# -- the scenarios -------------------------------------------------------------------------
+
+
+def _one_router(net: NetLab, config: Path, out: Path, duration: float | None, secure: bool,
+                listen: tuple[str, ...] = (),
+                proto: dict[str, str] | None = None) -> tuple[SwarmLab, Filter]:
+    """A router in node ``router``, the recorder, every robot its client, and the run
+    started; with the filter of the lab's bridge ready before the start."""
+    lab = SwarmLab(net, config, out, duration=duration, secure=secure)
+    lab.node("router")
+    lab.router(listen=listen)
+    lab.recorder()
+    lab.robots(proto=proto)
+    nft = Filter(net)
+    lab.start()
+    return lab, nft
+
+
+def _cut(lab: SwarmLab, nft: Filter, at: float, length: float, a: str,
+         b: str | None = None) -> None:
+    """Cut ``a`` off (from everyone, or from ``b``) at run time ``at`` for ``length`` s;
+    marked ``"cut"`` and ``"heal"``."""
+    lab.sleep_until(at)
+    lab.mark("cut")
+    nft.cut(a, b)
+    lab.sleep_until(at + length)
+    nft.heal(a, b)
+    lab.mark("heal")
+
+
+def chain5(config: Path, out: Path, duration: float = 20.0, victim: str = "r5",
+           cut_at: float = 10.0, cut_for: float = 2.0, secure: bool = True) -> Result:
+    """chain5 across namespaces, then ``victim`` cut off for ``cut_for`` s (see module)."""
+    def body(net: NetLab, result: Result) -> None:
+        lab, nft = _one_router(net, config, out, duration, secure)
+        _cut(lab, nft, cut_at, cut_for, victim)
+        analysis, run = _finish(lab, result)
+        t_cut, t_heal = lab.at("cut"), lab.at("heal")
+        followers = [r.id for r in lab.config.followers()]
+        result.figures.update(secure=secure, cut=[_r(t_cut), _r(t_heal)],
+                              cut_packets=nft.counters()[f"cut_{victim}"].packets)
+        _settled_before(result, analysis.trace, followers, t_cut)
+        result.figures[victim] = _recovery(result, run, analysis.trace, victim, t_cut, t_heal)
+        _unaffected(result, analysis, [f for f in followers if f != victim], t_cut, duration)
+
+    return _scenario("chain5", out, body)
+
+
+def loss(config: Path, out: Path, p: float = 0.2, duration: float = 20.0,
+         secure: bool = True) -> Result:
+    """The loss comparison: four copies of ``config``'s first follower (see module)."""
+    base = cfg.load_config(config)
+    first = base.followers()[0].id
+    formation = twins(base, first, 4, "loss", duration, link={"r3": {"loss": p}})
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "loss.toml"
+    path.write_text(f"# r2: no loss; r3: in-app loss {p}; r4: nftables loss {p} towards it "
+                    f"over TCP; r5: the same over UDP\n" + cfg.dumps(formation))
+    roles = {"r2": "none", "r3": f"in-app {p}", "r4": f"nftables {p}, tcp",
+             "r5": f"nftables {p}, udp"}
+
+    def body(net: NetLab, result: Result) -> None:
+        lab, nft = _one_router(net, path, out, None, secure,
+                               listen=("tcp/0.0.0.0:7447", "udp/0.0.0.0:7447"),
+                               proto={"r5": "udp"})
+        # After the start: over UDP a lost declaration is never sent again, so the loss
+        # begins once every subscription is in place (about 2 s into the run).
+        lab.mark("loss")
+        nft.loss("r4", p)
+        nft.loss("r5", p)
+        analysis, run = _finish(lab, result)
+        t_loss = lab.at("loss")
+        window = t_loss + 1.0  # whole one-second bins after the loss began
+        counters = nft.counters()
+        reports = {r.follower: r for r in analysis.reports}
+        links = {}
+        for f, role in roles.items():
+            rep = reports[f]
+            k = rep.summary()["links"][0]
+            doc = next(x for x in analysis.doc["links"] if x["follower"] == f)
+            links[f] = {
+                "loss": role, "settle_time": doc["settle_time"],
+                "rms_tail": [_r(x, 5) for x in doc["rms_tail"]],
+                "max_after_loss": [_r(x, 4) for x in
+                                   measure.max_error(analysis.trace, f, window, duration)],
+                "recorded_loss": _r(k["loss"], 4),
+                "recorded_loss_after": _r(measure.loss_between(rep, "r1", window), 4),
+                "dropped_in_app": k["dropped"], "sent": k["sent"], "delivered": k["delivered"],
+                "latency_p99_ms": _r(1000 * (k["latency_p99"] or math.nan), 2),
+                "delay_p99_ms": _r(1000 * (k["delay_p99"] or math.nan), 2),
+                "episodes": len(rep.episodes),
+            }
+            if f in ("r4", "r5"):
+                seen, lost = counters[f"to_{f}_seen"], counters[f"to_{f}_lost"]
+                links[f]["nft_packets"] = seen.packets
+                links[f]["nft_dropped"] = lost.packets
+                links[f]["nft_share"] = _r(lost.packets / max(seen.packets, 1), 4)
+        result.figures.update(p=p, secure=secure, loss_from=_r(t_loss), links=links)
+
+        def near(x: float | None, n: int) -> bool:
+            # 4 standard deviations of a binomial share of n draws
+            return x is not None and abs(x - p) <= 4 * math.sqrt(p * (1 - p) / max(n, 1))
+
+        # The same verdicts where the loss is the same kind: samples lost (in-app, and
+        # datagrams over UDP). Over TCP the loss is retransmitted, and a run of losses backs
+        # the retransmission timer off past stale_after: the follower brakes now and then,
+        # and strays (figures only: from nothing to metres, run to run).
+        for f in ("r2", "r3", "r5"):
+            k = links[f]
+            result.check(f"{f} ({k['loss']}): settled, no braking, within tolerance under loss",
+                         k["settle_time"] is not None and not k["episodes"]
+                         and measure.within(analysis.trace, f, window, duration),
+                         f"settle {k['settle_time']} s, max |e| after {k['max_after_loss']}")
+        r3, r4, r5 = links["r3"], links["r4"], links["r5"]
+        result.check(f"in-app loss recorded near {p}", near(r3["recorded_loss"], r3["sent"]),
+                     f"{r3['recorded_loss']} ({r3['dropped_in_app']} of {r3['sent']})")
+        for f in ("r4", "r5"):
+            k = links[f]
+            result.check(f"nftables dropped near {p} of the packets to {f}",
+                         near(k["nft_share"], k["nft_packets"]),
+                         f"{k['nft_dropped']} of {k['nft_packets']}")
+        result.check("over UDP the recorded loss is nftables' loss",
+                     near(r5["recorded_loss_after"], r5["sent"]),
+                     f"recorded {r5['recorded_loss_after']}, nftables {r5['nft_share']}")
+        # Over TCP a dropped packet is sent again, later: fewer samples lost than packets
+        # dropped (none, or those the router's queue shed while TCP backed off), and late.
+        result.check("over TCP nftables' drops are retransmitted: fewer lost, and late",
+                     r4["recorded_loss_after"] is not None
+                     and r4["recorded_loss_after"] < r4["nft_share"]
+                     and r4["latency_p99_ms"] > links["r2"]["latency_p99_ms"],
+                     f"recorded {r4['recorded_loss_after']} of {r4['nft_share']} dropped, "
+                     f"latency p99 {r4['latency_p99_ms']} ms vs {links['r2']['latency_p99_ms']} "
+                     f"ms without loss; {r4['episodes']} braking episodes, max |e| after "
+                     f"{r4['max_after_loss']}")
+
+    return _scenario("loss", out, body)
+
+
+def long_partition(config: Path, out: Path, duration: float = 30.0, victim: str = "r5",
+                   cut_at: float = 2.0, cut_for: float = 12.0, secure: bool = True) -> Result:
+    """``victim`` cut off for 12 s, longer than Zenoh's 10 s lease (see module)."""
+    def body(net: NetLab, result: Result) -> None:
+        lab, nft = _one_router(net, config, out, duration, secure)
+        _cut(lab, nft, cut_at, cut_for, victim)
+        analysis, run = _finish(lab, result)
+        t_cut, t_heal = lab.at("cut"), lab.at("heal")
+        events = measure.alive_events(run, victim)
+        back = [t for t, e in events if e == "alive" and t >= t_heal]
+        gone = [t for t, e in events if e == "gone" and t_cut <= t <= (back or [duration])[0]]
+        first = measure.tick_after(run, victim, t_heal)
+        fig: dict[str, Any] = {
+            "cut": [_r(t_cut), _r(t_heal)],
+            "session_closed_after_cut_s": _r(_after(gone[0], t_cut)) if gone else None,
+            "session_back_after_heal_s": _r(_after(back[0], t_heal)) if back else None,
+            "first_tick_back": {k: first[k] for k in ("t", "status", "leader")}
+                               | {"speed": first["applied"][0]},
+            "recording_gaps": [[_r(a), _r(b)] for a, b in measure.gaps(run, victim)],
+        }
+        # The lease (10 s) runs out about 12.5 s after the cut: TCP's retransmission timer,
+        # doubled since the cut, gets nothing through in between, even after a 12 s heal.
+        result.check(f"the router closed {victim}'s session (its lease ran out)", bool(gone),
+                     f"{fig['session_closed_after_cut_s']} s after the cut")
+        result.check(f"{victim}'s session re-established itself after the heal", bool(back),
+                     f"{fig['session_back_after_heal_s']} s after the heal")
+        result.check(f"{victim} was at rest when its session came back",
+                     first["applied"][0] == 0.0, json.dumps(fig["first_tick_back"]))
+        back_t = measure.resumed(run, victim, t_heal)
+        again = measure.settled(analysis.trace, victim, t_heal)
+        fig["resumed_after_heal_s"] = _r(_after(back_t, t_heal))
+        fig["reconverged_after_heal_s"] = _r(_after(again, t_heal))
+        result.check(f"{victim} resumed and reconverged before the end of the run",
+                     back_t is not None and again is not None,
+                     f"resumed {fig['resumed_after_heal_s']} s, settled "
+                     f"{fig['reconverged_after_heal_s']} s after the heal")
+        result.figures.update(secure=secure, **{victim: fig})
+        followers = [r.id for r in lab.config.followers()]
+        _settled_before(result, analysis.trace, followers, t_cut)
+        _unaffected(result, analysis, [f for f in followers if f != victim], t_cut, duration)
+
+    return _scenario("long-partition", out, body)
+
+
+def router_restart(config: Path, out: Path, duration: float = 15.0, at: float = 6.0,
+                   down: float = 1.0, secure: bool = True) -> Result:
+    """The router killed with SIGKILL at ``at`` s and started again ``down`` s later."""
+    def body(net: NetLab, result: Result) -> None:
+        lab, _ = _one_router(net, config, out, duration, secure)
+        lab.sleep_until(at)
+        lab.restart_router(down=down)
+        analysis, run = _finish(lab, result)
+        t_down, t_start = lab.at("router down"), lab.at("router started")
+        t_up = lab.at("router up")  # its port listens again
+        robots = [r.id for r in lab.config.robots]
+        followers = [r.id for r in lab.config.followers()]
+        back = {}
+        for rid in robots:
+            alive = [t for t, e in measure.alive_events(run, rid)
+                     if e == "alive" and t >= t_start]
+            back[rid] = _r(_after(alive[0], t_up)) if alive else None
+        result.check("every robot's session re-established itself",
+                     all(v is not None for v in back.values()),
+                     f"{json.dumps(back)} s after the router listened again")
+        per = {}
+        for f in followers:
+            # The recorder was down too: what the follower did in the outage shows in how far
+            # it got. Braking at brake_decel from v0 stops within v0^2 / (2 brake_decel).
+            seen = measure.across_gap(run, f, t_down)
+            decel = lab.config.robot(f).limits.brake_decel
+            first = measure.tick_after(run, f, t_down)
+            per[f] = {"unseen_s": _r(seen["t1"] - seen["t0"]) if seen else None,
+                      "travel_m": _r(seen["travel"]) if seen else None,
+                      "braking_distance_m": _r(seen["v0"] ** 2 / (2 * decel)) if seen else None,
+                      "coasting_distance_m": _r(seen["v0"] * (seen["t1"] - seen["t0"]))
+                      if seen else None,
+                      "first_tick_back": {k: first[k] for k in ("t", "status", "leader")}
+                      | {"speed": first["applied"][0]},
+                      **_resumption(result, run, analysis.trace, f, t_up,
+                                    "the router listening again", since=t_start)}
+            # 0.1 m: 50 ms at 2 m/s, for ticks it ran again before the recorder was back.
+            result.check(f"{f} braked to a stop while the router was down",
+                         seen is not None
+                         and per[f]["travel_m"] <= per[f]["braking_distance_m"] + 0.1,
+                         f"moved {per[f]['travel_m']} m in {per[f]['unseen_s']} s unseen "
+                         f"(braking distance {per[f]['braking_distance_m']} m, "
+                         f"{per[f]['coasting_distance_m']} m at its speed)")
+        gap = {rid: [[_r(a), _r(b)] for a, b in measure.gaps(run, rid)] for rid in robots}
+        result.check("the recorder recorded on after the restart",
+                     all(run.states[r].t[-1] > duration - 1.0 for r in robots),
+                     json.dumps({r: _r(run.states[r].t[-1]) for r in robots}))
+        result.figures.update(secure=secure, router_down=_r(t_down),
+                              router_started=_r(t_start), router_listening=_r(t_up),
+                              session_back_after_listening_s=back, followers=per,
+                              recording_gaps=gap)
+        _settled_before(result, analysis.trace, followers, t_down)
+
+    return _scenario("router-restart", out, body)
+
+
+def mesh(config: Path, out: Path, duration: float = 20.0, cut_at: float = 10.0,
+         cut_for: float = 2.0, secure: bool = True,
+         on_b: tuple[str, ...] = ("r3", "r4", "r5")) -> Result:
+    """Two routers, robots split between them, then a partition between the routers."""
+    def body(net: NetLab, result: Result) -> None:
+        lab = SwarmLab(net, config, out, duration=duration, secure=secure)
+        lab.node("router")
+        lab.node("router-b")
+        files = {"router": None, "router-b": None}
+        if secure:
+            files = mesh_files(lab.write_secrets("router"), lab.config.name,
+                               ["router", "router-b"], [("router-b", "router")])
+        lab.router(zenoh_file=files["router"])
+        lab.router("router-b", connect=["router"], zenoh_file=files["router-b"])
+        lab.recorder()
+        lab.robots(where={rid: "router-b" for rid in on_b})
+        nft = Filter(net)
+        lab.start()
+        _cut(lab, nft, cut_at, cut_for, "router", "router-b")
+        analysis, run = _finish(lab, result)
+        t_cut, t_heal = lab.at("cut"), lab.at("heal")
+        followers = [r.id for r in lab.config.followers()]
+        # Followers on B with a leader on A lose their data; the rest keep theirs.
+        across = [f for f in followers if f in on_b
+                  and any(lead not in on_b for lead in lab.config.leaders_of(f))]
+        result.figures.update(secure=secure, on_b=list(on_b), across=across,
+                              cut=[_r(t_cut), _r(t_heal)],
+                              cut_packets=nft.counters()["cut_router_router_b"].packets)
+        _settled_before(result, analysis.trace, followers, t_cut)
+        for f in across:
+            result.figures[f] = _recovery(result, run, analysis.trace, f, t_cut, t_heal)
+        on_a = [f for f in followers if f not in on_b]
+        _unaffected(result, analysis, on_a, t_cut, duration)
+        # On B, the followers of B's own robots keep their data: they brake only if they must
+        # follow braking leaders, and must be fine again once those are.
+        for f in followers:
+            if f in on_b and f not in across:
+                result.figures[f] = {
+                    "episodes": measure.braking_episodes(analysis.reports, f),
+                    "max_during_cut": measure.max_error(analysis.trace, f, t_cut, t_heal),
+                    **_resumption(result, run, analysis.trace, f, t_heal, "the heal")}
+
+    return _scenario("mesh", out, body)
+
+
+def loopback(config: Path, out: Path, duration: float = 20.0, secure: bool = True) -> Result:
+    """The baseline: ``swarm launch`` of ``config`` on this machine's loopback (no namespace),
+    for the settle times across namespaces to be set beside."""
+    import subprocess
+    import sys
+
+    result = Result("loopback", out)
+    t0 = time.monotonic()
+    proc = subprocess.run(
+        [sys.executable, "-m", "swarm", "launch", str(config), "--duration", repr(duration),
+         "--out", str(out), "--no-live", *([] if secure else ["--insecure"])],
+        capture_output=True, text=True, timeout=duration + 180)
+    result.check("swarm launch exited 0", proc.returncode == 0,
+                 proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else "")
+    doc = json.loads((out / "summary.json").read_text())
+    result.figures.update(secure=secure,
+                          settle_time={k["follower"]: k["settle_time"] for k in doc["links"]},
+                          loops=doc.get("loops", {}))
+    result.check("every link settled", all(k["settle_time"] is not None for k in doc["links"]),
+                 json.dumps(result.figures["settle_time"]))
+    result.wall_s = round(time.monotonic() - t0, 1)
+    result.load = os.getloadavg()
+    (out / "result.json").write_text(json.dumps(result.to_json(), indent=2) + "\n")
+    return result
+
+
+SCENARIOS: dict[str, Callable[..., Result]] = {
+    "chain5": chain5, "loss": loss, "long-partition": long_partition,
+    "router-restart": router_restart, "mesh": mesh, "loopback": loopback,
+}
