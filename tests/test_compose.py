@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import shutil
 import signal
 import socket
 import subprocess
@@ -215,22 +216,30 @@ def test_the_yaml_emitter_reads_back(doc):
     assert all(len(line) <= compose.WIDTH for line in text.splitlines())
 
 
-def _grep(pattern: list[str]) -> bool:
+# The router image is Alpine (busybox's sh and grep); the swarm image is Debian (dash, GNU grep).
+SHELLS = [pytest.param(["/bin/sh"], id="sh"), pytest.param(
+    ["busybox", "sh"], id="busybox", marks=pytest.mark.skipif(
+        shutil.which("busybox") is None, reason="no busybox here (apt-get install busybox)"))]
+
+
+def _grep(pattern: list[str], shell: list[str]) -> bool:
     """Run a compose healthcheck's ``grep`` on this machine's /proc/net/tcp."""
-    assert pattern[0] == "CMD"
-    return subprocess.run(pattern[1:]).returncode == 0
+    assert pattern[0] == "CMD" and pattern[1] == "grep"
+    grep = ["busybox", "grep"] if shell[0] == "busybox" else ["grep"]
+    return subprocess.run([*grep, *pattern[2:]]).returncode == 0
 
 
-def test_healthchecks_see_a_listener_and_a_connected_client():
+@pytest.mark.parametrize("shell", SHELLS)
+def test_healthchecks_see_a_listener_and_a_connected_client(shell):
     port = free_port()
     with socket.create_server(("127.0.0.1", port)) as server:
-        assert _grep(compose._listening(port))
-        assert not _grep(compose._connected(port))
+        assert _grep(compose._listening(port), shell)
+        assert not _grep(compose._connected(port), shell)
         with socket.create_connection(("127.0.0.1", port)):
             conn, _ = server.accept()
-            assert _grep(compose._connected(port))
+            assert _grep(compose._connected(port), shell)
             conn.close()
-    assert not _grep(compose._listening(port))
+    assert not _grep(compose._listening(port), shell)
 
 
 def _router_script(port: int, wait: int = 60) -> str:
@@ -245,9 +254,11 @@ LISTEN = "import socket, sys, time; s = socket.create_server(('127.0.0.1', int(s
          "c = [s.accept() for _ in range(1)]; time.sleep(600)"
 
 
-def test_the_router_entrypoint_stops_the_router_once_its_clients_have_left():
+@pytest.mark.slow  # about 5 s: ROUTER_IDLE of them waiting for the router to stop
+@pytest.mark.parametrize("shell", SHELLS)
+def test_the_router_entrypoint_stops_the_router_once_its_clients_have_left(shell):
     port = free_port()
-    proc = subprocess.Popen(["/bin/sh", "-c", _router_script(port), "router", sys.executable,
+    proc = subprocess.Popen([*shell, "-c", _router_script(port), "router", sys.executable,
                              "-c", LISTEN, str(port)], stdout=subprocess.PIPE, text=True)
     try:
         for _ in range(100):
@@ -265,13 +276,14 @@ def test_the_router_entrypoint_stops_the_router_once_its_clients_have_left():
         proc.kill()
 
 
-def test_the_router_entrypoint_gives_up_without_clients_and_passes_the_exit_code_on():
+@pytest.mark.parametrize("shell", SHELLS)
+def test_the_router_entrypoint_gives_up_without_clients_and_passes_the_exit_code_on(shell):
     port = free_port()
-    proc = subprocess.run(["/bin/sh", "-c", _router_script(port, wait=1), "router",
+    proc = subprocess.run([*shell, "-c", _router_script(port, wait=1), "router",
                            sys.executable, "-c", LISTEN, str(port)],
                           capture_output=True, text=True, timeout=20)
     assert proc.returncode != 0 and "no client" in proc.stdout
-    proc = subprocess.run(["/bin/sh", "-c", _router_script(port), "router", "sh", "-c",
+    proc = subprocess.run([*shell, "-c", _router_script(port), "router", "sh", "-c",
                            "exit 3"], capture_output=True, text=True, timeout=20)
     assert proc.returncode == 3
 
