@@ -167,6 +167,22 @@ def test_the_run_ends_by_itself_and_the_duration_reaches_every_service(tmp_path)
     assert r.returncode == 0 and r.stdout == TEXT
 
 
+@pytest.mark.parametrize("path", sorted((ROOT / "configs").rglob("*.toml")),
+                         ids=lambda p: p.stem)
+def test_any_formation_gets_its_compose_file(path):
+    formation = cfg.load_config(path)
+    r = run_swarm("compose", str(path.relative_to(ROOT)))
+    assert r.returncode == 0, r.stderr
+    services = yaml.safe_load(r.stdout)["services"]
+    assert set(services) == {"router", "recorder", "start", "analyze",
+                             *(x.id for x in formation.robots)}
+    start = services["start"]["depends_on"]
+    assert set(start) == {"recorder", *(x.id for x in formation.robots)}
+    for x in formation.robots:
+        assert services[x.id]["command"][:4] == ["robot", f"configs/{formation.name}.toml",
+                                                 "--id", x.id]
+
+
 def test_compose_command_errors():
     r = run_swarm("compose", "configs/chain5.toml", "--duration", "7")
     assert r.returncode == 2 and "needs --out" in r.stderr and r.stderr.count("\n") == 1
