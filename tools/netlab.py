@@ -53,7 +53,7 @@ def _print(result: scenarios.Result) -> None:
 
 
 def _terminate(signum: int, _frame: object) -> None:
-    # SIGTERM as Ctrl-C: the lab's finally blocks stop the processes and delete the
+    # SIGINT and SIGTERM alike: the lab's finally blocks stop the processes and delete the
     # namespaces on the way out.
     raise KeyboardInterrupt(f"signal {signum}")
 
@@ -80,7 +80,9 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"unknown scenario {unknown[0]!r}: choose from {', '.join(names)} or all")
     if not 0.0 <= args.loss <= 1.0:
         p.error(f"--loss must be in [0, 1], got {args.loss}")
-    signal.signal(signal.SIGTERM, _terminate)
+    # Explicitly: a job started in the background of a script inherits SIGINT ignored.
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _terminate)
     results = []
     try:
         for name in chosen:
