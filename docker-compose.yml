@@ -20,7 +20,7 @@
 #   SWARM_UID=$(id -u) SWARM_GID=$(id -g) docker compose up --build
 #
 # It ends by itself after 60 s of run (the duration of configs/chain5.toml, which every service
-# reads): the robots stop, the recorder closes out/compose/run.mcap 20 s after the run, the
+# reads): the robots stop, the recorder closes out/compose/run.mcap 2 s after the run, the
 # analysis writes out/compose/summary.json, report.md and plots, and the router stops once its
 # last client has left. The processes run as SWARM_UID:SWARM_GID (default 1000:1000), so the
 # files are yours and each container can read its own 0600 credential. To look again:
@@ -82,7 +82,7 @@ services:
     user: "${SWARM_UID:-1000}:${SWARM_GID:-1000}"
     command: ["record", "--formation", "chain5", "--zenoh-config", "/secrets/recorder.json5",
               "--config", "configs/chain5.toml", "--out", "out/compose/run.mcap",
-              "--duration", "80"]
+              "--until", "62", "--duration", "240"]
     volumes:
       - ./configs/chain5.toml:/app/configs/chain5.toml:ro
       - ./out/compose:/app/out/compose

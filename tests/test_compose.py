@@ -8,7 +8,6 @@ import json
 import os
 import re
 import shutil
-import signal
 import socket
 import subprocess
 import sys
@@ -142,7 +141,8 @@ def test_the_run_ends_by_itself_and_the_duration_reaches_every_service(tmp_path)
     (and the recorder records); the recorder stops after it; no SWARM_DURATION any more."""
     assert "SWARM_DURATION" not in TEXT
     rec = SERVICES["recorder"]["command"]
-    assert float(rec[rec.index("--duration") + 1]) == CHAIN5.duration + compose.RECORD_SLACK
+    assert float(rec[rec.index("--until") + 1]) == CHAIN5.duration + compose.RECORD_MARGIN
+    assert float(rec[rec.index("--duration") + 1]) == CHAIN5.duration + compose.RECORD_BOUND
     out = tmp_path / "deploy" / "docker-compose.yml"
     r = run_swarm("compose", "configs/chain5.toml", "--duration", "7", "--out", str(out))
     assert r.returncode == 0, r.stderr
@@ -157,7 +157,7 @@ def test_the_run_ends_by_itself_and_the_duration_reaches_every_service(tmp_path)
                           ["./chain5-7s.toml:/app/configs/chain5.toml:ro"]), name
     rec = services["recorder"]["command"]
     assert rec[rec.index("--config") + 1] == "configs/chain5.toml"  # the recorded config
-    assert float(rec[rec.index("--duration") + 1]) == 7 + compose.RECORD_SLACK
+    assert float(rec[rec.index("--until") + 1]) == 7 + compose.RECORD_MARGIN
     assert "after 7 s of run" in _header(text)
     host = services["r1"]["volumes"][1].split(":")[0]  # relative to the compose file
     assert (out.parent / host).resolve() == ROOT / "out" / "secrets" / "chain5" / "r1.json5"
@@ -350,8 +350,8 @@ def test_compose_commands_run_as_local_processes(tmp_path):
         assert procs["start"].wait(90) == 0, output("start")
         for r in CHAIN5.robots:
             assert procs[r.id].wait(60) == 0, output(r.id)
-        procs["recorder"].send_signal(signal.SIGINT)  # its own --duration is 4 + RECORD_SLACK
-        assert procs["recorder"].wait(30) == 0
+        # The recorder ends by itself, RECORD_MARGIN s of run time after the run's end.
+        assert procs["recorder"].wait(30) == 0, output("recorder")
         spawn("analyze", services["analyze"]["command"])
         assert procs["analyze"].wait(120) == 0, output("analyze")
     finally:

@@ -34,7 +34,12 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
         help="run epoch, ns since the Unix epoch (message stamps count from it); by default "
              "it comes from the run's start signal, and nothing is recorded before it",
     )
-    p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="stop S seconds after this recorder started")
+    p.add_argument("--until", type=float, metavar="S",
+                   help="stop once the run is S seconds past its epoch (e.g. the run's "
+                        "duration plus a margin), however long the start took; with "
+                        "--duration, whichever comes first")
     p.add_argument(
         "--config", type=Path, metavar="FILE",
         help="the run's config file, stored in the recording's metadata",
@@ -62,6 +67,8 @@ def run(args: argparse.Namespace) -> int:
         return _fail(f"--formation {args.formation!r}: use letters, digits, '_', '-', '.'")
     if args.duration is not None and not args.duration > 0:
         return _fail(f"--duration must be > 0, got {args.duration}")
+    if args.until is not None and not 0 < args.until < float("inf"):
+        return _fail(f"--until must be a number of seconds > 0, got {args.until}")
     if not args.flush_every > 0:
         return _fail(f"--flush-every must be > 0, got {args.flush_every}")
     if args.zenoh_config is not None and not Path(args.zenoh_config).is_file():
@@ -96,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
                 timer.start()
             stats = record(
                 session, args.formation, args.out, stop, config_text=config_text,
-                flush_every=args.flush_every, epoch_ns=args.epoch_ns,
+                flush_every=args.flush_every, epoch_ns=args.epoch_ns, until=args.until,
             )
     except OSError as exc:
         return _fail(f"--out {args.out}: {exc}", 1)

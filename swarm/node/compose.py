@@ -7,7 +7,7 @@ secrets`` (docs/security.md) and runs as the invoking user (``SWARM_UID``/``SWAR
 the recording and the analysis it writes are that user's files. No port is published.
 
 The run ends by itself: the robots stop after the config's duration, the starter 2 s after
-the epoch, the recorder :data:`RECORD_SLACK` s after its duration (its file closed), the
+the epoch, the recorder :data:`RECORD_MARGIN` s after the run's end (its file closed), the
 analysis once the recorder has exited successfully, and the router once its last client has
 left (:data:`ROUTER_SCRIPT`). So ``docker compose up`` returns, with the analysis written.
 
@@ -38,10 +38,12 @@ IMAGE = f"swarm:{__version__}"
 # clients (a test holds them equal).
 ROUTER_IMAGE = "eclipse/zenoh:1.10.2"
 ANALYZE = "analyze"
-# The recorder's --duration is counted from its session opening, not from the epoch: this much
-# beyond the run covers the starter's wait for every robot (seconds once the router is up). If
-# the start comes later, the recording is cut short and the analysis says so.
-RECORD_SLACK = 20.0  # s
+# The recorder stops RECORD_MARGIN s of run time after the run's end (its --until counts from
+# the epoch, however long the start took): the starter's last repeat is 2 s after the epoch,
+# the robots' last states arrive within milliseconds of the end. Its --duration, counted from
+# its own start, only bounds a run that never starts: the starter's wait and the run, and more.
+RECORD_MARGIN = 2.0  # s
+RECORD_BOUND = ALIVE_TIMEOUT + 60.0  # s beyond the duration
 ROUTER_IDLE = 3  # s with no client connected, after one has been, before the router stops
 ROUTER_WAIT = int(ALIVE_TIMEOUT + 60)  # s the router waits for its first client
 USER = "${SWARM_UID:-1000}:${SWARM_GID:-1000}"
@@ -150,7 +152,8 @@ def services(config: cfg.Config, layout: Layout) -> dict[str, Any]:
     up = {ROUTER: "service_healthy"}
     out[RECORDER] = swarm(
         ["record", "--formation", config.name, "--zenoh-config", f"/secrets/{RECORDER}.json5",
-         "--config", conf, "--out", record, "--duration", f"{config.duration + RECORD_SLACK:g}"],
+         "--config", conf, "--out", record, "--until", f"{config.duration + RECORD_MARGIN:g}",
+         "--duration", f"{config.duration + RECORD_BOUND:g}"],
         [config_mount, out_mount, *_credentials(layout, RECORDER)], up,
         healthcheck=health, stop_signal="SIGINT")
     for r in config.robots:
@@ -206,7 +209,7 @@ rotate them; the output directory must exist and be yours):
   SWARM_UID=$(id -u) SWARM_GID=$(id -g) docker compose up --build
 
 It ends by itself after {config.duration:g} s of run (the duration of {layout.config}, which every
-service reads): the robots stop, the recorder closes {o}/run.mcap {RECORD_SLACK:g} s after the
+service reads): the robots stop, the recorder closes {o}/run.mcap {RECORD_MARGIN:g} s after the
 run, the analysis writes {o}/summary.json, report.md and plots, and the router stops once
 its last client has left. The processes run as SWARM_UID:SWARM_GID (default 1000:1000), so
 the files are yours and each container can read its own 0600 credential. To look again:

@@ -263,7 +263,7 @@ def _config_or_none(text: str | None):
 def record(
     session: zenoh.Session, formation: str, path: str | Path, stop: StopFlag,
     config_text: str | None = None, flush_every: float = 0.5, epoch_ns: int = 0,
-    *, capacity: int = 100_000,
+    *, until: float | None = None, capacity: int = 100_000,
 ) -> RecordStats:
     """Record ``swarm/<formation>/**`` and its liveliness tokens into the MCAP file ``path``.
 
@@ -288,6 +288,9 @@ def record(
         Durability bound, s.
     epoch_ns : int
         The run epoch (ns since the Unix epoch) that message stamps ``t`` count from.
+    until : float, optional
+        End once the run is this many seconds past its epoch (wall clock), however late the
+        start came: a run's duration plus a margin for the last messages in flight.
     capacity : int
         Receive queue size; samples beyond it are counted in ``overflow`` and dropped.
     """
@@ -329,6 +332,9 @@ def record(
                     drain(tick)
                     sink.tick()
                     writer.poll()
+                    if until is not None and sink.epoch_ns and \
+                            time.time_ns() >= sink.epoch_ns + until * 1e9:
+                        break
             finally:
                 token.undeclare()
                 live.undeclare()
