@@ -1,11 +1,11 @@
 """Credentials and access control for a mesh of routers, on top of ``swarm secrets``.
 
 ``swarm secrets`` writes one router's file: a user/password dictionary and an ACL that names
-clients only. A second router that connects to it (``swarm router --connect``) is refused at
-the handshake: it has no password. And even with one, the routers cannot pass each other the
-formation's traffic, because each ACL denies by default what it does not name, and a router
-is not a client of it. What works (found in this lab with Zenoh 1.10; see
-:func:`mesh_files`):
+clients only. Two routers started with that same file (``swarm router --connect`` on one)
+pass each other nothing: the one that connects has no password to give, and even with one
+(a user the other's ACL allows) the formation's traffic does not cross, because the
+connecting router's own ACL denies by default what it does not name, and the other router is
+none of its clients. What works (found in this lab with Zenoh 1.10; see :func:`mesh_files`):
 
 - the connecting router authenticates with a user of its own (``swarm-mesh-<name>``, added to
   the shared dictionary);
