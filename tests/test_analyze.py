@@ -72,6 +72,10 @@ def test_sim_and_launch_agree_on_every_link(sim_recording, tmp_path, metrics_sch
         for k in follower_report(run, r.id, c.leaders_of(r), c.dt).links:
             if k.delivered == k.sent:
                 assert np.nanmax(k.loss_rate) == 0.0, (k.leader, r.id, k.loss_rate)
+            # Phased ticks (swarm.agent.phase): a follower uses its leaders' state of the same
+            # period, 2 ms (r1 -> r2) to 4 ms (r1 -> r3) old, not the previous period's.
+            age = float(np.median(k.delays))
+            assert age < (c.dt / 2 if r.id == "r2" else 0.75 * c.dt), (k.leader, r.id, age)
     sim = json.loads(run_swarm("sim", str(CHAIN5), "--json", "--duration", "20").stdout)
     for a, b in zip(launched["links"], sim["links"], strict=True):
         assert (a["settle_time"] is None) == (b["settle_time"] is None), (a, b)

@@ -155,6 +155,29 @@ def test_leader_and_follower_converge_over_zenoh():
         assert final.missed <= loop.missed and final.loop_hz > 90.0, (rid, final, loop)
 
 
+def test_follower_ticks_at_its_phase_and_uses_the_same_period():
+    """The robot loop ticks at k * dt + offset (swarm.agent.phase): the follower 2 ms after
+    its leader, so on loopback it mostly uses the leader's state of the same period, and the
+    age of that data splits into network, queueing (none here) and phase."""
+    c = pair(duration=3.0)
+    with Swarm(c) as sw:
+        sw.start("r1")
+        sw.start("r2")
+        sw.join()
+        tel = sw.telemetry
+    dt = c.dt
+    for rid, offset in (("r1", 0.0), ("r2", 0.002)):
+        t = np.array([m.t for m in tel[rid]])
+        late = (t - offset) - np.round((t - offset) / dt) * dt  # s after the robot's slot
+        assert 0.0 <= np.median(late) < 0.001, (rid, np.median(late))
+    links = [m.links["r1"] for m in tel["r2"] if m.links["r1"].age is not None]
+    ages = np.array([k.age for k in links])
+    assert np.median(ages) < dt / 2  # on one grid it would be a period (10 ms)
+    for k in links:
+        assert k.queueing == 0.0 and k.phase >= 0.0
+        assert k.latency + k.queueing + k.phase == pytest.approx(k.age, abs=1e-9)
+
+
 @pytest.mark.slow
 def test_hostile_publisher_is_counted_and_ignored():
     c = pair(duration=8.0)
@@ -284,3 +307,6 @@ def test_injected_latency_shows_in_link_age(latency):
         tel = sw.telemetry["r2"]
     ages = [m.links["r1"].age for m in tel if m.t > 1.0]
     assert latency <= np.median(ages) <= latency + 0.03
+    # the injected delay is the queueing part of the age, not the network's
+    queueing = [m.links["r1"].queueing for m in tel if m.t > 1.0]
+    assert np.median(queueing) == pytest.approx(latency, abs=1e-6)

@@ -34,7 +34,10 @@ def test_paper_law_at_1000hz_settles_and_stays(exp, settle):
     assert not doc["diverged"]
     assert link["settle_time"] == pytest.approx(settle, abs=0.01)
     assert max(abs(x) for x in link["final"]) < 1e-4
-    assert link["rms_tail"][0] < 1e-5 and link["rms_tail"][1] < 1e-4
+    # The errors are taken at the grid k * dt, half a millisecond before the follower's
+    # phased tick (swarm.agent.phase), so they carry the ripple between its ticks: Exp 2's
+    # distance tail is 1.7e-5 m with phases, 4e-7 m in lockstep.
+    assert link["rms_tail"][0] < 5e-5 and link["rms_tail"][1] < 1e-4
 
 
 def test_exp2_initial_formation_matches_the_paper():
@@ -65,8 +68,8 @@ def test_chain5_every_link_settles():
     assert [k["scheme"] for k in doc["links"]] == ["l-phi", "l-l", "l-l", "l-l"]
     settles = [link["settle_time"] for link in doc["links"]]
     assert settles == pytest.approx([1.07, 1.55, 1.41, 1.27], abs=0.02)
-    for link in doc["links"]:
-        assert max(link["rms_tail"]) < 1e-4
+    for link in doc["links"]:  # r4: 1.4e-4 m, the ripple between its ticks 6 ms after the grid
+        assert max(link["rms_tail"]) < 2e-4
 
 
 def _rigid(c: cfg.Config, angle: float, dx: float, dy: float) -> cfg.Config:

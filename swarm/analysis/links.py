@@ -4,10 +4,16 @@ Computed from a recording's follower telemetry (:class:`swarm.record.columns.Tel
 the follower's :class:`swarm.wire.messages.Telemetry` as arrays) and the leaders' recorded
 states:
 
-- **delivery delay** of leader samples: the age (tick time minus stamp) of each sample at the
-  first follower tick whose newest sample it is, so it includes injected latency and jitter
-  and the tick phase (samples overtaken by newer ones before a tick are not in it);
-  **network latency**: receive time minus stamp of the same samples;
+- **delivery delay** of leader samples: the age of the leader's data at use, i.e. the age
+  (tick time minus stamp) of each sample at the first follower tick whose newest sample it
+  is (samples overtaken by newer ones before a tick are not in it); ``delay_p50`` and
+  ``delay_p99`` in ``links.json`` (DESIGN.md section 5). Its three parts, per sample:
+  **network latency** (receive time minus stamp: the leader's tick after its stamp, the
+  publication, the router hop), **queueing** (the injected impairment delay: release from
+  the impairment queue minus receive time) and **phase** (the follower's tick minus the
+  release: how long the sample waited for the tick; with phased ticks about the phase step
+  on an ideal link, a period more where the sample missed the tick it was meant for).
+  Recordings from before the parts were reported have no queueing or phase (``None``);
 - **loss**: the share of the leader's recorded states that never reached the follower's loop
   (lost in the network or by the injected impairment), overall and per second, from the
   follower's own count of delivered samples. Per second, each delivered sample counts in the
@@ -43,10 +49,12 @@ class LeaderLinkReport:
     delivered: int  # leader samples handed to the follower's loop
     dropped: int  # lost by the injected impairment (follower's own count)
     rejected: int  # refused by validation (follower's own count)
-    delays: np.ndarray  # s, one per delivered sample
-    latencies: np.ndarray  # s, one per delivered sample
+    delays: np.ndarray  # s, one per delivered sample: the age at use
+    latencies: np.ndarray  # s, one per delivered sample: its network part
     loss_t: np.ndarray  # s, bin starts
     loss_rate: np.ndarray  # share lost per bin
+    queueing: np.ndarray = field(default_factory=lambda: np.empty(0))  # s, injected delay part
+    phase: np.ndarray = field(default_factory=lambda: np.empty(0))  # s, tick phase part
 
     @property
     def loss(self) -> float:
@@ -63,6 +71,8 @@ class LeaderLinkReport:
             "rejected": self.rejected,
             "delay_p50": q(self.delays, 50), "delay_p99": q(self.delays, 99),
             "latency_p50": q(self.latencies, 50), "latency_p99": q(self.latencies, 99),
+            "queueing_p50": q(self.queueing, 50), "queueing_p99": q(self.queueing, 99),
+            "phase_p50": q(self.phase, 50), "phase_p99": q(self.phase, 99),
         }
 
 
@@ -107,6 +117,11 @@ def _episodes(tel, dt: float) -> list[tuple[float, float, str]]:
     return out
 
 
+def _known(a: np.ndarray) -> np.ndarray:
+    """``a`` without its NaN entries (parts missing from older telemetry)."""
+    return np.array(a[~np.isnan(a)], dtype=float)
+
+
 def _empty_link(follower: str, leader: str) -> LeaderLinkReport:
     return LeaderLinkReport(follower, leader, 0, 0, 0, 0, np.empty(0), np.empty(0),
                             np.empty(0), np.empty(0))
@@ -130,7 +145,7 @@ def follower_report(run, follower: str, leaders: list[str], dt: float,
     for lid in leaders:
         link = tel.links.get(lid)
         if link is None or not len(link.rows):
-            delays = lats = np.empty(0)
+            delays = lats = queueing = phase = np.empty(0)
             final = (0, 0, 0)
         else:
             # A delivery is a tick whose newest sample (its sequence number) changed.
@@ -139,6 +154,7 @@ def follower_report(run, follower: str, leaders: list[str], dt: float,
             new = np.ones(len(seqs), dtype=bool)
             new[1:] = seqs[1:] != seqs[:-1]
             delays, lats = link.age[has][new], link.latency[has][new]
+            queueing, phase = (_known(a[has][new]) for a in (link.queueing, link.phase))
             k = len(link.rows) - 1
             final = ((int(link.delivered[k]), int(link.dropped[k]), int(link.rejected[k]))
                      if link.rows[k] == last_row else (0, 0, 0))
@@ -153,7 +169,7 @@ def follower_report(run, follower: str, leaders: list[str], dt: float,
         report.links.append(LeaderLinkReport(
             follower, lid, sent, min(delivered, sent) if sent else delivered,
             final[1], final[2], np.array(delays, dtype=float), np.array(lats, dtype=float),
-            edges[:-1], rate,
+            edges[:-1], rate, queueing, phase,
         ))
     return report
 

@@ -63,8 +63,13 @@ LATE_SHARE = 0.5  # of a period: a tick that starts later than this after its sl
 
 
 class Deadlines:
-    """Which slot ``k * dt`` (s of run time) each tick of a loop runs for, and how the loop
-    keeps them: ticks *missed* and ticks run *late*.
+    """Which slot ``k * dt + offset`` (s of run time) each tick of a loop runs for, and how the
+    loop keeps them: ticks *missed* and ticks run *late*.
+
+    ``offset`` (s, in ``[0, dt)``) is the robot's phase within the period
+    (:func:`swarm.agent.phase.tick_offsets`: a follower ticks a little after its leaders, so
+    it uses their state of the same period); missed and late are counted against the shifted
+    slots, and the loop's stamps stay the actual tick times.
 
     A tick that starts one or more whole periods after the slot due skips the slots gone by:
     they are **missed** (never run; counted here) and the tick runs for the newest slot it has
@@ -80,25 +85,29 @@ class Deadlines:
     that keeps every slot but runs each one most of a period late.
     """
 
-    def __init__(self, dt: float) -> None:
-        self.dt = dt
+    def __init__(self, dt: float, offset: float = 0.0) -> None:
+        self.dt, self.offset = dt, offset
         self.k = 0  # the slot due
         self.missed = 0
         self.late = 0
 
     def catch_up(self, t: float) -> None:
         """Skip, and count as missed, the slots wholly gone by at run time ``t`` (s)."""
-        behind = int(t / self.dt) - self.k
+        behind = math.floor((t - self.offset) / self.dt) - self.k
         if behind >= 1:
             self.missed += behind
             self.k += behind
 
     def begin(self, t: float) -> None:
         """A tick runs from run time ``t`` (s) for the slot due: count it if it is late."""
-        if t - self.k * self.dt > LATE_SHARE * self.dt:
+        if t - self.slot() > LATE_SHARE * self.dt:
             self.late += 1
+
+    def slot(self) -> float:
+        """The run time (s) of the slot due."""
+        return self.k * self.dt + self.offset
 
     def next(self) -> float:
         """The next slot's run time (s), to sleep until."""
         self.k += 1
-        return self.k * self.dt
+        return self.slot()

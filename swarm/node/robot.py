@@ -1,6 +1,9 @@
 """The robot process: one robot's loop, its clock, its role (leader or follower).
 
-Each tick at run time ``t`` (``k / rate`` on the shared epoch, monotonic clock):
+Each tick at run time ``t`` (``k / rate + offset`` on the shared epoch, monotonic clock;
+the offset is the robot's phase in the follow graph, :func:`swarm.agent.phase.tick_offsets`:
+a follower ticks a phase step after its leaders, so on a healthy link it uses the state they
+published earlier in the same period rather than in the previous one):
 
 1. integrate the robot's own model over the time since the last tick with the inputs held
    (exact zero-order hold, :func:`swarm.model.unicycle.step`);
@@ -35,6 +38,7 @@ from dataclasses import dataclass
 import zenoh
 
 from swarm import config as cfg
+from swarm.agent.phase import tick_offsets
 from swarm.agent.role import FollowerRole, LeaderRole, telemetry
 from swarm.model.unicycle import Pose, step
 from swarm.net import keys
@@ -91,7 +95,8 @@ class RobotNode:
         self.u = (0.0, 0.0)
         self.seq = 0
         self.loop = LoopStats()
-        self.deadlines = Deadlines(self.dt)
+        self.offset = tick_offsets(config)[robot_id]  # s within the period
+        self.deadlines = Deadlines(self.dt, self.offset)
         self._period = 0.0
         self.role: LeaderRole | FollowerRole = (
             LeaderRole(self.robot, self.dt) if self.robot.leader is not None
@@ -161,13 +166,16 @@ class RobotNode:
                 waited += 0.01
                 if start_timeout is not None and waited > start_timeout:
                     raise TimeoutError(f"no start signal on {keys.start_key(self.formation)}")
-            self.clock.sleep_until(0.0, self.stop)
             slots, t_prev = self.deadlines, 0.0
+            self.clock.sleep_until(slots.slot(), self.stop)
+            # The last slot is the one of period duration * rate, at duration + offset: every
+            # robot runs as many ticks as without phases (the model starts at rest at t = 0).
+            end = self.duration + self.offset + 1e-9
             while not self.stop.is_set():
                 t = self.clock.now()
                 slots.catch_up(t)
                 self.loop.missed = slots.missed
-                if t > self.duration + 1e-9:
+                if t > end:
                     break
                 slots.begin(t)
                 self.loop.late = slots.late

@@ -49,8 +49,9 @@ class LinkLog:
     """One leader's link statistics as a follower reported them (swarm.wire.messages.LinkStats).
 
     ``rows``: indices into the follower's :class:`TelemetryLog` of the messages that carried
-    this link (ascending); the other arrays are aligned with ``rows``. ``age``, ``latency`` (s)
-    are NaN and ``seq`` is -1 where the message had ``None``.
+    this link (ascending); the other arrays are aligned with ``rows``. ``age`` and its parts
+    ``latency``, ``queueing``, ``phase`` (s) are NaN and ``seq`` is -1 where the message had
+    ``None`` (``queueing`` and ``phase`` in telemetry from before they existed).
     """
 
     rows: np.ndarray
@@ -61,6 +62,8 @@ class LinkLog:
     age: np.ndarray
     latency: np.ndarray
     seq: np.ndarray
+    queueing: np.ndarray
+    phase: np.ndarray
 
     def entry(self, k: int) -> dict[str, Any]:
         """The ``k``-th entry as the LinkStats dict it was recorded as."""
@@ -70,7 +73,8 @@ class LinkLog:
         return {"received": int(self.received[k]), "rejected": int(self.rejected[k]),
                 "dropped": int(self.dropped[k]), "delivered": int(self.delivered[k]),
                 "age": opt(self.age[k]), "latency": opt(self.latency[k]),
-                "seq": None if self.seq[k] < 0 else int(self.seq[k])}
+                "seq": None if self.seq[k] < 0 else int(self.seq[k]),
+                "queueing": opt(self.queueing[k]), "phase": opt(self.phase[k])}
 
 
 @dataclass
@@ -168,7 +172,7 @@ def _columns(table: np.ndarray, order: np.ndarray) -> list[np.ndarray]:
 class _LinkBuffer:
     def __init__(self) -> None:
         self.ints = array("q")  # row, received, rejected, dropped, delivered, seq
-        self.floats = array("d")  # age, latency
+        self.floats = array("d")  # age, latency, queueing, phase
 
 
 class TelemetryBuffer:
@@ -204,8 +208,8 @@ class TelemetryBuffer:
                 buf = self.links[lid] = _LinkBuffer()
             buf.ints.extend((row, s.received, s.rejected, s.dropped, s.delivered,
                              -1 if s.seq is None else s.seq))
-            buf.floats.extend((math.nan if s.age is None else s.age,
-                               math.nan if s.latency is None else s.latency))
+            buf.floats.extend(math.nan if x is None else x
+                              for x in (s.age, s.latency, s.queueing, s.phase))
         return True
 
     def finish(self) -> TelemetryLog:
@@ -218,11 +222,13 @@ class TelemetryBuffer:
         links = {}
         for lid, buf in self.links.items():
             li = np.frombuffer(buf.ints, dtype=np.int64).reshape(-1, 6)
-            lf = np.frombuffer(buf.floats, dtype=np.float64).reshape(-1, 2)
+            lf = np.frombuffer(buf.floats, dtype=np.float64).reshape(-1, 4)
             rows = where[li[:, 0]]
             o = np.argsort(rows, kind="stable")
             li_cols = _columns(li, o)
-            links[lid] = LinkLog(rows[o], *li_cols[1:5], *_columns(lf, o), li_cols[5])
+            age, latency, queueing, phase = _columns(lf, o)
+            links[lid] = LinkLog(rows[o], *li_cols[1:5], age, latency, li_cols[5], queueing,
+                                 phase)
         t, *pairs, loop_hz, innovation, nis = _columns(fl, order)
         seq, log_time, status, leader, saturated, missed, faults, late = _columns(ints, order)
         return TelemetryLog(

@@ -51,7 +51,8 @@ class RState(msgspec.Struct, frozen=True):
 
 
 class RLinkStats(msgspec.Struct, frozen=True):
-    """A recorded :class:`swarm.wire.messages.LinkStats` (counts; ``age``, ``latency`` in s)."""
+    """A recorded :class:`swarm.wire.messages.LinkStats` (counts; ``age`` and its parts
+    ``latency``, ``queueing``, ``phase`` in s; the last two absent from older recordings)."""
 
     received: Seq = 0
     rejected: Seq = 0
@@ -60,6 +61,8 @@ class RLinkStats(msgspec.Struct, frozen=True):
     age: Real | None = None
     latency: Real | None = None
     seq: Seq | None = None
+    queueing: Real | None = None
+    phase: Real | None = None
 
 
 class RTelemetry(msgspec.Struct, frozen=True):

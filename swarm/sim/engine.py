@@ -1,15 +1,25 @@
 """The in-process, deterministic simulator.
 
 Every robot is stepped with the exact zero-order-hold kinematics at the config's control
-rate. Within a tick, robots are visited leaders first (topological order of the follow graph)
-and each runs the same role code as a robot process (:mod:`swarm.agent.role`): a leader
-evaluates its profile; its state, stamped with this tick, goes into the inbox each follower
-keeps for it, which applies the follower's ``[robots.link]`` (latency, jitter, loss) on
-simulated time; a follower takes the newest delivered data (on an ideal link, this tick's),
-predicts it forward and calls its brain. Then all robots integrate over the period. Noise
-comes from one generator per robot (sensor) and one per directed link, seeded from the config
-seed and the robots' indices, so a run is repeatable and adding a robot leaves the others'
-noise unchanged.
+rate, and ticks when a robot process would: at ``k * dt + offset``, its phase in the follow
+graph (:func:`swarm.agent.phase.tick_offsets`; a follower a phase step after its leaders). So
+within period ``k`` the robots are visited in phase order (leaders first among equal phases)
+and each robot's period is integrated in two parts with its inputs held: from ``k * dt`` to its
+tick with the previous inputs, then to ``(k + 1) * dt`` with the new ones. At its tick each
+robot runs the same role code as a robot process (:mod:`swarm.agent.role`) on its true pose of
+that moment: a leader evaluates its profile; its state, stamped with its tick time (its pose
+then), goes into the inbox each follower keeps for it, which applies the follower's
+``[robots.link]`` (latency, jitter, loss) on simulated time; a follower takes the newest
+delivered data (on an ideal link, its leader's state of this period, a phase step old; of the
+previous period where its offset wrapped), predicts it forward to its tick and calls its brain.
+With every offset zero this is the lockstep limit (each follower sees its leaders' state of the
+same instant), bit for bit the engine before phases.
+
+The formation errors of the metrics are taken from all robots' true poses at the grid times
+``k * dt`` (the common grid a recording's analysis aligns robots to); an estimate is compared
+with the truth at its own follower's tick. Noise comes from one generator per robot (sensor)
+and one per directed link, seeded from the config seed and the robots' indices, so a run is
+repeatable and adding a robot leaves the others' noise unchanged.
 """
 
 from __future__ import annotations
@@ -21,6 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from swarm import config as cfg
+from swarm.agent.phase import tick_offsets
 from swarm.agent.role import FollowerRole, LeaderRole, telemetry
 from swarm.model import formation
 from swarm.model.unicycle import Pose, step
@@ -76,6 +87,8 @@ def simulate(
     """
     dt, d = config.dt, config.d
     order = [config.robot(rid) for rid in config.topological_order()]
+    offsets = tick_offsets(config)
+    phased = sorted(order, key=lambda r: offsets[r.id])  # stable: leaders first among equals
     clock = _SimClock()
     roles = {r.id: LeaderRole(r, dt) if r.leader is not None else FollowerRole(config, r, clock)
              for r in order}
@@ -86,7 +99,14 @@ def simulate(
         for box in getattr(role, "inboxes", []):
             outlets[box.leader].append(box)
     n_ticks = int(round(config.duration * config.rate)) + 1
-    poses = {r.id: Pose(*r.pose) for r in order}
+    # Each robot's motion since its last event: (pose, phase in the period (s), inputs held).
+    held = {r.id: (Pose(*r.pose), 0.0, (0.0, 0.0)) for r in order}
+
+    def pose_at(rid: str, phase: float) -> Pose:
+        """True pose of ``rid`` at ``phase`` (s) into the current period."""
+        pose, since, u = held[rid]
+        return pose if phase == since else step(pose, *u, phase - since, d)
+
     followers = [r for r in order if r.follow is not None]
     # Per-tick records as Python lists (far cheaper to append than numpy element writes).
     pose_log: dict[str, list] = {r.id: [] for r in order}
@@ -101,14 +121,23 @@ def simulate(
     diverged = False
     every = max(1, n_ticks // 100)
     for k in range(n_ticks):
-        t = clock.t = k * dt
-        u: dict[str, tuple[float, float]] = {}
+        t0 = k * dt
+        if k:  # every robot to the period's start, with the inputs of its last tick
+            for r in order:
+                pose, since, u = held[r.id]
+                held[r.id] = step(pose, *u, dt - since, d), 0.0, u
+        poses = {r.id: held[r.id][0] for r in order}  # true poses at t0
         for r in order:
-            rid = r.id
-            decision = roles[rid].tick(t, poses[rid])
-            u[rid] = decision.u
+            pose_log[r.id].append(poses[r.id])
+        for r in phased:
+            rid, phase = r.id, offsets[r.id]
+            pose = pose_at(rid, phase)
+            t = clock.t = t0 + phase
+            decision = roles[rid].tick(t, pose)
+            held[rid] = pose, phase, decision.u
+            input_log[rid].append(decision.u)
             if outlets[rid] or sink is not None:
-                msg = State(config.name, rid, k, t, *poses[rid], *decision.u)
+                msg = State(config.name, rid, k, t, *pose, *decision.u)
                 for box in outlets[rid]:
                     box.offer_state(msg, t)
                 if sink is not None:
@@ -124,18 +153,15 @@ def simulate(
             e = formation.errors(rel, q)
             err_log[rid].append(e)
             est = None if cmd is None else cmd.estimate
+            if est is not None:
+                q = q if phase == 0.0 else formation.measure(
+                    rel, pose, [pose_at(lid, phase) for lid in rel.leaders])
             est_log[rid].append(formation.difference(rel, est, q) if est is not None else nan2)
             sat_log[rid].append(cmd is not None and cmd.saturated)
             status_log[rid].append(decision.status)
             diverged = diverged or formation.is_diverged(rel, e)
-        for r in order:
-            pose_log[r.id].append(poses[r.id])
-            input_log[r.id].append(u[r.id])
         if diverged:
             break
-        if k < n_ticks - 1:
-            for r in order:
-                poses[r.id] = step(poses[r.id], *u[r.id], dt, d)
         if progress is not None and k % every == 0:
             progress(k / (n_ticks - 1) if n_ticks > 1 else 1.0)
     n = len(pose_log[order[0].id])

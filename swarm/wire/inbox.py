@@ -28,12 +28,14 @@ REASON_MAX = 200  # characters of the last refusal kept for the status display
 
 
 class Received(NamedTuple):
-    """A leader state as it arrived: the message, its receive time (run time, s), and the
-    guard's generation it belongs to."""
+    """A leader state as it arrived: the message, its receive time (run time, s), the guard's
+    generation it belongs to, and (once the impairment queue let it go) its release time (run
+    time, s; the receive time plus the injected delay)."""
 
     state: State
     received: float
     generation: int = 0
+    released: float | None = None
 
 
 class LeaderInbox:
@@ -142,12 +144,12 @@ class LeaderInbox:
         current = self._guard.generation
         if self.newest is not None and self.newest.generation < current:
             self.newest = None
-        for item in self.impairment.due(now):
+        for at, item in self.impairment.due_timed(now):
             self.delivered += 1
             if item.generation < current:
                 continue
             if self.newest is None or item.state.seq > self.newest.state.seq:
-                self.newest = item
+                self.newest = item._replace(released=at)
         return self.newest
 
     def contested(self, now: float) -> bool:
@@ -155,11 +157,16 @@ class LeaderInbox:
         return self._guard.contested(now)
 
     def stats(self, now: float) -> LinkStats:
-        """Link statistics at run time ``now`` (for telemetry)."""
+        """Link statistics at run time ``now`` (for telemetry): the age of the newest sample
+        and its parts, ``age = latency + queueing + phase`` (see
+        :class:`~swarm.wire.messages.LinkStats`)."""
         n = self.newest
+        if n is None:
+            return LinkStats(received=self.received, rejected=self.rejected,
+                             dropped=self.impairment.dropped, delivered=self.delivered)
+        released = n.received if n.released is None else n.released
         return LinkStats(
             received=self.received, rejected=self.rejected, dropped=self.impairment.dropped,
-            delivered=self.delivered, age=None if n is None else now - n.state.t,
-            latency=None if n is None else n.received - n.state.t,
-            seq=None if n is None else n.state.seq,
+            delivered=self.delivered, age=now - n.state.t, latency=n.received - n.state.t,
+            seq=n.state.seq, queueing=released - n.received, phase=now - released,
         )

@@ -54,9 +54,14 @@ class LinkStats(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     ``received``: samples that arrived from the network; ``rejected``: payloads refused by
     validation; ``dropped``: lost by the injected impairment; ``delivered``: handed to the
     follower's loop; ``age``: age (s) of the newest delivered leader sample at this tick
-    (injected delay and tick phase included), or ``None`` before the first one; ``latency``:
-    network latency (s) of that sample, its receive time minus its stamp; ``seq``: that
-    sample's sequence number (a change from one tick to the next marks a delivery).
+    (tick time minus its stamp), or ``None`` before the first one, and its three parts,
+    ``age = latency + queueing + phase``: ``latency``, the network's share (receive time
+    minus stamp: the leader's tick after its stamp, publication, the router hop);
+    ``queueing``, the injected impairment delay it waited (release minus receive time; 0 on
+    an ideal link); ``phase``, the time from its release to this tick (the tick phase, plus
+    the periods it has been held since); ``seq``: that sample's sequence number (a change from
+    one tick to the next marks a delivery). ``queueing`` and ``phase`` are ``None`` in
+    telemetry from before they existed.
     """
 
     received: Count = 0
@@ -66,6 +71,8 @@ class LinkStats(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     age: float | None = None
     latency: float | None = None
     seq: Count | None = None
+    queueing: float | None = None
+    phase: float | None = None
 
 
 class Telemetry(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
