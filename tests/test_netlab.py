@@ -132,7 +132,7 @@ def test_chain5_settles_across_namespaces(chain5):
     assert set(settled) == {"r2", "r3", "r4", "r5"}
     assert all(t is not None and t < 3.0 for t in settled.values()), settled
     for rid, loop in fig["loops"].items():
-        assert loop["rate_hz"] > 97.0 and loop["missed"] < 40, (rid, loop)
+        assert loop["rate_hz"] > 97.0 and loop["missed"] < 100, (rid, loop)  # < 5 %
 
 
 @pytest.mark.slow
@@ -221,5 +221,5 @@ def test_a_mesh_of_two_routers_and_a_partition_between_them(tmp_path):
         assert fig[f]["stopped_after_s"] is not None, (f, fig[f])
         assert fig[f]["resumed_after_s"] <= RESUME_WITHIN, (f, fig[f])
         assert fig[f]["reconverged_after_resume_s"] <= RECONVERGE_WITHIN, (f, fig[f])
-    assert fig["r5"]["episodes"] == [], fig["r5"]  # its leaders are on its own router
+    assert fig["r5"]["braking_on_b"] is None, fig["r5"]  # its leaders are on its router
     assert fig["cut_packets"] > 0

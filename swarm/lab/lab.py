@@ -227,11 +227,14 @@ class SwarmLab:
         return [self.robot(r.id, where.get(r.id, "router"), proto.get(r.id, "tcp"))
                 for r in self.config.robots]
 
-    def recorder(self, router: str = "router") -> Proc:
-        """``swarm record`` in the operator's node, into ``out/run.mcap``."""
-        return self._spawn("recorder", OPS, [
+    def recorder(self, router: str = "router", name: str = "recorder", node: str = OPS,
+                 file: str = "run.mcap") -> Proc:
+        """``swarm record`` in ``node`` (the operator's), a client of ``router``, into
+        ``out/<file>``. A second one (another ``name``, node and file) records what another
+        router sees: across a partition each side has its own view."""
+        return self._spawn(name, node, [
             "record", "--formation", self.config.name, *self._zenoh_file("recorder"),
-            "--connect", self.endpoint(router), "--out", str(self.out / "run.mcap"),
+            "--connect", self.endpoint(router), "--out", str(self.out / file),
             "--config", str(self.config_path)])
 
     def start(self, router: str = "router", timeout: float = 120.0) -> float:
@@ -294,8 +297,8 @@ class SwarmLab:
         """Robots first, then the recorder (so it records to the end), then the routers:
         SIGINT, and SIGKILL for any that does not end within 10 s."""
         groups: Iterable[list[Proc]] = (
-            self.robot_procs(), [p for p in self.procs.values() if p.name in ("recorder",
-                                                                                "start")],
+            self.robot_procs(), [p for p in self.procs.values()
+                                 if p.name.startswith("recorder") or p.name == "start"],
             [self.procs[r] for r in self.routers if r in self.procs])
         for group in groups:
             live = [p for p in group if p.running()]
@@ -313,14 +316,14 @@ class SwarmLab:
         """Exit code of every process (``None`` while running)."""
         return {n: p.popen.poll() for n, p in self.procs.items()}
 
-    def analyze(self, name: str = "analysis"):
-        """``swarm analyze out/run.mcap --out out/<name>`` in this process (the same function
+    def analyze(self, name: str = "analysis", file: str = "run.mcap"):
+        """``swarm analyze out/<file> --out out/<name>`` in this process (the same function
         the command runs), against the config file; returns the
         :class:`swarm.analysis.analyze.Analysis` (metrics document, trace, link reports)."""
         from rich.console import Console
 
         from swarm.analysis.analyze import analyze
 
-        return analyze(self.out / "run.mcap", cfg.load_config(self.config_path),
+        return analyze(self.out / file, cfg.load_config(self.config_path),
                        out=self.out / name, console=Console(stderr=True, quiet=True),
                        config_name=str(self.config_path), duration_hint=self.config.duration)

@@ -77,7 +77,8 @@ def mesh_files(secrets_dir: Path, formation: str, routers: Sequence[str],
     if "usrpwd" not in base.get("transport", {}).get("auth", {}):
         raise ValueError("mesh_files: needs the user/password files of swarm secrets "
                          "(not --tls)")
-    zids = {r: _random.token_hex(8) for r in routers}
+    # 16 hex digits, the first not 0: Zenoh refuses an id with a leading zero.
+    zids = {r: f"{1 + _random.randbelow(15):x}{_random.token_hex(8)[1:]}" for r in routers}
     passwords = {b: _random.token_urlsafe(24) for b, _ in links}
     with (secrets_dir / "users.txt").open("a") as users:
         users.writelines(f"swarm-mesh-{b}:{passwords[b]}\n" for b in passwords)

@@ -20,10 +20,10 @@ and the verdicts (:class:`Check`) that ``tools/netlab`` prints and the tests ass
                    reconverges, the others unaffected
 ``router-restart`` chain5's router killed (SIGKILL) and restarted 1 s later: every client
                    reconnects by itself, every follower resumes and reconverges
-``mesh``           two routers (B connects to A), robots split between them, recorder on A:
-                   the formation settles across the mesh, then a 2 s partition between the
-                   routers: the followers of robots across it go stale, brake, resume and
-                   reconverge, the others are unaffected
+``mesh``           two routers (B connects to A), robots split between them, a recorder on
+                   each: the formation settles across the mesh, then a 2 s partition between
+                   the routers: the followers of robots across it go stale, brake, resume
+                   and reconverge, the others are unaffected
 =================  ===========================================================================
 """
 
@@ -46,6 +46,7 @@ from swarm.lab.formations import twins
 from swarm.lab.lab import SwarmLab
 from swarm.lab.mesh import mesh_files
 from swarm.lab.netns import NetLab
+from swarm.record.reader import read_run
 
 # The issue's bounds (issue 12 item 2), and where we measure them from.
 STALE_WITHIN = 0.6  # s from a partition to the follower's stale status (stale_after 0.5 s)
@@ -107,8 +108,6 @@ def _after(t: float | None, t0: float) -> float | None:
 def _finish(lab: SwarmLab, result: Result):
     """Stop the processes, analyse the recording (``out/analysis``) and read it back; the
     common figures (settle times, divergence, loops, notes) go into ``result``."""
-    from swarm.record.reader import read_run
-
     lab.wait()
     result.figures["exits"] = lab.exits()
     result.figures["commands"] = {n: shlex.join(["swarm", *p.args])
@@ -144,37 +143,34 @@ def _unaffected(result: Result, analysis, followers, t_fault: float, end: float)
                      f"episodes {episodes}, max |e| {worst}")
 
 
-def _recovery(result: Result, run, trace, follower: str, t_cut: float, t_heal: float,
-              stale: bool = True) -> dict[str, Any]:
+def _recovery(result: Result, run, trace, follower: str, t_cut: float,
+              t_heal: float) -> dict[str, Any]:
     """Stale detection, stop, resume and reconvergence of ``follower`` around a cut."""
     fig: dict[str, Any] = {}
-    if stale:
-        first = measure.first_episode(run, follower, t_cut)
-        fig["stale_after_s"] = _r(_after(first and first[0], t_cut))
-        fig["stale_status"] = first and first[1]
-        result.check(f"{follower} stale within {STALE_WITHIN} s of the cut",
-                     first is not None and first[0] - t_cut <= STALE_WITHIN,
-                     f"{fig['stale_after_s']} s ({fig['stale_status']})")
-        # Seen at rest before it resumed: during the cut, or (where the recorder was cut off
-        # too) on the first ticks it received after the heal.
-        until = measure.resumed(run, follower, t_heal)
-        stop = measure.stopped(run, follower, t_cut, t_heal if until is None else until)
-        fig["stopped_after_s"] = _r(_after(stop, t_cut))
-        result.check(f"{follower} braked to a stop", stop is not None,
-                     f"first seen at rest {fig['stopped_after_s']} s after the cut")
+    first = measure.first_episode(run, follower, t_cut)
+    fig["stale_after_s"] = _r(_after(first and first[0], t_cut))
+    fig["stale_status"] = first and first[1]
+    result.check(f"{follower} stale within {STALE_WITHIN} s of the cut",
+                 first is not None and first[0] - t_cut <= STALE_WITHIN,
+                 f"{fig['stale_after_s']} s ({fig['stale_status']})")
+    # Seen at rest before it resumed: during the cut, or (where the recorder was cut off
+    # too) on the first ticks it received after the heal.
+    until = measure.resumed(run, follower, t_heal)
+    stop = measure.stopped(run, follower, t_cut, t_heal if until is None else until)
+    fig["stopped_after_s"] = _r(_after(stop, t_cut))
+    result.check(f"{follower} braked to a stop", stop is not None,
+                 f"first seen at rest {fig['stopped_after_s']} s after the cut")
     fig.update(_resumption(result, run, trace, follower, t_heal, "the heal"))
     return fig
 
 
-def _resumption(result: Result, run, trace, follower: str, t_back: float, what: str,
-                since: float | None = None) -> dict[str, Any]:
+def _resumption(result: Result, run, trace, follower: str, t_back: float,
+                what: str) -> dict[str, Any]:
     """When ``follower`` ran on fresh data again after ``t_back`` (the heal, the router
     listening again) and when it had reconverged; checked against :data:`RESUME_WITHIN` and
-    :data:`RECONVERGE_WITHIN`. ``since``: look from this earlier time instead (clients can
-    reach a restarted router a moment before it says it listens)."""
-    since = t_back if since is None else since
-    back = measure.resumed(run, follower, since)
-    again = measure.settled(trace, follower, since)
+    :data:`RECONVERGE_WITHIN`."""
+    back = measure.resumed(run, follower, t_back)
+    again = measure.settled(trace, follower, t_back)
     fig = {"resumed_after_s": _r(_after(back, t_back)),
            "reconverged_after_s": _r(_after(again, t_back)),
            "reconverged_after_resume_s": _r(None if back is None or again is None
@@ -418,7 +414,7 @@ def router_restart(config: Path, out: Path, duration: float = 15.0, at: float = 
                       "first_tick_back": {k: first[k] for k in ("t", "status", "leader")}
                       | {"speed": first["applied"][0]},
                       **_resumption(result, run, analysis.trace, f, t_up,
-                                    "the router listening again", since=t_start)}
+                                    "the router listening again")}
             # 0.1 m: 50 ms at 2 m/s, for ticks it ran again before the recorder was back.
             result.check(f"{f} braked to a stop while the router was down",
                          seen is not None
@@ -454,11 +450,14 @@ def mesh(config: Path, out: Path, duration: float = 20.0, cut_at: float = 10.0,
         lab.router(zenoh_file=files["router"])
         lab.router("router-b", connect=["router"], zenoh_file=files["router-b"])
         lab.recorder()
+        # B's own view: across the cut, the recorder on A hears nothing of B's robots.
+        lab.recorder("router-b", "recorder-b", "ops-b", "run-b.mcap")
         lab.robots(where={rid: "router-b" for rid in on_b})
         nft = Filter(net)
         lab.start()
         _cut(lab, nft, cut_at, cut_for, "router", "router-b")
         analysis, run = _finish(lab, result)
+        run_b = read_run(lab.out / "run-b.mcap")
         t_cut, t_heal = lab.at("cut"), lab.at("heal")
         followers = [r.id for r in lab.config.followers()]
         # Followers on B with a leader on A lose their data; the rest keep theirs.
@@ -468,18 +467,29 @@ def mesh(config: Path, out: Path, duration: float = 20.0, cut_at: float = 10.0,
                               cut=[_r(t_cut), _r(t_heal)],
                               cut_packets=nft.counters()["cut_router_router_b"].packets)
         _settled_before(result, analysis.trace, followers, t_cut)
-        for f in across:
-            result.figures[f] = _recovery(result, run, analysis.trace, f, t_cut, t_heal)
+        for f in across:  # their statuses as B recorded them, their errors from A's record
+            result.figures[f] = _recovery(result, run_b, analysis.trace, f, t_cut, t_heal)
         on_a = [f for f in followers if f not in on_b]
         _unaffected(result, analysis, on_a, t_cut, duration)
-        # On B, the followers of B's own robots keep their data: they brake only if they must
-        # follow braking leaders, and must be fine again once those are.
+        # On B, the followers of B's own robots keep their data: they follow their leaders
+        # as those brake, and as they catch up after the heal. What they did is in B's own
+        # recording.
+        view_b = lab.analyze("analysis-b", "run-b.mcap")
         for f in followers:
             if f in on_b and f not in across:
-                result.figures[f] = {
-                    "episodes": measure.braking_episodes(analysis.reports, f),
-                    "max_during_cut": measure.max_error(analysis.trace, f, t_cut, t_heal),
-                    **_resumption(result, run, analysis.trace, f, t_heal, "the heal")}
+                again = measure.settled(view_b.trace, f, t_heal)
+                fig = {"braking_on_b": measure.first_episode(run_b, f, 0.0),
+                       "max_during_cut_on_b": [_r(x, 4) for x in measure.max_error(
+                           view_b.trace, f, t_cut, t_heal)],
+                       "reconverged_after_s": _r(_after(again, t_heal))}
+                result.figures[f] = fig
+                result.check(f"{f} (leaders on B) never braked, stayed within tolerance "
+                             "through the cut", fig["braking_on_b"] is None
+                             and measure.within(view_b.trace, f, t_cut, t_heal), json.dumps(fig))
+                result.check(f"{f} settled again within {RESUME_WITHIN + RECONVERGE_WITHIN} s "
+                             "of the heal (its leaders catch up)", again is not None
+                             and again - t_heal <= RESUME_WITHIN + RECONVERGE_WITHIN,
+                             f"{fig['reconverged_after_s']} s")
 
     return _scenario("mesh", out, body)
 
