@@ -26,10 +26,15 @@ latency
     (a second embedded router in this process: the same client -> router -> client topology),
     one publishing ``time.time_ns()`` in a payload as large as an encoded ``State`` at 100 Hz,
     the other recording ``receive time_ns - send time_ns`` in its callback. Only ping samples
-    sent inside the swarm's run window count. *Age* (follower tick time minus the stamp of the
-    newest sample it holds) is reported separately: it is latency plus tick phase, because the
-    leader and the follower tick on the same grid ``k / rate`` and the follower sees sample
-    ``k`` at its tick ``k`` only if it arrived before that tick, else it uses ``k - 1``.
+    sent inside the swarm's run window count. *Age* of the leader's data at use (follower tick
+    time minus the stamp of the newest sample it holds, at the first tick that uses it:
+    ``delay_p50``/``delay_p99`` of ``links.json``) is reported separately, with its parts
+    (:mod:`swarm.analysis.links`): network (receive minus stamp), queueing (the injected delay;
+    none here) and phase (tick minus release). Ticks are phased (:mod:`swarm.agent.phase`):
+    the follower ticks 2 ms after the leader, so a sample that arrives within 2 ms is used in
+    the same period (age about 2 ms) and one that arrives later a period after (age about
+    12 ms); the share of ticks that missed is printed. Before phases both ticked on one grid and the
+    age was about one period (10 ms) whatever the latency.
 chain10
     ``triangle_strip(10)`` at 100 Hz for 30 s. Each robot's loop (ticks, missed deadlines,
     late ticks, mean and smoothed rate) from its own telemetry as ``processes.json`` has it
@@ -52,8 +57,11 @@ impaired
 agreement
     ``configs/chain5.toml`` (60 s, no impairment) launched as processes versus simulated
     (:func:`swarm.sim.engine.simulate` + :func:`swarm.sim.metrics.trace_document`): per-link
-    settle times, their relative difference (target within 10 %), and whether each link settled
-    in both.
+    settle times, their relative difference (target within 5 %), and whether each link settled
+    in both; then, per leader -> follower link down the chain, the follower's depth, the phase
+    lag of its tick after the leader's, and the age of the leader's data at use with its parts
+    (network, queueing, phase) and the share of ticks whose sample of this period had not
+    arrived (the held sample older than the lag plus half a period).
 
 security
     Exp 2 as in ``latency``, 10 s, launched without authentication (``--insecure``), with
@@ -90,6 +98,8 @@ from rich.console import Console
 from rich.table import Table
 
 from swarm import config as cfg
+from swarm.agent.phase import tick_offsets
+from swarm.analysis.links import follower_report
 from swarm.net.session import free_port, zenoh_config
 from swarm.node.launch import launch
 from swarm.record.reader import read_run
@@ -347,20 +357,29 @@ def part_latency(out: Path, cfgdir: Path) -> None:
                    f"{s_rec[k] / s_bare[k]:.2f}x" if s_bare[k] > 0 else "-")
     console.print(rt)
     s_age = pct(age_all)
-    console.print(dist_table("Age of the follower's newest leader sample at its tick "
-                             "(tick time - stamp), every tick", [("age", s_age)]))
-    fresh = float(np.mean(age_all < 0.5 / RATE)) if len(age_all) else math.nan
+    use = follower_report(run, "r2", ["r1"], config.dt).links[0]
+    s_use, s_net, s_queue, s_phase = (pct(a) for a in (use.delays, use.latencies,
+                                                        use.queueing, use.phase))
+    lag = tick_offsets(config)["r2"] - tick_offsets(config)["r1"]
+    console.print(dist_table(
+        f"Age of r1's data at r2's use and its parts (r2 ticks {1e3 * lag:g} ms after r1)", [
+            ("age at use (links.json delay), one per sample", s_use),
+            ("  network: receive - stamp", s_net),
+            ("  queueing: injected delay", s_queue),
+            ("  phase: tick - release", s_phase),
+            ("age at every tick (held samples repeat)", s_age)]))
+    missed = float(np.mean(age_all > lag + 0.5 / RATE)) if len(age_all) else math.nan
     console.print(
-        "  Age = latency + the time the sample then waits in the inbox for the follower's next"
-        " tick.\n  Leader and follower tick on the same grid k/rate, so sample k (stamped at"
-        " the leader's tick k) arrives\n  ~latency after the follower's own tick k has already"
-        f" run (only {100 * fresh:.1f} % of ticks had age < half a period):\n  it is used at"
-        f" tick k+1, so the age is about one period ({1e3 / RATE:.0f} ms) whatever the latency"
-        " (while latency < period).\n  The age measures the tick phase, not the network;"
-        " the follower predicts the leader forward by it.")
+        f"  Target: age p50 <= 2 ms (was ~{1e3 / RATE:.0f} ms, one period, on one grid). A "
+        f"sample that arrives within the {1e3 * lag:g} ms phase is used in the same period;\n"
+        f"  at {100 * missed:.1f} % of ticks it had not, and the tick used the previous one "
+        "(age beyond the lag + half a period).\n  Such a late sample is then mostly overtaken"
+        " before the next tick, so the age at use (one per sample) hardly shows it; the age"
+        " at every tick does.")
     (out / "figures.json").write_text(json.dumps(
         {"follower": s_ours, "recorder": s_rec, "bare": s_bare, "age": s_age,
-         "payload_bytes": size}, indent=2) + "\n")
+         "age_at_use": s_use, "network": s_net, "queueing": s_queue, "phase": s_phase,
+         "missed_share": missed, "payload_bytes": size}, indent=2) + "\n")
 
 
 # ---- part 2: chain10 ----------------------------------------------------------------------------
@@ -588,7 +607,7 @@ def part_agreement(out: Path, cfgdir: Path) -> None:
     table = Table(title=f"{config.name}: swarm launch vs swarm sim ({config.rate:g} Hz, "
                         f"{config.duration:g} s, no impairment)")
     for col in ("link", "scheme", "settle launch (s)", "settle sim (s)", "rel. diff",
-                "within 10 %", "settled in both", "tail RMS launch", "tail RMS sim"):
+                "within 5 %", "settled in both", "tail RMS launch", "tail RMS sim"):
         table.add_column(col, justify="left" if col in ("link", "scheme") else "right")
     sims = {l["follower"]: l for l in sim["links"]}
     for l in dist["links"]:
@@ -600,13 +619,39 @@ def part_agreement(out: Path, cfgdir: Path) -> None:
             "not settled" if a is None else f"{a:.2f}",
             "not settled" if b is None else f"{b:.2f}",
             "-" if rel is None else f"{100 * rel:.1f} %",
-            "-" if rel is None else ("yes" if rel <= 0.10 else "NO"),
+            "-" if rel is None else ("yes" if rel <= 0.05 else "NO"),
             "yes" if a is not None and b is not None else "NO",
             ", ".join(f"{x:.2g}" for x in l["rms_tail"]),
             ", ".join(f"{x:.2g}" for x in s["rms_tail"]) if s else "-")
     console.print(table)
     console.print(f"  diverged: launch={dist['diverged']}, sim={sim['diverged']}; tolerance "
                   "0.05 m / 0.05 rad (swarm.sim.metrics)")
+    console.print(chain_ages(config, read_run(out / "run.mcap")))
+
+
+def chain_ages(config: cfg.Config, run) -> Table:
+    """Per link down the chain: depth, phase lag, age of the leader's data at use and parts."""
+    offsets = tick_offsets(config)
+    depth: dict[str, int] = {}
+    for rid in config.topological_order():
+        depth[rid] = 1 + max((depth[lid] for lid in config.leaders_of(rid)), default=-1)
+    table = Table(title=f"{config.name}: age of leader data at use, down the chain (ms)")
+    for col in ("link", "depth", "lag", "age p50", "age p99", "network p50", "network p99",
+                "queueing p50", "phase p50", "phase p99", "missed"):
+        table.add_column(col, justify="left" if col == "link" else "right")
+    for r in config.followers():
+        for k in follower_report(run, r.id, config.leaders_of(r), config.dt).links:
+            lag = (offsets[r.id] - offsets[k.leader]) % config.dt
+            s_age, s_net, s_queue, s_phase = (pct(a) for a in (k.delays, k.latencies,
+                                                               k.queueing, k.phase))
+            held = run.telemetry[r.id].links[k.leader].age  # every tick's, held ones too
+            held = held[np.isfinite(held)]
+            missed = float(np.mean(held > lag + config.dt / 2)) if len(held) else math.nan
+            table.add_row(f"{k.leader} -> {r.id}", str(depth[r.id]), ms(lag), ms(s_age["p50"]),
+                          ms(s_age["p99"]), ms(s_net["p50"]), ms(s_net["p99"]),
+                          ms(s_queue["p50"]), ms(s_phase["p50"]), ms(s_phase["p99"]),
+                          f"{100 * missed:.1f} %")
+    return table
 
 
 # ---- part 5: security -------------------------------------------------------------------------
