@@ -181,7 +181,10 @@ def test_a_twelve_second_partition_and_the_session_comes_back_by_itself(tmp_path
     # Zenoh's lease is 10 s: the router dropped r5's session, which r5 opened again.
     assert 10.0 <= r5["session_closed_after_cut_s"] <= 14.0, r5
     assert r5["session_back_after_heal_s"] <= 5.0, r5
-    assert r5["first_tick_back"]["speed"] == 0.0, r5  # it had braked
+    # It had braked: in the 12 s and more the recorder did not hear from it, it got a tenth
+    # as far as its speed would have taken it, at most (a fraction of a second of its run
+    # after its session reopened can be in it).
+    assert r5["travel_m"] <= 0.1 * r5["coasting_distance_m"], r5
     assert r5["resumed_after_heal_s"] <= 5.0, r5
     assert r5["reconverged_after_heal_s"] is not None, r5  # before the end of the run
     assert all(t is not None for t in result.figures["settled_before_fault"].values())

@@ -134,14 +134,15 @@ def loss_between(report, leader: str, start: float, end: float = math.inf) -> fl
 
 
 def across_gap(run, robot: str, t: float) -> dict[str, float] | None:
-    """What ``robot`` did while the recorder did not hear from it around run time ``t``: the
-    last recorded state at or before ``t`` and the first after the silence that follows
-    (``t0``, ``t1`` in s), its speed before (``v0``, m/s) and how far it got (``travel``, m,
-    straight line); ``None`` if no state follows."""
+    """What ``robot`` did during the longest silence of its recorded states that ends after
+    run time ``t`` (the recorder did not hear from it): the states either side (``t0``,
+    ``t1`` in s), its speed before (``v0``, m/s) and how far it got (``travel``, m, straight
+    line); ``None`` if no state follows ``t``."""
     s = run.states[robot]
-    i = int(np.searchsorted(s.t, t, side="right")) - 1
-    if i < 0 or i + 1 >= len(s.t):
+    i0 = max(int(np.searchsorted(s.t, t, side="right")) - 1, 0)
+    if i0 + 1 >= len(s.t):
         return None
+    i = i0 + int(np.argmax(np.diff(s.t[i0:])))
     return {"t0": float(s.t[i]), "t1": float(s.t[i + 1]), "v0": float(s.v[i]),
             "travel": float(np.hypot(s.x[i + 1] - s.x[i], s.y[i + 1] - s.y[i]))}
 

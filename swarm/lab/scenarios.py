@@ -186,6 +186,35 @@ def _resumption(result: Result, run, trace, follower: str, t_back: float,
     return fig
 
 
+def _braked_unseen(result: Result, run, lab: SwarmLab, follower: str, t: float, what: str,
+                   of_coasting: float | None = None) -> dict[str, Any]:
+    """Whether ``follower`` braked to a stop while the recorder did not hear from it (from
+    run time ``t`` on): how far it got against its braking distance and against where its
+    speed would have taken it. Its first ticks back (a session that reopens, a router that
+    returns) may be dropped before the recorder hears it again, so its first recorded tick
+    need not show it at rest; where it got to does.
+
+    The bound is its braking distance plus 0.1 m (50 ms at 2 m/s, for ticks it ran again
+    before the recorder heard it: the recorder reconnects with it, as after a router
+    restart), or ``of_coasting`` times the coasting distance where it may have run unseen
+    for longer (a session reopened: its data flows to it before its own reaches others).
+    """
+    seen = measure.across_gap(run, follower, t)
+    if seen is None:
+        result.check(f"{follower} braked to a stop {what}", False, "no state after the gap")
+        return {}
+    decel = lab.config.robot(follower).limits.brake_decel
+    fig = {"unseen_s": _r(seen["t1"] - seen["t0"]), "travel_m": _r(seen["travel"]),
+           "braking_distance_m": _r(seen["v0"] ** 2 / (2 * decel)),
+           "coasting_distance_m": _r(seen["v0"] * (seen["t1"] - seen["t0"]))}
+    bound = (fig["braking_distance_m"] + 0.1 if of_coasting is None
+             else of_coasting * fig["coasting_distance_m"])
+    result.check(f"{follower} braked to a stop {what}", fig["travel_m"] <= bound,
+                 f"moved {fig['travel_m']} m in {fig['unseen_s']} s unseen (braking distance "
+                 f"{fig['braking_distance_m']} m, {fig['coasting_distance_m']} m at its speed)")
+    return fig
+
+
 def _scenario(name: str, out: Path, body: Callable[[NetLab, Result], None]) -> Result:
     result = Result(name, out)
     t0 = time.monotonic()
@@ -361,8 +390,8 @@ def long_partition(config: Path, out: Path, duration: float = 30.0, victim: str 
                      f"{fig['session_closed_after_cut_s']} s after the cut")
         result.check(f"{victim}'s session re-established itself after the heal", bool(back),
                      f"{fig['session_back_after_heal_s']} s after the heal")
-        result.check(f"{victim} was at rest when its session came back",
-                     first["applied"][0] == 0.0, json.dumps(fig["first_tick_back"]))
+        fig.update(_braked_unseen(result, run, lab, victim, t_cut, "while it was cut off",
+                                  of_coasting=0.1))
         back_t = measure.resumed(run, victim, t_heal)
         again = measure.settled(analysis.trace, victim, t_heal)
         fig["resumed_after_heal_s"] = _r(_after(back_t, t_heal))
@@ -401,27 +430,14 @@ def router_restart(config: Path, out: Path, duration: float = 15.0, at: float = 
                      f"{json.dumps(back)} s after the router listened again")
         per = {}
         for f in followers:
-            # The recorder was down too: what the follower did in the outage shows in how far
-            # it got. Braking at brake_decel from v0 stops within v0^2 / (2 brake_decel).
-            seen = measure.across_gap(run, f, t_down)
-            decel = lab.config.robot(f).limits.brake_decel
+            # The recorder was down too: what the follower did shows in how far it got.
             first = measure.tick_after(run, f, t_down)
-            per[f] = {"unseen_s": _r(seen["t1"] - seen["t0"]) if seen else None,
-                      "travel_m": _r(seen["travel"]) if seen else None,
-                      "braking_distance_m": _r(seen["v0"] ** 2 / (2 * decel)) if seen else None,
-                      "coasting_distance_m": _r(seen["v0"] * (seen["t1"] - seen["t0"]))
-                      if seen else None,
+            per[f] = {**_braked_unseen(result, run, lab, f, t_down,
+                                       "while the router was down"),
                       "first_tick_back": {k: first[k] for k in ("t", "status", "leader")}
                       | {"speed": first["applied"][0]},
                       **_resumption(result, run, analysis.trace, f, t_up,
                                     "the router listening again")}
-            # 0.1 m: 50 ms at 2 m/s, for ticks it ran again before the recorder was back.
-            result.check(f"{f} braked to a stop while the router was down",
-                         seen is not None
-                         and per[f]["travel_m"] <= per[f]["braking_distance_m"] + 0.1,
-                         f"moved {per[f]['travel_m']} m in {per[f]['unseen_s']} s unseen "
-                         f"(braking distance {per[f]['braking_distance_m']} m, "
-                         f"{per[f]['coasting_distance_m']} m at its speed)")
         gap = {rid: [[_r(a), _r(b)] for a, b in measure.gaps(run, rid)] for rid in robots}
         result.check("the recorder recorded on after the restart",
                      all(run.states[r].t[-1] > duration - 1.0 for r in robots),
