@@ -139,6 +139,8 @@ def exp2_iol(duration: float) -> cfg.Config:
     """Exp 2 at 100 Hz, follower on IOL k = (2, 2), ideal link."""
     base = cfg.load_config(ROOT / "configs/paper/exp2.toml")
     base = cfg.with_overrides(base, rate=RATE, duration=duration)
+    # The paper's file puts every robot on one grid (phase_step = 0); a distributed run phases.
+    base = msgspec.structs.replace(base, phase_step=cfg.PHASE_STEP)
     return cfg.with_robot(base, "r2", controller=cfg.IOL(k=(2.0, 2.0)))
 
 

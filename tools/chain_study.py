@@ -408,7 +408,11 @@ def findings(sc: dict[tuple, Scenario], n_seeds: int, fast: dict[tuple, np.ndarr
     w(f"- **No impairment.** With ideal links (0 ms, no loss) the chain of {N} has tail RMS "
       f"{fmt(r[0])} m at depth 1 and {fmt(r[-1])} m at depth {deep}: errors "
       f"{ratio_word(med(base.amp))}. That is the IOL law's tracking error against a leader that "
-      "keeps turning, with no impairment and no noise: the floor the other scenarios add to.")
+      "keeps turning, with no impairment and no noise: the floor the other scenarios add to. "
+      f"The robots tick phased as in `swarm launch` (a follower {1e3 * cfg.PHASE_STEP:g} ms after "
+      "its leaders within the period, `phase_step`), so even an ideal link delivers data that "
+      "old; with `phase_step = 0` every follower would act on its leaders' state of the same "
+      "instant.")
     if np.array_equal(at(0.0, 0.0, False).rms, at(0.0, 0.0, True).rms):
         w("  With zero latency and no loss every sample is this tick's, prediction has nothing to "
           "bridge, and the runs with prediction on and off are identical.")

@@ -42,7 +42,7 @@ from __future__ import annotations
 
 from swarm import config as cfg
 
-PHASE_STEP = 0.002  # s: how long after its leaders' ticks a follower ticks (see above)
+PHASE_STEP = cfg.PHASE_STEP  # s: the config's default phase_step (why 2 ms: see above)
 
 
 def phase_step(dt: float, step: float = PHASE_STEP) -> float:
@@ -50,16 +50,17 @@ def phase_step(dt: float, step: float = PHASE_STEP) -> float:
     return min(step, dt / 2.0)
 
 
-def tick_offsets(config: cfg.Config, step: float = PHASE_STEP) -> dict[str, float]:
+def tick_offsets(config: cfg.Config, step: float | None = None) -> dict[str, float]:
     """Each robot's tick offset within the period (s, in ``[0, dt)``), from the follow graph.
 
     Parameters
     ----------
     config : Config
         The formation (its follow graph and rate).
-    step : float
-        The phase step before the cap at half a period (s); 0 puts every robot on one grid,
-        the limit the simulator used to model (leaders first within the same instant).
+    step : float, optional
+        The phase step before the cap at half a period (s); the config's ``phase_step``
+        (default :data:`PHASE_STEP`) if not given. 0 puts every robot on one grid (leaders
+        first within the same instant, in the simulator).
 
     Returns
     -------
@@ -68,6 +69,7 @@ def tick_offsets(config: cfg.Config, step: float = PHASE_STEP) -> dict[str, floa
         the module docstring), so ``offset(follower) - offset(leader)`` is, modulo the period,
         the age of the leader's data at the follower's tick on an ideal, instant link.
     """
+    step = config.phase_step if step is None else step
     period = round(config.dt * 1e9)  # ns
     delta = round(phase_step(config.dt, step) * 1e9)
     ns: dict[str, int] = {}

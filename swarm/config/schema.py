@@ -240,8 +240,16 @@ class Robot(Table):
         return self.leader.profile()
 
 
+PHASE_STEP = 0.002  # s: why this much, see swarm.agent.phase
+
+
 class Config(Table):
-    """A formation: ``duration`` (s), control ``rate`` (Hz), offset ``d`` (m), RNG ``seed``."""
+    """A formation: ``duration`` (s), control ``rate`` (Hz), offset ``d`` (m), RNG ``seed``,
+    and ``phase_step`` (s, >= 0): how long after its leaders a follower ticks within the
+    period (:mod:`swarm.agent.phase`; capped at half a period). The default, 2 ms, lets a
+    leader's state reach its follower in the same period in a distributed run; 0 puts every
+    robot on one grid: in the simulator, a follower then acts on its leaders' state of the
+    same instant (the paper's setting), in a distributed run on their previous tick."""
 
     name: Name
     duration: Pos
@@ -250,6 +258,7 @@ class Config(Table):
     robots: Annotated[list[Robot], msgspec.Meta(min_length=1)]
     seed: Annotated[int, msgspec.Meta(ge=0)] = 0
     description: str = ""
+    phase_step: NonNeg = PHASE_STEP
 
     @property
     def dt(self) -> float:
