@@ -166,8 +166,8 @@ def test_exp3_ekf_is_consistent_and_reported(tmp_path):
     record_simulation(cfg.parse_config(text, str(src)), path, text)
     result = analyze(path, out=tmp_path / "out")
     c = result.reports[0].consistency
-    # r2 ticks 2 ms into each period (swarm.agent.phase): t = 5.002 ... 20.002 s are after 5 s
-    assert c.verdict == "consistent" and c.samples == 1501
+    # The paper's configs tick every robot on one grid (phase_step = 0): t = 5.01 ... 20 s.
+    assert c.verdict == "consistent" and c.samples == 1500
     assert 0.9 < c.mean_nis < 1.1 and 0.03 < c.share_above < 0.08
     links = json.loads((tmp_path / "out" / "links.json").read_text())
     assert links[0]["nis"]["verdict"] == "consistent"

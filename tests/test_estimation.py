@@ -403,8 +403,8 @@ def test_ekf_innovation_is_consistent_on_exp3_and_reaches_telemetry():
     simulate(c, sink=lambda m: tel.append(m) if isinstance(m, Telemetry) and m.robot == "r2"
              else None)
     nis = np.array([m.nis for m in tel if m.t > 10.0])
-    # r2 ticks 2 ms into each period (swarm.agent.phase): 10.002 ... 40.002 s
-    assert len(nis) == 3001 and all(m.innovation is not None for m in tel[1:])
+    # The paper's configs tick every robot on one grid (phase_step = 0): 10.01 ... 40 s.
+    assert len(nis) == 3000 and all(m.innovation is not None for m in tel[1:])
     assert 0.85 < nis.mean() < 1.15
     assert 0.03 < np.mean(nis > 3.841) < 0.08
     luenberger = cfg.load_config(ROOT / "configs" / "paper" / "exp3.toml")

@@ -119,3 +119,14 @@ def test_deadlines_are_shifted_by_the_offset():
         assert d.next() == pytest.approx(d.k * dt + off)
     assert d.missed == 3
     assert late == [False, False, True, False]
+
+
+def test_the_config_sets_the_step_and_the_paper_configs_tick_on_one_grid():
+    chain5 = cfg.load_config(ROOT / "configs" / "chain5.toml")
+    assert chain5.phase_step == PHASE_STEP and max(tick_offsets(chain5).values()) > 0
+    for path in sorted((ROOT / "configs" / "paper").glob("*.toml")):
+        paper = cfg.load_config(path)
+        assert paper.phase_step == 0.0, path
+        assert set(tick_offsets(paper).values()) == {0.0}, path
+    wider = cfg.with_overrides(chain5, rate=50.0)
+    assert tick_offsets(wider, step=0.004)["r2"] == pytest.approx(0.004)

@@ -34,10 +34,8 @@ def test_paper_law_at_1000hz_settles_and_stays(exp, settle):
     assert not doc["diverged"]
     assert link["settle_time"] == pytest.approx(settle, abs=0.01)
     assert max(abs(x) for x in link["final"]) < 1e-4
-    # The errors are taken at the grid k * dt, half a millisecond before the follower's
-    # phased tick (swarm.agent.phase), so they carry the ripple between its ticks: Exp 2's
-    # distance tail is 1.7e-5 m with phases, 4e-7 m in lockstep.
-    assert link["rms_tail"][0] < 5e-5 and link["rms_tail"][1] < 1e-4
+    # The paper's setting: every robot on one grid (phase_step = 0 in its config).
+    assert link["rms_tail"][0] < 1e-5 and link["rms_tail"][1] < 1e-4
 
 
 def test_exp2_initial_formation_matches_the_paper():
