@@ -326,8 +326,9 @@ def test_compose_commands_run_as_local_processes(tmp_path):
     cmd[cmd.index("--out") + 1] = str(secrets)
     cmd[cmd.index("--router-host") + 1] = "127.0.0.1"
     cmd[cmd.index("--files-at") + 1] = str(secrets)
+    # The header's command names the config relative to the compose file: run it from there.
     made = subprocess.run([sys.executable, "-m", "swarm", *cmd, "--port", str(port)],
-                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=60)
+                          cwd=deploy, env=env, capture_output=True, text=True, timeout=60)
     assert made.returncode == 0, made.stderr
     procs: dict[str, subprocess.Popen] = {}
 
