@@ -83,7 +83,7 @@ def test_loops_and_notes_say_when_a_robot_did_not_keep_its_rate(tmp_path, metric
     doc = result.doc
     jsonschema.validate(doc, metrics_schema)
     r1, r2 = doc["loops"]["r1"], doc["loops"]["r2"]
-    assert r1 == {"ticks": 2001, "missed": 0, "rate_hz": pytest.approx(1000.0)}
+    assert r1 == {"ticks": 2001, "missed": 0, "late": 0, "rate_hz": pytest.approx(1000.0)}
     assert r2["ticks"] == 1501 and r2["missed"] == 500
     assert r2["rate_hz"] == pytest.approx(1500 / 2.0)  # (seq_last - seq_first) / span
     assert "r2 ran at 750 Hz of 1,000 Hz (500 missed ticks, 25.0 % of its slots)" in \
@@ -108,7 +108,7 @@ def test_a_few_missed_ticks_are_no_note(tmp_path):
 def test_simulated_recording_has_loops_and_no_notes(tmp_path, metrics_schema):
     doc = analyze(record(tmp_path, duo())).doc
     jsonschema.validate(doc, metrics_schema)
-    assert doc["loops"] == {r: {"ticks": 401, "missed": 0, "rate_hz": 100.0}
+    assert doc["loops"] == {r: {"ticks": 401, "missed": 0, "late": 0, "rate_hz": 100.0}
                             for r in ("r1", "r2")}
     assert doc["notes"] == []
 

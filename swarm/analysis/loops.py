@@ -38,7 +38,10 @@ def kept_rate(loop: dict, rate: float) -> bool:
 
 
 def loop_stats(telemetry: dict, robots: list[str], offset: float = 0.0) -> dict[str, dict]:
-    """``{robot: {"ticks", "missed", "rate_hz"}}`` for each of ``robots`` with telemetry.
+    """``{robot: {"ticks", "missed", "late", "rate_hz"}}`` for each of ``robots`` with telemetry.
+
+    ``late``: ticks that ran but started more than half a period after their slot
+    (:class:`swarm.node.clock.Deadlines`), as the robot counted them.
 
     ``telemetry`` maps robot ids to :class:`~swarm.record.columns.TelemetryLog`; only
     messages whose stamp agrees with their log time, given the recording's clock ``offset``
@@ -58,7 +61,7 @@ def loop_stats(telemetry: dict, robots: list[str], offset: float = 0.0) -> dict[
         steps = int(tel.seq[last]) - int(tel.seq[first])
         # A restarted process counts again from 0 (steps < 0): no mean rate to give.
         rate = steps / span if span > 0 and steps > 0 else 0.0
-        out[rid] = {"ticks": ticks, "missed": int(tel.missed[last]),
+        out[rid] = {"ticks": ticks, "missed": int(tel.missed[last]), "late": int(tel.late[last]),
                     "rate_hz": round(float(rate), 3)}
     return out
 
