@@ -19,7 +19,7 @@ import pytest
 
 from swarm.lab.filter import Filter
 from swarm.lab.netns import PREFIX, NetLab
-from swarm.lab.scenarios import RECONVERGE_WITHIN, RESUME_WITHIN, STALE_WITHIN
+from swarm.lab.verdicts import RECONVERGE_WITHIN, RESUME_WITHIN, STALE_WITHIN
 from tests.netlab import failed, require_lab, run_scenario
 
 SERVER = ("import socket, sys\n"

@@ -32,10 +32,8 @@ from __future__ import annotations
 import json
 import math
 import os
-import shlex
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -46,173 +44,20 @@ from swarm.lab.formations import twins
 from swarm.lab.lab import SwarmLab
 from swarm.lab.mesh import mesh_files
 from swarm.lab.netns import NetLab
+from swarm.lab.verdicts import (
+    RECONVERGE_WITHIN,
+    RESUME_WITHIN,
+    Result,
+    braked_unseen,
+    finish,
+    recovery,
+    resumption,
+    rounded,
+    settled_before,
+    since,
+    unaffected,
+)
 from swarm.record.reader import read_run
-
-# The issue's bounds (issue 12 item 2), and where we measure them from.
-STALE_WITHIN = 0.6  # s from a partition to the follower's stale status (stale_after 0.5 s)
-# s from the heal (or the router's return) to the first tick on fresh data. After a cut,
-# TCP retransmits on a doubling timer (0.2, 0.4, 0.8, 1.6 s... from the first loss), so data
-# flows again up to about 1 s after a 2 s cut heals, plus the backlog.
-RESUME_WITHIN = 2.5
-# s from resuming to settled again: the control part of the recovery. Measured from the heal
-# it is the sum (about 4.5 to 5.1 s for chain5's r5 after a 2 s cut, see docs/deploy.md).
-RECONVERGE_WITHIN = 5.0
-
-
-@dataclass
-class Check:
-    """One verdict: what was checked, whether it held, and the figure behind it."""
-
-    what: str
-    ok: bool
-    detail: str = ""
-
-
-@dataclass
-class Result:
-    """What a scenario measured (``figures``, JSON-ready) and its verdicts."""
-
-    scenario: str
-    out: Path
-    figures: dict[str, Any] = field(default_factory=dict)
-    checks: list[Check] = field(default_factory=list)
-    wall_s: float = 0.0
-    load: tuple[float, float, float] = (0.0, 0.0, 0.0)  # os.getloadavg() at the end
-
-    @property
-    def ok(self) -> bool:
-        return all(c.ok for c in self.checks)
-
-    def failed(self) -> list[str]:
-        return [f"{c.what}: {c.detail}" for c in self.checks if not c.ok]
-
-    def check(self, what: str, ok: bool, detail: str = "") -> bool:
-        self.checks.append(Check(what, bool(ok), detail))
-        return bool(ok)
-
-    def to_json(self) -> dict[str, Any]:
-        return {"scenario": self.scenario, "ok": self.ok, "wall_s": self.wall_s,
-                "load": list(self.load), "figures": self.figures,
-                "checks": [{"what": c.what, "ok": c.ok, "detail": c.detail}
-                           for c in self.checks]}
-
-
-def _r(x: float | None, nd: int = 3) -> float | None:
-    return None if x is None or not math.isfinite(x) else round(float(x), nd)
-
-
-def _after(t: float | None, t0: float) -> float | None:
-    return None if t is None else t - t0
-
-
-def _finish(lab: SwarmLab, result: Result):
-    """Stop the processes, analyse the recording (``out/analysis``) and read it back; the
-    common figures (settle times, divergence, loops, notes) go into ``result``."""
-    lab.wait()
-    result.figures["exits"] = lab.exits()
-    result.figures["commands"] = {n: shlex.join(["swarm", *p.args])
-                                  for n, p in lab.procs.items()}
-    analysis = lab.analyze()
-    run = read_run(lab.out / "run.mcap")
-    doc = analysis.doc
-    result.figures["settle_time"] = {k["follower"]: k["settle_time"] for k in doc["links"]}
-    result.figures["loops"] = doc.get("loops", {})
-    result.figures["notes"] = doc.get("notes", [])
-    result.check("no process failed", all(c == 0 for n, c in lab.exits().items()
-                                          if not n.endswith("-before-restart")),
-                 json.dumps(lab.exits()))
-    result.check("the formation did not diverge", not doc["diverged"])
-    return analysis, run
-
-
-def _settled_before(result: Result, trace, followers, t_end: float) -> None:
-    """Every follower settled before ``t_end`` (the fault), with its settle time."""
-    first = {f: measure.settled(trace, f, 0.0, t_end) for f in followers}
-    result.figures["settled_before_fault"] = {f: _r(t) for f, t in first.items()}
-    result.check("every link settled before the fault", all(t is not None for t in first.values()),
-                 json.dumps(result.figures["settled_before_fault"]))
-
-
-def _unaffected(result: Result, analysis, followers, t_fault: float, end: float) -> None:
-    """Followers with no braking episode that stay within tolerance from the fault on."""
-    for f in followers:
-        episodes = measure.braking_episodes(analysis.reports, f)
-        held = measure.within(analysis.trace, f, t_fault, end)
-        worst = [_r(x, 4) for x in measure.max_error(analysis.trace, f, t_fault, end)]
-        result.check(f"{f} unaffected (no braking, within tolerance)", not episodes and held,
-                     f"episodes {episodes}, max |e| {worst}")
-
-
-def _recovery(result: Result, run, trace, follower: str, t_cut: float,
-              t_heal: float) -> dict[str, Any]:
-    """Stale detection, stop, resume and reconvergence of ``follower`` around a cut."""
-    fig: dict[str, Any] = {}
-    first = measure.first_episode(run, follower, t_cut)
-    fig["stale_after_s"] = _r(_after(first and first[0], t_cut))
-    fig["stale_status"] = first and first[1]
-    result.check(f"{follower} stale within {STALE_WITHIN} s of the cut",
-                 first is not None and first[0] - t_cut <= STALE_WITHIN,
-                 f"{fig['stale_after_s']} s ({fig['stale_status']})")
-    # Seen at rest before it resumed: during the cut, or (where the recorder was cut off
-    # too) on the first ticks it received after the heal.
-    until = measure.resumed(run, follower, t_heal)
-    stop = measure.stopped(run, follower, t_cut, t_heal if until is None else until)
-    fig["stopped_after_s"] = _r(_after(stop, t_cut))
-    result.check(f"{follower} braked to a stop", stop is not None,
-                 f"first seen at rest {fig['stopped_after_s']} s after the cut")
-    fig.update(_resumption(result, run, trace, follower, t_heal, "the heal"))
-    return fig
-
-
-def _resumption(result: Result, run, trace, follower: str, t_back: float,
-                what: str) -> dict[str, Any]:
-    """When ``follower`` ran on fresh data again after ``t_back`` (the heal, the router
-    listening again) and when it had reconverged; checked against :data:`RESUME_WITHIN` and
-    :data:`RECONVERGE_WITHIN`."""
-    back = measure.resumed(run, follower, t_back)
-    again = measure.settled(trace, follower, t_back)
-    fig = {"resumed_after_s": _r(_after(back, t_back)),
-           "reconverged_after_s": _r(_after(again, t_back)),
-           "reconverged_after_resume_s": _r(None if back is None or again is None
-                                            else again - back)}
-    result.check(f"{follower} resumed within {RESUME_WITHIN} s of {what}",
-                 back is not None and back - t_back <= RESUME_WITHIN,
-                 f"{fig['resumed_after_s']} s")
-    result.check(f"{follower} reconverged within {RECONVERGE_WITHIN} s of resuming",
-                 fig["reconverged_after_resume_s"] is not None
-                 and fig["reconverged_after_resume_s"] <= RECONVERGE_WITHIN,
-                 f"settled {fig['reconverged_after_s']} s after {what}, "
-                 f"{fig['reconverged_after_resume_s']} s after resuming")
-    return fig
-
-
-def _braked_unseen(result: Result, run, lab: SwarmLab, follower: str, t: float, what: str,
-                   of_coasting: float | None = None) -> dict[str, Any]:
-    """Whether ``follower`` braked to a stop while the recorder did not hear from it (from
-    run time ``t`` on): how far it got against its braking distance and against where its
-    speed would have taken it. Its first ticks back (a session that reopens, a router that
-    returns) may be dropped before the recorder hears it again, so its first recorded tick
-    need not show it at rest; where it got to does.
-
-    The bound is its braking distance plus 0.1 m (50 ms at 2 m/s, for ticks it ran again
-    before the recorder heard it: the recorder reconnects with it, as after a router
-    restart), or ``of_coasting`` times the coasting distance where it may have run unseen
-    for longer (a session reopened: its data flows to it before its own reaches others).
-    """
-    seen = measure.across_gap(run, follower, t)
-    if seen is None:
-        result.check(f"{follower} braked to a stop {what}", False, "no state after the gap")
-        return {}
-    decel = lab.config.robot(follower).limits.brake_decel
-    fig = {"unseen_s": _r(seen["t1"] - seen["t0"]), "travel_m": _r(seen["travel"]),
-           "braking_distance_m": _r(seen["v0"] ** 2 / (2 * decel)),
-           "coasting_distance_m": _r(seen["v0"] * (seen["t1"] - seen["t0"]))}
-    bound = (fig["braking_distance_m"] + 0.1 if of_coasting is None
-             else of_coasting * fig["coasting_distance_m"])
-    result.check(f"{follower} braked to a stop {what}", fig["travel_m"] <= bound,
-                 f"moved {fig['travel_m']} m in {fig['unseen_s']} s unseen (braking distance "
-                 f"{fig['braking_distance_m']} m, {fig['coasting_distance_m']} m at its speed)")
-    return fig
 
 
 def _scenario(name: str, out: Path, body: Callable[[NetLab, Result], None]) -> Result:
@@ -262,14 +107,14 @@ def chain5(config: Path, out: Path, duration: float = 20.0, victim: str = "r5",
     def body(net: NetLab, result: Result) -> None:
         lab, nft = _one_router(net, config, out, duration, secure)
         _cut(lab, nft, cut_at, cut_for, victim)
-        analysis, run = _finish(lab, result)
+        analysis, run = finish(lab, result)
         t_cut, t_heal = lab.at("cut"), lab.at("heal")
         followers = [r.id for r in lab.config.followers()]
-        result.figures.update(secure=secure, cut=[_r(t_cut), _r(t_heal)],
+        result.figures.update(secure=secure, cut=[rounded(t_cut), rounded(t_heal)],
                               cut_packets=nft.counters()[f"cut_{victim}"].packets)
-        _settled_before(result, analysis.trace, followers, t_cut)
-        result.figures[victim] = _recovery(result, run, analysis.trace, victim, t_cut, t_heal)
-        _unaffected(result, analysis, [f for f in followers if f != victim], t_cut, duration)
+        settled_before(result, analysis.trace, followers, t_cut)
+        result.figures[victim] = recovery(result, run, analysis.trace, victim, t_cut, t_heal)
+        unaffected(result, analysis, [f for f in followers if f != victim], t_cut, duration)
 
     return _scenario("chain5", out, body)
 
@@ -296,7 +141,7 @@ def loss(config: Path, out: Path, p: float = 0.2, duration: float = 20.0,
         lab.mark("loss")
         nft.loss("r4", p)
         nft.loss("r5", p)
-        analysis, run = _finish(lab, result)
+        analysis, run = finish(lab, result)
         t_loss = lab.at("loss")
         window = t_loss + 1.0  # whole one-second bins after the loss began
         counters = nft.counters()
@@ -308,22 +153,22 @@ def loss(config: Path, out: Path, p: float = 0.2, duration: float = 20.0,
             doc = next(x for x in analysis.doc["links"] if x["follower"] == f)
             links[f] = {
                 "loss": role, "settle_time": doc["settle_time"],
-                "rms_tail": [_r(x, 5) for x in doc["rms_tail"]],
-                "max_after_loss": [_r(x, 4) for x in
+                "rms_tail": [rounded(x, 5) for x in doc["rms_tail"]],
+                "max_after_loss": [rounded(x, 4) for x in
                                    measure.max_error(analysis.trace, f, window, duration)],
-                "recorded_loss": _r(k["loss"], 4),
-                "recorded_loss_after": _r(measure.loss_between(rep, "r1", window), 4),
+                "recorded_loss": rounded(k["loss"], 4),
+                "recorded_loss_after": rounded(measure.loss_between(rep, "r1", window), 4),
                 "dropped_in_app": k["dropped"], "sent": k["sent"], "delivered": k["delivered"],
-                "latency_p99_ms": _r(1000 * (k["latency_p99"] or math.nan), 2),
-                "delay_p99_ms": _r(1000 * (k["delay_p99"] or math.nan), 2),
+                "latency_p99_ms": rounded(1000 * (k["latency_p99"] or math.nan), 2),
+                "delay_p99_ms": rounded(1000 * (k["delay_p99"] or math.nan), 2),
                 "episodes": len(rep.episodes),
             }
             if f in ("r4", "r5"):
                 seen, lost = counters[f"to_{f}_seen"], counters[f"to_{f}_lost"]
                 links[f]["nft_packets"] = seen.packets
                 links[f]["nft_dropped"] = lost.packets
-                links[f]["nft_share"] = _r(lost.packets / max(seen.packets, 1), 4)
-        result.figures.update(p=p, secure=secure, loss_from=_r(t_loss), links=links)
+                links[f]["nft_share"] = rounded(lost.packets / max(seen.packets, 1), 4)
+        result.figures.update(p=p, secure=secure, loss_from=rounded(t_loss), links=links)
 
         def near(x: float | None, n: int) -> bool:
             # 4 standard deviations of a binomial share of n draws
@@ -370,19 +215,19 @@ def long_partition(config: Path, out: Path, duration: float = 30.0, victim: str 
     def body(net: NetLab, result: Result) -> None:
         lab, nft = _one_router(net, config, out, duration, secure)
         _cut(lab, nft, cut_at, cut_for, victim)
-        analysis, run = _finish(lab, result)
+        analysis, run = finish(lab, result)
         t_cut, t_heal = lab.at("cut"), lab.at("heal")
         events = measure.alive_events(run, victim)
         back = [t for t, e in events if e == "alive" and t >= t_heal]
         gone = [t for t, e in events if e == "gone" and t_cut <= t <= (back or [duration])[0]]
         first = measure.tick_after(run, victim, t_heal)
         fig: dict[str, Any] = {
-            "cut": [_r(t_cut), _r(t_heal)],
-            "session_closed_after_cut_s": _r(_after(gone[0], t_cut)) if gone else None,
-            "session_back_after_heal_s": _r(_after(back[0], t_heal)) if back else None,
+            "cut": [rounded(t_cut), rounded(t_heal)],
+            "session_closed_after_cut_s": rounded(since(gone[0], t_cut)) if gone else None,
+            "session_back_after_heal_s": rounded(since(back[0], t_heal)) if back else None,
             "first_tick_back": {k: first[k] for k in ("t", "status", "leader")}
                                | {"speed": first["applied"][0]},
-            "recording_gaps": [[_r(a), _r(b)] for a, b in measure.gaps(run, victim)],
+            "recording_gaps": [[rounded(a), rounded(b)] for a, b in measure.gaps(run, victim)],
         }
         # The lease (10 s) runs out about 12.5 s after the cut: TCP's retransmission timer,
         # doubled since the cut, gets nothing through in between, even after a 12 s heal.
@@ -390,20 +235,20 @@ def long_partition(config: Path, out: Path, duration: float = 30.0, victim: str 
                      f"{fig['session_closed_after_cut_s']} s after the cut")
         result.check(f"{victim}'s session re-established itself after the heal", bool(back),
                      f"{fig['session_back_after_heal_s']} s after the heal")
-        fig.update(_braked_unseen(result, run, lab, victim, t_cut, "while it was cut off",
+        fig.update(braked_unseen(result, run, lab, victim, t_cut, "while it was cut off",
                                   of_coasting=0.1))
         back_t = measure.resumed(run, victim, t_heal)
         again = measure.settled(analysis.trace, victim, t_heal)
-        fig["resumed_after_heal_s"] = _r(_after(back_t, t_heal))
-        fig["reconverged_after_heal_s"] = _r(_after(again, t_heal))
+        fig["resumed_after_heal_s"] = rounded(since(back_t, t_heal))
+        fig["reconverged_after_heal_s"] = rounded(since(again, t_heal))
         result.check(f"{victim} resumed and reconverged before the end of the run",
                      back_t is not None and again is not None,
                      f"resumed {fig['resumed_after_heal_s']} s, settled "
                      f"{fig['reconverged_after_heal_s']} s after the heal")
         result.figures.update(secure=secure, **{victim: fig})
         followers = [r.id for r in lab.config.followers()]
-        _settled_before(result, analysis.trace, followers, t_cut)
-        _unaffected(result, analysis, [f for f in followers if f != victim], t_cut, duration)
+        settled_before(result, analysis.trace, followers, t_cut)
+        unaffected(result, analysis, [f for f in followers if f != victim], t_cut, duration)
 
     return _scenario("long-partition", out, body)
 
@@ -415,7 +260,7 @@ def router_restart(config: Path, out: Path, duration: float = 15.0, at: float = 
         lab, _ = _one_router(net, config, out, duration, secure)
         lab.sleep_until(at)
         lab.restart_router(down=down)
-        analysis, run = _finish(lab, result)
+        analysis, run = finish(lab, result)
         t_down, t_start = lab.at("router down"), lab.at("router started")
         t_up = lab.at("router up")  # its port listens again
         robots = [r.id for r in lab.config.robots]
@@ -424,7 +269,7 @@ def router_restart(config: Path, out: Path, duration: float = 15.0, at: float = 
         for rid in robots:
             alive = [t for t, e in measure.alive_events(run, rid)
                      if e == "alive" and t >= t_start]
-            back[rid] = _r(_after(alive[0], t_up)) if alive else None
+            back[rid] = rounded(since(alive[0], t_up)) if alive else None
         result.check("every robot's session re-established itself",
                      all(v is not None for v in back.values()),
                      f"{json.dumps(back)} s after the router listened again")
@@ -432,21 +277,21 @@ def router_restart(config: Path, out: Path, duration: float = 15.0, at: float = 
         for f in followers:
             # The recorder was down too: what the follower did shows in how far it got.
             first = measure.tick_after(run, f, t_down)
-            per[f] = {**_braked_unseen(result, run, lab, f, t_down,
+            per[f] = {**braked_unseen(result, run, lab, f, t_down,
                                        "while the router was down"),
                       "first_tick_back": {k: first[k] for k in ("t", "status", "leader")}
                       | {"speed": first["applied"][0]},
-                      **_resumption(result, run, analysis.trace, f, t_up,
+                      **resumption(result, run, analysis.trace, f, t_up,
                                     "the router listening again")}
-        gap = {rid: [[_r(a), _r(b)] for a, b in measure.gaps(run, rid)] for rid in robots}
+        gap = {rid: [[rounded(a), rounded(b)] for a, b in measure.gaps(run, rid)] for rid in robots}
         result.check("the recorder recorded on after the restart",
                      all(run.states[r].t[-1] > duration - 1.0 for r in robots),
-                     json.dumps({r: _r(run.states[r].t[-1]) for r in robots}))
-        result.figures.update(secure=secure, router_down=_r(t_down),
-                              router_started=_r(t_start), router_listening=_r(t_up),
+                     json.dumps({r: rounded(run.states[r].t[-1]) for r in robots}))
+        result.figures.update(secure=secure, router_down=rounded(t_down),
+                              router_started=rounded(t_start), router_listening=rounded(t_up),
                               session_back_after_listening_s=back, followers=per,
                               recording_gaps=gap)
-        _settled_before(result, analysis.trace, followers, t_down)
+        settled_before(result, analysis.trace, followers, t_down)
 
     return _scenario("router-restart", out, body)
 
@@ -472,7 +317,7 @@ def mesh(config: Path, out: Path, duration: float = 20.0, cut_at: float = 10.0,
         nft = Filter(net)
         lab.start()
         _cut(lab, nft, cut_at, cut_for, "router", "router-b")
-        analysis, run = _finish(lab, result)
+        analysis, run = finish(lab, result)
         run_b = read_run(lab.out / "run-b.mcap")
         t_cut, t_heal = lab.at("cut"), lab.at("heal")
         followers = [r.id for r in lab.config.followers()]
@@ -480,13 +325,13 @@ def mesh(config: Path, out: Path, duration: float = 20.0, cut_at: float = 10.0,
         across = [f for f in followers if f in on_b
                   and any(lead not in on_b for lead in lab.config.leaders_of(f))]
         result.figures.update(secure=secure, on_b=list(on_b), across=across,
-                              cut=[_r(t_cut), _r(t_heal)],
+                              cut=[rounded(t_cut), rounded(t_heal)],
                               cut_packets=nft.counters()["cut_router_router_b"].packets)
-        _settled_before(result, analysis.trace, followers, t_cut)
+        settled_before(result, analysis.trace, followers, t_cut)
         for f in across:  # their statuses as B recorded them, their errors from A's record
-            result.figures[f] = _recovery(result, run_b, analysis.trace, f, t_cut, t_heal)
+            result.figures[f] = recovery(result, run_b, analysis.trace, f, t_cut, t_heal)
         on_a = [f for f in followers if f not in on_b]
-        _unaffected(result, analysis, on_a, t_cut, duration)
+        unaffected(result, analysis, on_a, t_cut, duration)
         # On B, the followers of B's own robots keep their data: they follow their leaders
         # as those brake, and as they catch up after the heal. What they did is in B's own
         # recording.
@@ -495,9 +340,9 @@ def mesh(config: Path, out: Path, duration: float = 20.0, cut_at: float = 10.0,
             if f in on_b and f not in across:
                 again = measure.settled(view_b.trace, f, t_heal)
                 fig = {"braking_on_b": measure.first_episode(run_b, f, 0.0),
-                       "max_during_cut_on_b": [_r(x, 4) for x in measure.max_error(
+                       "max_during_cut_on_b": [rounded(x, 4) for x in measure.max_error(
                            view_b.trace, f, t_cut, t_heal)],
-                       "reconverged_after_s": _r(_after(again, t_heal))}
+                       "reconverged_after_s": rounded(since(again, t_heal))}
                 result.figures[f] = fig
                 result.check(f"{f} (leaders on B) never braked, stayed within tolerance "
                              "through the cut", fig["braking_on_b"] is None
