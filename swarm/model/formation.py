@@ -58,7 +58,10 @@ def measure(rel: Relation, own: Pose, leaders: Sequence[Pose]) -> tuple[float, f
     """
     if rel.scheme == "l-phi":
         return l_phi(leaders[0], own)
-    return l_phi(leaders[0], own)[0], l_phi(leaders[1], own)[0]
+    # Distances only: the bearings l_phi would compute too are not needed (every tick, each
+    # l-l follower).
+    a, b = leaders
+    return (math.hypot(a[0] - own[0], a[1] - own[1]), math.hypot(b[0] - own[0], b[1] - own[1]))
 
 
 def difference(rel: Relation, a: Sequence[float], b: Sequence[float]) -> tuple[float, float]:
