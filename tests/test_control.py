@@ -20,7 +20,7 @@ from swarm.agent.follower import LeaderView, Limits, LLFollower, LPhiFollower
 from swarm.control.iol import IOL, invert_l_phi
 from swarm.control.linearized import Linearized
 from swarm.control.ll import LL, NEAR_SINGULAR, OK, LeaderLink
-from swarm.control.lqr import LQR, _hewer, clqr, dlqr, zoh
+from swarm.control.lqr import LQR, clqr, dlqr, hewer, zoh
 from swarm.control.saturation import saturate
 from swarm.model.angles import wrap
 from swarm.model.geometry import l_phi, l_phi_rates, place_follower, theta12
@@ -264,6 +264,14 @@ def test_zoh_small_coupling_entries_keep_relative_precision(w1, dt):
     assert bd[1, 0] == pytest.approx(-exact / ld, rel=1e-6, abs=0.0)
 
 
+def _hewer(ad, bd, q, r, k):
+    """Hewer's iteration on matrices: the refined gain, or None where it gives up."""
+    diag = [np.diag(np.asarray(m, dtype=float)) if np.ndim(m) == 2 else tuple(m) for m in (q, r)]
+    gain, ok = hewer(tuple(ad.ravel()), tuple(bd.ravel()), tuple(diag[0]), tuple(diag[1]),
+                     tuple(np.asarray(k, dtype=float).ravel()))
+    return np.array(gain, dtype=float).reshape(2, 2) if ok else None
+
+
 def _operating_point(th12, v1, w1, target, d, dt):
     rel = Relative(target.l, target.phi, th12, v1, w1)
     _, b = linearization(rel, target, d)
@@ -314,7 +322,7 @@ def test_continuous_lqr_closed_loop_is_hurwitz(th12, v1, w1, target, d):
     rel = Relative(target.l, target.phi, th12, v1, w1)
     a, b = linearization(rel, target, d)
     k = ctl.gain(rel, target)
-    np.testing.assert_allclose(k, clqr(a, b, ctl.q, ctl.r), rtol=1e-9)
+    np.testing.assert_allclose(k, clqr(a, b, np.diag(ctl.q), np.diag(ctl.r)), rtol=1e-9)
     assert np.all(np.linalg.eigvals(a - b @ k).real < 0)
 
 

@@ -17,19 +17,20 @@ the law through this inverse avoids any division by ``cos(gamma)``: it is singul
 
 from __future__ import annotations
 
-import math
-
 from swarm.model.angles import wrap
 from swarm.model.pair import Relative, Target
+from swarm.model.xp import SCALAR, Namespace
 
 
-def invert_l_phi(rel: Relative, ldot: float, phidot: float, d: float) -> tuple[float, float]:
+def invert_l_phi(rel: Relative, ldot, phidot, d: float,
+                 xp: Namespace = SCALAR) -> tuple[float, float]:
     """Follower inputs ``(v2, w2)`` (m/s, rad/s) that give the rates ``(l', phi')`` in Eq. 3."""
     l, phi, th12, v1, w1 = rel
-    r1 = ldot + v1 * math.cos(phi) + w1 * d * math.sin(phi)
-    r2 = phidot - (v1 * math.sin(phi) - w1 * d * math.cos(phi)) / l + w1
+    cp, sp = xp.cos(phi), xp.sin(phi)
+    r1 = ldot + v1 * cp + w1 * d * sp
+    r2 = phidot - (v1 * sp - w1 * d * cp) / l + w1
     g = th12 + phi
-    cg, sg = math.cos(g), math.sin(g)
+    cg, sg = xp.cos(g), xp.sin(g)
     return cg * r1 - l * sg * r2, (sg * r1 + l * cg * r2) / d
 
 
@@ -38,17 +39,20 @@ class IOL:
 
     Parameters
     ----------
-    k1, k2 : float
-        Convergence rates of the distance and bearing errors, 1/s. With exact measurements and
-        no input limits the errors decay as ``exp(-k1 t)`` and ``exp(-k2 t)``.
+    k1, k2 : float or numpy.ndarray
+        Convergence rates of the distance and bearing errors, 1/s (arrays over runs in the
+        batch simulator). With exact measurements and no input limits the errors decay as
+        ``exp(-k1 t)`` and ``exp(-k2 t)``.
     d : float
         Offset of the controlled point, m.
+    xp : namespace
+        :data:`~swarm.model.xp.SCALAR` for floats, :mod:`numpy` for arrays over runs.
     """
 
-    def __init__(self, k1: float, k2: float, d: float) -> None:
-        self.k1, self.k2, self.d = k1, k2, d
+    def __init__(self, k1, k2, d: float, xp: Namespace = SCALAR) -> None:
+        self.k1, self.k2, self.d, self.xp = k1, k2, d, xp
 
     def __call__(self, rel: Relative, target: Target) -> tuple[float, float]:
         e1 = rel.l - target.l
-        e2 = wrap(rel.phi - target.phi)
-        return invert_l_phi(rel, -self.k1 * e1, -self.k2 * e2, self.d)
+        e2 = wrap(rel.phi - target.phi, self.xp)
+        return invert_l_phi(rel, -self.k1 * e1, -self.k2 * e2, self.d, self.xp)

@@ -9,9 +9,8 @@ Hurwitz whenever ``cos(g0) != 0``.
 
 from __future__ import annotations
 
-import math
-
 from swarm.model.pair import Relative, Target, errors, feedforward
+from swarm.model.xp import SCALAR, Namespace
 
 
 class Linearized:
@@ -19,22 +18,24 @@ class Linearized:
 
     Parameters
     ----------
-    a : float
+    a : float or numpy.ndarray
         Design gain, 1/s: the closed loop's poles have real parts summing to ``-2 a cos^2(g0)``.
     d : float
         Offset of the controlled point, m.
+    xp : namespace
+        :data:`~swarm.model.xp.SCALAR` for floats, :mod:`numpy` for arrays over runs.
     """
 
-    def __init__(self, a: float, d: float) -> None:
-        self.a, self.d = a, d
+    def __init__(self, a, d: float, xp: Namespace = SCALAR) -> None:
+        self.a, self.d, self.xp = a, d, xp
 
     def gains(self, rel: Relative, target: Target) -> tuple[float, float]:
         """The scheduled gains ``(k1, k4)``: ``k1 = a cos(g0)`` (1/s), ``k4 = k1 l_d / d`` (1/s)."""
-        k1 = self.a * math.cos(rel.theta12 + target.phi)
+        k1 = self.a * self.xp.cos(rel.theta12 + target.phi)
         return k1, k1 * target.l / self.d
 
     def __call__(self, rel: Relative, target: Target) -> tuple[float, float]:
-        v_ss, w_ss = feedforward(rel, target, self.d)
-        e1, e2 = errors(rel, target)
+        v_ss, w_ss = feedforward(rel, target, self.d, self.xp)
+        e1, e2 = errors(rel, target, self.xp)
         k1, k4 = self.gains(rel, target)
         return v_ss - k1 * e1, w_ss - k4 * e2

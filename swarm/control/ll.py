@@ -17,8 +17,9 @@ finite at ``det M = 0`` and bounded by ``|r| / (2 lambda)``; the status then say
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
+
+from swarm.model.xp import SCALAR, Namespace
 
 OK = "ok"
 NEAR_SINGULAR = "near-singular"
@@ -47,29 +48,40 @@ class LL:
         ``|sin(g23 - g13)|`` below which damping starts (dimensionless).
     lam : float
         Largest damping ``lambda_max``, reached at exact collinearity (m/s scale of ``r``).
+    xp : namespace
+        :data:`~swarm.model.xp.SCALAR` for floats, :mod:`numpy` for arrays over runs.
     """
 
     def __init__(
-        self, k1: float, k2: float, d: float, sigma: float = 0.2, lam: float = 0.2
+        self, k1, k2, d: float, sigma: float = 0.2, lam: float = 0.2, xp: Namespace = SCALAR,
     ) -> None:
         self.k1, self.k2, self.d = k1, k2, d
-        self.sigma, self.lam = sigma, lam
+        self.sigma, self.lam, self.xp = sigma, lam, xp
 
-    def __call__(
-        self, a: LeaderLink, b: LeaderLink, la_d: float, lb_d: float
-    ) -> tuple[float, float, str]:
-        """Inputs ``(v3, w3)`` in m/s and rad/s, and a status (``"ok"`` or ``"near-singular"``)."""
-        d = self.d
-        ra = -self.k1 * (a.l - la_d) + a.v * math.cos(a.phi) + a.w * d * math.sin(a.phi)
-        rb = -self.k2 * (b.l - lb_d) + b.v * math.cos(b.phi) + b.w * d * math.sin(b.phi)
-        m11, m12 = math.cos(a.gamma), math.sin(a.gamma)
-        m21, m22 = math.cos(b.gamma), math.sin(b.gamma)
+    def __call__(self, a: LeaderLink, b: LeaderLink, la_d, lb_d) -> tuple[float, float, str]:
+        """Inputs ``(v3, w3)`` in m/s and rad/s, and a status (``"ok"`` or ``"near-singular"``).
+
+        With arrays over runs the status is the boolean array *near-singular* instead.
+        """
+        v, w, near = self.solve(a, b, la_d, lb_d)
+        if self.xp is SCALAR:
+            return v, w, NEAR_SINGULAR if near else OK
+        return v, w, near
+
+    def solve(self, a: LeaderLink, b: LeaderLink, la_d, lb_d):
+        """``(v3, w3, near_singular)``: the law, and whether the damped inverse was used."""
+        xp, d = self.xp, self.d
+        ra = -self.k1 * (a.l - la_d) + a.v * xp.cos(a.phi) + a.w * d * xp.sin(a.phi)
+        rb = -self.k2 * (b.l - lb_d) + b.v * xp.cos(b.phi) + b.w * d * xp.sin(b.phi)
+        m11, m12 = xp.cos(a.gamma), xp.sin(a.gamma)
+        m21, m22 = xp.cos(b.gamma), xp.sin(b.gamma)
         det = m11 * m22 - m12 * m21
-        if abs(det) >= self.sigma:
-            s1 = (m22 * ra - m12 * rb) / det
-            s2 = (-m21 * ra + m11 * rb) / det
-            return s1, s2 / d, OK
-        lam2 = self.lam**2 * (1.0 - (det / self.sigma) ** 2)
+        near = xp.abs(det) < self.sigma
+        exact = xp.where(near, 1.0, det)  # the exact inverse's divisor, safe where unused
+        s1_exact = (m22 * ra - m12 * rb) / exact
+        s2_exact = (-m21 * ra + m11 * rb) / exact
+        # Zero where the exact inverse applies, so the unused damped solve stays regular there.
+        lam2 = xp.where(near, self.lam**2 * (1.0 - (det / self.sigma) ** 2), 0.0)
         # (M M^T + lam2 I) is symmetric positive definite; solve it in closed form.
         p11 = 1.0 + lam2
         p22 = 1.0 + lam2
@@ -77,6 +89,6 @@ class LL:
         pdet = p11 * p22 - p12 * p12
         y1 = (p22 * ra - p12 * rb) / pdet
         y2 = (-p12 * ra + p11 * rb) / pdet
-        s1 = m11 * y1 + m21 * y2
-        s2 = m12 * y1 + m22 * y2
-        return s1, s2 / d, NEAR_SINGULAR
+        s1 = xp.where(near, m11 * y1 + m21 * y2, s1_exact)
+        s2 = xp.where(near, m12 * y1 + m22 * y2, s2_exact)
+        return s1, s2 / d, near

@@ -25,68 +25,95 @@ gives the same gain to solver precision.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from swarm.model.pair import Relative, Target, errors, feedforward, linearization
+from swarm.model.pair import Relative, Target, errors, feedforward, linear_terms
+from swarm.model.xp import SCALAR, Namespace
 
 
-def zoh(w1: float, ld: float, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact ZOH sampling ``(Ad, Bd)`` of ``e' = A e + B u`` with ``A = [[0, ld w1], [-w1/ld, 0]]``.
+def zoh_terms(w1, ld, b: tuple, dt: float, xp: Namespace = SCALAR) -> tuple[tuple, tuple]:
+    """Exact ZOH sampling of ``e' = A e + B u`` with ``A = [[0, ld w1], [-w1/ld, 0]]``, as
+    entries: ``((ad11, ad12, ad21, ad22), (bd11, bd12, bd21, bd22))`` from ``b = (b11, b12,
+    b21, b22)``.
 
     ``A = S (w1 J) S^{-1}`` with ``S = diag(ld, 1)`` and ``J = [[0, 1], [-1, 0]]``, so
     ``expm(A t)`` is a scaled rotation and its integral over the period is closed form.
     """
     th = w1 * dt
-    c, s = math.cos(th), math.sin(th)
-    if abs(th) > 1e-9:
-        # 2 sin^2(th/2) is 1 - cos(th) without the cancellation at small th.
-        i_c, i_s = s / w1, 2.0 * math.sin(0.5 * th) ** 2 / w1
-    else:
-        i_c, i_s = dt, 0.5 * w1 * dt * dt
-    ad = np.array([[c, ld * s], [-s / ld, c]])
-    integral = np.array([[i_c, ld * i_s], [-i_s / ld, i_c]])
-    return ad, integral @ b
+    c, s = xp.cos(th), xp.sin(th)
+    turning = xp.abs(th) > 1e-9
+    w_safe = xp.where(turning, w1, 1.0)
+    # 2 sin^2(th/2) is 1 - cos(th) without the cancellation at small th.
+    i_c = xp.where(turning, s / w_safe, dt)
+    i_s = xp.where(turning, 2.0 * xp.sin(0.5 * th) ** 2 / w_safe, 0.5 * w1 * dt * dt)
+    b11, b12, b21, b22 = b
+    n11, n12, n21, n22 = i_c, ld * i_s, -i_s / ld, i_c
+    bd = (n11 * b11 + n12 * b21, n11 * b12 + n12 * b22,
+          n21 * b11 + n22 * b21, n21 * b12 + n22 * b22)
+    return (c, ld * s, -s / ld, c), bd
 
 
-def _stable(a11: float, a12: float, a21: float, a22: float) -> bool:
+def zoh(w1: float, ld: float, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`zoh_terms` as matrices: ``(Ad, Bd)`` from the 2x2 ``B``."""
+    ad, bd = zoh_terms(w1, ld, tuple(np.asarray(b, dtype=float).ravel().tolist()), dt)
+    return np.array(ad).reshape(2, 2), np.array(bd).reshape(2, 2)
+
+
+def _stable(a11, a12, a21, a22, xp: Namespace = SCALAR):
     """Jury test: both eigenvalues of the 2x2 matrix strictly inside the unit circle."""
     tr, det = a11 + a22, a11 * a22 - a12 * a21
-    return abs(det) < 1.0 and abs(tr) < 1.0 + det
+    return xp.logical_and(xp.abs(det) < 1.0, xp.abs(tr) < 1.0 + det)
 
 
-def _hewer(
-    ad: np.ndarray, bd: np.ndarray, q: np.ndarray, r: np.ndarray, k: np.ndarray, iters: int = 8
-) -> np.ndarray | None:
-    """Refine a stabilising gain ``k`` to the DARE optimum; ``None`` if it does not settle.
+def _solve3(m: tuple, w: tuple) -> tuple:
+    """Cramer's rule for the 3x3 system ``m x = w`` (``m`` row-major, nine entries)."""
+    a, b, c, d, e, f, g, h, i = m
+    co1, co2, co3 = e * i - f * h, f * g - d * i, d * h - e * g
+    det = a * co1 + b * co2 + c * co3
+    w1, w2, w3 = w
+    x1 = (w1 * co1 + b * (f * w3 - w2 * i) + c * (w2 * h - e * w3)) / det
+    x2 = (a * (w2 * i - f * w3) + w1 * co2 + c * (d * w3 - w2 * g)) / det
+    x3 = (a * (e * w3 - w2 * h) + b * (w2 * g - d * w3) + w1 * co3) / det
+    return x1, x2, x3
 
-    Written out for 2x2 in plain floats: numpy's per-call overhead would dominate.
+
+def hewer(ad: tuple, bd: tuple, q: tuple, r: tuple, k: tuple, iters: int = 8,
+          xp: Namespace = SCALAR) -> tuple[tuple, object]:
+    """Refine a stabilising gain ``k`` to the DARE optimum by Hewer's iteration.
+
+    All matrices as row-major entries (``ad``, ``bd``, ``k``: four; ``q``, ``r``: the two
+    diagonal weights). Returns ``(k, ok)``: the refined gain and whether the iteration settled
+    (``False`` if a gain on the way was not stabilising or ``iters`` did not suffice; then ``k``
+    is not to be used). With arrays over runs, each run stops at its own convergence, so a run
+    gives the same gain in any batch.
     """
-    a11, a12, a21, a22 = ad.ravel().tolist()
-    b11, b12, b21, b22 = bd.ravel().tolist()
-    q1, q2, r1, r2 = q[0, 0], q[1, 1], r[0, 0], r[1, 1]
-    k11, k12, k21, k22 = k.ravel().tolist()
+    a11, a12, a21, a22 = ad
+    b11, b12, b21, b22 = bd
+    q1, q2 = q
+    r1, r2 = r
+    k11, k12, k21, k22 = k
+    active, ok = True, False
+    if xp is not SCALAR:
+        active = np.ones(np.broadcast(a11, k11).shape, dtype=bool)
+        ok = np.zeros_like(active)
     for _ in range(iters):
         # Closed loop Acl = Ad - Bd K.
         c11 = a11 - (b11 * k11 + b12 * k21)
         c12 = a12 - (b11 * k12 + b12 * k22)
         c21 = a21 - (b21 * k11 + b22 * k21)
         c22 = a22 - (b21 * k12 + b22 * k22)
-        if not _stable(c11, c12, c21, c22):
-            return None
+        active = xp.logical_and(active, _stable(c11, c12, c21, c22, xp))
+        if not xp.any(active):
+            break
         # W = Q + K^T R K; solve P = Acl^T P Acl + W for symmetric P = [[p, s], [s, u]].
         w11 = q1 + r1 * k11 * k11 + r2 * k21 * k21
         w12 = r1 * k11 * k12 + r2 * k21 * k22
         w22 = q2 + r1 * k12 * k12 + r2 * k22 * k22
-        m = np.array(
-            [
-                [1.0 - c11 * c11, -2.0 * c11 * c21, -c21 * c21],
-                [-c11 * c12, 1.0 - (c11 * c22 + c12 * c21), -c21 * c22],
-                [-c12 * c12, -2.0 * c12 * c22, 1.0 - c22 * c22],
-            ]
-        )
-        p, s, u = np.linalg.solve(m, np.array([w11, w12, w22])).tolist()
+        p, s, u = _solve3(
+            (1.0 - c11 * c11, -2.0 * c11 * c21, -c21 * c21,
+             -c11 * c12, 1.0 - (c11 * c22 + c12 * c21), -c21 * c22,
+             -c12 * c12, -2.0 * c12 * c22, 1.0 - c22 * c22),
+            (w11, w12, w22))
         # K = (R + Bd^T P Bd)^{-1} Bd^T P Ad.
         pb11, pb12 = p * b11 + s * b21, p * b12 + s * b22  # P Bd
         pb21, pb22 = s * b11 + u * b21, s * b12 + u * b22
@@ -100,11 +127,18 @@ def _hewer(
         det = g11 * g22 - g12 * g12
         n11, n12 = (g22 * h11 - g12 * h21) / det, (g22 * h12 - g12 * h22) / det
         n21, n22 = (g11 * h21 - g12 * h11) / det, (g11 * h22 - g12 * h12) / det
-        change = max(abs(n11 - k11), abs(n12 - k12), abs(n21 - k21), abs(n22 - k22))
-        k11, k12, k21, k22 = n11, n12, n21, n22
-        if change <= 1e-9 * (1.0 + max(abs(n11), abs(n12), abs(n21), abs(n22))):
-            return np.array([[k11, k12], [k21, k22]])
-    return None
+        change = xp.maximum(xp.maximum(xp.abs(n11 - k11), xp.abs(n12 - k12)),
+                            xp.maximum(xp.abs(n21 - k21), xp.abs(n22 - k22)))
+        size = xp.maximum(xp.maximum(xp.abs(n11), xp.abs(n12)),
+                          xp.maximum(xp.abs(n21), xp.abs(n22)))
+        k11, k12 = xp.where(active, n11, k11), xp.where(active, n12, k12)
+        k21, k22 = xp.where(active, n21, k21), xp.where(active, n22, k22)
+        settled = xp.logical_and(active, change <= 1e-9 * (1.0 + size))
+        ok = xp.logical_or(ok, settled)
+        active = xp.logical_and(active, xp.logical_not(settled))
+        if not xp.any(active):
+            break
+    return (k11, k12, k21, k22), ok
 
 
 def dlqr(ad: np.ndarray, bd: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -123,45 +157,97 @@ def clqr(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarr
     return np.linalg.solve(r, b.T @ p)
 
 
+def _matrix(entries: tuple, i=None, shape=None) -> np.ndarray:
+    """A 2x2 matrix of four entries: floats, or run ``i`` of entries over runs of ``shape``."""
+    if i is None:
+        return np.array(entries, dtype=float).reshape(2, 2)
+    return np.array([np.broadcast_to(e, shape)[i] for e in entries], dtype=float).reshape(2, 2)
+
+
 class LQR:
     """Scheduled LQR ``l-phi`` controller.
 
     Parameters
     ----------
     q : (float, float)
-        State weights on ``l - l_d`` (1/m^2) and ``phi - phi_d`` (1/rad^2).
+        State weights on ``l - l_d`` (1/m^2) and ``phi - phi_d`` (1/rad^2); each may be an
+        array over runs.
     r : (float, float)
-        Input weights on ``v - v_ss`` (s^2/m^2) and ``w - w_ss`` (s^2/rad^2).
+        Input weights on ``v - v_ss`` (s^2/m^2) and ``w - w_ss`` (s^2/rad^2); likewise.
     d : float
         Offset of the controlled point, m.
     dt : float or None
         Control period, s, for the discrete design; ``None`` for the continuous one.
+    xp : namespace
+        :data:`~swarm.model.xp.SCALAR` for floats, :mod:`numpy` for arrays over runs (then
+        the scipy fallbacks run run by run).
     """
 
-    def __init__(
-        self, q: tuple[float, float], r: tuple[float, float], d: float, dt: float | None
-    ) -> None:
-        self.q, self.r = np.diag(q).astype(float), np.diag(r).astype(float)
-        self.d, self.dt = d, dt
-        self._k: np.ndarray | None = None
+    def __init__(self, q, r, d: float, dt: float | None, xp: Namespace = SCALAR) -> None:
+        self.q, self.r = tuple(q), tuple(r)
+        self.d, self.dt, self.xp = d, dt, xp
+        self._k: tuple | None = None
 
-    def gain(self, rel: Relative, target: Target) -> np.ndarray:
-        """The 2x2 feedback gain ``K`` at the current operating point."""
-        a, b = linearization(rel, target, self.d)
+    def _weights(self, i=None) -> tuple[np.ndarray, np.ndarray]:
+        def pick(x):
+            return float(x if i is None else np.broadcast_to(x, self._shape)[i])
+
+        return (np.diag([pick(self.q[0]), pick(self.q[1])]),
+                np.diag([pick(self.r[0]), pick(self.r[1])]))
+
+    def gain_terms(self, rel: Relative, target: Target) -> tuple:
+        """The feedback gain ``K`` at the current operating point, as entries
+        ``(k11, k12, k21, k22)``."""
+        xp = self.xp
+        a12, a21, b11, b12, b21, b22 = linear_terms(rel, target, self.d, xp)
+        b = (b11, b12, b21, b22)
+        if self.xp is not SCALAR:
+            self._shape = np.broadcast(rel.l, rel.w1).shape
         if self.dt is None:
-            return clqr(a, b, self.q, self.r)
-        ad, bd = zoh(rel.w1, target.l, b, self.dt)
-        k = _hewer(ad, bd, self.q, self.r, self._k) if self._k is not None else None
-        if k is None:
-            k = dlqr(ad, bd, self.q, self.r)
+            shape = getattr(self, "_shape", None)
+            return self._per_run(lambda i: clqr(_matrix((0.0, a12, a21, 0.0), i, shape),
+                                                _matrix(b, i, shape), *self._weights(i)))
+        ad, bd = zoh_terms(rel.w1, target.l, b, self.dt, xp)
+        if self._k is None:
+            ok = False if xp is SCALAR else np.zeros(self._shape, dtype=bool)
+            k = ad  # any entries of the right shape: none is kept
+        else:
+            k, ok = hewer(ad, bd, self.q, self.r, self._k, xp=xp)
+        if xp is SCALAR:
+            if not ok:
+                k = tuple(dlqr(_matrix(ad), _matrix(bd), *self._weights()).ravel().tolist())
+        elif not ok.all():
+            k = tuple(np.array(e, dtype=float) * np.ones(self._shape) for e in k)
+            for i in np.flatnonzero(~ok):
+                if not all(np.isfinite(np.broadcast_to(e, self._shape)[i]) for e in (*ad, *bd)):
+                    continue  # a diverged run: nothing to design for
+                ki = dlqr(_matrix(ad, i, self._shape), _matrix(bd, i, self._shape),
+                          *self._weights(i)).ravel()
+                for e, value in zip(k, ki, strict=True):
+                    e[i] = value
         self._k = k
         return k
 
+    def _per_run(self, solve) -> tuple:
+        if self.xp is SCALAR:
+            return tuple(solve(None).ravel().tolist())
+        out = tuple(np.full(self._shape, np.nan) for _ in range(4))
+        for i in range(int(np.prod(self._shape))):
+            try:
+                ki = solve(i).ravel()
+            except (ValueError, np.linalg.LinAlgError):
+                continue  # a diverged run's non-finite operating point
+            for e, value in zip(out, ki, strict=True):
+                e[i] = value
+        return out
+
+    def gain(self, rel: Relative, target: Target) -> np.ndarray:
+        """The 2x2 feedback gain ``K`` at the current operating point (floats)."""
+        return _matrix(self.gain_terms(rel, target))
+
     def __call__(self, rel: Relative, target: Target) -> tuple[float, float]:
-        v_ss, w_ss = feedforward(rel, target, self.d)
-        e1, e2 = errors(rel, target)
-        k = self.gain(rel, target)
-        return (
-            v_ss - (k[0, 0] * e1 + k[0, 1] * e2),
-            w_ss - (k[1, 0] * e1 + k[1, 1] * e2),
-        )
+        v_ss, w_ss = feedforward(rel, target, self.d, self.xp)
+        e1, e2 = errors(rel, target, self.xp)
+        k11, k12, k21, k22 = self.gain_terms(rel, target)
+        return v_ss - (k11 * e1 + k12 * e2), w_ss - (k21 * e1 + k22 * e2)
+

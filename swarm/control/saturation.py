@@ -2,23 +2,24 @@
 
 from __future__ import annotations
 
-import math
+from swarm.model.xp import SCALAR, Namespace
 
 
-def saturate(
-    v: float, w: float, v_max: float, w_max: float, mode: str = "curvature"
-) -> tuple[float, float, bool]:
+def saturate(v, w, v_max, w_max, mode: str = "curvature",
+             xp: Namespace = SCALAR) -> tuple[float, float, bool]:
     """Bound ``|v| <= v_max`` (m/s) and ``|w| <= w_max`` (rad/s).
 
     Parameters
     ----------
-    v, w : float
+    v, w : float or numpy.ndarray
         Commanded linear and angular velocity.
-    v_max, w_max : float
+    v_max, w_max : float or numpy.ndarray
         Limits (``inf`` for none).
     mode : {"curvature", "clip"}
         ``"curvature"`` scales both inputs by one factor so the commanded curvature ``w / v`` (and
         so the path the axle takes) is kept; ``"clip"`` clips each input on its own.
+    xp : namespace
+        :data:`~swarm.model.xp.SCALAR` for floats, :mod:`numpy` for arrays over runs.
 
     Returns
     -------
@@ -26,17 +27,18 @@ def saturate(
         Bounded inputs and whether any limit was active. Non-finite commands give ``(0, 0, True)``:
         a robot must never be handed NaN.
     """
-    if not (math.isfinite(v) and math.isfinite(w)):
-        return 0.0, 0.0, True
+    finite = xp.logical_and(xp.isfinite(v), xp.isfinite(w))
     if mode == "clip":
-        vs = max(-v_max, min(v_max, v))
-        ws = max(-w_max, min(w_max, w))
-        return vs, ws, (vs != v or ws != w)
-    scale = 1.0
-    if abs(v) > v_max:
-        scale = v_max / abs(v)
-    if abs(w) > w_max:
-        scale = min(scale, w_max / abs(w))
-    if scale < 1.0:
-        return v * scale, w * scale, True
-    return v, w, False
+        vs = xp.maximum(-v_max, xp.minimum(v_max, v))
+        ws = xp.maximum(-w_max, xp.minimum(w_max, w))
+        sat = xp.logical_or(vs != v, ws != w)
+    else:
+        av, aw = xp.abs(v), xp.abs(w)
+        over_v, over_w = av > v_max, aw > w_max
+        # Each ratio is taken only where its limit is exceeded (so its divisor is not zero).
+        scale = xp.where(over_v, v_max / xp.where(over_v, av, 1.0), 1.0)
+        scale = xp.where(over_w, xp.minimum(scale, w_max / xp.where(over_w, aw, 1.0)), scale)
+        sat = scale < 1.0
+        vs, ws = xp.where(sat, v * scale, v), xp.where(sat, w * scale, w)
+    return (xp.where(finite, vs, 0.0), xp.where(finite, ws, 0.0),
+            xp.logical_or(sat, xp.logical_not(finite)))

@@ -2,56 +2,32 @@
 
 State ``x = [l, phi]`` (m, rad); measurement ``z = l + n``, ``n ~ N(0, R)``, ``H = [1, 0]``.
 
-Prediction over one control period ``dt`` with the inputs held (leader ``(v1, w1)``, follower
-``(v2, w2)``, and ``theta12`` at the start of the period) is exact: the pair is placed in the
-leader's frame, both robots are stepped with the closed-form kinematics of
-:func:`swarm.model.unicycle.step`, and ``(l, phi)`` is read back. The covariance uses the
-Jacobian of Eq. 3, ``F = I + dt J`` with
-
-    J = [[0, N], [-N / l^2, -l' / l]],   N = v1 sin(phi) - w1 d cos(phi) - v2 sin(g) + w2 d cos(g),
-
-and ``Q = diag(q_l, q_phi) dt``. Each correction leaves its innovation ``y = z - l_pred``
-and normalized innovation squared ``NIS = y^2 / S``, ``S = P_ll + R``, in
-:attr:`EKF.innovation`: a consistent filter's NIS is chi-square with one degree of freedom.
-Built on filterpy's ``ExtendedKalmanFilter``; ``predict()``
-then ``update()`` (its ``predict_update`` has a known Jacobian bug). The first estimate is
+Prediction is exact and the covariance is carried through the Jacobian of Eq. 3
+(:mod:`swarm.estimation.pairmotion`), with ``Q = diag(q_l, q_phi) dt``. Each correction
+leaves its innovation ``y = z - l_pred`` and normalized innovation squared ``NIS = y^2 / S``,
+``S = P_ll + R``, in :attr:`EKF.innovation`: a consistent filter's NIS is chi-square with one
+degree of freedom. Built on filterpy's ``ExtendedKalmanFilter``; ``predict()`` then
+``update()`` (its ``predict_update`` has a known Jacobian bug). The first estimate is
 ``(l_meas(0), phi_d)`` with covariance ``diag(p0)``; the range estimate is kept at or above
 ``MIN_RANGE`` (a noisy first range can be negative, and a negative ``l`` would reflect the
 state to ``(|l|, phi - pi)`` at the first propagation).
+
+This is the ``kind = "ekf"`` estimator of robot processes; the batch simulator runs the same
+equations over arrays of runs (:class:`swarm.estimation.ekf_batch.BatchEKF`), held equal to
+this one step by step by the tests.
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
+from swarm.estimation.pairmotion import MIN_RANGE, propagate, transition
 from swarm.model.angles import wrap
-from swarm.model.geometry import l_phi, l_phi_rates, relative_step_inputs
-from swarm.model.unicycle import step
+
+__all__ = ["EKF", "MIN_RANGE", "propagate"]
 
 _H = np.array([[1.0, 0.0]])
-MIN_RANGE = 0.05  # m: the estimate never goes below this, however noisy the range
-
-
-def propagate(
-    l: float,
-    phi: float,
-    th12: float,
-    v1: float,
-    w1: float,
-    v2: float,
-    w2: float,
-    dt: float,
-    d: float,
-) -> tuple[float, float, float]:
-    """Exact ``(l, phi, theta12)`` after ``dt`` s with both robots' inputs held."""
-    leader, follower = relative_step_inputs(l, phi, th12)
-    leader = step(leader, v1, w1, dt, d)
-    follower = step(follower, v2, w2, dt, d)
-    l1, phi1 = l_phi(leader, follower)
-    return l1, phi1, wrap(leader[2] - follower[2])
 
 
 class _PairEKF(ExtendedKalmanFilter):
@@ -108,17 +84,9 @@ class EKF:
         else:
             assert self._held is not None
             th12, hv1, hw1 = self._held
-            l, phi = kf.x[0, 0], kf.x[1, 0]
-            ldot, _ = l_phi_rates(l, phi, th12, hv1, hw1, *self._u, self.d)
-            g = th12 + phi
-            n = (
-                hv1 * math.sin(phi)
-                - hw1 * self.d * math.cos(phi)
-                - self._u[0] * math.sin(g)
-                + self._u[1] * self.d * math.cos(g)
-            )
-            jac = np.array([[0.0, n], [-n / (l * l), -ldot / l]])
-            kf.F = np.eye(2) + self.dt * jac
+            l, phi = float(kf.x[0, 0]), float(kf.x[1, 0])
+            kf.F = np.array(transition(l, phi, th12, hv1, hw1, *self._u, self.dt, self.d)
+                            ).reshape(2, 2)
             kf.predict(u=np.array([th12, hv1, hw1, *self._u, self.dt, self.d]))
             kf.update(np.array([[z]]), lambda x: _H, lambda x: x[:1])
             y, var = float(kf.y[0, 0]), float(kf.S[0, 0])

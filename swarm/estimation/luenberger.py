@@ -20,7 +20,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarm.model.pair import Relative, Target, feedforward, linearization
+from swarm.model.pair import Relative, Target, feedforward, linear_terms
+from swarm.model.xp import SCALAR, Namespace
+
+SERIES_LIMIT = 0.5  # largest row sum of |[F, G] dt| for which the power series is used
+SERIES_TERMS = 30
 
 
 class Luenberger:
@@ -28,7 +32,7 @@ class Luenberger:
 
     Parameters
     ----------
-    h1 : float
+    h1 : float or numpy.ndarray
         Output-injection gain on the range error, 1/s.
     target : Target
         Desired formation ``(l_d, phi_d)``: the linearization point.
@@ -36,65 +40,146 @@ class Luenberger:
         Offset of the controlled point, m.
     dt : float
         Control period, s.
+    xp : namespace
+        :data:`~swarm.model.xp.SCALAR` for floats, :mod:`numpy` for arrays over runs.
+
+    Notes
+    -----
+    With arrays over runs, :meth:`update` and :meth:`applied` take an ``active`` mask: the
+    runs whose follower runs its brain at this tick; the others keep their state untouched.
     """
 
-    def __init__(self, h1: float, target: Target, d: float, dt: float) -> None:
-        self.h1, self.target, self.d, self.dt = h1, target, d, dt
-        self.e_hat: np.ndarray | None = None
-        self._held: tuple[float, float, float, float] | None = None  # y, theta12, v1, w1
-        self._u0 = np.zeros(2)
+    def __init__(self, h1, target: Target, d: float, dt: float, xp: Namespace = SCALAR) -> None:
+        self.h1, self.target, self.d, self.dt, self.xp = h1, target, d, dt, xp
+        self.e_hat = None  # (e1, e2): m, rad; indexable
+        self._held = None  # y, theta12, v1, w1 of the last update
+        self._started = False  # per run with arrays
+        self._u0 = (0.0, 0.0)
         self.innovation: tuple[float, float | None] | None = None  # (y - C e_hat m, no NIS)
 
-    def update(self, z: float, theta12: float, v1: float, w1: float) -> tuple[float, float]:
+    def update(self, z, theta12, v1, w1, active=True) -> tuple[float, float]:
         """Advance the estimate to this tick and store ``z`` for the next period."""
-        y = z - self.target.l
-        if self.e_hat is None:
-            self.e_hat = np.array([y, 0.0])
-        elif self._held is not None:
-            self.e_hat = self._propagate(self.e_hat, *self._held)
-            self.innovation = (y - float(self.e_hat[0]), None)
-        self._held = (y, theta12, v1, w1)
-        return self.target.l + float(self.e_hat[0]), self.target.phi + float(self.e_hat[1])
+        xp, target = self.xp, self.target
+        y = z - target.l
+        if self.e_hat is None:  # the very first update of any run
+            e1, e2 = y, 0.0 * y
+        else:
+            p1, p2 = self._propagate(self.e_hat, *self._held)
+            e1 = xp.where(self._started, p1, y)
+            e2 = xp.where(self._started, p2, 0.0)
+            old1, old2 = self.e_hat[0], self.e_hat[1]
+            self.innovation = (y - p1, None)
+            e1, e2 = xp.where(active, e1, old1), xp.where(active, e2, old2)
+        self.e_hat = (e1, e2)
+        if self._held is None:
+            self._held = (y, theta12, v1, w1)
+        else:
+            self._held = tuple(xp.where(active, new, old)
+                               for new, old in zip((y, theta12, v1, w1), self._held, strict=True))
+        self._started = xp.logical_or(self._started, active)
+        return target.l + e1, target.phi + e2
 
-    def applied(self, v2: float, w2: float) -> None:
+    def applied(self, v2, w2, active=True) -> None:
         """Record the applied inputs; the observer uses their feedback part ``u - u_ss``."""
         if self._held is None:  # nothing estimated yet: nothing to propagate
             return
+        xp = self.xp
         _, th12, v1, w1 = self._held
-        v_ss, w_ss = feedforward(Relative(0.0, 0.0, th12, v1, w1), self.target, self.d)
-        self._u0 = np.array([v2 - v_ss, w2 - w_ss])
+        v_ss, w_ss = feedforward(Relative(0.0, 0.0, th12, v1, w1), self.target, self.d, xp)
+        self._u0 = (xp.where(active, v2 - v_ss, self._u0[0]),
+                    xp.where(active, w2 - w_ss, self._u0[1]))
 
-    def _propagate(self, e: np.ndarray, y: float, th12: float, v1: float, w1: float) -> np.ndarray:
-        a, b = linearization(Relative(0.0, 0.0, th12, v1, w1), self.target, self.d)
-        h = np.array([self.h1, w1 / self.target.l])
-        f = a.copy()
-        f[:, 0] -= h  # A - H C with C = [1, 0]
-        g = np.column_stack([b, h])  # inputs [u0; y]
-        phi, gamma = zoh_pair(f, g, self.dt)
-        return phi @ e + gamma @ np.array([self._u0[0], self._u0[1], y])
+    def _propagate(self, e, y, th12, v1, w1) -> tuple:
+        xp = self.xp
+        a12, a21, b11, b12, b21, b22 = linear_terms(
+            Relative(0.0, 0.0, th12, v1, w1), self.target, self.d, xp)
+        h1, h2 = self.h1 + 0.0 * w1, w1 / self.target.l
+        f = (-h1, a12, a21 - h2, 0.0 * w1)  # A - H C with C = [1, 0]
+        g = ((b11, b12, h1), (b21, b22, h2))  # inputs [u0; y]
+        phi, gamma = zoh_pair(f, g, self.dt, xp)
+        u = (self._u0[0], self._u0[1], y)
+        e1, e2 = e[0], e[1]
+        return (phi[0] * e1 + phi[1] * e2 + sum(gamma[0][j] * u[j] for j in range(3)),
+                phi[2] * e1 + phi[3] * e2 + sum(gamma[1][j] * u[j] for j in range(3)))
 
 
-def zoh_pair(f: np.ndarray, g: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+def zoh_pair(f: tuple, g: tuple, dt: float, xp: Namespace = SCALAR) -> tuple[tuple, tuple]:
     """``(expm(F dt), integral_0^dt expm(F s) ds G)``: exact ZOH sampling of ``x' = F x + G u``.
 
-    Summed as the power series of the augmented matrix ``[[F, G], [0, 0]] dt``, which converges
-    fast here (``|F dt| <= h1 dt``, a tenth or less at the rates used) and costs far less than
-    scipy's general ``expm``; larger ``|F dt|`` falls back to ``expm``.
+    ``F`` is 2x2 (four entries, row-major), ``G`` 2x3 (two rows of three); the results come
+    back the same way. Summed as the power series of the augmented matrix
+    ``[[F, G], [0, 0]] dt``, whose ``k``-th term is ``[[T_k, U_k], [0, 0]]`` with
+    ``T_k = T_{k-1} F dt / k`` and ``U_k = T_{k-1} G dt / k``. It converges fast here
+    (``|F dt| <= h1 dt``, a tenth or less at the rates used) and costs far less than scipy's
+    general ``expm``; larger ``|[F, G] dt|`` falls back to ``expm`` (run by run over arrays).
+    Each run stops adding terms at its own convergence, so a run gives the same result in any
+    batch.
     """
-    n, m = g.shape
-    block = np.zeros((n + m, n + m))
-    block[:n, :n] = f * dt
-    block[:n, n:] = g * dt
-    if np.abs(block).sum(axis=1).max() > 0.5:
-        from scipy.linalg import expm  # rarely: the series is cheaper and enough
+    f11, f12, f21, f22 = (x * dt for x in f)
+    g1, g2 = tuple(x * dt for x in g[0]), tuple(x * dt for x in g[1])
+    rows = xp.maximum(xp.abs(f11) + xp.abs(f12) + sum(xp.abs(x) for x in g1),
+                      xp.abs(f21) + xp.abs(f22) + sum(xp.abs(x) for x in g2))
+    t11, t12, t21, t22 = 1.0, 0.0, 0.0, 1.0
+    p11, p12, p21, p22 = 1.0, 0.0, 0.0, 1.0
+    q1, q2 = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+    active = rows <= SERIES_LIMIT
+    for k in range(1, SERIES_TERMS):
+        if not xp.any(active):
+            break
+        u1 = [(t11 * g1[j] + t12 * g2[j]) / k for j in range(3)]
+        u2 = [(t21 * g1[j] + t22 * g2[j]) / k for j in range(3)]
+        t11, t12, t21, t22 = ((t11 * f11 + t12 * f21) / k, (t11 * f12 + t12 * f22) / k,
+                              (t21 * f11 + t22 * f21) / k, (t21 * f12 + t22 * f22) / k)
+        p11, p12 = xp.where(active, p11 + t11, p11), xp.where(active, p12 + t12, p12)
+        p21, p22 = xp.where(active, p21 + t21, p21), xp.where(active, p22 + t22, p22)
+        for j in range(3):
+            q1[j] = xp.where(active, q1[j] + u1[j], q1[j])
+            q2[j] = xp.where(active, q2[j] + u2[j], q2[j])
+        size = xp.maximum(xp.maximum(xp.maximum(xp.abs(t11), xp.abs(t12)),
+                                     xp.maximum(xp.abs(t21), xp.abs(t22))),
+                          max_abs(xp, *u1, *u2))
+        active = xp.logical_and(active, size >= 1e-17)
+    phi, gamma = (p11, p12, p21, p22), (tuple(q1), tuple(q2))
+    if xp.all(rows <= SERIES_LIMIT):
+        return phi, gamma
+    return _expm_fallback(f11, f12, f21, f22, g1, g2, rows, phi, gamma, xp)
 
-        full = expm(block)
-    else:
-        full = np.eye(n + m)
-        term = np.eye(n + m)
-        for k in range(1, 30):
-            term = term @ block / k
-            full = full + term
-            if np.abs(term).max() < 1e-17:
-                break
-    return full[:n, :n], full[:n, n:]
+
+def max_abs(xp: Namespace, *xs):
+    """Largest ``|x|`` of the arguments, elementwise."""
+    out = xp.abs(xs[0])
+    for x in xs[1:]:
+        out = xp.maximum(out, xp.abs(x))
+    return out
+
+
+def _expm_fallback(f11, f12, f21, f22, g1, g2, rows, phi, gamma, xp):
+    """scipy's ``expm`` of the augmented matrix for the runs the series does not suit."""
+    from scipy.linalg import expm  # rarely: the series is cheaper and enough
+
+    def block(i):
+        def at(x):
+            return x if i is None else np.broadcast_to(x, np.shape(rows))[i]
+
+        m = np.zeros((5, 5))
+        m[0, :2], m[1, :2] = (at(f11), at(f12)), (at(f21), at(f22))
+        m[0, 2:], m[1, 2:] = [at(x) for x in g1], [at(x) for x in g2]
+        return expm(m)
+
+    if xp is SCALAR:
+        full = block(None)
+        return (tuple(full[:2, :2].ravel().tolist()),
+                (tuple(full[0, 2:].tolist()), tuple(full[1, 2:].tolist())))
+    shape = np.shape(rows)
+    phi = [np.array(np.broadcast_to(x, shape), dtype=float) for x in phi]
+    gamma = [[np.array(np.broadcast_to(x, shape), dtype=float) for x in row] for row in gamma]
+    for i in np.flatnonzero(~(rows <= SERIES_LIMIT)):
+        if not np.isfinite(rows[i]):
+            continue  # a diverged run
+        full = block(i)
+        for j, value in enumerate(full[:2, :2].ravel()):
+            phi[j][i] = value
+        for r in range(2):
+            for j in range(3):
+                gamma[r][j][i] = full[r, 2 + j]
+    return tuple(phi), (tuple(gamma[0]), tuple(gamma[1]))

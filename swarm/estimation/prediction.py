@@ -7,11 +7,16 @@ the age of the sample and stepping the exact kinematics brings it to "now".
 
 from __future__ import annotations
 
-from swarm.model.unicycle import Pose, step
+from swarm.model.unicycle import Pose, advance
+from swarm.model.xp import SCALAR, Namespace
 
 
-def predict_pose(pose: Pose, v: float, w: float, age: float, d: float) -> Pose:
-    """Leader pose ``age`` s after ``pose``, its inputs held (exact ZOH). ``age <= 0`` keeps it."""
-    if age <= 0.0:
-        return Pose(*pose)
-    return step(pose, v, w, age, d)
+def predict_pose(pose: Pose, v, w, age, d: float, xp: Namespace = SCALAR) -> Pose:
+    """Leader pose ``age`` s after ``pose``, its inputs held (exact ZOH). ``age <= 0`` keeps it.
+
+    The pose's coordinates and the other arguments may be arrays over runs (``xp = numpy``).
+    """
+    ahead = age > 0.0
+    x, y, th = advance(pose[0], pose[1], pose[2], v, w, xp.where(ahead, age, 0.0), d, xp)
+    return Pose(xp.where(ahead, x, pose[0]), xp.where(ahead, y, pose[1]),
+                xp.where(ahead, th, pose[2]))

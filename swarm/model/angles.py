@@ -6,30 +6,31 @@ import math
 
 import numpy as np
 
+from swarm.model.xp import SCALAR, Namespace
+
 TWO_PI = 2.0 * math.pi
 
 
-def wrap(angle: float) -> float:
+def wrap(angle, xp: Namespace = SCALAR):
     """Wrap an angle to the interval (-pi, pi].
 
     Parameters
     ----------
-    angle : float
+    angle : float or numpy.ndarray
         Angle in radians, any magnitude.
+    xp : namespace
+        :data:`~swarm.model.xp.SCALAR` for a float, :mod:`numpy` for an array.
 
     Returns
     -------
-    float
+    float or numpy.ndarray
         The equivalent angle in (-pi, pi].
     """
-    a = math.fmod(angle + math.pi, TWO_PI)
-    if a <= 0.0:
-        a += TWO_PI
+    a = xp.fmod(angle + math.pi, TWO_PI)
+    a = xp.where(a <= 0.0, a + TWO_PI, a)
     return a - math.pi
 
 
-def wrap_array(angle: np.ndarray) -> np.ndarray:
-    """Vectorised :func:`wrap`: every element mapped to (-pi, pi]."""
-    a = np.mod(np.asarray(angle, dtype=float) + np.pi, TWO_PI)
-    a = np.where(a <= 0.0, a + TWO_PI, a)
-    return a - np.pi
+def wrap_array(angle) -> np.ndarray:
+    """:func:`wrap` of every element of an array (or anything numpy takes as one)."""
+    return wrap(np.asarray(angle, dtype=float), np)

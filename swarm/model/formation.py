@@ -28,6 +28,7 @@ import numpy as np
 from swarm.model.angles import wrap
 from swarm.model.geometry import l_phi, place_follower
 from swarm.model.unicycle import Pose
+from swarm.model.xp import SCALAR, Namespace
 
 Scheme = Literal["l-phi", "l-l"]
 DIVERGENCE_FACTOR = 10.0
@@ -51,33 +52,36 @@ class Relation(NamedTuple):
     target: tuple[float, float]
 
 
-def measure(rel: Relation, own: Pose, leaders: Sequence[Pose]) -> tuple[float, float]:
+def measure(rel: Relation, own: Pose, leaders: Sequence[Pose],
+            xp: Namespace = SCALAR) -> tuple[float, float]:
     """The pair's true ``q``: ``(l, phi)`` (m, rad) for ``l-phi``, ``(l13, l23)`` (m) for ``l-l``.
 
-    ``leaders`` are the leaders' poses in the order of ``rel.leaders``.
+    ``leaders`` are the leaders' poses in the order of ``rel.leaders``; coordinates are
+    floats, or arrays over runs with ``xp = numpy``.
     """
     if rel.scheme == "l-phi":
-        return l_phi(leaders[0], own)
+        return l_phi(leaders[0], own, xp)
     # Distances only: the bearings l_phi would compute too are not needed (every tick, each
     # l-l follower).
     a, b = leaders
-    return (math.hypot(a[0] - own[0], a[1] - own[1]), math.hypot(b[0] - own[0], b[1] - own[1]))
+    return (xp.hypot(a[0] - own[0], a[1] - own[1]), xp.hypot(b[0] - own[0], b[1] - own[1]))
 
 
-def difference(rel: Relation, a: Sequence[float], b: Sequence[float]) -> tuple[float, float]:
+def difference(rel: Relation, a: Sequence[float], b: Sequence[float],
+               xp: Namespace = SCALAR) -> tuple[float, float]:
     """``a - b`` of two pair quantities (see :func:`measure`), the bearing wrapped for ``l-phi``.
 
     The formation errors are ``difference(rel, q, rel.target)``; an estimate's error is
     ``difference(rel, estimate, q)``.
     """
     if rel.scheme == "l-phi":
-        return a[0] - b[0], wrap(a[1] - b[1])
+        return a[0] - b[0], wrap(a[1] - b[1], xp)
     return a[0] - b[0], a[1] - b[1]
 
 
-def errors(rel: Relation, q: Sequence[float]) -> tuple[float, float]:
+def errors(rel: Relation, q: Sequence[float], xp: Namespace = SCALAR) -> tuple[float, float]:
     """Formation errors of a measured ``q`` (see :func:`measure`) against ``rel.target``."""
-    return difference(rel, q, rel.target)
+    return difference(rel, q, rel.target, xp)
 
 
 def true_errors(rel: Relation, own: Pose, leaders: Sequence[Pose]) -> tuple[float, float]:

@@ -17,25 +17,28 @@ import math
 
 from swarm.model.angles import wrap
 from swarm.model.unicycle import Pose
+from swarm.model.xp import SCALAR, Namespace
 
 
-def l_phi(leader: Pose, follower: Pose) -> tuple[float, float]:
+def l_phi(leader: Pose, follower: Pose, xp: Namespace = SCALAR) -> tuple[float, float]:
     """Distance ``l`` (m) and bearing ``phi`` (rad, in (-pi, pi]) of ``follower`` from ``leader``.
 
-    Both poses in the same world frame; the result does not depend on that frame.
+    Both poses in the same world frame; the result does not depend on that frame. The poses'
+    coordinates are floats, or arrays over runs with ``xp = numpy``.
     """
     dx = leader[0] - follower[0]
     dy = leader[1] - follower[1]
-    return math.hypot(dx, dy), wrap(math.pi - leader[2] + math.atan2(dy, dx))
+    return xp.hypot(dx, dy), wrap(math.pi - leader[2] + xp.arctan2(dy, dx), xp)
 
 
-def theta12(leader: Pose, follower: Pose) -> float:
+def theta12(leader: Pose, follower: Pose, xp: Namespace = SCALAR) -> float:
     """Heading of the leader relative to the follower, ``wrap(theta1 - theta2)``, rad."""
-    return wrap(leader[2] - follower[2])
+    return wrap(leader[2] - follower[2], xp)
 
 
 def l_phi_rates(
-    l: float, phi: float, th12: float, v1: float, w1: float, v2: float, w2: float, d: float
+    l: float, phi: float, th12: float, v1: float, w1: float, v2: float, w2: float, d: float,
+    xp: Namespace = SCALAR,
 ) -> tuple[float, float]:
     """Time derivatives ``(l', phi')`` of Eq. 3, in m/s and rad/s.
 
@@ -45,26 +48,28 @@ def l_phi_rates(
     with ``gamma = theta12 + phi``.
     """
     g = th12 + phi
-    cp, sp, cg, sg = math.cos(phi), math.sin(phi), math.cos(g), math.sin(g)
+    cp, sp, cg, sg = xp.cos(phi), xp.sin(phi), xp.cos(g), xp.sin(g)
     ldot = -v1 * cp - w1 * d * sp + v2 * cg + w2 * d * sg
     phidot = (v1 * sp - w1 * d * cp - v2 * sg + w2 * d * cg - l * w1) / l
     return ldot, phidot
 
 
-def place_follower(leader: Pose, l: float, phi: float, theta: float) -> Pose:
+def place_follower(leader: Pose, l: float, phi: float, theta: float,
+                   xp: Namespace = SCALAR) -> Pose:
     """Pose at distance ``l`` (m) and bearing ``phi`` (rad) from ``leader``, heading ``theta``.
 
     Inverse of :func:`l_phi`.
     """
     a = leader[2] + phi
-    return Pose(leader[0] + l * math.cos(a), leader[1] + l * math.sin(a), wrap(theta))
+    return Pose(leader[0] + l * xp.cos(a), leader[1] + l * xp.sin(a), wrap(theta, xp))
 
 
-def relative_step_inputs(l: float, phi: float, th12: float) -> tuple[Pose, Pose]:
+def relative_step_inputs(l: float, phi: float, th12: float,
+                         xp: Namespace = SCALAR) -> tuple[Pose, Pose]:
     """A leader and follower pose pair in the leader's frame realising ``(l, phi, theta12)``.
 
     The leader sits at the origin heading along +x, so the pair's relative geometry is the given
     one; useful for propagating ``(l, phi)`` through the exact kinematics.
     """
     leader = Pose(0.0, 0.0, 0.0)
-    return leader, place_follower(leader, l, phi, -th12)
+    return leader, place_follower(leader, l, phi, -th12, xp)

@@ -11,16 +11,19 @@ The error ``e = [l - l_d, wrap(phi - phi_d)]`` obeys, linearized about ``e = 0``
 
     A = [[0, l_d w1], [-w1 / l_d, 0]]
     B = [[cos g0, d sin g0], [-sin g0 / l_d, d cos g0 / l_d]],   g0 = theta12 + phi_d.
+
+Every field may be a float or an array over runs (with ``xp = numpy``; see
+:mod:`swarm.model.xp`).
 """
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
 
 from swarm.model.angles import wrap
+from swarm.model.xp import SCALAR, Namespace
 
 
 class Relative(NamedTuple):
@@ -52,26 +55,31 @@ class Target(NamedTuple):
     phi: float
 
 
-def feedforward(rel: Relative, target: Target, d: float) -> tuple[float, float]:
+def feedforward(rel: Relative, target: Target, d: float,
+                xp: Namespace = SCALAR) -> tuple[float, float]:
     """Steady-state inputs ``u_ss = (v_ss, w_ss)`` (m/s, rad/s) that hold ``(l_d, phi_d)``."""
     th12, v1, w1 = rel.theta12, rel.v1, rel.w1
-    c12, s12 = math.cos(th12), math.sin(th12)
+    c12, s12 = xp.cos(th12), xp.sin(th12)
     g0 = th12 + target.phi
-    v_ss = v1 * c12 - d * w1 * s12 - target.l * w1 * math.sin(g0)
-    w_ss = (v1 * s12 + d * w1 * c12 + target.l * w1 * math.cos(g0)) / d
+    v_ss = v1 * c12 - d * w1 * s12 - target.l * w1 * xp.sin(g0)
+    w_ss = (v1 * s12 + d * w1 * c12 + target.l * w1 * xp.cos(g0)) / d
     return v_ss, w_ss
+
+
+def linear_terms(rel: Relative, target: Target, d: float, xp: Namespace = SCALAR) -> tuple:
+    """The entries ``(a12, a21, b11, b12, b21, b22)`` of ``(A, B)`` (``a11 = a22 = 0``)."""
+    w1, ld = rel.w1, target.l
+    g0 = rel.theta12 + target.phi
+    c, s = xp.cos(g0), xp.sin(g0)
+    return ld * w1, -w1 / ld, c, d * s, -s / ld, d * c / ld
 
 
 def linearization(rel: Relative, target: Target, d: float) -> tuple[np.ndarray, np.ndarray]:
     """The matrices ``(A, B)`` of the error dynamics linearized at ``e = 0, u0 = 0``."""
-    w1, ld = rel.w1, target.l
-    g0 = rel.theta12 + target.phi
-    c, s = math.cos(g0), math.sin(g0)
-    a = np.array([[0.0, ld * w1], [-w1 / ld, 0.0]])
-    b = np.array([[c, d * s], [-s / ld, d * c / ld]])
-    return a, b
+    a12, a21, b11, b12, b21, b22 = linear_terms(rel, target, d)
+    return np.array([[0.0, a12], [a21, 0.0]]), np.array([[b11, b12], [b21, b22]])
 
 
-def errors(rel: Relative, target: Target) -> tuple[float, float]:
+def errors(rel: Relative, target: Target, xp: Namespace = SCALAR) -> tuple[float, float]:
     """Formation errors ``(l - l_d, wrap(phi - phi_d))`` in m and rad."""
-    return rel.l - target.l, wrap(rel.phi - target.phi)
+    return rel.l - target.l, wrap(rel.phi - target.phi, xp)

@@ -17,6 +17,7 @@ import math
 from typing import NamedTuple
 
 from swarm.model.angles import wrap
+from swarm.model.xp import SCALAR, Namespace
 
 
 class Pose(NamedTuple):
@@ -33,21 +34,50 @@ def velocity(pose: Pose, v: float, omega: float, d: float) -> tuple[float, float
     return (v * c - d * omega * s, v * s + d * omega * c, omega)
 
 
-def _sinc(x: float) -> float:
-    """sin(x)/x with its limit 1 at 0."""
-    if abs(x) < 1e-6:
-        return 1.0 - x * x / 6.0
-    return math.sin(x) / x
+def _sinc(x, xp: Namespace = SCALAR):
+    """sin(x)/x with its limit 1 at 0 (the series below 1e-6, where it is exact to rounding)."""
+    small = xp.abs(x) < 1e-6
+    return xp.where(small, 1.0 - x * x / 6.0, xp.sin(x) / xp.where(small, 1.0, x))
 
 
-def step(pose: Pose, v: float, omega: float, dt: float, d: float) -> Pose:
-    """Exact zero-order-hold step of Eq. 1.
+def advance(x, y, th, v, omega, dt, d: float, xp: Namespace = SCALAR):
+    """Exact zero-order-hold step of Eq. 1 on coordinates: ``(x, y, theta)`` after ``dt``.
 
     The axle centre ``a = p - d (cos theta, sin theta)`` advances along the chord of its arc,
 
         a(t + dt) = a + v dt sinc(omega dt / 2) (cos(theta + omega dt / 2), sin(...)),
 
     and the offset point follows the new heading. The form has no branch at ``omega = 0``.
+
+    Parameters
+    ----------
+    x, y, th : float or numpy.ndarray
+        Current pose (m, m, rad).
+    v, omega : float or numpy.ndarray
+        Linear (m/s) and angular (rad/s) velocity held over the step.
+    dt : float or numpy.ndarray
+        Step length, s.
+    d : float
+        Offset of the controlled point ahead of the axle, m.
+    xp : namespace
+        :data:`~swarm.model.xp.SCALAR` for floats, :mod:`numpy` for arrays over runs.
+
+    Returns
+    -------
+    tuple
+        ``(x, y, theta)`` after ``dt``, heading wrapped to (-pi, pi].
+    """
+    half = 0.5 * omega * dt
+    chord = v * dt * _sinc(half, xp)
+    mid = th + half
+    th1 = th + omega * dt
+    x1 = x + chord * xp.cos(mid) + d * (xp.cos(th1) - xp.cos(th))
+    y1 = y + chord * xp.sin(mid) + d * (xp.sin(th1) - xp.sin(th))
+    return x1, y1, wrap(th1, xp)
+
+
+def step(pose: Pose, v: float, omega: float, dt: float, d: float) -> Pose:
+    """Exact zero-order-hold step of Eq. 1 (:func:`advance`) of one pose of floats.
 
     Parameters
     ----------
@@ -65,11 +95,4 @@ def step(pose: Pose, v: float, omega: float, dt: float, d: float) -> Pose:
     Pose
         Pose after ``dt``, heading wrapped to (-pi, pi].
     """
-    x, y, th = pose
-    half = 0.5 * omega * dt
-    chord = v * dt * _sinc(half)
-    mid = th + half
-    th1 = th + omega * dt
-    x1 = x + chord * math.cos(mid) + d * (math.cos(th1) - math.cos(th))
-    y1 = y + chord * math.sin(mid) + d * (math.sin(th1) - math.sin(th))
-    return Pose(x1, y1, wrap(th1))
+    return Pose(*advance(pose[0], pose[1], pose[2], v, omega, dt, d))

@@ -1,0 +1,91 @@
+"""Array namespaces: one kernel for Python floats and for arrays over runs.
+
+Every kernel of :mod:`swarm.model`, :mod:`swarm.control` and :mod:`swarm.estimation` takes
+its arithmetic from a namespace ``xp`` with numpy's names: :data:`SCALAR` (Python floats and
+:mod:`math`) in robot processes, where numpy's per-call overhead would dominate a tick, and
+:mod:`numpy` itself in the batch simulator, where every quantity is an array over runs. So a
+law or an observer is written once and reads the same on one robot as on a thousand runs.
+
+Branches are written as ``xp.where(condition, a, b)``: with floats it is ``a if condition
+else b`` with both sides already evaluated, so a side that is not taken must still be safe to
+compute (no division by a zero the condition excludes: guard the divisor, not the quotient).
+Booleans combine with ``xp.logical_and`` / ``logical_or`` / ``logical_not`` (``~`` on a
+Python bool is an integer).
+
+Basic arithmetic (``+ - * /``, ``sqrt``, ``fmod``) is correctly rounded in both, so a kernel
+gives the same bits on floats and on arrays; ``cos``, ``sin``, ``atan2``, ``hypot`` may differ
+in the last place between :mod:`math` and numpy.
+"""
+
+from __future__ import annotations
+
+import math
+from types import ModuleType
+from typing import Any
+
+__all__ = ["SCALAR", "Namespace", "namespace_of"]
+
+
+def _where(condition: Any, a: Any, b: Any) -> Any:
+    return a if condition else b
+
+
+def _maximum(a: Any, b: Any) -> Any:
+    return b if b > a else a
+
+
+def _minimum(a: Any, b: Any) -> Any:
+    return b if b < a else a
+
+
+def _and(a: Any, b: Any) -> bool:
+    return bool(a and b)
+
+
+def _or(a: Any, b: Any) -> bool:
+    return bool(a or b)
+
+
+def _not(a: Any) -> bool:
+    return not a
+
+
+class _Scalar:
+    """numpy's names over Python floats (see the module docstring)."""
+
+    pi = math.pi
+    inf = math.inf
+    cos = staticmethod(math.cos)
+    sin = staticmethod(math.sin)
+    arctan2 = staticmethod(math.atan2)
+    hypot = staticmethod(math.hypot)
+    sqrt = staticmethod(math.sqrt)
+    fmod = staticmethod(math.fmod)
+    copysign = staticmethod(math.copysign)
+    isfinite = staticmethod(math.isfinite)
+    abs = staticmethod(abs)
+    where = staticmethod(_where)
+    maximum = staticmethod(_maximum)
+    minimum = staticmethod(_minimum)
+    logical_and = staticmethod(_and)
+    logical_or = staticmethod(_or)
+    logical_not = staticmethod(_not)
+    any = staticmethod(bool)
+    all = staticmethod(bool)
+
+    def __repr__(self) -> str:
+        return "SCALAR"
+
+
+SCALAR = _Scalar()
+"""The namespace of Python floats."""
+
+Namespace = _Scalar | ModuleType
+"""Either :data:`SCALAR` or :mod:`numpy`."""
+
+
+def namespace_of(x: Any) -> Namespace:
+    """:mod:`numpy` for an array, :data:`SCALAR` for anything else (a float, an int)."""
+    import numpy as np
+
+    return np if isinstance(x, np.ndarray) else SCALAR
