@@ -19,6 +19,7 @@ stamp) is :mod:`swarm.wire.bounds`' question.
 from __future__ import annotations
 
 import math
+import re
 from typing import Annotated
 
 import msgspec
@@ -32,6 +33,10 @@ MAX_MAGNITUDE = 1e9  # no float of this system is larger (s, m, rad, m/s, Hz); n
 
 Count = Annotated[int, msgspec.Meta(ge=0, le=2**63 - 1)]
 Name = Annotated[str, msgspec.Meta(max_length=MAX_NAME)]
+# Bounded in the schema, so msgspec refuses NaN, infinities and huge values while it decodes
+# (in C): a walk over the decoded fields in Python cost more than the decoding itself.
+Num = Annotated[float, msgspec.Meta(ge=-MAX_MAGNITUDE, le=MAX_MAGNITUDE)]
+Pair = tuple[Num, Num]
 
 
 class State(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
@@ -40,12 +45,12 @@ class State(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     formation: Name
     robot: Name
     seq: Count
-    t: float
-    x: float
-    y: float
-    theta: float
-    v: float
-    omega: float
+    t: Num
+    x: Num
+    y: Num
+    theta: Num
+    v: Num
+    omega: Num
 
 
 class LinkStats(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
@@ -68,11 +73,11 @@ class LinkStats(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     rejected: Count = 0
     dropped: Count = 0
     delivered: Count = 0
-    age: float | None = None
-    latency: float | None = None
+    age: Num | None = None
+    latency: Num | None = None
     seq: Count | None = None
-    queueing: float | None = None
-    phase: float | None = None
+    queueing: Num | None = None
+    phase: Num | None = None
 
 
 class Telemetry(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
@@ -91,19 +96,19 @@ class Telemetry(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     formation: Name
     robot: Name
     seq: Count
-    t: float
+    t: Num
     status: Status
-    errors: tuple[float, float] | None
-    estimate: tuple[float, float] | None
-    command: tuple[float, float]
-    applied: tuple[float, float]
+    errors: Pair | None
+    estimate: Pair | None
+    command: Pair
+    applied: Pair
     saturated: bool
     links: Annotated[dict[Name, LinkStats], msgspec.Meta(max_length=MAX_LINKS)]
-    loop_hz: float
+    loop_hz: Num
     missed: Count
     faults: Count = 0
-    innovation: float | None = None
-    nis: float | None = None
+    innovation: Num | None = None
+    nis: Num | None = None
     leader: Name | None = None
     late: Count = 0
 
@@ -122,25 +127,7 @@ def encode(msg: State | Telemetry) -> bytes:
     return _encoder.encode(msg)
 
 
-def _sane(x: float) -> bool:
-    # NaN fails the comparison too.
-    return -MAX_MAGNITUDE <= x <= MAX_MAGNITUDE
-
-
-def _bad_number(msg: msgspec.Struct) -> str | None:
-    """The first field holding a non-finite or out-of-range float, or None."""
-    for name in msg.__struct_fields__:
-        value = getattr(msg, name)
-        if isinstance(value, float) and not _sane(value):
-            return f"{name} = {value!r}"
-        if isinstance(value, tuple) and not all(_sane(x) for x in value):
-            return f"{name} = {value!r}"
-        if isinstance(value, dict):
-            for key, item in value.items():
-                bad = _bad_number(item)
-                if bad is not None:
-                    return f"{name}[{key!r}].{bad}"
-    return None
+_OUT_OF_RANGE = re.compile(r"Expected `float` [<>]= ")
 
 
 def _form(decoder: msgspec.msgpack.Decoder, what: str, payload: bytes):
@@ -149,16 +136,20 @@ def _form(decoder: msgspec.msgpack.Decoder, what: str, payload: bytes):
         raise WireError(f"{what} of {len(payload)} bytes exceeds {MAX_PAYLOAD}")
     try:
         return decoder.decode(payload)
-    except (msgspec.DecodeError, msgspec.ValidationError) as exc:
+    except msgspec.ValidationError as exc:
+        text = str(exc)
+        if _OUT_OF_RANGE.match(text):  # a bound of Num: NaN fails both
+            where = text.rpartition(" - at ")[2]
+            raise WireError(f"{what} carries a non-finite or out-of-range number at "
+                            f"{where[:80]}") from None
+        raise WireError(f"undecodable {what}: {text[:120]}") from None
+    except msgspec.DecodeError as exc:
         raise WireError(f"undecodable {what}: {str(exc)[:120]}") from None
 
 
 def _decode(decoder: msgspec.msgpack.Decoder, what: str, payload: bytes, formation: str,
             robot: str):
     msg = _form(decoder, what, payload)
-    bad = _bad_number(msg)
-    if bad is not None:
-        raise WireError(f"{what} carries a non-finite or out-of-range number: {bad[:80]}")
     if msg.formation != formation or msg.robot != robot:
         raise WireError(f"{what} names {msg.formation}/{msg.robot} on {formation}/{robot}'s key")
     return msg
