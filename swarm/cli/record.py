@@ -86,9 +86,10 @@ def run(args: argparse.Namespace) -> int:
         except (OSError, UnicodeDecodeError) as exc:
             return _fail(f"--config {args.config}: {exc}")
 
-    from swarm.net.session import open_session
+    from swarm.net.session import lean_runtime, open_session
     from swarm.record.recorder import record
 
+    lean_runtime()
     stop = StopFlag()
     watch_parent_if_launched(stop)
     conf = session_config(args)

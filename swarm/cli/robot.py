@@ -35,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
     """Execute ``swarm robot`` from parsed arguments; returns the exit code."""
     from swarm.net.acl import robot_user
     from swarm.net.secrets import credential_name
-    from swarm.net.session import open_session
+    from swarm.net.session import lean_runtime, open_session
     from swarm.node.clock import RunClock
     from swarm.node.robot import RobotNode
 
@@ -53,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
         return fail(f"--zenoh-config {args.zenoh_config}: holds the credentials of {user}, "
                     f"not of robot {args.id}")
     who = f"swarm robot {args.id}"
+    lean_runtime()
     with zenoh_failures(who):
         try:
             with open_session(conf, waiting_notice(who)) as session:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import re
 import socket
 import threading
@@ -20,6 +21,21 @@ from pathlib import Path
 import zenoh
 
 from swarm.net.stop import StopFlag  # noqa: F401 - re-exported: callers import it here
+
+# Zenoh's runtimes (app, acc, tx, rx, net) all on one worker thread. By default a client has
+# five or more threads, and each sample crossed two or three of them (its socket's reader,
+# the routing, the sender), a thread switch each: on two cores with 40 robot processes those
+# switches cost more than the robots' own Python. One thread is plenty for a process that
+# sends two messages and receives a few each tick. Measured: docs/benchmarks.md.
+LEAN_RUNTIME = ("(app: (worker_threads: 1), tx: (handover: app), rx: (handover: app), "
+                "acc: (handover: app), net: (handover: app))")
+
+
+def lean_runtime() -> None:
+    """Run this process's Zenoh on one thread (:data:`LEAN_RUNTIME`) unless ``ZENOH_RUNTIME``
+    already says otherwise; call before the process opens its first session (Zenoh reads
+    the variable once, when it starts its runtime)."""
+    os.environ.setdefault("ZENOH_RUNTIME", LEAN_RUNTIME)
 
 
 class ZenohConfigError(ValueError):
