@@ -16,7 +16,7 @@ from swarm.net import keys
 from swarm.net.session import StopFlag, free_port, open_session, zenoh_config
 from swarm.node.clock import LATE_SHARE, Deadlines, RunClock
 from swarm.node.robot import LoopStats, RobotNode
-from swarm.wire.messages import State, Telemetry, decode_telemetry, encode
+from swarm.wire.messages import State, Telemetry, decode_telemetry_batch, encode
 from swarm.wire.status import Status
 from tests.conftest import ROOT
 
@@ -69,8 +69,8 @@ class Swarm:
 
     def _on_telemetry(self, sample) -> None:
         rid = keys.parse(str(sample.key_expr))[1]
-        self.telemetry[rid].append(decode_telemetry(sample.payload.to_bytes(),
-                                                    self.config.name, rid))
+        self.telemetry[rid].extend(decode_telemetry_batch(sample.payload.to_bytes(),
+                                                          self.config.name, rid))
 
     def client(self):
         return open_session(zenoh_config("client", connect=[self.endpoint]))

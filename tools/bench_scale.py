@@ -18,7 +18,8 @@ soak
     (least-squares slope after the first minute). Target: < 5 MB per hour of chain5.
 
 Usage: ``tools/bench --scale`` or ``.venv/bin/python tools/bench_scale.py [--part scale|soak]
-[--robots 10,20] [--duration S] [--soak MINUTES]``. State the machine's load beside figures.
+[--robots 10,20] [--duration S] [--telemetry-batch TICKS] [--soak MINUTES]``. State the
+machine's load beside figures.
 """
 
 from __future__ import annotations
@@ -134,15 +135,18 @@ def _launch(config: cfg.Config, out: Path, period: float) -> tuple[ProcSampler, 
     return sampler, json.loads((out / "processes.json").read_text())
 
 
-def part_scale(out: Path, sizes: list[int], duration: float) -> None:
-    table = Table(title=f"triangle_strip(n) at {RATE:g} Hz for {duration:g} s, real processes "
-                        f"on {os.cpu_count()} cores (load before: {os.getloadavg()[0]:.2f})")
+def part_scale(out: Path, sizes: list[int], duration: float, batch: int = 1) -> None:
+    table = Table(title=f"triangle_strip(n) at {RATE:g} Hz for {duration:g} s, telemetry_batch "
+                        f"{batch}, real processes on {os.cpu_count()} cores (load before: "
+                        f"{os.getloadavg()[0]:.2f})")
     for col in ("robots", "missed %", "late", "slowest Hz", "robot CPU % (mean, max)",
                 "robot RSS MiB", "recorder CPU %", "recorder RSS", "router CPU %",
                 "recording ends at (s)"):
         table.add_column(col, justify="right")
     for n in sizes:
-        config = triangle_strip(n, rate=RATE, duration=duration, name=f"scale{n}")
+        config = msgspec.structs.replace(
+            triangle_strip(n, rate=RATE, duration=duration, name=f"scale{n}"),
+            telemetry_batch=batch)
         sampler, procs = _launch(config, out / f"scale{n}", 0.5)
         loops = procs.get("loops", {})
         ticks = sum(lp["ticks"] for lp in loops.values())
@@ -205,10 +209,13 @@ def main() -> None:
     ap.add_argument("--robots", default="10,20,30,40,60", help="sizes, comma-separated")
     ap.add_argument("--duration", type=float, default=20.0, help="s per scale run")
     ap.add_argument("--soak", type=float, default=10.0, metavar="MINUTES")
+    ap.add_argument("--telemetry-batch", type=int, default=1, metavar="TICKS",
+                    help="the configs' telemetry_batch (scale part; 1: every tick, as by default)")
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "bench")
     args = ap.parse_args()
     if args.part == "scale":
-        part_scale(args.out, [int(n) for n in args.robots.split(",")], args.duration)
+        part_scale(args.out, [int(n) for n in args.robots.split(",")], args.duration,
+                   args.telemetry_batch)
     else:
         part_soak(args.out, args.soak)
 

@@ -241,6 +241,7 @@ class Robot(Table):
 
 
 PHASE_STEP = 0.002  # s: why this much, see swarm.agent.phase
+TELEMETRY_BATCH_MAX = 50  # ticks per telemetry message (swarm.wire.messages.MAX_BATCH)
 
 
 class Config(Table):
@@ -249,7 +250,10 @@ class Config(Table):
     period (:mod:`swarm.agent.phase`; capped at half a period). The default, 2 ms, lets a
     leader's state reach its follower in the same period in a distributed run; 0 puts every
     robot on one grid: in the simulator, a follower then acts on its leaders' state of the
-    same instant (the paper's setting), in a distributed run on their previous tick."""
+    same instant (the paper's setting), in a distributed run on their previous tick.
+    ``telemetry_batch`` (1 to 50 ticks): a robot process publishes its telemetry every this
+    many ticks, each message a list of those ticks' telemetry (1: every tick, one message,
+    as before); every tick is still recorded, fewer, larger messages cross the network."""
 
     name: Name
     duration: Pos
@@ -259,6 +263,7 @@ class Config(Table):
     seed: Annotated[int, msgspec.Meta(ge=0)] = 0
     description: str = ""
     phase_step: NonNeg = PHASE_STEP
+    telemetry_batch: Annotated[int, msgspec.Meta(ge=1, le=TELEMETRY_BATCH_MAX)] = 1
 
     @property
     def dt(self) -> float:

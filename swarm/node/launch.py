@@ -40,11 +40,11 @@ from rich.table import Table
 from swarm import config as cfg
 from swarm.net import keys
 from swarm.net.secrets import write_secrets
-from swarm.net.session import StopFlag, free_port, open_session, zenoh_config
+from swarm.net.session import StopFlag, free_port, lean_runtime, open_session, zenoh_config
 from swarm.node import outcome
 from swarm.node.outcome import Outcome
 from swarm.node.start import ALIVE_TIMEOUT, StartSignal, expected, not_alive, wait_alive
-from swarm.wire.messages import Telemetry, WireError, decode_telemetry
+from swarm.wire.messages import Telemetry, WireError, decode_telemetry_batch
 from swarm.wire.status import is_braking, label
 
 SECURITY = {"insecure": "none (insecure)", "auth": "user/password + access control",
@@ -138,6 +138,9 @@ def launch(
     """
     if security not in SECURITY:
         raise ValueError(f"launch: security must be one of {', '.join(SECURITY)}")
+    # The embedded router on one Zenoh thread too (if this process has not started Zenoh yet):
+    # it forwards every robot's messages, and its thread switches cost it a third more CPU.
+    lean_runtime()
     console = console or Console(stderr=True)
     # The processes read the file, so the config in hand must be the file's (bar duration).
     on_disk = cfg.load_config(config_path)
@@ -187,17 +190,6 @@ def _launch(config, config_path, out, console, live, ready_timeout, foxglove_por
 
     ids = {r.id for r in config.robots}
 
-    # Only the formation's own robots are kept: made-up names must not grow the board.
-    def on_telemetry(sample: zenoh.Sample) -> None:
-        parsed = keys.parse(str(sample.key_expr))
-        if parsed is None or parsed[1] not in ids:
-            return
-        try:
-            board.telemetry[parsed[1]] = decode_telemetry(
-                sample.payload.to_bytes(), formation, parsed[1])
-        except WireError:
-            pass
-
     run_end = [float("inf")]  # epoch + duration once started: tokens leave normally after it
 
     # Who is alive before the start is the start protocol's to watch; this one tells of robots
@@ -216,8 +208,14 @@ def _launch(config, config_path, out, console, live, ready_timeout, foxglove_por
     started = False
     with open_session(zenoh_config("router", listen=[endpoint],
                                    config_file=router_file)) as router:
+        # The newest telemetry of each robot in a ring of one, taken when the board is drawn:
+        # decoding every message in this process (the router's) cost a tenth of a core at
+        # 40 robots. Only the formation's own robots have one: made-up names cannot grow it.
+        feeds = {r.id: router.declare_subscriber(keys.telemetry_key(formation, r.id),
+                                                 zenoh.handlers.RingChannel(1))
+                 for r in config.robots}
         subs = [
-            router.declare_subscriber(keys.telemetry_glob(formation), on_telemetry),
+            *feeds.values(),
             router.liveliness().declare_subscriber(keys.formation_glob(formation), on_alive,
                                                    history=True),
         ]
@@ -239,11 +237,12 @@ def _launch(config, config_path, out, console, live, ready_timeout, foxglove_por
             if started:
                 start = StartSignal(formation)
                 run_end[0] = start.epoch + duration
-                _run_live(config, board, children, router, start, stop, console, live)
+                _run_live(config, board, children, router, start, stop, console, live, feeds)
         finally:
             if view is not None:
                 view.close()
             _stop_all(children, board)
+            _take_telemetry(board, feeds, formation)  # the robots' last words
             for s in subs:
                 s.undeclare()
     signal_name = outcome.signal_name(stop.signal)
@@ -293,7 +292,20 @@ def _wait_ready(config, router, children, timeout, stop, console) -> bool:
     return True
 
 
-def _run_live(config, board, children, router, start: StartSignal, stop, console, live):
+def _take_telemetry(board: Board, feeds: dict, formation: str) -> None:
+    """Decode the newest telemetry each robot's ring holds into the board (refused: skipped)."""
+    for rid, feed in feeds.items():
+        sample = feed.try_recv()
+        if sample is None:
+            continue
+        try:
+            board.telemetry[rid] = decode_telemetry_batch(
+                sample.payload.to_bytes(), formation, rid)[-1]
+        except WireError:
+            pass
+
+
+def _run_live(config, board, children, router, start: StartSignal, stop, console, live, feeds):
     """The live board until the robots are done, putting the start while its window is open."""
     duration, epoch = config.duration, start.epoch
     progress = Progress(TextColumn("run time"), BarColumn(), TextColumn("{task.completed:.1f} / "
@@ -321,6 +333,7 @@ def _run_live(config, board, children, router, start: StartSignal, stop, console
                 board.events.append("robots did not finish in time; stopping them")
                 break
             progress.update(task, completed=min(max(t, 0.0), duration))
+            _take_telemetry(board, feeds, config.name)
             if live:
                 view.update(Group(_status_table(config, board, children), progress,
                                   *board.events[-5:]), refresh=True)

@@ -25,7 +25,7 @@ from swarm import config as cfg
 from swarm.net import keys
 from swarm.record import schemas
 from swarm.record.foxglove import FoxgloveTap
-from swarm.wire.messages import WireError, decode_state, decode_telemetry
+from swarm.wire.messages import WireError, decode_state, decode_telemetry_batch
 
 TELEMETRY_PERIOD = 0.1  # s between relayed telemetry messages of one robot
 
@@ -99,7 +99,8 @@ class LiveView:
         if parsed is None or parsed[1] not in self._ids:
             return
         try:
-            tel = decode_telemetry(sample.payload.to_bytes(), self.formation, parsed[1])
+            tel = decode_telemetry_batch(sample.payload.to_bytes(), self.formation,
+                                         parsed[1])[-1]
         except WireError:
             return
         now = time.time_ns()

@@ -11,8 +11,10 @@ published earlier in the same period rather than in the previous one):
    :meth:`swarm.agent.role.FollowerRole.tick` (newest leader data, predicted to ``t``, into
    the follower's brain; braking when the data is stale or the leader is gone), the same
    code the simulator runs;
-3. publish the state and the telemetry, which carries the loop's statistics (every robot's,
-   a leader's too): its smoothed rate, ticks missed and ticks run late, and its faults.
+3. publish the state, stamped as it leaves (its pose stepped to that moment with the new
+   inputs), and the telemetry (stamped with the tick's time), which carries the loop's
+   statistics (every robot's, a leader's too): its smoothed rate, ticks missed and ticks run
+   late, and its faults.
 
 Slots whose time has wholly passed when a tick starts are skipped and counted as missed;
 ticks that start more than half a period after their slot run and are counted as late
@@ -45,7 +47,7 @@ from swarm.net import keys
 from swarm.net.session import StopFlag
 from swarm.node.clock import Deadlines, RunClock
 from swarm.wire.bounds import epoch_problem
-from swarm.wire.messages import State, WireError, decode_start, encode
+from swarm.wire.messages import State, Telemetry, WireError, decode_start, encode
 
 
 @dataclass
@@ -109,6 +111,8 @@ class RobotNode:
         # Every robot publishes telemetry: a leader's carries its loop statistics and faults.
         self._telemetry_pub = session.declare_publisher(
             keys.telemetry_key(self.formation, robot_id))
+        self._batch = config.telemetry_batch
+        self._pending: list[Telemetry] = []  # ticks' telemetry not yet published (a batch)
 
     def _on_start(self, sample: zenoh.Sample) -> None:
         # A refused start signal is ignored (the starter repeats the real one) and counted.
@@ -138,13 +142,17 @@ class RobotNode:
             self._declared.append(self.session.declare_subscriber(
                 keys.start_key(self.formation), self._on_start))
         for box in self.inboxes:
+            # Direct: run on Zenoh's receiving thread rather than hand each sample to a Python
+            # thread of its own, which cost a thread switch per sample (more CPU than the
+            # inbox's work) and delayed the receive stamp by it. The inbox never blocks.
             self._declared.append(self.session.declare_subscriber(
-                keys.state_key(self.formation, box.leader),
-                lambda s, box=box: box.on_payload(s.payload.to_bytes()),
+                keys.state_key(self.formation, box.leader), zenoh.handlers.Callback(
+                    lambda s, box=box: box.on_payload(s.payload.to_bytes()), indirect=False),
             ))
             self._declared.append(self.session.liveliness().declare_subscriber(
-                keys.alive_key(self.formation, box.leader),
-                lambda s, box=box: box.on_liveliness(s.kind == zenoh.SampleKind.PUT),
+                keys.alive_key(self.formation, box.leader), zenoh.handlers.Callback(
+                    lambda s, box=box: box.on_liveliness(s.kind == zenoh.SampleKind.PUT),
+                    indirect=False),
                 history=True,
             ))
         # Declared last: once others see this robot alive, its subscribers already exist.
@@ -166,7 +174,7 @@ class RobotNode:
                 waited += 0.01
                 if start_timeout is not None and waited > start_timeout:
                     raise TimeoutError(f"no start signal on {keys.start_key(self.formation)}")
-            slots, t_prev = self.deadlines, 0.0
+            slots, t_prev, t_model = self.deadlines, 0.0, 0.0
             self.clock.sleep_until(slots.slot(), self.stop)
             # The last slot is the one of period duration * rate, at duration + offset: every
             # robot runs as many ticks as without phases (the model starts at rest at t = 0).
@@ -179,13 +187,14 @@ class RobotNode:
                     break
                 slots.begin(t)
                 self.loop.late = slots.late
-                self.pose = step(self.pose, *self.u, t - t_prev, self.d)
-                self.tick(t)
+                self.pose = step(self.pose, *self.u, t - t_model, self.d)
+                t_model = self.tick(t)
                 self.loop.faults = self.role.faults
                 self._rate(t - t_prev)
                 t_prev = t
                 self.clock.sleep_until(slots.next(), self.stop)
         finally:
+            self._publish_pending()
             for entity in reversed(self._declared):
                 try:
                     entity.undeclare()
@@ -202,8 +211,13 @@ class RobotNode:
             self.loop.rate = 1.0 / self._period
 
     # -- one control tick ---------------------------------------------------------------
-    def tick(self, t: float) -> None:
-        """Decide this tick's inputs (the role's job) and publish state and telemetry."""
+    def tick(self, t: float) -> float:
+        """Decide this tick's inputs (the role's job) and publish state and telemetry.
+
+        The state is stamped when it is published, its pose stepped from ``t`` with the new
+        inputs (held from ``t`` on, as in the model), so that its stamp says how old it is
+        when it leaves rather than when the tick began. Returns that stamp (run time, s).
+        """
         role = self.role
         faults = role.faults
         decision = role.tick(t, self.pose)
@@ -212,13 +226,37 @@ class RobotNode:
         if role.faults > faults:
             self._complain(f"fault {role.faults}: {role.last_fault}")
         self.u = decision.u
+        sent = max(t, self.clock.now())
+        self.pose = step(self.pose, *self.u, sent - t, self.d)
         try:
             self._state_pub.put(encode(State(
-                self.formation, self.robot.id, self.seq, t, *self.pose, *self.u)))
-            self._telemetry_pub.put(encode(telemetry(
-                self.formation, self.robot.id, self.seq, t, decision, self.inboxes,
-                self.loop.rate, self.loop.missed, role.faults, self.loop.late)))
+                self.formation, self.robot.id, self.seq, sent, *self.pose, *self.u)))
         except Exception as exc:  # noqa: BLE001 - the session may be closing under us
-            self.loop.publish_errors += 1
-            self._complain(f"publish failed: {type(exc).__name__}: {exc}")
+            self._publish_failed(exc)
+        tel = telemetry(self.formation, self.robot.id, self.seq, t, decision, self.inboxes,
+                        self.loop.rate, self.loop.missed, role.faults, self.loop.late)
+        if self._batch == 1:
+            self._put_telemetry(tel)
+        else:
+            self._pending.append(tel)
+            if len(self._pending) >= self._batch:
+                self._publish_pending()
         self.seq += 1
+        return sent
+
+    def _publish_pending(self) -> None:
+        """Publish the batch of telemetry collected so far, if any (also when the loop ends,
+        so the last tick's account of the loop is always published)."""
+        if self._pending:
+            batch, self._pending = self._pending, []
+            self._put_telemetry(batch)
+
+    def _put_telemetry(self, msg: Telemetry | list[Telemetry]) -> None:
+        try:
+            self._telemetry_pub.put(encode(msg))
+        except Exception as exc:  # noqa: BLE001 - the session may be closing under us
+            self._publish_failed(exc)
+
+    def _publish_failed(self, exc: Exception) -> None:
+        self.loop.publish_errors += 1
+        self._complain(f"publish failed: {type(exc).__name__}: {exc}")

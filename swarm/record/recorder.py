@@ -1,11 +1,13 @@
 """The recorder: everything a formation publishes over Zenoh, into one MCAP file.
 
 Zenoh callbacks only stamp the sample (``time.time_ns()`` at receipt) and enqueue it without
-blocking; the calling thread drains the queue, decodes with the strict wire decoders and writes
-JSON messages through :class:`~swarm.record.writer.RunWriter`:
+blocking; the calling thread drains the queue every ``min(0.05, flush_every / 10)`` s, decodes
+with the strict wire decoders and writes JSON messages through
+:class:`~swarm.record.writer.RunWriter`:
 
 - ``swarm/<f>/<robot>/state`` -> channel of the same topic, schema ``swarm.State``;
-- ``swarm/<f>/<robot>/telemetry`` -> schema ``swarm.Telemetry``;
+- ``swarm/<f>/<robot>/telemetry`` -> schema ``swarm.Telemetry``, one MCAP message per tick
+  also when the robot sends its telemetry in batches (``telemetry_batch``);
 - liveliness tokens ``swarm/<f>/<robot>/alive`` appearing / vanishing, and payloads refused
   (throttled: :mod:`swarm.record.admission`) -> ``swarm.Event`` on ``swarm/<f>/events``.
 
@@ -16,14 +18,12 @@ publish time is ``epoch_ns + t * 1e9`` from the sender's stamp ``t`` (events: re
 from __future__ import annotations
 
 import logging
-import queue
 import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import msgspec
 import zenoh
 
 from swarm import config as cfg
@@ -34,7 +34,12 @@ from swarm.record.admission import PERIOD_NS, Names, Seen, Throttle
 from swarm.record.foxglove import FoxgloveTap
 from swarm.record.writer import RunWriter
 from swarm.wire.bounds import Bounds, epoch_problem
-from swarm.wire.messages import WireError, decode_start, decode_state, decode_telemetry
+from swarm.wire.messages import (
+    WireError,
+    decode_start,
+    decode_state,
+    decode_telemetry_batch,
+)
 
 log = logging.getLogger("swarm.record")
 
@@ -79,20 +84,32 @@ class RecordStats:
 
 
 class _Inbox:
-    """The non-blocking hand-off from Zenoh's threads to the recording thread."""
+    """The non-blocking hand-off from Zenoh's threads to the recording thread.
+
+    A plain list swapped out whole by :meth:`take`: the recording thread sleeps between
+    drains instead of waking for every sample (a blocking queue woke it some 1,500 times a
+    second at 10 robots, each wake-up costing more than handling the sample).
+    """
 
     def __init__(self, capacity: int) -> None:
-        self.queue: queue.Queue[tuple[int, int, str, bytes]] = queue.Queue(maxsize=capacity)
+        self.capacity = capacity
+        self._items: list[tuple[int, int, str, bytes]] = []
         self._lock = threading.Lock()
         self.overflow = 0
 
     def _put(self, kind: int, key: str, payload: bytes) -> None:
-        # Stamp and enqueue under one short lock so that queue order is receive-time order.
+        # Stamp and append under one short lock so that list order is receive-time order.
         with self._lock:
-            try:
-                self.queue.put_nowait((time.time_ns(), kind, key, payload))
-            except queue.Full:
+            if len(self._items) >= self.capacity:
                 self.overflow += 1
+                return
+            self._items.append((time.time_ns(), kind, key, payload))
+
+    def take(self) -> list[tuple[int, int, str, bytes]]:
+        """Everything queued so far, oldest first (and an empty queue)."""
+        with self._lock:
+            items, self._items = self._items, []
+        return items
 
     def on_sample(self, sample: zenoh.Sample) -> None:
         if sample.kind != zenoh.SampleKind.PUT:
@@ -215,17 +232,29 @@ class _Sink:
         now = (recv_ns - self.epoch_ns) / 1e9
         try:
             if what == "state":
-                msg: Any = decode_state(payload, self.formation, robot)
-                name, why = schemas.STATE, self.bounds.state(msg, now)
-            else:
-                msg = decode_telemetry(payload, self.formation, robot)
-                name, why = schemas.TELEMETRY, self.bounds.telemetry(msg, now)
+                msgs: list[Any] = [decode_state(payload, self.formation, robot)]
+            else:  # one message, or a batch of them (a robot's telemetry_batch)
+                msgs = decode_telemetry_batch(payload, self.formation, robot)
         except WireError as exc:
-            why = str(exc)
+            self._refuse(log_ns, source, key, f"{what}: {exc}")
+            return
+        for i, msg in enumerate(msgs):
+            # A batch's messages are told apart by their place in it: a replayed batch is a
+            # copy, a different one claiming a recorded tick a conflict.
+            self._admit(log_ns, now, source, robot, key, what, msg,
+                        hash(payload) if len(msgs) == 1 else hash((payload, i)))
+
+    def _admit(self, log_ns: int, now: float, source: str, robot: str, key: str, what: str,
+               msg: Any, digest: int) -> None:
+        """Check one decoded message's plausibility and novelty, then write it."""
+        if what == "state":
+            name, why = schemas.STATE, self.bounds.state(msg, now)
+        else:
+            name, why = schemas.TELEMETRY, self.bounds.telemetry(msg, now)
         if why is not None:
             self._refuse(log_ns, source, key, f"{what}: {why}")
             return
-        verdict = self.seen.setdefault((source, what), Seen()).admit(msg.seq, hash(payload))
+        verdict = self.seen.setdefault((source, what), Seen()).admit(msg.seq, digest)
         if verdict == Seen.COPY:
             self.stats.duplicates += 1
             return
@@ -235,7 +264,7 @@ class _Sink:
                          f"seq {msg.seq} (two senders under one name?)")
             return
         publish_ns = max(0, self.epoch_ns + round(msg.t * 1e9))
-        self.writer.write(key, name, msgspec.to_builtins(msg), log_ns, publish_ns)
+        self.writer.write(key, name, msg, log_ns, publish_ns)  # Structs encode as dicts
         if what == "state":
             self.tap.on_state(robot, msg.t, msg.x, msg.y, msg.theta, log_ns)
 
@@ -302,23 +331,9 @@ def record(
         writer.write_meta(formation, config_text, epoch_ns)
         sink = _Sink(writer, formation, epoch_ns, stats, config_text)
 
-        def drain(timeout: float | None, batch: int | None = 1000) -> None:
-            """Handle queued samples: wait up to ``timeout`` for the first, then at most
-            ``batch`` (all if None) without waiting."""
-            try:
-                item = inbox.queue.get(timeout=timeout) if timeout else inbox.queue.get_nowait()
-            except queue.Empty:
-                return
-            n = 0
-            while True:
+        def drain() -> None:
+            for item in inbox.take():
                 sink.handle(*item)
-                n += 1
-                if batch is not None and n >= batch:
-                    return
-                try:
-                    item = inbox.queue.get_nowait()
-                except queue.Empty:
-                    return
 
         sub = session.declare_subscriber(keys.formation_glob(formation), inbox.on_sample)
         try:
@@ -328,8 +343,8 @@ def record(
             # Declared once subscribed: whoever waits for the recorder may start the run.
             token = session.liveliness().declare_token(keys.recorder_alive_key(formation))
             try:
-                while not stop.is_set():
-                    drain(tick)
+                while not stop.wait(tick):
+                    drain()
                     sink.tick()
                     writer.poll()
                     if until is not None and sink.epoch_ns and \
@@ -340,7 +355,7 @@ def record(
                 live.undeclare()
         finally:
             sub.undeclare()
-        drain(None, batch=None)
+        drain()
         sink.tick(final=True)
         stats.counts = dict(writer.counts)
     stats.overflow = inbox.overflow

@@ -1,7 +1,9 @@
 """Wire messages: msgspec Structs, msgpack on the wire, validated on the way in.
 
 Every robot publishes a :class:`State` and a :class:`Telemetry` each control tick (a leader's
-telemetry has no errors, estimate or links: it carries the loop's statistics and faults).
+telemetry has no errors, estimate or links: it carries the loop's statistics and faults); with
+the config's ``telemetry_batch = n > 1`` its telemetry goes out as a list of the last ``n``
+ticks' messages every ``n`` ticks (:func:`decode_telemetry_batch` reads either form).
 Times are seconds since the run's shared epoch (``t``), positions in m, angles in rad,
 velocities in m/s and rad/s.
 
@@ -29,6 +31,7 @@ from swarm.wire.status import Status
 MAX_PAYLOAD = 64 * 1024  # bytes; a telemetry message with two links is about 300
 MAX_NAME = 64  # characters of a formation or robot id, a link's key
 MAX_LINKS = 8  # leaders of one follower (l-l has two)
+MAX_BATCH = 50  # telemetry messages of one batch: 50 with 8 links stay under MAX_PAYLOAD
 MAX_MAGNITUDE = 1e9  # no float of this system is larger (s, m, rad, m/s, Hz); ns stay in int64
 
 Count = Annotated[int, msgspec.Meta(ge=0, le=2**63 - 1)]
@@ -120,10 +123,13 @@ class WireError(ValueError):
 _encoder = msgspec.msgpack.Encoder()
 _state_decoder = msgspec.msgpack.Decoder(State)
 _telemetry_decoder = msgspec.msgpack.Decoder(Telemetry)
+# A telemetry payload is one message (a map) or a batch of them (an array, oldest first).
+_batch_decoder = msgspec.msgpack.Decoder(
+    Telemetry | Annotated[list[Telemetry], msgspec.Meta(min_length=1, max_length=MAX_BATCH)])
 
 
-def encode(msg: State | Telemetry) -> bytes:
-    """msgpack bytes of a message."""
+def encode(msg: State | Telemetry | list[Telemetry]) -> bytes:
+    """msgpack bytes of a message (or of a batch of telemetry messages)."""
     return _encoder.encode(msg)
 
 
@@ -163,6 +169,20 @@ def decode_state(payload: bytes, formation: str, robot: str) -> State:
 def decode_telemetry(payload: bytes, formation: str, robot: str) -> Telemetry:
     """Decode and validate a :class:`Telemetry` published on ``robot``'s telemetry key."""
     return _decode(_telemetry_decoder, "telemetry", payload, formation, robot)
+
+
+def decode_telemetry_batch(payload: bytes, formation: str, robot: str) -> list[Telemetry]:
+    """The telemetry messages of a payload on ``robot``'s telemetry key, oldest first: one
+    message, or a batch of at most :data:`MAX_BATCH` (a robot with ``telemetry_batch > 1``).
+    Every message of a batch must name the key's formation and robot, else
+    :class:`WireError` for the whole payload."""
+    msg = _form(_batch_decoder, "telemetry", payload)
+    batch = msg if isinstance(msg, list) else [msg]
+    for m in batch:
+        if m.formation != formation or m.robot != robot:
+            raise WireError(f"telemetry names {m.formation}/{m.robot} on {formation}/{robot}'s "
+                            "key")
+    return batch
 
 
 class Start(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
