@@ -23,6 +23,7 @@ from swarm.wire.impairment import (
     Impairment,
     LossModel,
     link_rng,
+    schedule,
 )
 
 INF = math.inf
@@ -386,8 +387,32 @@ def test_from_link_picks_the_loss_model():
     ge = imp.loss_model
     assert isinstance(ge, GilbertElliott)
     assert (ge.p_gb, ge.p_bg, ge.loss_good, ge.loss_bad) == (0.1, 0.5, 0.0, 1.0)
-    assert ge.rng is rng and imp.rng is rng
+    # One stream split in two: the loss model draws from one part, the jitter from the other.
+    assert ge.rng is not imp.rng and ge.rng is not rng
     with pytest.raises(ValueError):
         Impairment.from_link(Link(loss=0.1, burst=GEConfig(p_gb=0.1, p_bg=0.5)), rng)
     with pytest.raises(TypeError):
         Impairment.from_link({"latency": 0.1}, rng)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("link", [
+    Link(latency=0.03, jitter=0.01),
+    Link(latency=0.02, loss=0.3),
+    Link(latency=0.01, jitter=0.02, loss=0.2),
+    Link(latency=0.0, jitter=0.005, burst=GEConfig(p_gb=0.05, p_bg=0.3, loss_good=0.01,
+                                                 loss_bad=0.9)),
+    Link(),
+])
+def test_schedule_is_what_the_queue_delivers(link):
+    # The batch simulator's whole-run schedule and the robot's queue, one sample at a time,
+    # from the same stream: the same samples lost, the same delivery times.
+    sent = np.arange(2000) * 0.01 + 0.002
+    want = schedule(link, link_rng(3, 1, 0), sent)
+    imp = Impairment.from_link(link, link_rng(3, 1, 0))
+    got = np.full(len(sent), np.inf)
+    for k, t in enumerate(sent):
+        imp.offer(k, t)
+    for at, k in imp.due_timed(np.inf):
+        got[k] = at
+    np.testing.assert_array_equal(got, want)
+    assert np.isinf(want).sum() == imp.dropped

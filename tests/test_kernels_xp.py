@@ -90,7 +90,8 @@ def test_saturate_on_arrays_is_saturate_on_each_run(rng, mode):
     with np.errstate(invalid="ignore"):  # the NaN run's unused products
         got = saturate(v, w, vmax, wmax, mode, np)
     for i in range(R):
-        assert tuple(g[i] for g in got) == saturate(v[i], w[i], vmax[i], wmax[i], mode)
+        assert tuple(g[i] for g in got) == saturate(float(v[i]), float(w[i]), float(vmax[i]),
+                                                    float(wmax[i]), mode)
 
 
 def test_lqr_on_arrays_is_lqr_on_each_run_tick_by_tick(rng):

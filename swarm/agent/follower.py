@@ -1,7 +1,10 @@
 """One control tick of a follower: sense, estimate, control, saturate.
 
-The simulator and the robot process both call :meth:`LPhiFollower.tick` or
-:meth:`LLFollower.tick` once per control period; nothing else decides a follower's inputs.
+The robot process, the simulator and the batch simulator all call :meth:`LPhiFollower.tick` or
+:meth:`LLFollower.tick` once per control period; nothing else decides a follower's inputs. In
+the batch simulator every number is an array over runs (``xp = numpy``), the range noise comes
+from :class:`swarm.sim.streams.NormalStreams`, and ``active`` says which runs' brains run at
+this tick (the others are braking; their estimator and gain state stay untouched).
 """
 
 from __future__ import annotations
@@ -18,13 +21,11 @@ from swarm.model.angles import wrap
 from swarm.model.geometry import l_phi, theta12
 from swarm.model.pair import Relative, Target
 from swarm.model.unicycle import Pose
+from swarm.model.xp import SCALAR, Namespace
 from swarm.wire.status import Status
 
 MIN_RANGE = 0.05  # m: smallest noisy range a follower acts on (see swarm.estimation.ekf)
 EXACT_FLOOR = 1e-6  # m: a noise-free range is the truth down to this
-# A law's status string (swarm.control sits below swarm.wire) as a Status; a dict, not
-# Status(s), because it is looked up every tick (0.03 against 0.6 us).
-LAW_STATUS = {s.value: s for s in Status}
 
 
 class LeaderView(NamedTuple):
@@ -80,6 +81,16 @@ class Command(NamedTuple):
 NO_LIMITS = Limits()
 
 
+class Noise:
+    """Standard normals from one generator, drawn only when asked (``take``)."""
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+
+    def draw(self, take: bool) -> float:
+        return float(self.rng.standard_normal()) if take else 0.0
+
+
 class LPhiFollower:
     """An ``l-phi`` follower's brain.
 
@@ -97,6 +108,11 @@ class LPhiFollower:
         Input limits.
     rng : numpy.random.Generator
         Noise source (seeded by the caller for determinism).
+    xp : namespace
+        :data:`~swarm.model.xp.SCALAR` for floats, :mod:`numpy` for arrays over runs (then
+        ``noise`` replaces ``rng``).
+    noise : object, optional
+        Anything with ``draw(take) -> normal`` (default: :class:`Noise` of ``rng``).
     """
 
     def __init__(
@@ -107,34 +123,38 @@ class LPhiFollower:
         range_noise_std: float = 0.0,
         limits: Limits = NO_LIMITS,
         rng: np.random.Generator | None = None,
+        xp: Namespace = SCALAR,
+        noise=None,
     ) -> None:
         self.law, self.target, self.estimator = law, target, estimator
-        self.noise_std, self.limits = range_noise_std, limits
-        self.rng = rng if rng is not None else np.random.default_rng(0)
+        self.noise_std, self.limits, self.xp = range_noise_std, limits, xp
+        self.noisy = range_noise_std > 0
+        self.noise = noise or Noise(rng if rng is not None else np.random.default_rng(0))
 
-    def tick(self, own: Pose, leader: LeaderView) -> Command:
+    def tick(self, own: Pose, leader: LeaderView, active=True) -> Command:
         """Inputs for this control period from the follower's pose and its view of the leader."""
-        l, phi = l_phi(leader.pose, own)
-        th12 = theta12(leader.pose, own)
-        if self.noise_std > 0:
-            # A noisy range can come out below zero, which no sensor reports and which would
-            # reflect the EKF's state: floor it where a noisy reading is no longer informative.
-            z = max(l + self.noise_std * self.rng.standard_normal(), MIN_RANGE)
-        else:
-            z = max(l, EXACT_FLOOR)  # the truth, kept off the laws' 1 / l singularity
+        xp = self.xp
+        l, phi = l_phi(leader.pose, own, xp)
+        th12 = theta12(leader.pose, own, xp)
+        n = self.noise.draw(xp.logical_and(active, self.noisy))
+        # A noisy range can come out below zero, which no sensor reports and which would
+        # reflect the EKF's state: floor it where a noisy reading is no longer informative.
+        # A noise-free range is the truth, kept off the laws' 1 / l singularity.
+        z = xp.where(self.noisy, xp.maximum(l + self.noise_std * n, MIN_RANGE),
+                     xp.maximum(l, EXACT_FLOOR))
         estimate = None
         if self.estimator is not None:
-            l, phi = estimate = self.estimator.update(z, th12, leader.v, leader.w)
+            l, phi = estimate = self.estimator.update(z, th12, leader.v, leader.w, active)
         else:
             l = z
         rel = Relative(l, phi, th12, leader.v, leader.w)
-        v_cmd, w_cmd = self.law(rel, self.target)
-        v, w, sat = saturate(v_cmd, w_cmd, *self.limits)
+        v_cmd, w_cmd = self.law(rel, self.target, active)
+        v, w, sat = saturate(v_cmd, w_cmd, *self.limits, xp=xp)
         if self.estimator is not None:
-            self.estimator.applied(v, w)
-        finite = math.isfinite(v_cmd) and math.isfinite(w_cmd)
-        status = Status.OK if finite else Status.NON_FINITE_COMMAND
-        errors = (l - self.target.l, wrap(phi - self.target.phi))
+            self.estimator.applied(v, w, active)
+        finite = xp.logical_and(xp.isfinite(v_cmd), xp.isfinite(w_cmd))
+        status = xp.where(finite, Status.OK, Status.NON_FINITE_COMMAND)
+        errors = (l - self.target.l, wrap(phi - self.target.phi, xp))
         innovation = None if self.estimator is None else self.estimator.innovation
         return Command(v, w, v_cmd, w_cmd, sat, errors, estimate, status, innovation)
 
@@ -149,22 +169,27 @@ class LLFollower:
         range_noise_std: float = 0.0,
         limits: Limits = NO_LIMITS,
         rng: np.random.Generator | None = None,
+        xp: Namespace = SCALAR,
+        noise=None,
     ) -> None:
         self.law, self.targets = law, targets
-        self.noise_std, self.limits = range_noise_std, limits
-        self.rng = rng if rng is not None else np.random.default_rng(0)
+        self.noise_std, self.limits, self.xp = range_noise_std, limits, xp
+        self.noisy = range_noise_std > 0
+        self.noise = noise or Noise(rng if rng is not None else np.random.default_rng(0))
 
-    def _link(self, own: Pose, leader: LeaderView) -> LeaderLink:
-        l, phi = l_phi(leader.pose, own)
-        if self.noise_std > 0:
-            l += self.noise_std * self.rng.standard_normal()
-        gamma = theta12(leader.pose, own) + phi
+    def _link(self, own: Pose, leader: LeaderView, active) -> LeaderLink:
+        xp = self.xp
+        l, phi = l_phi(leader.pose, own, xp)
+        l = l + self.noise_std * self.noise.draw(xp.logical_and(active, self.noisy))
+        gamma = theta12(leader.pose, own, xp) + phi
         return LeaderLink(l, phi, gamma, leader.v, leader.w)
 
-    def tick(self, own: Pose, leaders: tuple[LeaderView, LeaderView]) -> Command:
+    def tick(self, own: Pose, leaders: tuple[LeaderView, LeaderView], active=True) -> Command:
         """Inputs for this control period from the follower's pose and its two leaders."""
-        a, b = self._link(own, leaders[0]), self._link(own, leaders[1])
-        v_cmd, w_cmd, status = self.law(a, b, *self.targets)
-        v, w, sat = saturate(v_cmd, w_cmd, *self.limits)
+        xp = self.xp
+        a, b = self._link(own, leaders[0], active), self._link(own, leaders[1], active)
+        v_cmd, w_cmd, near = self.law.solve(a, b, *self.targets)
+        v, w, sat = saturate(v_cmd, w_cmd, *self.limits, xp=xp)
         errors = (a.l - self.targets[0], b.l - self.targets[1])
-        return Command(v, w, v_cmd, w_cmd, sat, errors, None, LAW_STATUS[status])
+        status = xp.where(near, Status.NEAR_SINGULAR, Status.OK)
+        return Command(v, w, v_cmd, w_cmd, sat, errors, None, status)

@@ -24,6 +24,7 @@ import numpy as np
 from swarm import config as cfg
 from swarm.agent.brain import build_follower
 from swarm.agent.follower import Command, LeaderView, LLFollower
+from swarm.control.saturation import brake as brake_inputs
 from swarm.estimation.prediction import predict_pose
 from swarm.model.unicycle import Pose
 from swarm.wire.bounds import Bounds
@@ -45,10 +46,7 @@ class Decision(NamedTuple):
 
 def brake(u: tuple[float, float], limits: cfg.Limits, dt: float) -> tuple[float, float]:
     """Inputs one period ``dt`` (s) closer to standstill at the braking decelerations."""
-    v, w = u
-    v = math.copysign(max(0.0, abs(v) - limits.brake_decel * dt), v)
-    w = math.copysign(max(0.0, abs(w) - limits.brake_alpha * dt), w)
-    return v, w
+    return brake_inputs(u[0], u[1], limits.brake_decel, limits.brake_alpha, dt)
 
 
 class _Braking:
@@ -63,10 +61,7 @@ class _Braking:
     def braked(self, status: Status, leader: str | None = None) -> Decision:
         """Inputs one period closer to standstill, with ``status`` (about ``leader``) saying
         why."""
-        v, w = self.u
-        if not (math.isfinite(v) and math.isfinite(w)):
-            v = w = 0.0
-        self.u = brake((v, w), self.robot.limits or cfg.DEFAULT_LIMITS, self.dt)
+        self.u = brake(self.u, self.robot.limits or cfg.DEFAULT_LIMITS, self.dt)
         return Decision(self.u, None, status, leader)
 
     def fault(self, why: str) -> Decision:

@@ -52,7 +52,8 @@ class IOL:
     def __init__(self, k1, k2, d: float, xp: Namespace = SCALAR) -> None:
         self.k1, self.k2, self.d, self.xp = k1, k2, d, xp
 
-    def __call__(self, rel: Relative, target: Target) -> tuple[float, float]:
+    def __call__(self, rel: Relative, target: Target, active=True) -> tuple[float, float]:
+        """Inputs ``(v2, w2)`` (m/s, rad/s); ``active`` is unused (the law keeps no state)."""
         e1 = rel.l - target.l
         e2 = wrap(rel.phi - target.phi, self.xp)
         return invert_l_phi(rel, -self.k1 * e1, -self.k2 * e2, self.d, self.xp)

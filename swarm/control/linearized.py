@@ -34,7 +34,8 @@ class Linearized:
         k1 = self.a * self.xp.cos(rel.theta12 + target.phi)
         return k1, k1 * target.l / self.d
 
-    def __call__(self, rel: Relative, target: Target) -> tuple[float, float]:
+    def __call__(self, rel: Relative, target: Target, active=True) -> tuple[float, float]:
+        """Inputs ``(v2, w2)`` (m/s, rad/s); ``active`` is unused (the law keeps no state)."""
         v_ss, w_ss = feedforward(rel, target, self.d, self.xp)
         e1, e2 = errors(rel, target, self.xp)
         k1, k4 = self.gains(rel, target)

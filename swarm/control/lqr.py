@@ -195,44 +195,48 @@ class LQR:
         return (np.diag([pick(self.q[0]), pick(self.q[1])]),
                 np.diag([pick(self.r[0]), pick(self.r[1])]))
 
-    def gain_terms(self, rel: Relative, target: Target) -> tuple:
+    def gain_terms(self, rel: Relative, target: Target, active=True) -> tuple:
         """The feedback gain ``K`` at the current operating point, as entries
-        ``(k11, k12, k21, k22)``."""
+        ``(k11, k12, k21, k22)``.
+
+        Over runs, only the ``active`` ones (whose follower runs its brain) design a gain and
+        keep it as the next tick's starting point; the others keep theirs.
+        """
         xp = self.xp
         a12, a21, b11, b12, b21, b22 = linear_terms(rel, target, self.d, xp)
         b = (b11, b12, b21, b22)
-        if self.xp is not SCALAR:
+        if xp is not SCALAR:
             self._shape = np.broadcast(rel.l, rel.w1).shape
         if self.dt is None:
             shape = getattr(self, "_shape", None)
             return self._per_run(lambda i: clqr(_matrix((0.0, a12, a21, 0.0), i, shape),
-                                                _matrix(b, i, shape), *self._weights(i)))
+                                                _matrix(b, i, shape), *self._weights(i)),
+                                 active)
         ad, bd = zoh_terms(rel.w1, target.l, b, self.dt, xp)
-        if self._k is None:
-            ok = False if xp is SCALAR else np.zeros(self._shape, dtype=bool)
-            k = ad  # any entries of the right shape: none is kept
-        else:
-            k, ok = hewer(ad, bd, self.q, self.r, self._k, xp=xp)
         if xp is SCALAR:
+            k, ok = hewer(ad, bd, self.q, self.r, self._k) if self._k else (None, False)
             if not ok:
                 k = tuple(dlqr(_matrix(ad), _matrix(bd), *self._weights()).ravel().tolist())
-        elif not ok.all():
-            k = tuple(np.array(e, dtype=float) * np.ones(self._shape) for e in k)
-            for i in np.flatnonzero(~ok):
-                if not all(np.isfinite(np.broadcast_to(e, self._shape)[i]) for e in (*ad, *bd)):
-                    continue  # a diverged run: nothing to design for
-                ki = dlqr(_matrix(ad, i, self._shape), _matrix(bd, i, self._shape),
-                          *self._weights(i)).ravel()
-                for e, value in zip(k, ki, strict=True):
-                    e[i] = value
-        self._k = k
+            self._k = k
+            return k
+        prev = self._k or tuple(np.full(self._shape, np.nan) for _ in range(4))
+        k, ok = hewer(ad, bd, self.q, self.r, prev, xp=np)  # a NaN start is not stabilising
+        k = tuple(np.array(np.broadcast_to(e, self._shape), dtype=float) for e in k)
+        for i in np.flatnonzero(~ok & active):
+            if not all(np.isfinite(np.broadcast_to(e, self._shape)[i]) for e in (*ad, *bd)):
+                continue  # a diverged run: nothing to design for
+            ki = dlqr(_matrix(ad, i, self._shape), _matrix(bd, i, self._shape),
+                      *self._weights(i)).ravel()
+            for e, value in zip(k, ki, strict=True):
+                e[i] = value
+        self._k = tuple(np.where(active, new, old) for new, old in zip(k, prev, strict=True))
         return k
 
-    def _per_run(self, solve) -> tuple:
+    def _per_run(self, solve, active=True) -> tuple:
         if self.xp is SCALAR:
             return tuple(solve(None).ravel().tolist())
         out = tuple(np.full(self._shape, np.nan) for _ in range(4))
-        for i in range(int(np.prod(self._shape))):
+        for i in np.flatnonzero(np.broadcast_to(active, self._shape)):
             try:
                 ki = solve(i).ravel()
             except (ValueError, np.linalg.LinAlgError):
@@ -245,9 +249,9 @@ class LQR:
         """The 2x2 feedback gain ``K`` at the current operating point (floats)."""
         return _matrix(self.gain_terms(rel, target))
 
-    def __call__(self, rel: Relative, target: Target) -> tuple[float, float]:
+    def __call__(self, rel: Relative, target: Target, active=True) -> tuple[float, float]:
         v_ss, w_ss = feedforward(rel, target, self.d, self.xp)
         e1, e2 = errors(rel, target, self.xp)
-        k11, k12, k21, k22 = self.gain_terms(rel, target)
+        k11, k12, k21, k22 = self.gain_terms(rel, target, active)
         return v_ss - (k11 * e1 + k12 * e2), w_ss - (k21 * e1 + k22 * e2)
 

@@ -42,3 +42,13 @@ def saturate(v, w, v_max, w_max, mode: str = "curvature",
         vs, ws = xp.where(sat, v * scale, v), xp.where(sat, w * scale, w)
     return (xp.where(finite, vs, 0.0), xp.where(finite, ws, 0.0),
             xp.logical_or(sat, xp.logical_not(finite)))
+
+
+def brake(v, w, decel, alpha, dt: float, xp: Namespace = SCALAR) -> tuple[float, float]:
+    """Inputs one period ``dt`` (s) closer to standstill at the decelerations ``decel``
+    (m/s^2) and ``alpha`` (rad/s^2): ``|v|`` and ``|w|`` shrink toward 0, signs kept. Inputs
+    that are not finite numbers become 0 first."""
+    finite = xp.logical_and(xp.isfinite(v), xp.isfinite(w))
+    v, w = xp.where(finite, v, 0.0), xp.where(finite, w, 0.0)
+    return (xp.copysign(xp.maximum(0.0, xp.abs(v) - decel * dt), v),
+            xp.copysign(xp.maximum(0.0, xp.abs(w) - alpha * dt), w))

@@ -9,6 +9,9 @@ control tick it calls, in this order,
 2. ``applied(v2, w2)`` with the inputs actually applied (after saturation) until the next tick,
    so the next ``update`` can propagate the model over the held step.
 
+Over arrays of runs (the batch simulator) both take an ``active`` mask: the runs whose brain
+runs at this tick; the others' state stays as it was.
+
 After ``update``, ``innovation`` is the range residual of that update and its normalized square,
 ``(y, y^2 / S)`` with ``S`` the innovation variance (m, dimensionless), for a filter that has a
 covariance (the EKF); ``(y, None)`` for one that has not (Luenberger); ``None`` before the
@@ -23,9 +26,10 @@ from typing import Protocol
 class BearingEstimator(Protocol):
     """Estimator of ``(l, phi)`` from range measurements; see the module docstring."""
 
-    def update(self, z: float, theta12: float, v1: float, w1: float) -> tuple[float, float]: ...
+    def update(self, z: float, theta12: float, v1: float, w1: float,
+               active: bool = True) -> tuple[float, float]: ...
 
-    def applied(self, v2: float, w2: float) -> None: ...
+    def applied(self, v2: float, w2: float, active: bool = True) -> None: ...
 
     @property
     def innovation(self) -> tuple[float, float | None] | None: ...

@@ -75,8 +75,12 @@ class EKF:
         self._held: tuple[float, float, float] | None = None  # theta12, v1, w1
         self._u = (0.0, 0.0)
 
-    def update(self, z: float, theta12: float, v1: float, w1: float) -> tuple[float, float]:
-        """Predict over the last period (if any), then correct with the range ``z`` (m)."""
+    def update(self, z: float, theta12: float, v1: float, w1: float,
+               active: bool = True) -> tuple[float, float]:
+        """Predict over the last period (if any), then correct with the range ``z`` (m).
+
+        ``active`` is for the interface of the batch filters; a robot's filter is always.
+        """
         kf = self.kf
         if not self._started:
             kf.x = np.array([[max(z, MIN_RANGE)], [self.phi0]])
@@ -96,7 +100,7 @@ class EKF:
         self._held = (theta12, v1, w1)
         return float(kf.x[0, 0]), float(kf.x[1, 0])
 
-    def applied(self, v2: float, w2: float) -> None:
+    def applied(self, v2: float, w2: float, active: bool = True) -> None:
         """Record the inputs held over the coming period (m/s, rad/s)."""
         self._u = (v2, w2)
 

@@ -34,11 +34,13 @@ Repeatability
 -------------
 All randomness comes from the :class:`numpy.random.Generator` passed in. The same generator
 state and the same sequence of ``offer`` / ``due`` calls (with the same ``now`` values) give the
-same losses and delivery times. Per offered sample the draws are, in this order: the loss
-model's (Bernoulli: one uniform; Gilbert-Elliott: two uniforms, transition then loss), then,
-only if the sample is not lost and ``jitter > 0``, one standard normal. A zero-jitter, loss-free
-link consumes no random numbers at all. :func:`link_rng` gives each directed link its own
-independent stream.
+same losses and delivery times. A link built from one stream (:meth:`Impairment.from_link`)
+splits it in two (:func:`split`): per offered sample the loss stream gives the loss model's
+draws (Bernoulli: one uniform; Gilbert-Elliott: two uniforms, transition then loss), and the
+jitter stream one standard normal if the sample is not lost and ``jitter > 0``. A zero-jitter,
+loss-free link consumes no random numbers at all. Because neither stream's draws depend on
+the other's, :func:`schedule` draws a whole run's at once and gives the same delivery times.
+:func:`link_rng` gives each directed link its own independent stream.
 """
 
 from __future__ import annotations
@@ -92,7 +94,8 @@ def link_rng(seed: int, robot_index: int, leader_index: int) -> np.random.Genera
     robot_index : int
         Index (>= 0) of the receiving robot (the follower) in the config's robot list.
     leader_index : int
-        Index (>= 0) of the sending robot (the leader) in the config's robot list.
+        Position (>= 0) of the sending robot (the leader) among the follower's leaders (0 for
+        an ``l-phi`` follower's one, 0 and 1 for an ``l-l`` follower's two).
 
     Returns
     -------
@@ -107,6 +110,56 @@ def link_rng(seed: int, robot_index: int, leader_index: int) -> np.random.Genera
         raise ValueError(f"seed and indices must be integers >= 0, got {words!r}")
     entropy = [int(seed), int(robot_index), int(leader_index), LINK_RNG_TAG]
     return np.random.default_rng(np.random.SeedSequence(entropy))
+
+
+def split(rng: np.random.Generator) -> tuple[np.random.Generator, np.random.Generator]:
+    """A link's stream as two independent ones: ``(loss, jitter)`` (``Generator.spawn``)."""
+    loss, jitter = rng.spawn(2)
+    return loss, jitter
+
+
+def loss_model(link: Link, rng: np.random.Generator) -> LossModel | None:
+    """The loss process of ``[robots.link]``: ``burst`` set -> :class:`GilbertElliott`; else
+    ``loss > 0`` -> :class:`Bernoulli`; else none."""
+    from swarm.config import Link  # pure module; imported here to keep this one light
+
+    if not isinstance(link, Link):
+        raise TypeError(f"expected swarm.config.Link, got {type(link).__name__}")
+    if link.burst is not None:  # a Link cannot hold both (swarm.config.schema.Link)
+        b = link.burst
+        return GilbertElliott(b.p_gb, b.p_bg, b.loss_good, b.loss_bad, rng)
+    if link.loss > 0:
+        return Bernoulli(link.loss, rng)
+    return None
+
+
+def delay(latency, jitter, z):
+    """One sample's delay (s): ``max(0, latency + jitter z)`` for a standard normal ``z``;
+    floats or arrays."""
+    return np.maximum(0.0, latency + jitter * z) if isinstance(z, np.ndarray) else \
+        max(0.0, latency + jitter * z)
+
+
+def schedule(link: Link, rng: np.random.Generator, sent: np.ndarray) -> np.ndarray:
+    """Delivery times (s; ``inf`` for a lost sample) of samples offered at times ``sent``.
+
+    Exactly what an :class:`Impairment` built by :meth:`Impairment.from_link` from the same
+    ``rng`` does with ``offer`` at those times: the same loss draws and the same jitter
+    draws, in the same order (the queue bound aside, which realistic rates never reach). The
+    batch simulator schedules a whole run's samples on each link with it.
+    """
+    loss_rng, jitter_rng = split(rng)
+    model = loss_model(link, loss_rng)
+    n = len(sent)
+    lost = np.zeros(n, dtype=bool) if model is None else model.lost_many(n)
+    at = np.full(n, np.inf)
+    kept = ~lost
+    if link.jitter == 0.0:
+        at[kept] = sent[kept] + float(link.latency)
+    else:
+        z = jitter_rng.standard_normal(int(kept.sum()))
+        at[kept] = sent[kept] + delay(float(link.latency), float(link.jitter), z)
+    return at
 
 
 class ImpairmentStats(NamedTuple):
@@ -194,23 +247,15 @@ class Impairment:
         link : swarm.config.Link
             The link settings (latency and jitter in s).
         rng : numpy.random.Generator
-            The link's stream, e.g. from :func:`link_rng`; shared by the loss model and jitter.
+            The link's stream, e.g. from :func:`link_rng`. It is split (:func:`split`) into a
+            loss stream and a jitter stream, so the draws of each do not depend on the other
+            and :func:`schedule` can draw a whole run's at once.
         max_pending : int
             See :class:`Impairment`.
         """
-        from swarm.config import Link  # pure module; imported here to keep this one light
-
-        if not isinstance(link, Link):
-            raise TypeError(f"expected swarm.config.Link, got {type(link).__name__}")
-        loss_model: LossModel | None
-        if link.burst is not None:  # a Link cannot hold both (swarm.config.schema.Link)
-            b = link.burst
-            loss_model = GilbertElliott(b.p_gb, b.p_bg, b.loss_good, b.loss_bad, rng)
-        elif link.loss > 0:
-            loss_model = Bernoulli(link.loss, rng)
-        else:
-            loss_model = None
-        return cls(link.latency, link.jitter, loss_model, rng, max_pending=max_pending)
+        loss_rng, jitter_rng = split(rng)
+        model = loss_model(link, loss_rng)  # first: it checks that link is a Link
+        return cls(link.latency, link.jitter, model, jitter_rng, max_pending=max_pending)
 
     @property
     def pending(self) -> int:
@@ -228,7 +273,7 @@ class Impairment:
     def _delay(self) -> float:
         if self.jitter == 0.0:
             return self.latency
-        return max(0.0, self.latency + self.jitter * float(self.rng.standard_normal()))
+        return delay(self.latency, self.jitter, float(self.rng.standard_normal()))
 
     def offer(self, item: Any, now: float) -> bool:
         """Offer a sample that arrived at ``now`` (s); never blocks beyond a short lock.

@@ -53,6 +53,10 @@ class Bernoulli:
         """Draw one uniform ``u``; the sample is lost iff ``u < p``."""
         return bool(self.rng.random() < self.p)
 
+    def lost_many(self, n: int) -> np.ndarray:
+        """:meth:`lost` for the next ``n`` samples at once (the same draws), as a bool array."""
+        return self.rng.random(n) < self.p
+
     def __repr__(self) -> str:
         return f"Bernoulli(p={self.p!r})"
 
@@ -136,6 +140,21 @@ class GilbertElliott:
         elif u_transition < self.p_gb:
             self.bad = True
         return bool(u_loss < (self.loss_bad if self.bad else self.loss_good))
+
+    def lost_many(self, n: int) -> np.ndarray:
+        """:meth:`lost` for the next ``n`` samples at once (the same draws), as a bool array.
+
+        The chain is walked in Python over the pre-drawn pairs: its state is a recurrence.
+        """
+        draws = self.rng.random((n, 2)).tolist()
+        out = np.empty(n, dtype=bool)
+        bad, p_gb, p_bg = self.bad, self.p_gb, self.p_bg
+        lg, lb = self.loss_good, self.loss_bad
+        for i, (u_transition, u_loss) in enumerate(draws):
+            bad = u_transition >= p_bg if bad else u_transition < p_gb
+            out[i] = u_loss < (lb if bad else lg)
+        self.bad = bad
+        return out
 
     def __repr__(self) -> str:
         return (

@@ -1,0 +1,346 @@
+"""The batch simulator: many independent runs of one formation, advanced together as arrays.
+
+Every quantity of a robot (pose, inputs, its brain's state) is an array over the runs of the
+batch; the laws, observers, saturation, braking, prediction and kinematics are the kernels the
+robot processes run (:mod:`swarm.model.xp`: numpy here, floats there), and the links apply the
+robots' impairment rules and random streams (:mod:`swarm.sim.links`). ``swarm sim`` is this
+engine with one run, sweeps and studies run it with many; a run gives the same result alone
+and in any batch.
+
+Time, as in a distributed run: robot ``i`` ticks at ``k dt + o_i`` (its phase in the follow
+graph, :func:`swarm.agent.phase.tick_offsets`). Within period ``k`` the robots are visited in
+phase order (leaders first among equal phases); each robot's period is integrated in two parts
+with its inputs held, from ``k dt`` to its tick with the previous inputs and from there to
+``(k + 1) dt`` with the new ones. At its tick a leader takes its profile's inputs; a follower
+takes the newest delivered sample of each leader, brakes if it has none (``waiting``) or it is
+older than ``stale_after`` (``stale``), else predicts it forward (``predict = true``),
+measures, estimates, applies its law and saturates. Its state goes into its history for its
+own followers.
+
+The formation errors of the metrics are taken from the true poses at ``k dt``, an estimate is
+compared with the truth at its follower's tick, and a run stops counting (``diverged``) after
+the first tick where an error is not finite or a distance error exceeds ten times its target
+(DESIGN.md section 5). :func:`swarm.sim.engine.simulate` runs the robots' own role objects on
+simulated time instead, one run at a time: the reference this engine is held equal to, and the
+engine that feeds recordings.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from swarm import config as cfg
+from swarm.agent.follower import LeaderView
+from swarm.agent.phase import tick_offsets
+from swarm.control.saturation import brake
+from swarm.estimation.prediction import predict_pose
+from swarm.model import formation
+from swarm.model.unicycle import Pose, advance
+from swarm.sim import runs
+from swarm.sim.engine import LinkTrace, Trace
+from swarm.sim.links import Feed, History
+from swarm.sim.metrics import document, link_metrics
+from swarm.wire.status import Status
+
+# Status codes of the per-tick log (int8), in the order of STATUSES.
+STATUSES = (Status.OK, Status.NEAR_SINGULAR, Status.NON_FINITE_COMMAND, Status.WAITING,
+            Status.STALE, Status.FAULT)
+OK, NEAR, NONFINITE, WAITING, STALE = range(5)
+
+
+@dataclass
+class _Robot:
+    """One robot of the batch: its state over runs and what it needs to tick."""
+
+    cfg: cfg.Robot
+    index: int
+    offset: float
+    x: np.ndarray
+    y: np.ndarray
+    th: np.ndarray
+    v: np.ndarray
+    w: np.ndarray
+    since: float = 0.0  # phase (s) of the pose held in x, y, th within the period
+    history: History | None = None
+
+
+def simulate_batch(configs: Sequence[cfg.Config], trace: bool = False,
+                   progress: Callable[[float], None] | None = None) -> list:
+    """Run configs of one structure (:func:`swarm.sim.runs.structure`) together.
+
+    Parameters
+    ----------
+    configs : sequence of Config
+        The runs, all of one structure.
+    trace : bool
+        Return each run's :class:`~swarm.sim.engine.Trace` (poses, inputs, errors, statuses
+        per tick) instead of its metrics document; costs memory in proportion to runs times
+        ticks times robots.
+    progress : callable, optional
+        Called now and then with the fraction of the run done.
+
+    Returns
+    -------
+    list
+        One metrics document (DESIGN.md section 5) or Trace per config, in order.
+    """
+    if not configs:
+        return []
+    keys = {runs.structure(c) for c in configs}
+    if len(keys) != 1:
+        raise ValueError("a batch holds configs of one structure; see swarm.sim.runs.group")
+    with np.errstate(all="ignore"):  # diverging runs overflow; they are flagged, not raised
+        return _Batch(list(configs), trace).run(progress)
+
+
+def documents(configs: Sequence[cfg.Config]) -> list[dict]:
+    """Metrics documents of any configs, batched by structure, in input order."""
+    out: list = [None] * len(configs)
+    for members in runs.group(configs):
+        for i, doc in zip(members, simulate_batch([configs[i] for i in members]), strict=True):
+            out[i] = doc
+    return out
+
+
+class _Batch:
+    def __init__(self, configs: list[cfg.Config], trace: bool) -> None:
+        c0 = configs[0]
+        self.configs, self.trace = configs, trace
+        self.n_runs = n = len(configs)
+        self.dt, self.d = c0.dt, c0.d
+        self.n_ticks = int(round(c0.duration * c0.rate)) + 1
+        offsets = tick_offsets(c0)
+        ids = [r.id for r in c0.robots]
+        order = [c0.robot(rid) for rid in c0.topological_order()]
+        self.robots = {}
+        for r in order:
+            pose = np.array([c.robot(r.id).pose for c in configs], dtype=float).T
+            self.robots[r.id] = _Robot(r, ids.index(r.id), offsets[r.id], *pose.copy(),
+                                       np.zeros(n), np.zeros(n))
+        self.phased = sorted(order, key=lambda r: offsets[r.id])  # stable: leaders first
+        self.leaders = {r.id: _LeaderInputs(r, offsets[r.id], c0.dt, self.n_ticks,
+                                            runs.limits(r)) for r in order if r.leader}
+        self.followers = {r.id: _Follower(configs, r, offsets, self.n_ticks)
+                          for r in order if r.follow is not None}
+        for f in self.followers.values():
+            for feed in f.feeds:
+                depth = feed.depth(c0.dt, f.stale_after, f.offset)
+                src = self.robots[feed.leader]
+                if src.history is None or src.history.depth < depth:
+                    src.history = History(max(depth, src.history.depth if src.history else 0),
+                                          n)
+
+    def run(self, progress) -> list:
+        n_ticks, dt, n = self.n_ticks, self.dt, self.n_runs
+        logs = _Logs(self, n_ticks)
+        end = np.full(n, n_ticks - 1)
+        alive = np.ones(n, dtype=bool)
+        every = max(1, n_ticks // 100)
+        for k in range(n_ticks):
+            if k:  # every robot to the period's start, with the inputs of its last tick
+                for rb in self.robots.values():
+                    rb.x, rb.y, rb.th = advance(rb.x, rb.y, rb.th, rb.v, rb.w, dt - rb.since,
+                                                self.d, np)
+                    rb.since = 0.0
+            logs.period(k)
+            diverged = np.zeros(n, dtype=bool)
+            for r in self.phased:
+                rb = self.robots[r.id]
+                x, y, th = self._pose_at(rb, rb.offset)
+                t = k * dt + rb.offset
+                if r.leader is not None:
+                    rb.v, rb.w = self.leaders[r.id].at(k, n)
+                else:
+                    f = self.followers[r.id]
+                    rb.v, rb.w = f.tick(k, t, Pose(x, y, th), self, alive, logs)
+                    diverged |= logs.diverged(f, k)
+                rb.x, rb.y, rb.th, rb.since = x, y, th, rb.offset
+                logs.inputs(r.id, k, rb.v, rb.w)
+                if rb.history is not None:
+                    rb.history.put(k, (x, y, th, rb.v, rb.w))
+            newly = diverged & alive
+            end[newly] = k
+            alive &= ~newly
+            if not alive.any():
+                break
+            if progress is not None and k % every == 0:
+                progress(k / (n_ticks - 1) if n_ticks > 1 else 1.0)
+        if progress is not None:
+            progress(1.0)
+        return logs.results(end, ~alive)
+
+    def _pose_at(self, rb: _Robot, phase: float) -> tuple:
+        """True pose of ``rb`` at ``phase`` (s) into the current period."""
+        if phase == rb.since:
+            return rb.x, rb.y, rb.th
+        return advance(rb.x, rb.y, rb.th, rb.v, rb.w, phase - rb.since, self.d, np)
+
+
+class _LeaderInputs:
+    """A leader's inputs at every tick (the same in every run): its profile, braking from the
+    last good inputs at any tick where the profile is not finite (as the robot does)."""
+
+    def __init__(self, robot: cfg.Robot, offset: float, dt: float, n_ticks: int,
+                 limits: cfg.Limits) -> None:
+        profile = robot.profile()
+        t = np.arange(n_ticks) * dt + offset
+        try:
+            self.v, self.w = profile.arrays(t)
+        except ValueError:  # a profile that fails somewhere: tick by tick, braking there
+            self.v, self.w = np.empty(n_ticks), np.empty(n_ticks)
+            u = (0.0, 0.0)
+            for k, tk in enumerate(t.tolist()):
+                try:
+                    u = profile(tk)
+                except ValueError:
+                    u = brake(*u, limits.brake_decel, limits.brake_alpha, dt)
+                self.v[k], self.w[k] = u
+
+    def at(self, k: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+        return np.full(n, self.v[k]), np.full(n, self.w[k])
+
+
+class _Follower:
+    """One follower over runs: its feeds, its brain (the robots' own, over arrays), braking."""
+
+    def __init__(self, configs: list[cfg.Config], robot: cfg.Robot, offsets: dict[str, float],
+                 n_ticks: int) -> None:
+        rid, c0 = robot.id, configs[0]
+        self.id, self.offset, self.dt, self.d = rid, offsets[rid], c0.dt, c0.d
+        self.relation = runs.relation(configs, rid)
+        self.scheme = self.relation.scheme
+        self.leader_ids = list(robot.leader_ids)
+        self.feeds = [Feed(configs, rid, lid, offsets, n_ticks) for lid in self.leader_ids]
+        link = runs.link
+        self.stale_after = runs.column(configs, rid, lambda r: link(r).stale_after)
+        self.predict = np.array([link(c.robot(rid)).predict for c in configs])
+        self.decel = runs.column(configs, rid, lambda r: runs.limits(r).brake_decel)
+        self.alpha = runs.column(configs, rid, lambda r: runs.limits(r).brake_alpha)
+        self.brain = runs.brain(configs, rid)
+        self.estimator = getattr(self.brain, "estimator", None)
+
+    def tick(self, k: int, t: float, own: Pose, batch: _Batch, alive: np.ndarray, logs):
+        """This tick's inputs in every run (the robot's FollowerRole.tick, over runs)."""
+        n = batch.n_runs
+        views, status = [], np.full(n, OK, dtype=np.int8)
+        trouble = np.zeros(n, dtype=bool)
+        for feed in self.feeds:
+            newest = feed.at(k)
+            sx, sy, sth, sv, sw = batch.robots[feed.leader].history.get(newest)
+            st = newest * self.dt + feed.send_offset
+            waiting = np.broadcast_to(newest < 0, (n,))
+            stale = ~waiting & (t - st > self.stale_after)
+            status = np.where(~trouble & waiting, WAITING, status)
+            status = np.where(~trouble & stale, STALE, status)
+            trouble = trouble | waiting | stale
+            pose = Pose(sx, sy, sth)
+            ahead = predict_pose(pose, sv, sw, t - st, self.d, np)
+            pose = Pose(*(np.where(self.predict, a, b) for a, b in zip(ahead, pose, strict=True)))
+            views.append(LeaderView(pose, sv, sw))
+        ran = ~trouble & alive
+        cmd = self.brain.tick(own, views[0] if self.scheme == "l-phi" else tuple(views), ran)
+        rb = batch.robots[self.id]
+        bv, bw = brake(rb.v, rb.w, self.decel, self.alpha, self.dt, np)
+        v, w = np.where(ran, cmd.v, bv), np.where(ran, cmd.w, bw)
+        if self.estimator is not None:
+            self.estimator.applied(v, w)  # what was applied, braking or not
+        if logs.full:
+            status = np.where(ran, _codes(cmd.status), status)
+        logs.follower(self, k, own, batch, ran, cmd.saturated, status, cmd.estimate)
+        return v, w
+
+
+def _codes(status: np.ndarray) -> np.ndarray:
+    """A brain's status strings over runs as the log's int8 codes."""
+    return np.where(status == Status.OK, OK,
+                    np.where(status == Status.NEAR_SINGULAR, NEAR, NONFINITE)).astype(np.int8)
+
+
+class _Logs:
+    """What a batch keeps per tick: errors for the metrics; with ``trace``, all of it."""
+
+    def __init__(self, batch: _Batch, n_ticks: int) -> None:
+        self.batch, n = batch, batch.n_runs
+        shape = (n_ticks, n)
+        self.err = {f: np.full((*shape, 2), np.nan) for f in batch.followers}
+        self.est = {f: np.full((*shape, 2), np.nan)
+                    for f, fo in batch.followers.items() if fo.estimator is not None}
+        self.full = batch.trace
+        if self.full:
+            self.poses = {r: np.full((*shape, 3), np.nan) for r in batch.robots}
+            self.u = {r: np.full((*shape, 2), np.nan) for r in batch.robots}
+            self.sat = {f: np.zeros(shape, dtype=bool) for f in batch.followers}
+            self.status = {f: np.zeros(shape, dtype=np.int8) for f in batch.followers}
+        self._k = -1
+
+    def period(self, k: int) -> None:
+        """Errors (and poses) at the period's start, from every robot's true pose."""
+        robots = self.batch.robots
+        if self.full:
+            for rid, rb in robots.items():
+                self.poses[rid][k] = np.stack([rb.x, rb.y, rb.th], axis=-1)
+        for fid, f in self.batch.followers.items():
+            own = robots[fid]
+            q = formation.measure(f.relation, (own.x, own.y, own.th),
+                                  [(robots[lid].x, robots[lid].y, robots[lid].th)
+                                   for lid in f.leader_ids], np)
+            e = formation.errors(f.relation, q, np)
+            self.err[fid][k, :, 0], self.err[fid][k, :, 1] = e
+
+    def diverged(self, f: _Follower, k: int) -> np.ndarray:
+        """Runs whose errors of tick ``k`` are not finite or past the divergence bounds."""
+        e = self.err[f.id][k]
+        b0, b1 = formation.divergence_bounds(f.relation)
+        return ~((np.abs(e[:, 0]) <= b0) & (np.abs(e[:, 1]) <= b1))  # NaN compares False
+
+    def inputs(self, rid: str, k: int, v, w) -> None:
+        if self.full:
+            self.u[rid][k, :, 0], self.u[rid][k, :, 1] = v, w
+
+    def follower(self, f: _Follower, k, own, batch, ran, sat, status, estimate) -> None:
+        if self.full:
+            self.sat[f.id][k] = sat & ran
+            self.status[f.id][k] = status
+        if estimate is None:
+            return
+        leaders = [batch._pose_at(batch.robots[lid], f.offset) for lid in f.leader_ids]
+        q = formation.measure(f.relation, own, leaders, np)
+        d0, d1 = formation.difference(f.relation, estimate, q, np)
+        self.est[f.id][k, :, 0] = np.where(ran, d0, np.nan)
+        self.est[f.id][k, :, 1] = np.where(ran, d1, np.nan)
+
+    def results(self, end: np.ndarray, diverged: np.ndarray) -> list:
+        """Each run's document (or Trace) from its ticks up to ``end`` (its last, inclusive)."""
+        batch, out = self.batch, []
+        c0 = batch.configs[0]
+        dt = batch.dt
+        for r, config in enumerate(batch.configs):
+            n = int(end[r]) + 1
+            t = np.arange(n) * dt
+            links = []
+            for fid, f in batch.followers.items():
+                errors = self.err[fid][:n, r]
+                est = self.est[fid][:n, r] if fid in self.est else None
+                if self.full:
+                    codes = self.status[fid][:n, r].tolist()
+                    links.append(LinkTrace(fid, f.leader_ids, f.scheme, errors, est,
+                                           self.sat[fid][:n, r],
+                                           [STATUSES[c] for c in codes]))
+                else:
+                    links.append({"follower": fid, "leaders": list(f.leader_ids),
+                                  "scheme": f.scheme,
+                                  **link_metrics(t, errors, f.scheme, config.duration, est)})
+            if not self.full:
+                out.append(document(config.name, config.duration, bool(diverged[r]), links))
+                continue
+            targets = {fid: tuple(float(np.broadcast_to(x, (batch.n_runs,))[r])
+                                  for x in f.relation.target)
+                       for fid, f in batch.followers.items()}
+            out.append(Trace(config.name, config.duration, c0.d, t,
+                             {rid: p[:n, r] for rid, p in self.poses.items()},
+                             {rid: u[:n, r] for rid, u in self.u.items()},
+                             links, targets, bool(diverged[r])))
+        return out

@@ -1,0 +1,135 @@
+"""The batch simulator: held equal to the reference engine (the robots' role objects on
+simulated time) run by run, whatever the batch, the laws, the observers or the links."""
+
+from __future__ import annotations
+
+import msgspec
+import numpy as np
+import pytest
+
+from swarm import config as cfg
+from swarm.sim import formations, runs
+from swarm.sim.batch import documents, simulate_batch
+from swarm.sim.engine import simulate
+from swarm.sim.grid import with_values
+from swarm.sim.metrics import trace_document
+from tests.conftest import ROOT
+
+PAPER = ROOT / "configs" / "paper"
+
+
+def load(name: str, duration: float, **values) -> cfg.Config:
+    c = cfg.with_overrides(cfg.load_config(PAPER / name if "/" not in name else ROOT / name),
+                           duration=duration)
+    return with_values(c, values) if values else c
+
+
+def assert_same(a, b, tol: float = 1e-9, path: str = "") -> None:
+    """Two metrics documents equal: every number to ``tol``, everything else exactly."""
+    if isinstance(a, dict):
+        assert a.keys() == b.keys(), path
+        for k in a:
+            assert_same(a[k], b[k], tol, f"{path}/{k}")
+    elif isinstance(a, list):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            assert_same(x, y, tol, f"{path}[{i}]")
+    elif isinstance(a, float) and isinstance(b, float):
+        assert a == pytest.approx(b, rel=tol, abs=tol), path
+    else:
+        assert a == b, path
+
+
+FOLLOWER = "robots.r2"
+CASES = {
+    "exp1 paper law": load("exp1.toml", 3.0),
+    "exp2 iol": load("exp2.toml", 3.0),
+    "exp3 luenberger, noisy range": load("exp3.toml", 3.0),
+    "exp3 ekf": load("exp3-ekf.toml", 4.0),
+    "exp1 discrete lqr": with_values(load("exp1.toml", 2.0), {
+        f"{FOLLOWER}.controller.kind": "lqr", f"{FOLLOWER}.controller.q": [400.0, 400.0],
+        f"{FOLLOWER}.controller.r": [1.0, 0.01]}),
+    "exp1 clipped": load("exp1.toml", 2.0, **{f"{FOLLOWER}.limits.v_max": 0.8,
+                                              f"{FOLLOWER}.limits.omega_max": 2.0,
+                                              f"{FOLLOWER}.limits.saturation": "clip"}),
+    "exp2 latency and jitter": load("exp2.toml", 3.0, **{f"{FOLLOWER}.link.latency": 0.02,
+                                                         f"{FOLLOWER}.link.jitter": 0.01}),
+    "exp2 loss, no prediction": load("exp2.toml", 3.0, **{f"{FOLLOWER}.link.loss": 0.3,
+                                                          f"{FOLLOWER}.link.predict": False}),
+    "exp3 bursts, going stale": load("exp3.toml", 3.0, **{
+        f"{FOLLOWER}.link.burst.p_gb": 0.1, f"{FOLLOWER}.link.burst.p_bg": 0.2,
+        f"{FOLLOWER}.link.stale_after": 0.02}),
+    "chain5 phased, impaired": load("configs/chain5.toml", 4.0, **{
+        f"robots.{r}.link.{k}": v for r in ("r2", "r3", "r4", "r5")
+        for k, v in (("latency", 0.015), ("jitter", 0.004), ("loss", 0.1))}),
+    "triangle strip 6": cfg.with_overrides(formations.triangle_strip(6), duration=3.0),
+    "exp2 at 50 Hz diverges": cfg.with_overrides(cfg.load_config(PAPER / "exp2.toml"),
+                                                 rate=50.0),
+}
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_a_run_alone_is_the_reference_engines_run(name):
+    c = CASES[name]
+    ref, got = trace_document(simulate(c)), simulate_batch([c])[0]
+    if ref["diverged"]:
+        # Growing without bound, the two engines' last-place differences (numpy's and math's
+        # sin and cos) grow too: the verdict must agree, the numbers of a blow-up need not.
+        assert got["diverged"]
+        assert [x["settle_time"] for x in got["links"]] == [None] * len(ref["links"])
+        return
+    assert_same(ref, got)
+
+
+def test_each_run_of_a_batch_is_the_run_alone():
+    # Seeds, gains, noise, latency and loss differ from run to run; a run's result must not
+    # depend on its neighbours, bit for bit.
+    base = load("exp3-ekf.toml", 3.0)
+    rng = np.random.default_rng(7)
+    configs = [with_values(msgspec.structs.replace(base, seed=int(rng.integers(1000))), {
+        f"{FOLLOWER}.controller.k": [float(rng.uniform(1, 4)), float(rng.uniform(1, 4))],
+        f"{FOLLOWER}.sensor.range_noise_var": float(rng.choice([0.0, 0.001, 0.01])),
+        f"{FOLLOWER}.link.latency": float(rng.choice([0.0, 0.03])),
+        f"{FOLLOWER}.link.loss": float(rng.choice([0.0, 0.2])),
+    }) for _ in range(12)]
+    together = simulate_batch(configs)
+    for c, doc in zip(configs, together, strict=True):
+        assert simulate_batch([c])[0] == doc
+    assert len({d["links"][0]["rms_tail"][0] for d in together}) == len(configs)
+
+
+def test_a_diverging_run_leaves_its_batch_alone():
+    # At 50 Hz the paper's a = 12 drives Exp 2 unstable; a = 2 holds it.
+    wild = cfg.with_overrides(cfg.load_config(PAPER / "exp2.toml"), rate=50.0)
+    calm = with_values(wild, {f"{FOLLOWER}.controller.a": 2.0})
+    docs = documents([calm, wild, calm, load("exp2.toml", 3.0), calm])
+    assert [d["diverged"] for d in docs] == [False, True, False, False, False]
+    assert docs[0] == docs[2] == docs[4] == simulate_batch([calm])[0]
+    assert_same(docs[0], trace_document(simulate(calm)))
+
+
+def test_traces_carry_what_the_reference_engine_logs():
+    c = CASES["exp3 bursts, going stale"]
+    ref, got = simulate(c), simulate_batch([c], trace=True)[0]
+    np.testing.assert_allclose(got.t, ref.t)
+    for rid in ref.poses:
+        np.testing.assert_allclose(got.poses[rid], ref.poses[rid], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(got.inputs[rid], ref.inputs[rid], rtol=1e-9, atol=1e-12)
+    (a,), (b,) = ref.links, got.links
+    assert [str(s) for s in a.status] == [str(s) for s in b.status]
+    assert {"stale", "ok"} <= set(b.status)
+    np.testing.assert_array_equal(a.saturated, b.saturated)
+    np.testing.assert_allclose(b.est_errors, a.est_errors, rtol=1e-9, atol=1e-12)
+
+
+def test_structure_groups_runs_that_differ_only_in_numbers():
+    c = load("exp2.toml", 3.0)
+    same = [c, msgspec.structs.replace(c, seed=5, name="other"),
+            with_values(c, {f"{FOLLOWER}.link.latency": 0.05, "robots.r1.pose": [1.0, 2.0, 0.0]})]
+    other = [cfg.with_overrides(c, rate=500.0),
+             with_values(c, {f"{FOLLOWER}.controller.kind": "iol",
+                             f"{FOLLOWER}.controller.k": [2.0, 2.0]}),
+             with_values(c, {f"{FOLLOWER}.link.predict": False})]
+    assert runs.group([*same, *other]) == [[0, 1, 2], [3], [4], [5]]
+    with pytest.raises(ValueError, match="one structure"):
+        simulate_batch([c, other[0]])
