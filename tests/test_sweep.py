@@ -14,6 +14,7 @@ from swarm import config as cfg
 from swarm.sim import sweep
 from swarm.sim.grid import Axis, GridError, make_grid, parse_axis, parse_values, with_values
 from tests.conftest import ROOT
+from tests.test_batch import assert_same
 from tests.test_cli import in_process
 
 EXP2 = ROOT / "configs" / "paper" / "exp2.toml"
@@ -175,7 +176,8 @@ def test_a_run_equals_swarm_sim_with_those_values_and_that_seed(capsys, tmp_path
                      "--workers", "1")
     run = doc["runs"][3]  # lqr, the second seed
     assert run["params"]["robots.r2.controller.kind"] == "lqr" and run["seed"] == 1
-    # The same config written by other means: swarm sim of it must give the same document.
+    # The same config written by other means: swarm sim of it must give the same document
+    # (swarm sim runs the reference engine, the sweep the batch engine: equal to rounding).
     base = cfg.load_config(EXP3)
     c = cfg.with_robot(base, "r2", link=cfg.Link(latency=0.05), controller=cfg.LQR())
     path = tmp_path / "one.toml"
@@ -183,7 +185,7 @@ def test_a_run_equals_swarm_sim_with_those_values_and_that_seed(capsys, tmp_path
     code, out, err = in_process(capsys, "sim", str(path), "--json", "--duration", "3",
                                 "--seed", "1")
     assert code == 0, err
-    assert json.loads(out) == run["metrics"]
+    assert_same(json.loads(out), run["metrics"])
 
 
 def test_a_sweep_without_axes_is_one_cell_of_seeds(capsys):

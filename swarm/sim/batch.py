@@ -96,12 +96,23 @@ def simulate_batch(configs: Sequence[cfg.Config], trace: bool = False,
         return _Batch(list(configs), trace).run(progress)
 
 
+LOG_BUDGET = 1 << 30  # bytes of per-tick error logs one batch may hold
+
+
 def documents(configs: Sequence[cfg.Config]) -> list[dict]:
-    """Metrics documents of any configs, batched by structure, in input order."""
+    """Metrics documents of any configs, in input order: each structure's runs in batches
+    whose per-tick logs stay within :data:`LOG_BUDGET`."""
     out: list = [None] * len(configs)
     for members in runs.group(configs):
-        for i, doc in zip(members, simulate_batch([configs[i] for i in members]), strict=True):
-            out[i] = doc
+        c0 = configs[members[0]]
+        logs = sum(1 + (r.observer is not None and not isinstance(r.observer, cfg.NoObserver))
+                   for r in c0.followers())
+        per_run = 16 * logs * (int(round(c0.duration * c0.rate)) + 1)
+        size = max(1, LOG_BUDGET // max(1, per_run))
+        for i in range(0, len(members), size):
+            part = members[i:i + size]
+            for j, doc in zip(part, simulate_batch([configs[j] for j in part]), strict=True):
+                out[j] = doc
     return out
 
 

@@ -8,10 +8,12 @@ workers nor on where or in which order runs finish: results are put back in grid
 The engine
 ----------
 An engine turns a batch of configs into their metrics documents (DESIGN.md section 5), one per
-config, in order: ``engine(configs) -> [document, ...]``. :func:`simulate_batch`, the default,
-runs the simulator on each; a batch engine may step a whole batch at once. It must be a
-top-level function (it is pickled by name into worker processes). Runs are handed to it in
-chunks of consecutive runs, so the seeds of one cell tend to share a chunk.
+config, in order: ``engine(configs) -> [document, ...]``. The default,
+:func:`swarm.sim.batch.documents`, steps the runs of each structure in a chunk together as
+arrays; :func:`one_by_one` runs the reference engine on each config instead. An engine must
+be a top-level function (it is pickled by name into worker processes). Runs are handed to it
+in chunks of consecutive runs (a few per worker, so a chunk is a large batch), so the seeds of
+one cell share a chunk.
 
 Cell statistics
 ---------------
@@ -40,6 +42,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from swarm import config as cfg
+from swarm.sim.batch import documents
 from swarm.sim.engine import simulate
 from swarm.sim.grid import Axis, Grid, make_grid
 from swarm.sim.metrics import trace_document
@@ -58,8 +61,8 @@ def run_one(config: cfg.Config) -> Document:
     return trace_document(simulate(config))
 
 
-def simulate_batch(configs: Sequence[cfg.Config]) -> list[Document]:
-    """The default engine: the metrics document of each config's simulation, in order."""
+def one_by_one(configs: Sequence[cfg.Config]) -> list[Document]:
+    """The reference engine (:func:`swarm.sim.engine.simulate`) on each config, in order."""
     return [run_one(c) for c in configs]
 
 
@@ -98,7 +101,7 @@ def plan(config: cfg.Config, axes: Sequence[Axis], n_seeds: int = 1) -> Plan:
 
 def run_sweep(
     sweep: Plan,
-    engine: Engine = simulate_batch,
+    engine: Engine = documents,
     workers: int | None = None,
     scheduler: str | None = None,
     chunk: int | None = None,
@@ -117,7 +120,7 @@ def run_sweep(
     scheduler : str, optional
         Address of a Dask scheduler (``tcp://host:8786``) to run on instead.
     chunk : int, optional
-        Runs per task (default: about eight tasks per worker).
+        Runs per task (default: about four tasks per worker).
     on_done : callable, optional
         Called with the number of runs just finished, as chunks finish.
 
@@ -181,10 +184,13 @@ def execute(
     return _flat(_local(engine, chunks, min(workers, len(chunks)), on_done or _ignore))
 
 
+TASKS_PER_SLOT = 4
+
+
 def chunk_size(n: int, slots: int) -> int:
-    """Runs per task: about eight tasks per worker, enough to balance uneven runs and to move
-    the progress bar, few enough that per-task overhead is amortised."""
-    return max(1, math.ceil(n / (8 * max(1, slots))))
+    """Runs per task: about four tasks per worker, enough to balance uneven runs and to move
+    the progress bar, few enough that each chunk is a batch large enough for arrays to pay."""
+    return max(1, math.ceil(n / (TASKS_PER_SLOT * max(1, slots))))
 
 
 def _local(engine: Engine, chunks: list[list], workers: int,
