@@ -53,17 +53,11 @@ OK, NEAR, NONFINITE, WAITING, STALE = range(5)
 
 @dataclass
 class _Robot:
-    """One robot of the batch: its state over runs and what it needs to tick."""
+    """One robot of the batch: its row in the batch's stacked state, and its history."""
 
     cfg: cfg.Robot
-    index: int
+    row: int
     offset: float
-    x: np.ndarray
-    y: np.ndarray
-    th: np.ndarray
-    v: np.ndarray
-    w: np.ndarray
-    since: float = 0.0  # phase (s) of the pose held in x, y, th within the period
     history: History | None = None
 
 
@@ -117,6 +111,8 @@ def documents(configs: Sequence[cfg.Config]) -> list[dict]:
 
 
 class _Batch:
+    """The runs' state: every robot's pose and inputs stacked, ``(robots, runs)`` each."""
+
     def __init__(self, configs: list[cfg.Config], trace: bool) -> None:
         c0 = configs[0]
         self.configs, self.trace = configs, trace
@@ -124,13 +120,13 @@ class _Batch:
         self.dt, self.d = c0.dt, c0.d
         self.n_ticks = int(round(c0.duration * c0.rate)) + 1
         offsets = tick_offsets(c0)
-        ids = [r.id for r in c0.robots]
         order = [c0.robot(rid) for rid in c0.topological_order()]
-        self.robots = {}
-        for r in order:
-            pose = np.array([c.robot(r.id).pose for c in configs], dtype=float).T
-            self.robots[r.id] = _Robot(r, ids.index(r.id), offsets[r.id], *pose.copy(),
-                                       np.zeros(n), np.zeros(n))
+        self.robots = {r.id: _Robot(r, i, offsets[r.id]) for i, r in enumerate(order)}
+        poses = np.array([[c.robot(r.id).pose for c in configs] for r in order], dtype=float)
+        self.x, self.y, self.th = (poses[:, :, i].copy() for i in range(3))
+        self.v, self.w = np.zeros((len(order), n)), np.zeros((len(order), n))
+        self.offsets = np.array([[offsets[r.id]] for r in order])
+        self.since = np.zeros((len(order), 1))  # phase (s) of each robot's held pose
         self.phased = sorted(order, key=lambda r: offsets[r.id])  # stable: leaders first
         self.leaders = {r.id: _LeaderInputs(r, offsets[r.id], c0.dt, self.n_ticks,
                                             runs.limits(r)) for r in order if r.leader}
@@ -144,34 +140,45 @@ class _Batch:
                     src.history = History(max(depth, src.history.depth if src.history else 0),
                                           n)
 
+    def pose(self, rid: str) -> Pose:
+        """True pose of ``rid`` held now (at the period's start, or at its tick once it ticked)."""
+        i = self.robots[rid].row
+        return Pose(self.x[i], self.y[i], self.th[i])
+
     def run(self, progress) -> list:
         n_ticks, dt, n = self.n_ticks, self.dt, self.n_runs
         logs = _Logs(self, n_ticks)
         end = np.full(n, n_ticks - 1)
         alive = np.ones(n, dtype=bool)
         every = max(1, n_ticks // 100)
+        moves = self.offsets > 0
         for k in range(n_ticks):
             if k:  # every robot to the period's start, with the inputs of its last tick
-                for rb in self.robots.values():
-                    rb.x, rb.y, rb.th = advance(rb.x, rb.y, rb.th, rb.v, rb.w, dt - rb.since,
-                                                self.d, np)
-                    rb.since = 0.0
+                self.x, self.y, self.th = advance(self.x, self.y, self.th, self.v, self.w,
+                                                  dt - self.since, self.d, np)
+                self.since[:] = 0.0
             logs.period(k)
+            # Each robot's pose at its tick: its inputs are held until then.
+            ahead = advance(self.x, self.y, self.th, self.v, self.w, self.offsets, self.d, np)
+            at_tick = [np.where(moves, a, b) for a, b in zip(ahead, (self.x, self.y, self.th),
+                                                              strict=True)]
             diverged = np.zeros(n, dtype=bool)
             for r in self.phased:
                 rb = self.robots[r.id]
-                x, y, th = self._pose_at(rb, rb.offset)
-                t = k * dt + rb.offset
+                i = rb.row
+                pose = Pose(at_tick[0][i], at_tick[1][i], at_tick[2][i])
                 if r.leader is not None:
-                    rb.v, rb.w = self.leaders[r.id].at(k, n)
+                    v, w = self.leaders[r.id].at(k)
                 else:
                     f = self.followers[r.id]
-                    rb.v, rb.w = f.tick(k, t, Pose(x, y, th), self, alive, logs)
+                    v, w = f.tick(k, k * dt + rb.offset, pose, self, alive, logs)
                     diverged |= logs.diverged(f, k)
-                rb.x, rb.y, rb.th, rb.since = x, y, th, rb.offset
-                logs.inputs(r.id, k, rb.v, rb.w)
+                self.x[i], self.y[i], self.th[i] = pose
+                self.v[i], self.w[i] = v, w
+                self.since[i] = rb.offset
+                logs.inputs(r.id, k, v, w)
                 if rb.history is not None:
-                    rb.history.put(k, (x, y, th, rb.v, rb.w))
+                    rb.history.put(k, (*pose, self.v[i], self.w[i]))
             newly = diverged & alive
             end[newly] = k
             alive &= ~newly
@@ -183,11 +190,14 @@ class _Batch:
             progress(1.0)
         return logs.results(end, ~alive)
 
-    def _pose_at(self, rb: _Robot, phase: float) -> tuple:
-        """True pose of ``rb`` at ``phase`` (s) into the current period."""
-        if phase == rb.since:
-            return rb.x, rb.y, rb.th
-        return advance(rb.x, rb.y, rb.th, rb.v, rb.w, phase - rb.since, self.d, np)
+    def pose_at(self, rid: str, phase: float) -> Pose:
+        """True pose of ``rid`` at ``phase`` (s) into the current period."""
+        i = self.robots[rid].row
+        since = float(self.since[i, 0])
+        if phase == since:
+            return self.pose(rid)
+        return Pose(*advance(self.x[i], self.y[i], self.th[i], self.v[i], self.w[i],
+                             phase - since, self.d, np))
 
 
 class _LeaderInputs:
@@ -210,8 +220,8 @@ class _LeaderInputs:
                     u = brake(*u, limits.brake_decel, limits.brake_alpha, dt)
                 self.v[k], self.w[k] = u
 
-    def at(self, k: int, n: int) -> tuple[np.ndarray, np.ndarray]:
-        return np.full(n, self.v[k]), np.full(n, self.w[k])
+    def at(self, k: int) -> tuple[float, float]:
+        return self.v[k], self.w[k]
 
 
 class _Follower:
@@ -227,39 +237,51 @@ class _Follower:
         self.feeds = [Feed(configs, rid, lid, offsets, n_ticks) for lid in self.leader_ids]
         link = runs.link
         self.stale_after = runs.column(configs, rid, lambda r: link(r).stale_after)
+        self.stale_min = float(self.stale_after.min())
         self.predict = np.array([link(c.robot(rid)).predict for c in configs])
+        self.predict_all = bool(self.predict.all())
         self.decel = runs.column(configs, rid, lambda r: runs.limits(r).brake_decel)
         self.alpha = runs.column(configs, rid, lambda r: runs.limits(r).brake_alpha)
         self.brain = runs.brain(configs, rid)
         self.estimator = getattr(self.brain, "estimator", None)
 
     def tick(self, k: int, t: float, own: Pose, batch: _Batch, alive: np.ndarray, logs):
-        """This tick's inputs in every run (the robot's FollowerRole.tick, over runs)."""
+        """This tick's inputs in every run (the robot's FollowerRole.tick, over runs).
+
+        The leaders' samples come from the feeds; a run with no sample yet (``waiting``) or a
+        stale one brakes, the others run the brain. On ideal links the sample's age is one
+        number for all runs, which spares the per-run tests where nothing can be stale.
+        """
         n = batch.n_runs
-        views, status = [], np.full(n, OK, dtype=np.int8)
-        trouble = np.zeros(n, dtype=bool)
+        views, status, trouble = [], OK, False
         for feed in self.feeds:
             newest = feed.at(k)
             sx, sy, sth, sv, sw = batch.robots[feed.leader].history.get(newest)
-            st = newest * self.dt + feed.send_offset
-            waiting = np.broadcast_to(newest < 0, (n,))
-            stale = ~waiting & (t - st > self.stale_after)
-            status = np.where(~trouble & waiting, WAITING, status)
-            status = np.where(~trouble & stale, STALE, status)
-            trouble = trouble | waiting | stale
+            age = t - (newest * self.dt + feed.send_offset)
+            waiting = newest < 0
+            if feed.lag is None or waiting or age > self.stale_min:
+                stale = ~waiting & (age > self.stale_after)
+                if logs.full:
+                    status = np.where(~trouble & waiting, WAITING, status)
+                    status = np.where(~trouble & stale, STALE, status)
+                trouble = trouble | waiting | stale
             pose = Pose(sx, sy, sth)
-            ahead = predict_pose(pose, sv, sw, t - st, self.d, np)
-            pose = Pose(*(np.where(self.predict, a, b) for a, b in zip(ahead, pose, strict=True)))
+            if feed.lag is None or age > 0:  # else the sample is of this very instant
+                ahead = predict_pose(pose, sv, sw, age, self.d, np)
+                pose = ahead if self.predict_all else Pose(
+                    *(np.where(self.predict, a, b) for a, b in zip(ahead, pose, strict=True)))
             views.append(LeaderView(pose, sv, sw))
-        ran = ~trouble & alive
+        ran = alive if trouble is False else ~trouble & alive
         cmd = self.brain.tick(own, views[0] if self.scheme == "l-phi" else tuple(views), ran)
-        rb = batch.robots[self.id]
-        bv, bw = brake(rb.v, rb.w, self.decel, self.alpha, self.dt, np)
-        v, w = np.where(ran, cmd.v, bv), np.where(ran, cmd.w, bw)
-        if self.estimator is not None:
-            self.estimator.applied(v, w)  # what was applied, braking or not
+        v, w = cmd.v, cmd.w
+        if trouble is not False or not alive.all():
+            i = batch.robots[self.id].row
+            bv, bw = brake(batch.v[i], batch.w[i], self.decel, self.alpha, self.dt, np)
+            v, w = np.where(ran, v, bv), np.where(ran, w, bw)
+            if self.estimator is not None:
+                self.estimator.applied(v, w)  # what was applied, braking or not
         if logs.full:
-            status = np.where(ran, _codes(cmd.status), status)
+            status = np.where(ran, _codes(cmd.status), np.broadcast_to(status, (n,)))
         logs.follower(self, k, own, batch, ran, cmd.saturated, status, cmd.estimate)
         return v, w
 
@@ -289,15 +311,13 @@ class _Logs:
 
     def period(self, k: int) -> None:
         """Errors (and poses) at the period's start, from every robot's true pose."""
-        robots = self.batch.robots
+        batch = self.batch
         if self.full:
-            for rid, rb in robots.items():
-                self.poses[rid][k] = np.stack([rb.x, rb.y, rb.th], axis=-1)
-        for fid, f in self.batch.followers.items():
-            own = robots[fid]
-            q = formation.measure(f.relation, (own.x, own.y, own.th),
-                                  [(robots[lid].x, robots[lid].y, robots[lid].th)
-                                   for lid in f.leader_ids], np)
+            for rid in batch.robots:
+                self.poses[rid][k] = np.stack(batch.pose(rid), axis=-1)
+        for fid, f in batch.followers.items():
+            q = formation.measure(f.relation, batch.pose(fid),
+                                  [batch.pose(lid) for lid in f.leader_ids], np)
             e = formation.errors(f.relation, q, np)
             self.err[fid][k, :, 0], self.err[fid][k, :, 1] = e
 
@@ -317,7 +337,7 @@ class _Logs:
             self.status[f.id][k] = status
         if estimate is None:
             return
-        leaders = [batch._pose_at(batch.robots[lid], f.offset) for lid in f.leader_ids]
+        leaders = [batch.pose_at(lid, f.offset) for lid in f.leader_ids]
         q = formation.measure(f.relation, own, leaders, np)
         d0, d1 = formation.difference(f.relation, estimate, q, np)
         self.est[f.id][k, :, 0] = np.where(ran, d0, np.nan)

@@ -34,7 +34,9 @@ class NormalStreams:
 
     def draw(self, take: np.ndarray) -> np.ndarray:
         """The next normal of every run where ``take`` (a bool array over runs); 0 elsewhere,
-        and those runs' streams do not advance."""
+        and those runs' streams do not advance (``0.0`` itself when no run takes one)."""
+        if not take.any():
+            return 0.0
         empty = take & (self.pos >= BLOCK)
         for r in np.flatnonzero(empty):
             self.buf[r] = self.rngs[r].standard_normal(BLOCK)
