@@ -105,3 +105,35 @@ def test_the_recorder_writes_each_tick_of_a_batch_and_refuses_copies_and_forgeri
     assert stats.duplicates == 10 and stats.conflicts == 0 and stats.rejected == 1
     tel = read_run(out).telemetry["A"]
     assert list(tel.seq) == [*range(15), 16]
+
+
+def test_the_recorder_logs_router_stamps_but_not_a_publishers_forged_ones(tmp_path):
+    from datetime import datetime, timedelta, timezone
+
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    out = tmp_path / "run.mcap"
+    epoch = time.time_ns()
+    with open_session(zenoh_config("router", listen=[ep])) as _router, \
+            open_session(zenoh_config("client", connect=[ep])) as pub, \
+            open_session(zenoh_config("client", connect=[ep])) as rec_session:
+        stop = StopFlag(install=False)
+        th = threading.Thread(target=record, args=(rec_session, F, out, stop),
+                              kwargs={"config_text": CFG, "epoch_ns": epoch}, daemon=True)
+        th.start()
+        p = pub.declare_publisher(keys.telemetry_key(F, "A"),
+                                  congestion_control=zenoh.CongestionControl.BLOCK)
+        _wait(lambda: p.matching_status.matching, 10, "the subscriber")
+        zid = bytes(16 * [7])
+        now = datetime.now(timezone.utc)
+        sent = []
+        for k, when in enumerate((None, now + timedelta(hours=1), now - timedelta(hours=1))):
+            sent.append(time.time_ns())
+            stamp = None if when is None else zenoh.Timestamp(when, zid)
+            p.put(encode(_telemetry("A", k, (sent[-1] - epoch) / 1e9)), timestamp=stamp)
+        _wait(lambda: out.exists() and len(read_run(out).telemetry.get("A", [])) == 3, 10,
+              "the messages in the file")
+        stop.set()
+        th.join(10)
+    logged = read_run(out).telemetry["A"].log_time
+    # Each within the moment it was sent and the end of the run: no hour ahead, none behind.
+    assert all(s <= int(t) <= time.time_ns() for s, t in zip(sent, logged, strict=True))

@@ -157,6 +157,11 @@ def zenoh_config(
     if listen:
         conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
     conf.insert_json5("scouting/multicast/enabled", json.dumps(multicast))
+    # Zenoh would move every payload above 3 KiB through shared memory: a 16 MiB pool in each
+    # publisher, mapped by each subscriber on the machine (a recorder of 40 robots sending
+    # batched telemetry held 880 MiB). Our payloads are small; a message's size must not
+    # decide how much memory a process holds.
+    conf.insert_json5("transport/shared_memory/transport_optimization/enabled", "false")
     if json.loads(conf.get_json("mode") or "null") == "peer":
         # Peers learn of each other only through the router they are given, not by gossip
         # to arbitrary addresses.

@@ -11,7 +11,8 @@ with the strict wire decoders and writes JSON messages through
 - liveliness tokens ``swarm/<f>/<robot>/alive`` appearing / vanishing, and payloads refused
   (throttled: :mod:`swarm.record.admission`) -> ``swarm.Event`` on ``swarm/<f>/events``.
 
-Log time is the receive time (ns since the Unix epoch, made non-decreasing in file order);
+Log time is the receive time (ns since the Unix epoch, made non-decreasing in file order): the
+router's Zenoh timestamp of the sample (when it received it), else the recorder's;
 publish time is ``epoch_ns + t * 1e9`` from the sender's stamp ``t`` (events: receive time).
 """
 
@@ -46,6 +47,9 @@ log = logging.getLogger("swarm.record")
 DETAIL_MAX = 200
 MAX_IGNORED = 100  # distinct ignored keys told apart in RecordStats
 LIVELINESS_PER_S = 5  # liveliness events per robot per second; more are counted
+# A router timestamp older than this at its drain is not believed: a recorder starved of CPU
+# may fall seconds behind, and its samples must still be judged by when they arrived.
+STAMP_WINDOW_NS = 10_000_000_000
 _DATA, _ALIVE, _GONE = 0, 1, 2
 
 
@@ -83,42 +87,65 @@ class RecordStats:
         self.ignored[key] = self.ignored.get(key, 0) + 1
 
 
-class _Inbox:
-    """The non-blocking hand-off from Zenoh's threads to the recording thread.
+def _stamp(sample: zenoh.Sample, now_ns: int) -> int:
+    """When ``sample`` reached the router (its Zenoh timestamp, ns), if it says so credibly."""
+    ts = sample.timestamp
+    if ts is None:
+        return now_ns
+    ns = ts.get_time_as_ntp64().as_nanos()  # since the Unix epoch
+    # A publisher may set its own timestamp: one from the future (log times only grow, so it
+    # would drag every later one with it) or from long ago is not believed.
+    return ns if now_ns - STAMP_WINDOW_NS <= ns <= now_ns else now_ns
 
-    A plain list swapped out whole by :meth:`take`: the recording thread sleeps between
-    drains instead of waking for every sample (a blocking queue woke it some 1,500 times a
-    second at 10 robots, each wake-up costing more than handling the sample).
+
+class _Inbox:
+    """The hand-off from Zenoh to the recording thread, which sleeps between drains.
+
+    Data samples wait in Zenoh's own queue (a FIFO channel: no Python runs per sample on
+    Zenoh's side, and no thread wakes for one; a callback per sample cost the recorder a
+    thread switch each, and under load made it slow enough for the router to drop samples
+    meant for it). Their receive time is the router's timestamp (the router stamps every
+    sample it routes), or the drain's time for a sample without a credible one. Liveliness
+    changes are rare and come through a callback that stamps and appends them.
     """
 
-    def __init__(self, capacity: int) -> None:
+    def __init__(self, session: zenoh.Session, formation: str, capacity: int) -> None:
         self.capacity = capacity
         self._items: list[tuple[int, int, str, bytes]] = []
         self._lock = threading.Lock()
         self.overflow = 0
+        self._left: list[tuple[int, int, str, bytes]] = []  # taken, not yet handed out
+        self.data = session.declare_subscriber(keys.formation_glob(formation),
+                                               zenoh.handlers.FifoChannel(capacity))
 
-    def _put(self, kind: int, key: str, payload: bytes) -> None:
-        # Stamp and append under one short lock so that list order is receive-time order.
+    def take(self) -> list[tuple[int, int, str, bytes]]:
+        """Everything queued so far, in receive-time order (and empty queues)."""
+        now, items, data = time.time_ns(), self._left, self.data
+        self._left = []
+        while data is not None and (sample := data.try_recv()) is not None:
+            if sample.kind == zenoh.SampleKind.PUT:
+                items.append((_stamp(sample, now), _DATA, str(sample.key_expr),
+                              sample.payload.to_bytes()))
+        with self._lock:
+            lively, self._items = self._items, []
+        if lively:  # sorted is stable: samples keep their arrival order among equal stamps
+            items = sorted(items + lively, key=lambda item: item[0])
+        return items
+
+    def close(self) -> None:
+        """Undeclare the data subscriber, keeping what it had queued for the next take."""
+        if self.data is not None:
+            self._left = self.take()
+            self.data.undeclare()
+            self.data = None
+
+    def on_liveliness(self, sample: zenoh.Sample) -> None:
+        kind = _ALIVE if sample.kind == zenoh.SampleKind.PUT else _GONE
         with self._lock:
             if len(self._items) >= self.capacity:
                 self.overflow += 1
                 return
-            self._items.append((time.time_ns(), kind, key, payload))
-
-    def take(self) -> list[tuple[int, int, str, bytes]]:
-        """Everything queued so far, oldest first (and an empty queue)."""
-        with self._lock:
-            items, self._items = self._items, []
-        return items
-
-    def on_sample(self, sample: zenoh.Sample) -> None:
-        if sample.kind != zenoh.SampleKind.PUT:
-            return
-        self._put(_DATA, str(sample.key_expr), sample.payload.to_bytes())
-
-    def on_liveliness(self, sample: zenoh.Sample) -> None:
-        kind = _ALIVE if sample.kind == zenoh.SampleKind.PUT else _GONE
-        self._put(kind, str(sample.key_expr), b"")
+            self._items.append((time.time_ns(), kind, str(sample.key_expr), b""))
 
 
 class _Sink:
@@ -321,11 +348,11 @@ def record(
         End once the run is this many seconds past its epoch (wall clock), however late the
         start came: a run's duration plus a margin for the last messages in flight.
     capacity : int
-        Receive queue size; samples beyond it are counted in ``overflow`` and dropped.
+        Receive queue size (samples, and liveliness changes apart); liveliness changes
+        beyond it are counted in ``overflow`` and dropped, samples beyond it wait in Zenoh.
     """
     t0 = time.monotonic()
     stats = RecordStats(path=str(path))
-    inbox = _Inbox(capacity)
     tick = min(0.05, flush_every / 10)
     with RunWriter(path, flush_every=flush_every) as writer:
         writer.write_meta(formation, config_text, epoch_ns)
@@ -335,7 +362,7 @@ def record(
             for item in inbox.take():
                 sink.handle(*item)
 
-        sub = session.declare_subscriber(keys.formation_glob(formation), inbox.on_sample)
+        inbox = _Inbox(session, formation, capacity)
         try:
             live = session.liveliness().declare_subscriber(
                 keys.alive_glob(formation), inbox.on_liveliness, history=True,
@@ -354,7 +381,7 @@ def record(
                 token.undeclare()
                 live.undeclare()
         finally:
-            sub.undeclare()
+            inbox.close()
         drain()
         sink.tick(final=True)
         stats.counts = dict(writer.counts)
