@@ -3,8 +3,10 @@ loop over real Zenoh, and into the recording one MCAP message per tick."""
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
+from datetime import UTC, datetime, timedelta
 
 import msgspec
 import pytest
@@ -69,15 +71,17 @@ def test_a_robot_publishes_every_tick_in_batches_and_the_last_one_at_the_end():
     assert max(batches) == 7 and len(batches) <= 2 * (150 // 7 + 2)
 
 
-def test_the_recorder_writes_each_tick_of_a_batch_and_refuses_copies_and_forgeries(tmp_path):
+@contextlib.contextmanager
+def _recording(out, epoch: int):
+    """A router, a recorder of formation ``F`` into ``out`` in a thread, and a publisher on
+    A's telemetry key once the recorder listens; yields it and the recorder's stats (filled
+    when the block ends)."""
     ep = f"tcp/127.0.0.1:{free_port()}"
-    out = tmp_path / "run.mcap"
-    epoch = time.time_ns()
+    result: dict = {}
     with open_session(zenoh_config("router", listen=[ep])) as _router, \
             open_session(zenoh_config("client", connect=[ep])) as pub, \
             open_session(zenoh_config("client", connect=[ep])) as rec_session:
         stop = StopFlag(install=False)
-        result: dict = {}
 
         def run() -> None:
             result["stats"] = record(rec_session, F, out, stop, config_text=CFG,
@@ -88,6 +92,21 @@ def test_the_recorder_writes_each_tick_of_a_batch_and_refuses_copies_and_forgeri
         p = pub.declare_publisher(keys.telemetry_key(F, "A"),
                                   congestion_control=zenoh.CongestionControl.BLOCK)
         _wait(lambda: p.matching_status.matching, 10, "the subscriber")
+        try:
+            yield p, result
+        finally:
+            stop.set()
+            th.join(10)
+
+
+def _recorded(out, n: int) -> None:
+    _wait(lambda: out.exists() and len(read_run(out).telemetry.get("A", [])) == n, 10,
+          "the messages in the file")
+
+
+def test_the_recorder_writes_each_tick_of_a_batch_and_refuses_copies_and_forgeries(tmp_path):
+    out, epoch = tmp_path / "run.mcap", time.time_ns()
+    with _recording(out, epoch) as (p, result):
         now = (time.time_ns() - epoch) / 1e9
         first = encode([_telemetry("A", k, now + 0.001 * k) for k in range(10)])
         p.put(first)
@@ -96,10 +115,7 @@ def test_the_recorder_writes_each_tick_of_a_batch_and_refuses_copies_and_forgeri
         forged = [_telemetry("A", 15, now), _telemetry("B", 16, now)]
         p.put(encode(forged))  # names another robot: the whole payload is refused
         p.put(encode(_telemetry("A", 16, now + 0.016)))  # one message, as with a batch of 1
-        _wait(lambda: out.exists() and len(read_run(out).telemetry.get("A", [])) == 16, 10,
-              "the ticks in the file")
-        stop.set()
-        th.join(10)
+        _recorded(out, 16)
     stats = result["stats"]
     assert stats.counts[keys.telemetry_key(F, "A")] == 16
     assert stats.duplicates == 10 and stats.conflicts == 0 and stats.rejected == 1
@@ -108,32 +124,16 @@ def test_the_recorder_writes_each_tick_of_a_batch_and_refuses_copies_and_forgeri
 
 
 def test_the_recorder_logs_router_stamps_but_not_a_publishers_forged_ones(tmp_path):
-    from datetime import datetime, timedelta, timezone
-
-    ep = f"tcp/127.0.0.1:{free_port()}"
-    out = tmp_path / "run.mcap"
-    epoch = time.time_ns()
-    with open_session(zenoh_config("router", listen=[ep])) as _router, \
-            open_session(zenoh_config("client", connect=[ep])) as pub, \
-            open_session(zenoh_config("client", connect=[ep])) as rec_session:
-        stop = StopFlag(install=False)
-        th = threading.Thread(target=record, args=(rec_session, F, out, stop),
-                              kwargs={"config_text": CFG, "epoch_ns": epoch}, daemon=True)
-        th.start()
-        p = pub.declare_publisher(keys.telemetry_key(F, "A"),
-                                  congestion_control=zenoh.CongestionControl.BLOCK)
-        _wait(lambda: p.matching_status.matching, 10, "the subscriber")
+    out, epoch = tmp_path / "run.mcap", time.time_ns()
+    with _recording(out, epoch) as (p, _):
         zid = bytes(16 * [7])
-        now = datetime.now(timezone.utc)
+        now = datetime.now(UTC)
         sent = []
         for k, when in enumerate((None, now + timedelta(hours=1), now - timedelta(hours=1))):
             sent.append(time.time_ns())
             stamp = None if when is None else zenoh.Timestamp(when, zid)
             p.put(encode(_telemetry("A", k, (sent[-1] - epoch) / 1e9)), timestamp=stamp)
-        _wait(lambda: out.exists() and len(read_run(out).telemetry.get("A", [])) == 3, 10,
-              "the messages in the file")
-        stop.set()
-        th.join(10)
+        _recorded(out, 3)
     logged = read_run(out).telemetry["A"].log_time
     # Each within the moment it was sent and the end of the run: no hour ahead, none behind.
     assert all(s <= int(t) <= time.time_ns() for s, t in zip(sent, logged, strict=True))
