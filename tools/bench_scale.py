@@ -141,7 +141,7 @@ def part_scale(out: Path, sizes: list[int], duration: float, batch: int = 1) -> 
                         f"{os.getloadavg()[0]:.2f})")
     for col in ("robots", "missed %", "late", "slowest Hz", "robot CPU % (mean, max)",
                 "robot RSS MiB", "recorder CPU %", "recorder RSS", "router CPU %",
-                "recording ends at (s)"):
+                "recording ends at (s)", "recorded % of ticks"):
         table.add_column(col, justify="right")
     for n in sizes:
         config = msgspec.structs.replace(
@@ -160,17 +160,22 @@ def part_scale(out: Path, sizes: list[int], duration: float, batch: int = 1) -> 
         rss = [sampler.rss(r.id) for r in config.robots]
         ends = [float(run.states[r.id].t[-1]) if r.id in run.states and len(run.states[r.id])
                 else math.nan for r in config.robots]
+        kept = [(len(run.states.get(r.id, ())), len(run.telemetry.get(r.id, ())))
+                for r in config.robots]
         table.add_row(
             str(n), f"{100 * missed / max(ticks + missed, 1):.3f}", str(late),
             f"{slowest:.1f}", f"{np.nanmean(cpus):.1f}, {np.nanmax(cpus):.1f}",
             f"{np.nanmean(rss):.0f}", f"{sampler.cpu('recorder', t0, t1):.1f}",
             f"{sampler.rss('recorder'):.0f}", f"{sampler.cpu(LAUNCHER, t0, t1):.1f}",
-            f"{np.nanmin(ends):.2f} of {duration:g}")
+            f"{np.nanmin(ends):.2f} of {duration:g}",
+            f"{100 * sum(k[0] for k in kept) / max(ticks, 1):.2f}, "
+            f"{100 * sum(k[1] for k in kept) / max(ticks, 1):.2f}")
         console.print(table)  # each size as soon as it is measured: the sweep takes minutes
     console.print("  missed % = missed / (ticks + missed) slots over all robots (each robot's own "
                   "telemetry, processes.json); CPU over the steady window epoch+1 s .. end-0.5 s; "
                   "RSS at the last sample; 'recording ends at': the earliest robot's last "
-                  "recorded state.")
+                  "recorded state; 'recorded': states, telemetry messages in the file per tick "
+                  "the robots ran.")
 
 
 def part_soak(out: Path, minutes: float) -> None:

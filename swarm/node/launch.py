@@ -172,6 +172,25 @@ def launch(
             shutil.rmtree(secrets_dir, ignore_errors=True)
 
 
+ROUTER_QUEUE = 8  # 64 KiB batches queued per link (Zenoh's default 2)
+ROUTER_WAIT_BEFORE_DROP_US = 10_000  # Zenoh's default 1 ms
+
+
+def _router_config(endpoint: str, router_file: Path | None) -> zenoh.Config:
+    """The embedded router's config, with room for bursts on its links.
+
+    Every robot of a phase publishes at the same instant and the recorder's one link takes
+    all of it: with Zenoh's defaults (two batches queued, 1 ms before dropping) a busy
+    router dropped bursts meant for the recorder (holes of a few ticks in 40-robot
+    recordings) while every follower got its leaders' data.
+    """
+    conf = zenoh_config("router", listen=[endpoint], config_file=router_file)
+    conf.insert_json5("transport/link/tx/queue/size/data", str(ROUTER_QUEUE))
+    conf.insert_json5("transport/link/tx/queue/congestion_control/drop/wait_before_drop",
+                      str(ROUTER_WAIT_BEFORE_DROP_US))
+    return conf
+
+
 def _zenoh_args(secrets_dir: Path | None, name: str, endpoint: str) -> list[str]:
     """A child's Zenoh options: its own credentials file, if any, and the router."""
     own = ["--zenoh-config", str(secrets_dir / f"{name}.json5")] if secrets_dir else []
@@ -206,8 +225,7 @@ def _launch(config, config_path, out, console, live, ready_timeout, foxglove_por
 
     router_file = secrets_dir / "router.json5" if secrets_dir else None
     started = False
-    with open_session(zenoh_config("router", listen=[endpoint],
-                                   config_file=router_file)) as router:
+    with open_session(_router_config(endpoint, router_file)) as router:
         # The newest telemetry of each robot in a ring of one, taken when the board is drawn:
         # decoding every message in this process (the router's) cost a tenth of a core at
         # 40 robots. Only the formation's own robots have one: made-up names cannot grow it.

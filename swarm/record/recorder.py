@@ -50,6 +50,7 @@ LIVELINESS_PER_S = 5  # liveliness events per robot per second; more are counted
 # A router timestamp older than this at its drain is not believed: a recorder starved of CPU
 # may fall seconds behind, and its samples must still be judged by when they arrived.
 STAMP_WINDOW_NS = 10_000_000_000
+DRAIN_MAX = 20_000  # samples per drain: the writer's flush deadline is checked between drains
 _DATA, _ALIVE, _GONE = 0, 1, 2
 
 
@@ -87,17 +88,6 @@ class RecordStats:
         self.ignored[key] = self.ignored.get(key, 0) + 1
 
 
-def _stamp(sample: zenoh.Sample, now_ns: int) -> int:
-    """When ``sample`` reached the router (its Zenoh timestamp, ns), if it says so credibly."""
-    ts = sample.timestamp
-    if ts is None:
-        return now_ns
-    ns = ts.get_time_as_ntp64().as_nanos()  # since the Unix epoch
-    # A publisher may set its own timestamp: one from the future (log times only grow, so it
-    # would drag every later one with it) or from long ago is not believed.
-    return ns if now_ns - STAMP_WINDOW_NS <= ns <= now_ns else now_ns
-
-
 class _Inbox:
     """The hand-off from Zenoh to the recording thread, which sleeps between drains.
 
@@ -122,10 +112,19 @@ class _Inbox:
         """Everything queued so far, in receive-time order (and empty queues)."""
         now, items, data = time.time_ns(), self._left, self.data
         self._left = []
-        while data is not None and (sample := data.try_recv()) is not None:
-            if sample.kind == zenoh.SampleKind.PUT:
-                items.append((_stamp(sample, now), _DATA, str(sample.key_expr),
-                              sample.payload.to_bytes()))
+        while data is not None and len(items) < DRAIN_MAX and \
+                (sample := data.try_recv()) is not None:
+            if sample.kind != zenoh.SampleKind.PUT:
+                continue
+            ts = sample.timestamp
+            ns = now if ts is None else ts.get_time_as_ntp64().as_nanos()  # Unix ns
+            if ns > now:  # arrived while this drain ran
+                now = time.time_ns()
+            # A publisher may set its own timestamp: one from the future (log times only grow,
+            # so it would drag every later one with it) or from long ago is not believed.
+            if not now - STAMP_WINDOW_NS <= ns <= now:
+                ns = now
+            items.append((ns, _DATA, str(sample.key_expr), sample.payload.to_bytes()))
         with self._lock:
             lively, self._items = self._items, []
         if lively:  # sorted is stable: samples keep their arrival order among equal stamps
@@ -135,7 +134,10 @@ class _Inbox:
     def close(self) -> None:
         """Undeclare the data subscriber, keeping what it had queued for the next take."""
         if self.data is not None:
-            self._left = self.take()
+            left: list[tuple[int, int, str, bytes]] = []
+            while len(batch := self.take()) >= DRAIN_MAX:
+                left += batch
+            self._left = left + batch
             self.data.undeclare()
             self.data = None
 
