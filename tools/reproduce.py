@@ -24,12 +24,17 @@ from swarm.analysis.plots import plot_overview  # noqa: E402
 from swarm.sim.engine import simulate  # noqa: E402
 from swarm.sim.sweep import Distribution, run_many, seeds  # noqa: E402
 from swarm.sim.sweep import kept as _kept  # noqa: E402
+from robustness import keep_maps, like_for_like  # noqa: E402  (tools/)
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 FIGS = DOCS / "figures"
 PAPER_A = {1: 10.0, 2: 12.0, 3: 15.0}
 RATES = (1000.0, 200.0, 100.0, 50.0)
+GAIN_A = np.geomspace(2.0, 40.0, 7)  # the paper's law, 1/s
+GAIN_K = np.geomspace(0.5, 20.0, 7)  # IOL, 1/s
+GAIN_R = np.geomspace(0.01, 100.0, 7)  # LQR input-weight scale
+LIKE_DURATION = 10.0  # s of Exp 1 for the like-for-like runs (every law settles well before)
 LIMITS = {
     "none": cfg.Limits(),
     "v 3 m/s, w 20 rad/s": cfg.Limits(v_max=3.0, omega_max=20.0),
@@ -142,12 +147,16 @@ def mc_figure(dists: dict[str, list[dict]], name: str) -> None:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--seeds", type=int, default=100, help="Monte-Carlo seeds for Exp 3")
-    ap.add_argument("--quick", action="store_true", help="10 seeds, for a smoke run")
+    ap.add_argument("--seeds", type=int, default=1000, help="Monte-Carlo seeds for Exp 3")
+    ap.add_argument("--map-seeds", type=int, default=10,
+                    help="seeds per latency x loss cell of the keep maps")
+    ap.add_argument("--quick", action="store_true", help="few seeds, for a smoke run")
     args = ap.parse_args()
-    n_seeds = 10 if args.quick else args.seeds
-    stage = Stages("tools/reproduce", "docs/reproduction.md and docs/figures/{exp*,rates}.png",
-                   "about 4 min on 2 cores (--quick: about 2 min)")
+    n_seeds = 20 if args.quick else args.seeds
+    map_seeds = 2 if args.quick else args.map_seeds
+    stage = Stages("tools/reproduce",
+                   "docs/reproduction.md and docs/figures/{exp*,rates,keep-maps,like}.png",
+                   "about 1 min on 2 cores (--quick: about 30 s)")
 
     def runs(configs: list[cfg.Config], label: str) -> list[dict]:
         stage(label, len(configs))
@@ -223,6 +232,30 @@ def main() -> int:
         w(row(f"{lbl}, limits {ln}, {r:g} Hz", doc))
     w("")
 
+    # Latency x loss, and laws compared like for like ----------------------------------------
+    c2 = variant(2, rate=100.0)
+    w("## Where the formation holds: latency and loss\n")
+    w(f"Experiment 2 at {c2.rate:g} Hz; the follower's link delays every leader sample by the "
+      "latency and loses it with the given probability (i.i.d.); a follower brakes when its "
+      f"newest sample is older than {cfg.Link().stale_after:g} s. Each cell: {map_seeds} seeds; "
+      "colour and number: the fraction that keeps the formation (does not diverge and settles "
+      "within 0.05 m / 0.05 rad). Prediction steps the leader's last state forward by its "
+      "age with its reported inputs.\n")
+    out.extend(keep_maps(c2, controllers(2), map_seeds, runs, FIGS / "keep-maps.png"))
+    c1 = cfg.with_overrides(base(1), duration=LIKE_DURATION)
+    w("## The laws like for like\n")
+    w(f"Experiment 1 at {c1.rate:g} Hz, {c1.duration:g} s. Unbounded, the discrete LQR settles much faster than "
+      "the paper's law, with larger inputs; a fair comparison gives both the same inputs.\n")
+    gains = {
+        f"linearized (paper), a = {GAIN_A[0]:g}..{GAIN_A[-1]:g}":
+            [cfg.Linearized(a=float(a)) for a in GAIN_A],
+        f"iol, k1 = k2 = {GAIN_K[0]:g}..{GAIN_K[-1]:g}":
+            [cfg.IOL(k=(float(k), float(k))) for k in GAIN_K],
+        f"lqr, R = s (1, 0.01), s = {GAIN_R[0]:g}..{GAIN_R[-1]:g}":
+            [cfg.LQR(r=(float(r), 0.01 * float(r))) for r in GAIN_R],
+    }
+    out.extend(like_for_like(c1, controllers(1), gains, runs, FIGS / "like-for-like.png"))
+
     # Experiment 3 -------------------------------------------------------------------------
     w("## Experiment 3: bearing unknown, noisy range\n")
     c3 = base(3)
@@ -240,6 +273,8 @@ def main() -> int:
     combos = {f"{c} + {e}": (cv, ev) for c, cv in controllers(3).items()
               for e, ev in ESTIMATORS.items()}
     w(f"### Monte Carlo at 100 Hz, {n_seeds} seeds\n")
+    w("Each combination's seeds run as one batch (`swarm.sim.batch`); every run is the run "
+      "`swarm sim` makes of that config and seed.\n")
     w("A run *keeps the formation* when it does not diverge and its link settles "
       "(stays within 0.05 m / 0.05 rad to the end). Tail RMS statistics over all runs.\n")
     w("| controller + estimator | kept | diverged | median tail RMS | 90th pct | max "
@@ -257,7 +292,7 @@ def main() -> int:
     w("")
     mc_figure(dists, "exp3-montecarlo.png")
     w("![Exp 3 Monte Carlo](figures/exp3-montecarlo.png)\n")
-    n_paper = max(5, n_seeds // 5)
+    n_paper = max(5, n_seeds // 10)
     paper_docs = runs(seeds(c3, n_paper), label="exp3 paper 1000 Hz")
     d = Distribution.of(paper_docs, "r2")
     w(f"The paper's own setting (linearized a = 15 + Luenberger h1 = 10) at {c3.rate:g} Hz over "

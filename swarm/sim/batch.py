@@ -40,9 +40,9 @@ from swarm.estimation.prediction import predict_pose
 from swarm.model import formation
 from swarm.model.unicycle import Pose, advance
 from swarm.sim import runs
-from swarm.sim.engine import LinkTrace, Trace
+from swarm.sim.engine import LinkTrace, Trace, simulate
 from swarm.sim.links import Feed, History
-from swarm.sim.metrics import document, link_metrics
+from swarm.sim.metrics import document, link_metrics, trace_document
 from swarm.wire.status import Status
 
 # Status codes of the per-tick log (int8), in the order of STATUSES.
@@ -93,12 +93,30 @@ def simulate_batch(configs: Sequence[cfg.Config], trace: bool = False,
 LOG_BUDGET = 1 << 30  # bytes of per-tick error logs one batch may hold
 
 
+def worth_batching(config: cfg.Config, n_runs: int) -> bool:
+    """Whether ``n_runs`` runs of ``config``'s structure go faster as one batch than one by
+    one on the reference engine. Measured (process time per run, batch over reference): Exp 2
+    1.9 at 1 run, 0.96 at 2, 0.48 at 4; triangle_strip(10) 3.8, 1.9, 0.97 at 1, 2, 4; any
+    EKF 0.2 at 1 run (filterpy is slow); the LQR's per-run Hewer loop needs about 16."""
+    followers = config.followers()
+    if any(isinstance(r.observer, cfg.EKF) for r in followers):
+        return True
+    lqr = any(isinstance(runs.controller(r), cfg.LQR) for r in followers)
+    return n_runs >= (16 if lqr else 4)
+
+
 def documents(configs: Sequence[cfg.Config]) -> list[dict]:
     """Metrics documents of any configs, in input order: each structure's runs in batches
-    whose per-tick logs stay within :data:`LOG_BUDGET`."""
+    whose per-tick logs stay within :data:`LOG_BUDGET`, or run by run on the reference engine
+    where too few share a structure for arrays to pay (:func:`worth_batching`); either gives
+    the same document to rounding."""
     out: list = [None] * len(configs)
     for members in runs.group(configs):
         c0 = configs[members[0]]
+        if not worth_batching(c0, len(members)):
+            for j in members:
+                out[j] = trace_document(simulate(configs[j]))
+            continue
         logs = sum(1 + (r.observer is not None and not isinstance(r.observer, cfg.NoObserver))
                    for r in c0.followers())
         per_run = 16 * logs * (int(round(c0.duration * c0.rate)) + 1)

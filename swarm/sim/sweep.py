@@ -27,8 +27,10 @@ to look better by leaving out its failures), with numpy's linear interpolation.
 
 from __future__ import annotations
 
+import atexit
 import math
 import os
+import time
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
@@ -193,6 +195,28 @@ def chunk_size(n: int, slots: int) -> int:
     return max(1, math.ceil(n / (TASKS_PER_SLOT * max(1, slots))))
 
 
+_POOLS: dict[int, ProcessPoolExecutor] = {}
+
+
+def _pool(workers: int) -> ProcessPoolExecutor:
+    """A pool of ``workers`` spawned processes, kept for the next call: spawning imports
+    numpy and swarm afresh, a second or more per call that a study making twenty calls would
+    pay twenty times. Shut down at exit, or at once by a failure."""
+    pool = _POOLS.get(workers)
+    if pool is None:
+        # spawn, not fork: safe even when the parent holds threads (Zenoh, plotting).
+        pool = _POOLS[workers] = ProcessPoolExecutor(workers, mp_context=get_context("spawn"))
+        if len(_POOLS) == 1:
+            atexit.register(shutdown_pools)
+    return pool
+
+
+def shutdown_pools() -> None:
+    """Stop the kept worker processes."""
+    while _POOLS:
+        _POOLS.popitem()[1].shutdown(wait=True, cancel_futures=True)
+
+
 def _local(engine: Engine, chunks: list[list], workers: int,
            on_done: Callable[[int], None]) -> list[list]:
     results: list[list] = [[] for _ in chunks]
@@ -201,18 +225,21 @@ def _local(engine: Engine, chunks: list[list], workers: int,
             results[i] = engine(c)
             on_done(len(c))
         return results
-    # spawn, not fork: safe even when the parent holds threads (Zenoh, plotting).
-    pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"))
+    pool = _pool(workers)
+    pending = {pool.submit(engine, c): i for i, c in enumerate(chunks)}
     try:
-        pending = {pool.submit(engine, c): i for i, c in enumerate(chunks)}
         while pending:
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:
                 i = pending.pop(fut)
                 results[i] = fut.result()
                 on_done(len(chunks[i]))
-    finally:  # on an error or Ctrl-C, drop what has not started
+    except BaseException:  # an error or Ctrl-C: drop what has not started, and the pool
+        for fut in pending:
+            fut.cancel()
+        _POOLS.pop(workers, None)
         pool.shutdown(wait=True, cancel_futures=True)
+        raise
     return results
 
 
@@ -295,25 +322,37 @@ def run_many(
     workers: int | None = None,
     label: str = "sweep",
     progress: bool = True,
-    fn: Callable[[cfg.Config], Any] = run_one,
+    fn: Callable[[cfg.Config], Any] | None = None,
 ) -> list[Any]:
-    """``fn(config)`` for each of ``configs``, in order, in up to ``workers`` processes.
+    """Metrics documents of ``configs`` (or ``fn(config)`` of each), in order, in up to
+    ``workers`` processes, with a progress bar (runs, runs per second, time left) on stderr.
 
-    ``fn`` defaults to the metrics document of the run; any top-level (picklable) function of
-    a config will do. Call from under ``if __name__ == "__main__":`` (spawned workers).
+    By default the runs go through the batch engine (:func:`swarm.sim.batch.documents`) in a
+    few large chunks per worker; a ``fn`` (any top-level, picklable function of a config) is
+    called run by run instead. Call from under ``if __name__ == "__main__":`` (spawned
+    workers).
     """
     with Progress(
         TextColumn(label),
         BarColumn(),
         MofNCompleteColumn(),
+        TextColumn("{task.fields[rate]}"),
         TimeRemainingColumn(),
         console=Console(stderr=True),
         transient=True,
         disable=not progress,
     ) as bar:
-        task = bar.add_task(label, total=len(configs))
-        return execute(partial(_each, fn), configs, workers, chunk=1,
-                       on_done=lambda n: bar.advance(task, n))
+        task = bar.add_task(label, total=len(configs), rate="")
+        t0 = time.perf_counter()
+
+        def done(n: int) -> None:
+            bar.advance(task, n)
+            runs = bar.tasks[0].completed
+            bar.update(task, rate=f"{runs / max(time.perf_counter() - t0, 1e-9):.1f} runs/s")
+
+        if fn is None:
+            return execute(documents, configs, workers, on_done=done)
+        return execute(partial(_each, fn), configs, workers, chunk=1, on_done=done)
 
 
 def _each(fn: Callable[[cfg.Config], Any], configs: Sequence[cfg.Config]) -> list[Any]:

@@ -1,0 +1,212 @@
+"""The studies the batch engine makes affordable, for docs/reproduction.md (tools/reproduce).
+
+- :func:`keep_maps`: the fraction of seeds that keep the formation over link latency x i.i.d.
+  loss, for each controller, with and without leader prediction.
+- :func:`like_for_like`: the paper's law, IOL and the discrete LQR compared where their inputs
+  are comparable: under the same input limits, and along each law's gain at equal peak input.
+
+Each returns the report's Markdown lines and writes its figure; every number comes from runs
+made when it is called.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from swarm import config as cfg
+from swarm.sim import sweep
+from swarm.sim.batch import simulate_batch, worth_batching
+from swarm.sim.engine import simulate
+from swarm.sim.grid import Axis
+from swarm.sim.metrics import trace_document
+
+LATENCIES = (0.0, 0.025, 0.05, 0.1, 0.15, 0.2)  # s, one way
+LOSSES = (0.0, 0.1, 0.2, 0.3, 0.5)  # i.i.d. per sample
+OMEGA_LIMITS = (5.0, 10.0, 20.0, 40.0, 80.0)  # rad/s
+
+
+def keep_maps(base: cfg.Config, controllers: dict[str, cfg.Controller], n_seeds: int,
+              run: Callable[[list, str], list], figure: Path) -> list[str]:
+    """Keep fraction over latency x loss per controller, prediction off and on."""
+    axes = [Axis("robots.r2.link.latency", LATENCIES), Axis("robots.r2.link.loss", LOSSES)]
+    maps: dict[tuple[str, bool], np.ndarray] = {}
+    for label, ctrl in controllers.items():
+        for predict in (False, True):
+            c = cfg.with_robot(base, "r2", controller=ctrl,
+                               link=cfg.Link(predict=predict))
+            plan = sweep.plan(c, axes, n_seeds)
+            docs = run(plan.configs(), f"keep map: {label}, predict {predict}")
+            cells = sweep.document(plan, docs)["cells"]
+            kept = np.array([x["kept"] / x["runs"] for x in cells])
+            maps[label, predict] = kept.reshape(len(LATENCIES), len(LOSSES))
+    _map_figure(maps, controllers, figure)
+    out = [f"![keep probability over latency and loss](figures/{figure.name})\n",
+           "| controller | prediction | every seed kept at every latency up to (no loss) | "
+           "every seed kept at every loss up to (50 ms) | cells with every seed kept |",
+           "|---|---|---|---|---|"]
+    j50 = LATENCIES.index(0.05)
+    for (label, predict), m in maps.items():
+        lat = _reach(LATENCIES, m[:, 0] == 1.0)
+        loss = _reach(LOSSES, m[j50] == 1.0)
+        out.append(f"| {label} | {'on' if predict else 'off'} | "
+                   f"{'none' if lat is None else f'{1000 * lat:g} ms'} | "
+                   f"{'none' if loss is None else f'{loss:g}'} | "
+                   f"{int((m == 1.0).sum())} of {m.size} |")
+    out.append("")
+    return out
+
+
+def _reach(values, ok) -> float | None:
+    """The largest value up to which every value is ``ok`` (``None`` if the first is not)."""
+    last = None
+    for value, good in zip(values, ok, strict=True):
+        if not good:
+            break
+        last = value
+    return last
+
+
+def _map_figure(maps, controllers, path: Path) -> None:
+    rows = list(controllers)
+    fig, axes = plt.subplots(len(rows), 2, figsize=(9, 2.6 * len(rows)), squeeze=False,
+                             constrained_layout=True)
+    for i, label in enumerate(rows):
+        for j, predict in enumerate((False, True)):
+            ax = axes[i][j]
+            m = maps[label, predict]
+            im = ax.imshow(m, origin="lower", vmin=0, vmax=1, cmap="RdYlGn", aspect="auto")
+            for (a, b), v in np.ndenumerate(m):
+                ax.text(b, a, f"{v:.0%}", ha="center", va="center", fontsize=7)
+            ax.set_xticks(range(len(LOSSES)), [f"{p:g}" for p in LOSSES])
+            ax.set_yticks(range(len(LATENCIES)), [f"{1000 * x:g}" for x in LATENCIES])
+            ax.set_title(f"{label}, prediction {'on' if predict else 'off'}", fontsize=9)
+            ax.set_xlabel("loss probability")
+            ax.set_ylabel("latency (ms)")
+    fig.colorbar(im, ax=axes, shrink=0.6, label="fraction of seeds that keep the formation")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def like_for_like(base: cfg.Config, controllers: dict[str, cfg.Controller],
+                  gains: dict[str, list[cfg.Controller]], run: Callable[[list, str], list],
+                  figure: Path) -> list[str]:
+    """The laws under the same input limits, and settle time against peak input."""
+    out = ["**Under the same input limits** (`omega_max` as given, `v_max` unbounded, "
+           "curvature-preserving saturation):\n",
+           "| controller | " + " | ".join(f"w <= {w:g} rad/s" for w in OMEGA_LIMITS) + " |",
+           "|---|" + "---|" * len(OMEGA_LIMITS)]
+    limited = {label: [cfg.with_robot(base, "r2", controller=c,
+                                      limits=cfg.Limits(omega_max=w)) for w in OMEGA_LIMITS]
+               for label, c in controllers.items()}
+    flat = run([c for cs in limited.values() for c in cs], "like for like: input limits")
+    settle: dict[str, list] = {}
+    for i, label in enumerate(limited):
+        docs = flat[i * len(OMEGA_LIMITS):(i + 1) * len(OMEGA_LIMITS)]
+        settle[label] = [None if d["diverged"] else d["links"][0]["settle_time"] for d in docs]
+        out.append(f"| {label} | " + " | ".join(
+            "diverged" if d["diverged"] else
+            ("not settled" if s is None else f"{s:.2f} s") for d, s in
+            zip(docs, settle[label], strict=True)) + " |")
+    out.append("")
+    curves = {}
+    for label, ctrls in gains.items():
+        configs = [cfg.with_robot(base, "r2", controller=c) for c in ctrls]
+        traces = simulate_batch(configs, trace=True) if worth_batching(configs[0], len(ctrls)) \
+            else [simulate(c) for c in configs]
+        peaks = [float(np.max(np.abs(t.inputs["r2"][:, 1]))) for t in traces]
+        settles = [trace_document(t)["links"][0]["settle_time"] for t in traces]
+        curves[label] = (np.array(peaks), np.array([np.nan if s is None else s
+                                                    for s in settles]))
+    _like_figure(settle, curves, figure)
+    out.append(f"![settle time against input limit and peak input](figures/{figure.name})\n")
+    out.append("**At equal peak input** (each law's gain swept without limits; settle time "
+               "read off each law's curve at the same peak `|omega|`, linear interpolation "
+               "between swept gains):\n")
+    peaks_common = _common_peaks(curves)
+    out.append("| peak abs(omega) (rad/s) | " + " | ".join(curves) + " | fastest |")
+    out.append("|---|" + "---|" * (len(curves) + 1))
+    for p in peaks_common:
+        at = {label: _at_peak(peak, st, p) for label, (peak, st) in curves.items()}
+        best = min((v, k) for k, v in at.items() if v is not None)[1] if any(
+            v is not None for v in at.values()) else "-"
+        out.append(f"| {p:.0f} | " + " | ".join(
+            "out of range" if v is None else f"{v:.2f} s" for v in at.values())
+            + f" | {best.split(',')[0]} |")
+    out.append("")
+    fixed = {label: s[-1] for label, s in settle.items()}
+    tight = {label: s[0] for label, s in settle.items()}
+    out.append(_finding(tight, fixed, curves, peaks_common))
+    return out
+
+
+def _at_peak(peak: np.ndarray, st: np.ndarray, p: float) -> float | None:
+    """Settle time at peak input ``p`` along one law's gain sweep (linear interpolation)."""
+    order = np.argsort(peak)
+    ok = np.isfinite(st[order])
+    x, y = peak[order][ok], st[order][ok]
+    return float(np.interp(p, x, y)) if len(x) and x[0] <= p <= x[-1] else None
+
+
+def _finding(tight: dict, loose: dict, curves: dict, peaks: list[float]) -> str:
+    """What the two comparisons say, in words computed from them."""
+    def name(label: str) -> str:
+        return label.split(",")[0].split(" (")[0]
+
+    def order(d: dict) -> str:
+        ranked = sorted((v, k) for k, v in d.items() if v is not None)
+        return " < ".join(f"{name(k)} {v:.2f} s" for v, k in ranked)
+
+    text = (f"Under the tightest limit (`omega_max = {OMEGA_LIMITS[0]:g}` rad/s) the settle "
+            f"times rank {order(tight)}; under the loosest ({OMEGA_LIMITS[-1]:g} rad/s) "
+            f"{order(loose)}.")
+    if peaks:
+        mid = peaks[len(peaks) // 2]
+        at = {k: _at_peak(p, s, mid) for k, (p, s) in curves.items()}
+        ranked = sorted((v, k) for k, v in at.items() if v is not None)
+        text += f" At an equal peak input of {mid:.0f} rad/s: {order(at)}"
+        if len(ranked) >= 2:
+            (fast, kf), (slow, ks) = ranked[0], ranked[-1]
+            second = ranked[1][0]
+            near = (second - fast) / fast < 0.1
+            text += (f"; {name(ks)} takes {slow / fast:.1f} times as long as {name(kf)}"
+                     + (f", and {name(ranked[1][1])} is within 10 % of {name(kf)}" if near
+                        else "") + ".")
+    return text + "\n"
+
+
+def _common_peaks(curves) -> list[float]:
+    """A few peak inputs every law's gain sweep reaches."""
+    lo = max(float(np.nanmin(p)) for p, _ in curves.values())
+    hi = min(float(np.nanmax(p)) for p, _ in curves.values())
+    if not lo < hi:
+        return []
+    return [float(x) for x in np.geomspace(lo, hi, 4)]
+
+
+def _like_figure(settle, curves, path: Path) -> None:
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
+    for label, s in settle.items():
+        a.plot(OMEGA_LIMITS, [np.nan if x is None else x for x in s], "o-", label=label)
+    a.set_xscale("log")
+    a.set_xticks(OMEGA_LIMITS, [f"{w:g}" for w in OMEGA_LIMITS])
+    a.minorticks_off()
+    a.set_xlabel("omega_max (rad/s)")
+    a.set_ylabel("settle time (s)")
+    a.set_title("same input limit")
+    for label, (peak, st) in curves.items():
+        order = np.argsort(peak)
+        b.plot(peak[order], st[order], "o-", label=label)
+    b.set_xscale("log")
+    b.set_yscale("log")
+    b.set_xlabel("peak |omega| without limits (rad/s)")
+    b.set_ylabel("settle time (s)")
+    b.set_title("gain swept: settle time against peak input")
+    for ax in (a, b):
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
