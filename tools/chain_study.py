@@ -31,11 +31,12 @@ from _stages import Stages  # noqa: E402  (tools/, the script's own directory)
 from matplotlib.colors import TwoSlopeNorm  # noqa: E402
 
 from swarm import config as cfg  # noqa: E402
+from swarm.sim import runs  # noqa: E402
+from swarm.sim.batch import simulate_batch  # noqa: E402
 from swarm.sim.engine import simulate  # noqa: E402
 from swarm.sim.formations import triangle_strip  # noqa: E402
 from swarm.sim.metrics import tail_mask, trace_document  # noqa: E402
 from swarm.sim.sweep import run_many  # noqa: E402
-from swarm.wire.messages import Telemetry  # noqa: E402
 from swarm.wire.status import Status, is_episode  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -77,26 +78,27 @@ def scenario_config(n: int, latency: float, loss: float, predict: bool, seed: in
     return c
 
 
-def study_run(config: cfg.Config) -> dict[str, Any]:
-    """Simulate one config; per follower its scalar distance-error measures and link record.
+def study_batch(configs: Sequence[cfg.Config]) -> list[dict[str, Any]]:
+    """The batch engine's traces of ``configs`` (each structure's runs together), each made
+    into :func:`record`. A top-level function: the sweep library hands it chunks of runs in
+    worker processes."""
+    out: list = [None] * len(configs)
+    for members in runs.group(configs):
+        traces = simulate_batch([configs[i] for i in members], trace=True)
+        for i, trace in zip(members, traces, strict=True):
+            out[i] = record(configs[i], trace)
+    return out
+
+
+def record(config: cfg.Config, trace) -> dict[str, Any]:
+    """One run's per-follower scalar distance-error measures and link record.
 
     Distance errors only: ``l - l_d`` for the ``l-phi`` follower, the two ``l_i - l_i_d`` for
-    the ``l-l`` ones (the larger of the two per measure). Also counted from the follower's
-    telemetry: braking ticks (``stale``/``lost``), start-up ``waiting`` ticks, ``near-singular``
-    ticks, saturated ticks, the loss the link actually applied and the oldest leader data used.
+    the ``l-l`` ones (the larger of the two per measure). Also counted from the trace: braking
+    ticks (``stale``), start-up ``waiting`` ticks, ``near-singular`` ticks, saturated ticks,
+    the loss the links actually applied and the oldest leader data used.
     """
     index = {r.id: i for i, r in enumerate(config.robots)}
-    max_age: dict[str, float] = {}
-    final: dict[str, Telemetry] = {}
-
-    def sink(msg) -> None:
-        if type(msg) is Telemetry:
-            final[msg.robot] = msg
-            for s in msg.links.values():
-                if s.age is not None:
-                    max_age[msg.robot] = max(s.age, max_age.get(msg.robot, -math.inf))
-
-    trace = simulate(config, sink=sink)
     doc = trace_document(trace)
     robots = []
     for lt, lm in zip(trace.links, doc["links"], strict=True):
@@ -107,8 +109,7 @@ def study_run(config: cfg.Config) -> dict[str, Any]:
         if len(t) and not tail.any():
             tail = tail_mask(t, float(t[-1]))
         st = lt.status
-        stats = final[lt.follower].links.values() if lt.follower in final else []
-        received = sum(s.received for s in stats)
+        age = lt.age[np.isfinite(lt.age)] if lt.age is not None else np.array([])
         robots.append({
             "id": lt.follower,
             "depth": index[lt.follower],
@@ -123,19 +124,19 @@ def study_run(config: cfg.Config) -> dict[str, Any]:
             "waiting": sum(s == Status.WAITING for s in st),
             "near_singular": sum(s == Status.NEAR_SINGULAR for s in st),
             "saturated": int(np.sum(lt.saturated)),
-            "loss": sum(s.dropped for s in stats) / received if received else math.nan,
-            "max_age": max_age.get(lt.follower, math.nan),
+            "loss": lt.loss if lt.loss is not None else math.nan,
+            "max_age": float(age.max()) if len(age) else math.nan,
         })
     return {"diverged": doc["diverged"], "t_end": float(trace.t[-1]), "robots": robots}
 
 
 def run_all(configs: Sequence[cfg.Config], workers: int, label: str) -> list[dict[str, Any]]:
-    """:func:`study_run` over ``configs`` in ``workers`` spawned processes, in order.
+    """:func:`study_batch` over ``configs`` in ``workers`` spawned processes, in order.
 
-    Each run returns the per-robot record above, which needs the trace's per-tick statuses and
-    the telemetry's link statistics that a metrics document does not carry.
+    Each run returns the per-robot record above, which needs the trace's per-tick statuses,
+    ages and link losses that a metrics document does not carry.
     """
-    return run_many(configs, workers, label, fn=study_run)
+    return run_many(configs, workers, label, engine=study_batch)
 
 
 # ---- aggregation ---------------------------------------------------------------------------
@@ -673,7 +674,7 @@ def main() -> int:
     # one run timed alone, to say what a run costs here
     stage("one 10-robot run timed alone", 1)
     t1 = time.time()
-    study_run(scenario_config(max(CHAINS), max(LATENCIES), max(LOSSES), False, 0))
+    simulate(scenario_config(max(CHAINS), max(LATENCIES), max(LOSSES), False, 0))
     t_single = time.time() - t1
 
     keys = list(itertools.product(CHAINS, LATENCIES, LOSSES, PREDICT))
@@ -723,8 +724,9 @@ def main() -> int:
       f"`omega_max = {r3.limits.omega_max:g} rad/s`, offset `d = {c0.d:g} m`; followers start "
       f"0.3 m off their slots. {RATE:g} Hz, {DURATION:g} s, tail = last 10 s.")
     w("- **Depth** of `r{i}` is `i - 1` (`r2` depth 1, the `l-phi` robot; `r3` onwards `l-l`).")
-    w("- **Links**: the same `[robots.link]` on every follower, applied by the simulator "
-      "through the inbox and impairment code the robot processes use, on simulated time: "
+    w("- **Links**: the same `[robots.link]` on every follower, applied by the batch "
+      "simulator (`swarm.sim.batch`: each structure's seeds stepped together) with the "
+      "robot processes' impairment rules and random streams, on simulated time: "
       f"latency in {{{', '.join(ms(x) for x in LATENCIES)}}} (no jitter); loss in "
       f"{{{', '.join(pct(x) for x in LOSSES)}}} as a Gilbert model (`loss_good = 0`, "
       f"`loss_bad = 1`) with `p_bg = {P_BG:g}` (mean burst {1 / P_BG:g} samples = "
@@ -799,7 +801,8 @@ def main() -> int:
         w(f"**Results loaded from `{args.raw}`, not run now: development output.**\n")
     w(f"Regenerate with `tools/chain-study` (`--seeds N`, `--workers N`, `--quick`). This run: "
       f"{len(configs)} runs in {t_runs:.0f} s with {args.workers} worker(s), {elapsed:.0f} s in "
-      f"all; one {max(CHAINS)}-robot {DURATION:g} s run alone took {t_single:.1f} s.\n")
+      f"all; one {max(CHAINS)}-robot {DURATION:g} s run alone on the reference engine took "
+      f"{t_single:.1f} s.\n")
     (DOCS / "chain-study.md").write_text("\n".join(out))
     stage.done(f"{DOCS / 'chain-study.md'} and 5 figures (docs/figures/chain-*.png); "
                f"{len(configs)} runs in {t_runs:.0f} s")

@@ -271,12 +271,14 @@ class _Follower:
         number for all runs, which spares the per-run tests where nothing can be stale.
         """
         n = batch.n_runs
-        views, status, trouble = [], OK, False
+        views, status, trouble, oldest = [], OK, False, -np.inf
         for feed in self.feeds:
             newest = feed.at(k)
             sx, sy, sth, sv, sw = batch.robots[feed.leader].history.get(newest)
             age = t - (newest * self.dt + feed.send_offset)
             waiting = newest < 0
+            if logs.full:
+                oldest = np.maximum(oldest, np.where(waiting, np.nan, age))
             if feed.lag is None or waiting or age > self.stale_min:
                 stale = ~waiting & (age > self.stale_after)
                 if logs.full:
@@ -300,6 +302,7 @@ class _Follower:
                 self.estimator.applied(v, w)  # what was applied, braking or not
         if logs.full:
             status = np.where(ran, _codes(cmd.status), np.broadcast_to(status, (n,)))
+            logs.age[self.id][k] = oldest
         logs.follower(self, k, own, batch, ran, cmd.saturated, status, cmd.estimate)
         return v, w
 
@@ -325,6 +328,7 @@ class _Logs:
             self.u = {r: np.full((*shape, 2), np.nan) for r in batch.robots}
             self.sat = {f: np.zeros(shape, dtype=bool) for f in batch.followers}
             self.status = {f: np.zeros(shape, dtype=np.int8) for f in batch.followers}
+            self.age = {f: np.full(shape, np.nan) for f in batch.followers}
         self._k = -1
 
     def period(self, k: int) -> None:
@@ -375,9 +379,12 @@ class _Logs:
                 est = self.est[fid][:n, r] if fid in self.est else None
                 if self.full:
                     codes = self.status[fid][:n, r].tolist()
+                    lost = [feed.lost[:n, r].mean() if feed.lost is not None else 0.0
+                            for feed in f.feeds]
                     links.append(LinkTrace(fid, f.leader_ids, f.scheme, errors, est,
                                            self.sat[fid][:n, r],
-                                           [STATUSES[c] for c in codes]))
+                                           [STATUSES[c] for c in codes], self.age[fid][:n, r],
+                                           float(np.mean(lost))))
                 else:
                     links.append({"follower": fid, "leaders": list(f.leader_ids),
                                   "scheme": f.scheme,

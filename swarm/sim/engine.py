@@ -49,6 +49,8 @@ class LinkTrace:
     est_errors: np.ndarray | None  # (K, 2): estimate minus truth of (l, phi), or None
     saturated: np.ndarray  # (K,) bool
     status: list[str] = field(default_factory=list)  # per tick: a Status (its leader not kept)
+    age: np.ndarray | None = None  # (K,) s: its oldest leader sample's age at use (batch engine)
+    loss: float | None = None  # fraction of its leaders' samples its links lost (batch engine)
 
 
 @dataclass

@@ -44,6 +44,8 @@ class Feed:
     newest : numpy.ndarray or None
         ``(K, R)`` int: ``newest_j`` per tick and run (``-1``: nothing delivered yet), when
         some link of the batch is impaired.
+    lost : numpy.ndarray or None
+        ``(K, R)`` bool: whether the link lost the sample of tick ``k``, likewise.
     """
 
     def __init__(self, configs: Sequence[cfg.Config], follower: str, leader: str,
@@ -56,6 +58,7 @@ class Feed:
         if all(_ideal(x) for x in links):
             self.lag: int | None = 0 if o_l <= o_f else 1
             self.newest = None
+            self.lost = None
             return
         self.lag = None
         i = [r.id for r in c0.robots].index(follower)
@@ -63,8 +66,10 @@ class Feed:
         sent = np.arange(n_ticks) * dt + o_l
         ticks = np.arange(n_ticks) * dt + o_f
         newest = np.empty((n_ticks, len(configs)), dtype=np.int64)
+        self.lost = np.zeros((n_ticks, len(configs)), dtype=bool)
         for r, (c, link) in enumerate(zip(configs, links, strict=True)):
             at = schedule(link, link_rng(c.seed, i, j), sent)
+            self.lost[:, r] = np.isinf(at)
             first = np.searchsorted(ticks, at, side="left")  # first tick j with at <= t_j
             best = np.full(n_ticks + 1, -1, dtype=np.int64)
             np.maximum.at(best, np.minimum(first, n_ticks), np.arange(n_ticks))

@@ -323,13 +323,16 @@ def run_many(
     label: str = "sweep",
     progress: bool = True,
     fn: Callable[[cfg.Config], Any] | None = None,
+    engine: Callable[[Sequence[cfg.Config]], list[Any]] = documents,
 ) -> list[Any]:
-    """Metrics documents of ``configs`` (or ``fn(config)`` of each), in order, in up to
-    ``workers`` processes, with a progress bar (runs, runs per second, time left) on stderr.
+    """``engine(chunk)`` over ``configs`` (or ``fn(config)`` of each), results in order, in up
+    to ``workers`` processes, with a progress bar (runs, runs per second, time left) on
+    stderr.
 
-    By default the runs go through the batch engine (:func:`swarm.sim.batch.documents`) in a
-    few large chunks per worker; a ``fn`` (any top-level, picklable function of a config) is
-    called run by run instead. Call from under ``if __name__ == "__main__":`` (spawned
+    By default the runs go through the batch engine (:func:`swarm.sim.batch.documents`: their
+    metrics documents) in a few large chunks per worker; another ``engine`` (configs -> one
+    result each) may return anything. A ``fn`` (any top-level, picklable function of a config)
+    is called run by run instead. Call from under ``if __name__ == "__main__":`` (spawned
     workers).
     """
     with Progress(
@@ -351,7 +354,7 @@ def run_many(
             bar.update(task, rate=f"{runs / max(time.perf_counter() - t0, 1e-9):.1f} runs/s")
 
         if fn is None:
-            return execute(documents, configs, workers, on_done=done)
+            return execute(engine, configs, workers, on_done=done)
         return execute(partial(_each, fn), configs, workers, chunk=1, on_done=done)
 
 
