@@ -13,18 +13,20 @@ insecure like the bare ping it is compared with):
 latency
     Paper Exp 2 at 100 Hz with the follower on IOL k = (2, 2) and an ideal link, 20 s.
     *Latency* of a leader sample = follower receive time (run clock, taken in the Zenoh
-    callback before decoding) minus the leader's stamp ``t`` (the run time of its tick, taken
-    at the top of the tick, so the leader's own integration, profile evaluation and encoding
-    are included). The follower publishes ``links[leader].latency`` of its newest sample in
-    every telemetry message; consecutive ticks that still hold the same sample repeat the same
-    value (and sample ``seq``, where telemetry carries it), so repeats are dropped to get one
-    value per sample (a sample overtaken by the next
-    one between two ticks is not seen). The recorder stamps every state it receives too
-    (log time minus publish time = stamp): a second, complete, per-sample view of leader ->
-    router -> recorder. In the same run, at the same moment, a bare zenoh-python ping: two
-    fresh Python processes (subprocess, not fork), both Zenoh *clients* of a router on loopback
-    (a second embedded router in this process: the same client -> router -> client topology),
-    one publishing ``time.time_ns()`` in a payload as large as an encoded ``State`` at 100 Hz,
+    callback, which runs on Zenoh's receiving thread, before decoding) minus the leader's stamp
+    ``t`` (taken when the state is published, after the leader's tick: its profile evaluation
+    and integration are not in the figure, its encoding is). The follower publishes
+    ``links[leader].latency`` of its newest sample in every telemetry message; consecutive
+    ticks that still hold the same sample repeat the same value (and sample ``seq``, where
+    telemetry carries it), so repeats are dropped to get one value per sample (a sample
+    overtaken by the next one between two ticks is not seen). The recorder logs every state at
+    the router's Zenoh timestamp (log time minus publish time = stamp): a second, complete,
+    per-sample view, of leader -> router (one hop, not two). In the same run, at the same
+    moment, a bare zenoh-python ping: two fresh Python processes (subprocess, not fork), both
+    Zenoh *clients* of a router on loopback (a second embedded router in this process: the
+    same client -> router -> client topology; both routers run on Zenoh's default runtime,
+    started in this process before ``launch``), one publishing ``time.time_ns()`` in a payload
+    as large as an encoded ``State`` at 100 Hz,
     the other recording ``receive time_ns - send time_ns`` in its callback. Only ping samples
     sent inside the swarm's run window count. *Age* of the leader's data at use (follower tick
     time minus the stamp of the newest sample it holds, at the first tick that uses it:
@@ -341,7 +343,7 @@ def part_latency(out: Path, cfgdir: Path) -> None:
         f"End-to-end state latency, no impairment ({config.name}: exp2, {RATE:g} Hz, "
         f"{duration:g} s, IOL; {size}-byte State)", [
             ("swarm: leader stamp -> follower receive (telemetry)", s_ours),
-            ("swarm: leader stamp -> recorder receive (all states)", s_rec),
+            ("swarm: leader stamp -> router (recorder's log time, all states)", s_rec),
             ("bare zenoh-python ping (client-router-client)", s_bare),
         ]))
     console.print(
@@ -350,8 +352,8 @@ def part_latency(out: Path, cfgdir: Path) -> None:
         f"samples in the run window: {len(bare)} (received {len(rows)} of {ping_sent} sent "
         "overall)")
     rt = Table(title="Ours / bare ping (same machine, same moment)")
-    for col in ("statistic", "ours: follower (ms)", "ours: recorder (ms)", "bare (ms)",
-                "follower / bare", "recorder / bare"):
+    for col in ("statistic", "ours: follower (ms)", "ours: router (ms)", "bare (ms)",
+                "follower / bare", "router / bare"):
         rt.add_column(col, justify="left" if col == "statistic" else "right")
     for k in ("p50", "p99", "max"):
         rt.add_row(k, ms(s_ours[k]), ms(s_rec[k]), ms(s_bare[k]),
