@@ -63,6 +63,9 @@ CASES = {
         f"robots.{r}.link.{k}": v for r in ("r2", "r3", "r4", "r5")
         for k, v in (("latency", 0.015), ("jitter", 0.004), ("loss", 0.1))}),
     "triangle strip 6": cfg.with_overrides(formations.triangle_strip(6), duration=3.0),
+    "exp3 ekf, slipping noisy follower, noisy leader": with_values(load("exp3-ekf.toml", 4.0), {
+        f"{FOLLOWER}.plant.scale": [0.9, 0.85], f"{FOLLOWER}.plant.noise": [0.05, 0.2],
+        "robots.r1.plant.noise": [0.1, 0.0]}),
     "exp2 at 50 Hz diverges": cfg.with_overrides(cfg.load_config(PAPER / "exp2.toml"),
                                                  rate=50.0),
 }
@@ -133,3 +136,27 @@ def test_structure_groups_runs_that_differ_only_in_numbers():
     assert runs.group([*same, *other]) == [[0, 1, 2], [3], [4], [5]]
     with pytest.raises(ValueError, match="one structure"):
         simulate_batch([c, other[0]])
+
+
+def test_a_plant_moves_the_body_and_not_what_the_robot_reports():
+    # A leader whose wheels deliver half of what it commands covers half the path, on both
+    # engines, while the inputs it logs (and publishes) stay its profile's.
+    c = load("exp2.toml", 3.0)
+    slow = with_values(c, {"robots.r1.plant.scale": [0.5, 0.5]})
+
+    def path(trace) -> float:
+        p = trace.poses["r1"][:, :2]
+        return float(np.sum(np.hypot(*np.diff(p, axis=0).T)))
+
+    for engine in (simulate, lambda x: simulate_batch([x], trace=True)[0]):
+        base, half = engine(c), engine(slow)
+        assert path(half) / path(base) == pytest.approx(0.5, rel=1e-3)
+        np.testing.assert_array_equal(half.inputs["r1"], base.inputs["r1"])
+
+
+def test_plant_settings_are_checked():
+    c = load("exp2.toml", 3.0)
+    with pytest.raises(Exception, match="plant"):
+        with_values(c, {"robots.r1.plant.scale": [0.0, 1.0]})
+    with pytest.raises(Exception, match="plant"):
+        with_values(c, {"robots.r2.plant.noise": [-0.1, 0.0]})

@@ -24,7 +24,7 @@ from swarm.analysis.plots import plot_overview  # noqa: E402
 from swarm.sim.engine import simulate  # noqa: E402
 from swarm.sim.sweep import Distribution, run_many, seeds  # noqa: E402
 from swarm.sim.sweep import kept as _kept  # noqa: E402
-from robustness import keep_maps, like_for_like  # noqa: E402  (tools/)
+from robustness import keep_maps, like_for_like, mismatch  # noqa: E402  (tools/)
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -312,6 +312,16 @@ def main() -> int:
     for label, doc in diag_docs.items():
         w(row(label, doc))
     w("")
+
+    w("### Model mismatch\n")
+    mm = variant(3, controller=cfg.IOL(k=(2.0, 2.0)), rate=100.0)
+    w(f"Both filters are tuned on a plant identical to their model. Here the robots' bodies "
+      f"are not (`[robots.plant]`, `swarm.model.plant`): the follower's inputs are perturbed "
+      f"or scaled (wheel slip), or the leader's speed is noisy, while every filter and message "
+      f"knows only the commanded inputs. Exp 3 with iol k = (2, 2) at {mm.rate:g} Hz, "
+      f"{map_seeds * 5} seeds per case:\n")
+    out.extend(mismatch(mm, {"bearing measured (no estimator)": cfg.NoObserver(), **ESTIMATORS},
+                        map_seeds * 5, runs, FIGS / "mismatch.png"))
 
     # Where the paper's law fails ----------------------------------------------------------
     w("## Where the paper's law fails, and why\n")

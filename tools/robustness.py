@@ -210,3 +210,78 @@ def _like_figure(settle, curves, path: Path) -> None:
         ax.legend(fontsize=8)
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+MISMATCH = {  # case -> {robot: Plant}
+    "none": {},
+    "follower actuator noise 0.05 m/s, 0.2 rad/s": {"r2": cfg.Plant(noise=(0.05, 0.2))},
+    "follower actuator noise 0.1 m/s, 0.5 rad/s": {"r2": cfg.Plant(noise=(0.1, 0.5))},
+    "follower wheel slip, 10 % short": {"r2": cfg.Plant(scale=(0.9, 0.9))},
+    "follower wheel slip, 20 % short": {"r2": cfg.Plant(scale=(0.8, 0.8))},
+    "leader speed noise 0.1 m/s": {"r1": cfg.Plant(noise=(0.1, 0.0))},
+    "leader speed noise 0.3 m/s": {"r1": cfg.Plant(noise=(0.3, 0.0))},
+}
+
+
+def mismatch(base: cfg.Config, estimators: dict[str, cfg.Observer], n_seeds: int,
+             run: Callable[[list, str], list], figure: Path) -> list[str]:
+    """How each estimator degrades when the plant is not the model it assumes."""
+    results: dict[tuple[str, str], list[dict]] = {}
+    for est_label, obs in estimators.items():
+        for case, plants in MISMATCH.items():
+            c = cfg.with_robot(base, "r2", observer=obs)
+            for rid, plant in plants.items():
+                c = cfg.with_robot(c, rid, plant=plant)
+            results[est_label, case] = run(sweep.seeds(c, n_seeds), f"mismatch: {est_label}, "
+                                                                    f"{case}")
+    out = ["| plant (unknown to the filter) | " + " | ".join(
+        f"{e}: kept, median tail RMS, median estimate RMS" for e in estimators) + " |",
+        "|---|" + "---|" * len(estimators)]
+    table: dict[tuple[str, str], tuple[float, float, float]] = {}
+    for case in MISMATCH:
+        cells = []
+        for est_label in estimators:
+            docs = results[est_label, case]
+            kept = sum(map(sweep.kept, docs)) / len(docs)
+            rms = float(np.median([d["links"][0]["rms_tail"][0] for d in docs]))
+            est = float(np.median([(d["links"][0]["est_rms_tail"] or [np.nan, np.nan])[1]
+                                   for d in docs]))
+            table[est_label, case] = kept, rms, est
+            cells.append(f"{kept:.0%}, {rms:.4f} m, " + ("-" if np.isnan(est) else
+                                                         f"{est:.4f} rad"))
+        out.append(f"| {case} | " + " | ".join(cells) + " |")
+    out.append("")
+    _mismatch_figure(table, estimators, figure)
+    out.append(f"![estimators under model mismatch](figures/{figure.name})\n")
+    filters = [e for e in estimators if np.isfinite(table[e, "none"][2])]
+    worst = {e: max(MISMATCH, key=lambda c, e=e: table[e, c][2]) for e in filters}
+    out.append("The bearing estimate's tail RMS grows most, for " + "; for ".join(
+        f"{e}, under {worst[e]} ({table[e, 'none'][2]:.4f} -> {table[e, worst[e]][2]:.4f} "
+        "rad)" for e in filters) + ". " + "; ".join(
+        f"{e} keeps the formation in {table[e, 'none'][0]:.0%} of seeds on the exact plant, "
+        f"{min(table[e, c][0] for c in MISMATCH):.0%} in its worst case" for e in estimators)
+        + ".\n")
+    return out
+
+
+def _mismatch_figure(table, estimators, path: Path) -> None:
+    cases = list(MISMATCH)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), constrained_layout=True)
+    width = 0.8 / len(estimators)
+    for i, est in enumerate(estimators):
+        x = np.arange(len(cases)) + i * width
+        color = f"C{i}"  # one colour per estimator in both panels
+        axes[0].bar(x, [table[est, c][1] for c in cases], width, label=est, color=color)
+        if np.isfinite(table[est, "none"][2]):
+            axes[1].bar(x, [table[est, c][2] for c in cases], width, label=est, color=color)
+    for ax, title in zip(axes, ("formation: median tail RMS of l - l_d (m)",
+                                "estimate: median tail RMS of phi_hat - phi (rad)"),
+                         strict=True):
+        ax.set_xticks(np.arange(len(cases)) + 0.4 - width / 2, cases, rotation=30, ha="right",
+                      fontsize=7)
+        ax.set_yscale("log")
+        ax.set_title(title, fontsize=9)
+        ax.legend(fontsize=8)
+        ax.grid(True, axis="y", which="both", alpha=0.3)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

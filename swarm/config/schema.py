@@ -128,6 +128,18 @@ class Link(Table):
             raise ValueError(f"set either loss ({self.loss:g}) or burst, not both")
 
 
+class Plant(Table):
+    """How this robot's body departs from the model every law and estimator assumes (for
+    model-mismatch studies; any robot, leader or follower): each input it applies is scaled,
+    ``scale = (s_v, s_w)`` (wheel slip as a scale error on ``v`` and ``omega``), and
+    perturbed by white noise of standard deviations ``noise = (m/s, rad/s)``, drawn once per
+    control tick. The simulators move the robot with those inputs; the robot itself, its
+    estimator and its followers know only the inputs it commanded."""
+
+    scale: tuple[Pos, Pos] = (1.0, 1.0)
+    noise: tuple[NonNeg, NonNeg] = (0.0, 0.0)
+
+
 class Leader(Table):
     """Leader profile: ``v`` (m/s) of ``t``, ``omega`` (rad/s) of ``t`` and ``v``; a number is a
     constant."""
@@ -208,6 +220,7 @@ class Robot(Table):
     sensor: Sensor | None = None
     limits: Limits | None = None
     link: Link | None = None
+    plant: Plant | None = None
 
     def __post_init__(self) -> None:
         if (self.leader is None) == (self.follow is None):

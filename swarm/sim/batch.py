@@ -38,11 +38,13 @@ from swarm.agent.phase import tick_offsets
 from swarm.control.saturation import brake
 from swarm.estimation.prediction import predict_pose
 from swarm.model import formation
+from swarm.model.plant import actual_inputs
 from swarm.model.unicycle import Pose, advance
 from swarm.sim import runs
 from swarm.sim.engine import LinkTrace, Trace, simulate
 from swarm.sim.links import Feed, History
 from swarm.sim.metrics import document, link_metrics, trace_document
+from swarm.sim.streams import NormalStreams, plant_seed
 from swarm.wire.status import Status
 
 # Status codes of the per-tick log (int8), in the order of STATUSES.
@@ -142,7 +144,9 @@ class _Batch:
         self.robots = {r.id: _Robot(r, i, offsets[r.id]) for i, r in enumerate(order)}
         poses = np.array([[c.robot(r.id).pose for c in configs] for r in order], dtype=float)
         self.x, self.y, self.th = (poses[:, :, i].copy() for i in range(3))
-        self.v, self.w = np.zeros((len(order), n)), np.zeros((len(order), n))
+        self.v, self.w = np.zeros((len(order), n)), np.zeros((len(order), n))  # commanded
+        self.tv, self.tw = np.zeros((len(order), n)), np.zeros((len(order), n))  # moved with
+        self.bodies = {r.id: _Body(configs, r.id) for r in order if r.plant is not None}
         self.offsets = np.array([[offsets[r.id]] for r in order])
         self.since = np.zeros((len(order), 1))  # phase (s) of each robot's held pose
         self.phased = sorted(order, key=lambda r: offsets[r.id])  # stable: leaders first
@@ -172,12 +176,12 @@ class _Batch:
         moves = self.offsets > 0
         for k in range(n_ticks):
             if k:  # every robot to the period's start, with the inputs of its last tick
-                self.x, self.y, self.th = advance(self.x, self.y, self.th, self.v, self.w,
+                self.x, self.y, self.th = advance(self.x, self.y, self.th, self.tv, self.tw,
                                                   dt - self.since, self.d, np)
                 self.since[:] = 0.0
             logs.period(k)
             # Each robot's pose at its tick: its inputs are held until then.
-            ahead = advance(self.x, self.y, self.th, self.v, self.w, self.offsets, self.d, np)
+            ahead = advance(self.x, self.y, self.th, self.tv, self.tw, self.offsets, self.d, np)
             at_tick = [np.where(moves, a, b) for a, b in zip(ahead, (self.x, self.y, self.th),
                                                               strict=True)]
             diverged = np.zeros(n, dtype=bool)
@@ -193,6 +197,7 @@ class _Batch:
                     diverged |= logs.diverged(f, k)
                 self.x[i], self.y[i], self.th[i] = pose
                 self.v[i], self.w[i] = v, w
+                self.tv[i], self.tw[i] = self.bodies[r.id](v, w) if r.id in self.bodies else (v, w)
                 self.since[i] = rb.offset
                 logs.inputs(r.id, k, v, w)
                 if rb.history is not None:
@@ -214,8 +219,26 @@ class _Batch:
         since = float(self.since[i, 0])
         if phase == since:
             return self.pose(rid)
-        return Pose(*advance(self.x[i], self.y[i], self.th[i], self.v[i], self.w[i],
+        return Pose(*advance(self.x[i], self.y[i], self.th[i], self.tv[i], self.tw[i],
                              phase - since, self.d, np))
+
+
+class _Body:
+    """A robot's plant over runs (:class:`swarm.config.Plant`): the inputs its body applies."""
+
+    def __init__(self, configs: list[cfg.Config], rid: str) -> None:
+        def col(get):
+            return runs.column(configs, rid, lambda r: get(r.plant))
+
+        self.scale = (col(lambda p: p.scale[0]), col(lambda p: p.scale[1]))
+        self.noise = (col(lambda p: p.noise[0]), col(lambda p: p.noise[1]))
+        self.noisy = (self.noise[0] > 0) | (self.noise[1] > 0)
+        index = [r.id for r in configs[0].robots].index(rid)
+        self.streams = NormalStreams([plant_seed(c.seed, index) for c in configs])
+
+    def __call__(self, v, w) -> tuple[np.ndarray, np.ndarray]:
+        z_v, z_w = self.streams.draw(self.noisy), self.streams.draw(self.noisy)
+        return actual_inputs(v, w, self.scale, self.noise, z_v, z_w)
 
 
 class _LeaderInputs:

@@ -19,7 +19,10 @@ The formation errors of the metrics are taken from all robots' true poses at the
 ``k * dt`` (the common grid a recording's analysis aligns robots to); an estimate is compared
 with the truth at its own follower's tick. Noise comes from one generator per robot (sensor)
 and one per directed link, seeded from the config seed and the robots' indices, so a run is
-repeatable and adding a robot leaves the others' noise unchanged.
+repeatable and adding a robot leaves the others' noise unchanged. A robot with a
+``[robots.plant]`` moves with its commanded inputs scaled and perturbed
+(:mod:`swarm.model.plant`, its own noise stream), while every message carries what it
+commanded.
 """
 
 from __future__ import annotations
@@ -34,7 +37,9 @@ from swarm import config as cfg
 from swarm.agent.phase import tick_offsets
 from swarm.agent.role import FollowerRole, LeaderRole, telemetry
 from swarm.model import formation
+from swarm.model.plant import actual_inputs
 from swarm.model.unicycle import Pose, step
+from swarm.sim.streams import plant_seed
 from swarm.wire.messages import State, Telemetry
 
 
@@ -103,6 +108,9 @@ def simulate(
     n_ticks = int(round(config.duration * config.rate)) + 1
     # Each robot's motion since its last event: (pose, phase in the period (s), inputs held).
     held = {r.id: (Pose(*r.pose), 0.0, (0.0, 0.0)) for r in order}
+    ids = [r.id for r in config.robots]
+    bodies = {r.id: _Body(r.plant, config.seed, ids.index(r.id)) for r in order
+              if r.plant is not None}
 
     def pose_at(rid: str, phase: float) -> Pose:
         """True pose of ``rid`` at ``phase`` (s) into the current period."""
@@ -136,7 +144,7 @@ def simulate(
             pose = pose_at(rid, phase)
             t = clock.t = t0 + phase
             decision = roles[rid].tick(t, pose)
-            held[rid] = pose, phase, decision.u
+            held[rid] = pose, phase, bodies[rid](decision.u) if rid in bodies else decision.u
             input_log[rid].append(decision.u)
             if outlets[rid] or sink is not None:
                 msg = State(config.name, rid, k, t, *pose, *decision.u)
@@ -192,6 +200,20 @@ def simulate(
         {rid: rel.target for rid, rel in relations.items()},
         diverged,
     )
+
+
+class _Body:
+    """A robot's plant (:class:`swarm.config.Plant`): the inputs its body really applies."""
+
+    def __init__(self, plant: cfg.Plant, seed: int, index: int) -> None:
+        self.plant = plant
+        self.noisy = plant.noise[0] > 0 or plant.noise[1] > 0
+        self.rng = np.random.default_rng(plant_seed(seed, index))
+
+    def __call__(self, u: tuple[float, float]) -> tuple[float, float]:
+        z_v = float(self.rng.standard_normal()) if self.noisy else 0.0
+        z_w = float(self.rng.standard_normal()) if self.noisy else 0.0
+        return actual_inputs(u[0], u[1], self.plant.scale, self.plant.noise, z_v, z_w)
 
 
 class _SimClock:

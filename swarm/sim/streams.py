@@ -14,6 +14,14 @@ from collections.abc import Sequence
 import numpy as np
 
 BLOCK = 512  # draws per run fetched at once
+PLANT_TAG = 0x9A47
+"""Last word of a robot's plant-noise seed, ``[seed, robot_index, PLANT_TAG]``: apart from
+its sensor's ``[seed, robot_index]`` (:class:`swarm.config.Plant`)."""
+
+
+def plant_seed(seed: int, index: int) -> list[int]:
+    """The seed of robot ``index``'s plant noise in a run seeded ``seed``."""
+    return [seed, index, PLANT_TAG]
 
 
 class NormalStreams:
