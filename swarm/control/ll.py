@@ -77,6 +77,8 @@ class LL:
         m21, m22 = xp.cos(b.gamma), xp.sin(b.gamma)
         det = m11 * m22 - m12 * m21
         near = xp.abs(det) < self.sigma
+        if not xp.any(near):  # away from collinearity everywhere: the exact inverse alone
+            return (m22 * ra - m12 * rb) / det, (-m21 * ra + m11 * rb) / det / d, near
         exact = xp.where(near, 1.0, det)  # the exact inverse's divisor, safe where unused
         s1_exact = (m22 * ra - m12 * rb) / exact
         s2_exact = (-m21 * ra + m11 * rb) / exact

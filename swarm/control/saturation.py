@@ -28,6 +28,9 @@ def saturate(v, w, v_max, w_max, mode: str = "curvature",
         a robot must never be handed NaN.
     """
     finite = xp.logical_and(xp.isfinite(v), xp.isfinite(w))
+    within = xp.logical_and(xp.abs(v) <= v_max, xp.abs(w) <= w_max)
+    if xp.all(xp.logical_and(finite, within)):  # the common case: nothing to bound
+        return v, w, False
     if mode == "clip":
         vs = xp.maximum(-v_max, xp.minimum(v_max, v))
         ws = xp.maximum(-w_max, xp.minimum(w_max, w))

@@ -17,6 +17,10 @@ def predict_pose(pose: Pose, v, w, age, d: float, xp: Namespace = SCALAR) -> Pos
     The pose's coordinates and the other arguments may be arrays over runs (``xp = numpy``).
     """
     ahead = age > 0.0
+    if not xp.any(ahead):  # every sample is of this instant (or from the future: kept)
+        return Pose(*pose)
     x, y, th = advance(pose[0], pose[1], pose[2], v, w, xp.where(ahead, age, 0.0), d, xp)
+    if xp.all(ahead):
+        return Pose(x, y, th)
     return Pose(xp.where(ahead, x, pose[0]), xp.where(ahead, y, pose[1]),
                 xp.where(ahead, th, pose[2]))

@@ -37,6 +37,8 @@ def velocity(pose: Pose, v: float, omega: float, d: float) -> tuple[float, float
 def _sinc(x, xp: Namespace = SCALAR):
     """sin(x)/x with its limit 1 at 0 (the series below 1e-6, where it is exact to rounding)."""
     small = xp.abs(x) < 1e-6
+    if not xp.any(small):
+        return xp.sin(x) / x
     return xp.where(small, 1.0 - x * x / 6.0, xp.sin(x) / xp.where(small, 1.0, x))
 
 

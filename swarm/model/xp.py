@@ -51,27 +51,18 @@ def _not(a: Any) -> bool:
 
 
 class _Scalar:
-    """numpy's names over Python floats (see the module docstring)."""
+    """numpy's names over Python floats (see the module docstring).
 
-    pi = math.pi
-    inf = math.inf
-    cos = staticmethod(math.cos)
-    sin = staticmethod(math.sin)
-    arctan2 = staticmethod(math.atan2)
-    hypot = staticmethod(math.hypot)
-    sqrt = staticmethod(math.sqrt)
-    fmod = staticmethod(math.fmod)
-    copysign = staticmethod(math.copysign)
-    isfinite = staticmethod(math.isfinite)
-    abs = staticmethod(abs)
-    where = staticmethod(_where)
-    maximum = staticmethod(_maximum)
-    minimum = staticmethod(_minimum)
-    logical_and = staticmethod(_and)
-    logical_or = staticmethod(_or)
-    logical_not = staticmethod(_not)
-    any = staticmethod(bool)
-    all = staticmethod(bool)
+    The functions sit in the instance's own dict: a robot's tick looks dozens of them up,
+    and an instance attribute is found faster than a class's static method.
+    """
+
+    def __init__(self) -> None:
+        self.__dict__.update(
+            pi=math.pi, inf=math.inf, cos=math.cos, sin=math.sin, arctan2=math.atan2,
+            hypot=math.hypot, sqrt=math.sqrt, fmod=math.fmod, copysign=math.copysign,
+            isfinite=math.isfinite, abs=abs, where=_where, maximum=_maximum, minimum=_minimum,
+            logical_and=_and, logical_or=_or, logical_not=_not, any=bool, all=bool)
 
     def __repr__(self) -> str:
         return "SCALAR"
