@@ -192,9 +192,15 @@ class RobotNode:
                 self.loop.faults = self.role.faults
                 self._rate(t - t_prev)
                 t_prev = t
+                if t + self.dt > end:
+                    # The last tick: its batch goes now, a period before the session closes
+                    # (a batch put just before the close was lost now and then).
+                    self._publish_pending()
                 self.clock.sleep_until(slots.next(), self.stop)
         finally:
-            self._publish_pending()
+            if self._pending:  # stopped early: publish the rest, and let it leave
+                self._publish_pending()
+                time.sleep(0.02)
             for entity in reversed(self._declared):
                 try:
                     entity.undeclare()
