@@ -131,7 +131,7 @@ def mc_figure(dists: dict[str, list[dict]], name: str) -> None:
             [d["links"][0]["rms_tail"][j] for d in docs if not d["diverged"]] or [np.nan]
             for docs in dists.values()
         ]
-        ax.boxplot(data, vert=False, showfliers=True)
+        ax.boxplot(data, orientation="horizontal", showfliers=True)
         ax.set_yticks(range(1, len(labels) + 1), labels, fontsize=8)
         ax.set_xscale("log")
         ax.set_xlabel(f"tail RMS of {'l - l_d' if j == 0 else 'phi - phi_d'} ({unit})")

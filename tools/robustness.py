@@ -153,8 +153,8 @@ def _at_peak(peak: np.ndarray, st: np.ndarray, p: float) -> float | None:
 
 def _finding(tight: dict, loose: dict, curves: dict, peaks: list[float]) -> str:
     """What the two comparisons say, in words computed from them."""
-    def name(label: str) -> str:
-        return label.split(",")[0].split(" (")[0]
+    def name(label: str) -> str:  # "iol k=(2, 2)" -> "iol", "lqr, discrete (ours)" -> "lqr"
+        return label.split()[0].rstrip(",")
 
     def order(d: dict) -> str:
         ranked = sorted((v, k) for k, v in d.items() if v is not None)
