@@ -47,6 +47,7 @@ from swarm import config as cfg
 from swarm.sim.batch import documents
 from swarm.sim.engine import simulate
 from swarm.sim.grid import Axis, Grid, make_grid
+from swarm.sim.runs import group
 from swarm.sim.metrics import trace_document
 
 Document = dict[str, Any]
@@ -175,15 +176,25 @@ def execute(
 ) -> list[Any]:
     """``engine`` over ``configs`` in chunks, locally or on Dask; results in the configs' order.
 
-    ``workers=1`` runs in this process; more, in spawned processes. Raises
-    :class:`ClusterError` when the Dask cluster cannot take the work.
+    The runs are chunked in order of their structure (:func:`swarm.sim.runs.group`), so that a
+    chunk holds as few structures as it can and each is a large batch for the batch engine;
+    the results are put back in the configs' order. ``workers=1`` runs in this process; more,
+    in spawned processes. Raises :class:`ClusterError` when the Dask cluster cannot take the
+    work.
     """
+    order = [i for members in group(configs) for i in members]
+    configs = [configs[i] for i in order]
     if scheduler is not None:
-        return _on_dask(engine, configs, scheduler, chunk, on_done or _ignore)
-    workers = max(1, workers or os.cpu_count() or 1)
-    size = chunk or chunk_size(len(configs), workers)
-    chunks = [list(configs[i:i + size]) for i in range(0, len(configs), size)]
-    return _flat(_local(engine, chunks, min(workers, len(chunks)), on_done or _ignore))
+        out = _on_dask(engine, configs, scheduler, chunk, on_done or _ignore)
+    else:
+        workers = max(1, workers or os.cpu_count() or 1)
+        size = chunk or chunk_size(len(configs), workers)
+        chunks = [list(configs[i:i + size]) for i in range(0, len(configs), size)]
+        out = _flat(_local(engine, chunks, min(workers, len(chunks)), on_done or _ignore))
+    results: list[Any] = [None] * len(out)
+    for i, r in zip(order, out, strict=True):
+        results[i] = r
+    return results
 
 
 TASKS_PER_SLOT = 4
