@@ -48,8 +48,9 @@ DETAIL_MAX = 200
 MAX_IGNORED = 100  # distinct ignored keys told apart in RecordStats
 LIVELINESS_PER_S = 5  # liveliness events per robot per second; more are counted
 # A router timestamp older than this at its drain is not believed: a recorder starved of CPU
-# may fall seconds behind, and its samples must still be judged by when they arrived.
-STAMP_WINDOW_NS = 10_000_000_000
+# falls seconds behind (40 robots and other work on two cores: over 10 s), and its samples
+# must still be judged by when they reached the router, not refused as stale.
+STAMP_WINDOW_NS = 30_000_000_000
 DRAIN_MAX = 20_000  # samples per drain: the writer's flush deadline is checked between drains
 _DATA, _ALIVE, _GONE = 0, 1, 2
 
@@ -297,6 +298,11 @@ class _Sink:
         if what == "state":
             self.tap.on_state(robot, msg.t, msg.x, msg.y, msg.theta, log_ns)
 
+    @property
+    def last_log(self) -> int:
+        """The log time (ns) of the newest message handled."""
+        return self._last_log
+
     def tick(self, now_ns: int | None = None, final: bool = False) -> None:
         """Report the refusals counted since the last event (regularly, and at the end).
 
@@ -374,7 +380,10 @@ def record(
             try:
                 while not stop.wait(tick):
                     drain()
-                    sink.tick()
+                    # On the samples' own clock: the wall clock runs ahead of a backlog (a
+                    # recorder starved of CPU), and log times only grow, so it would drag
+                    # every later one to it. Refused samples move that clock too.
+                    sink.tick(sink.last_log)
                     writer.poll()
                     if until is not None and sink.epoch_ns and \
                             time.time_ns() >= sink.epoch_ns + until * 1e9:
