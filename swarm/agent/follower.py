@@ -153,7 +153,10 @@ class LPhiFollower:
         if self.estimator is not None:
             self.estimator.applied(v, w, active)
         finite = xp.logical_and(xp.isfinite(v_cmd), xp.isfinite(w_cmd))
-        status = xp.where(finite, Status.OK, Status.NON_FINITE_COMMAND)
+        # One status for all runs in the common case (a string array per tick costs more
+        # than the law).
+        status = Status.OK if xp.all(finite) else xp.where(finite, Status.OK,
+                                                           Status.NON_FINITE_COMMAND)
         errors = (l - self.target.l, wrap(phi - self.target.phi, xp))
         innovation = None if self.estimator is None else self.estimator.innovation
         return Command(v, w, v_cmd, w_cmd, sat, errors, estimate, status, innovation)
@@ -191,5 +194,6 @@ class LLFollower:
         v_cmd, w_cmd, near = self.law.solve(a, b, *self.targets)
         v, w, sat = saturate(v_cmd, w_cmd, *self.limits, xp=xp)
         errors = (a.l - self.targets[0], b.l - self.targets[1])
-        status = xp.where(near, Status.NEAR_SINGULAR, Status.OK)
+        status = Status.OK if not xp.any(near) else xp.where(near, Status.NEAR_SINGULAR,
+                                                             Status.OK)
         return Command(v, w, v_cmd, w_cmd, sat, errors, None, status)

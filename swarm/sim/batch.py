@@ -173,17 +173,21 @@ class _Batch:
         end = np.full(n, n_ticks - 1)
         alive = np.ones(n, dtype=bool)
         every = max(1, n_ticks // 100)
-        moves = self.offsets > 0
+        movers = np.flatnonzero(self.offsets[:, 0] > 0)
         for k in range(n_ticks):
             if k:  # every robot to the period's start, with the inputs of its last tick
                 self.x, self.y, self.th = advance(self.x, self.y, self.th, self.tv, self.tw,
                                                   dt - self.since, self.d, np)
                 self.since[:] = 0.0
             logs.period(k)
-            # Each robot's pose at its tick: its inputs are held until then.
-            ahead = advance(self.x, self.y, self.th, self.tv, self.tw, self.offsets, self.d, np)
-            at_tick = [np.where(moves, a, b) for a, b in zip(ahead, (self.x, self.y, self.th),
-                                                              strict=True)]
+            # Each robot's pose at its tick: its inputs are held until then (robots that tick
+            # at the period's start are there already).
+            at_tick = [self.x, self.y, self.th]
+            if len(movers):
+                ahead = advance(self.x[movers], self.y[movers], self.th[movers],
+                                self.tv[movers], self.tw[movers], self.offsets[movers], self.d,
+                                np)
+                at_tick = [_with_rows(b, movers, a) for a, b in zip(ahead, at_tick, strict=True)]
             diverged = np.zeros(n, dtype=bool)
             for r in self.phased:
                 rb = self.robots[r.id]
@@ -221,6 +225,13 @@ class _Batch:
             return self.pose(rid)
         return Pose(*advance(self.x[i], self.y[i], self.th[i], self.tv[i], self.tw[i],
                              phase - since, self.d, np))
+
+
+def _with_rows(a: np.ndarray, rows: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """A copy of ``a`` with ``rows`` replaced by ``values``."""
+    out = a.copy()
+    out[rows] = values
+    return out
 
 
 class _Body:
@@ -330,10 +341,11 @@ class _Follower:
         return v, w
 
 
-def _codes(status: np.ndarray) -> np.ndarray:
-    """A brain's status strings over runs as the log's int8 codes."""
-    return np.where(status == Status.OK, OK,
-                    np.where(status == Status.NEAR_SINGULAR, NEAR, NONFINITE)).astype(np.int8)
+def _codes(status) -> np.ndarray:
+    """A brain's status (one for all runs, or strings over runs) as the log's int8 codes."""
+    return np.where(np.asarray(status) == Status.OK, OK,
+                    np.where(np.asarray(status) == Status.NEAR_SINGULAR, NEAR, NONFINITE)
+                    ).astype(np.int8)
 
 
 class _Logs:
