@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from swarm.model.expr import Expr, ExprError, compile_expr
@@ -83,6 +85,8 @@ def _compile(text: str, names: frozenset[str], key: str) -> Expr:
 
 
 def _finite(value, expr: Expr, key: str, t):
+    if isinstance(value, float) and math.isfinite(value):  # a leader's every tick: no numpy
+        return value
     ok = np.isfinite(value)
     if np.all(ok):
         return value
