@@ -310,7 +310,7 @@ class _Follower:
             newest = feed.at(k)
             sx, sy, sth, sv, sw = batch.robots[feed.leader].history.get(newest)
             age = t - (newest * self.dt + feed.send_offset)
-            waiting = newest < 0
+            waiting = np.asarray(newest < 0)  # an array even on ideal links: ~ must be "not"
             if logs.full:
                 oldest = np.maximum(oldest, np.where(waiting, np.nan, age))
             if feed.lag is None or waiting or age > self.stale_min:
