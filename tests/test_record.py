@@ -276,6 +276,41 @@ def _write_sample(path: Path, n: int = 120, every: int = 20) -> list[int]:
     return list(range(n))
 
 
+def test_writer_memory_does_not_grow_with_the_number_of_chunks(tmp_path):
+    """Chunk indexes wait on disk (swarm.record.chunkindex), not in memory: an hour of 0.25 s
+    chunks must not cost the recorder megabytes. The summary still lists every chunk, and a
+    time-range read (which goes through the chunk indexes) finds each chunk's messages."""
+    import tracemalloc
+
+    topics = [f"swarm/{F}/r{i}/state" for i in range(12)]  # per-chunk offsets for 12 channels
+    path = tmp_path / "long.mcap"
+    tracemalloc.start()
+    try:
+        with RunWriter(path, fsync=False) as w:
+            def chunks(first: int, n: int) -> None:
+                for c in range(first, first + n):
+                    for topic in topics:
+                        w.write(topic, schemas.STATE, _state("A", c, c * 0.25), 10**18 + c * 10**6)
+                    w.flush()
+            chunks(0, 100)
+            before = tracemalloc.get_traced_memory()[0]
+            chunks(100, 1500)
+            grown = tracemalloc.get_traced_memory()[0] - before
+    finally:
+        tracemalloc.stop()
+    # mcap's own list of ChunkIndex objects grew ~1 KB a chunk here (1.5 MB for these 1500).
+    assert grown < 100_000, f"the writer grew {grown} B over 1500 chunks"
+    with open(path, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        summary = reader.get_summary()
+        assert len(summary.chunk_indexes) == 1600 == summary.statistics.chunk_count
+        assert [ci.message_start_time for ci in summary.chunk_indexes] == [
+            10**18 + c * 10**6 for c in range(1600)]
+        picked = list(reader.iter_messages(starting_at=10**18 + 777 * 10**6,
+                                           ending_before=10**18 + 779 * 10**6))
+    assert len(picked) == 2 * len(topics)
+
+
 def test_reader_recovers_every_complete_chunk_of_a_truncated_file(tmp_path):
     full = tmp_path / "full.mcap"
     seqs = _write_sample(full)

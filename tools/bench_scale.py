@@ -104,9 +104,14 @@ class ProcSampler(threading.Thread):
         s = self.samples.get(name)
         return s[-1][2] if s else math.nan
 
-    def growth_per_hour(self, name: str, after: float) -> float:
-        """Least-squares slope of RSS (MiB per hour) over the samples after time ``after``."""
-        s = [(t, m) for t, _, m in self.samples.get(name, []) if t >= after]
+    def rss_between(self, name: str, t0: float, t1: float) -> list[float]:
+        """RSS samples (MiB) of ``name`` taken between times ``t0`` and ``t1``."""
+        return [m for t, _, m in self.samples.get(name, []) if t0 <= t <= t1]
+
+    def growth_per_hour(self, name: str, after: float, before: float = math.inf) -> float:
+        """Least-squares slope of RSS (MiB per hour) over the samples between times ``after``
+        and ``before``."""
+        s = [(t, m) for t, _, m in self.samples.get(name, []) if after <= t <= before]
         if len(s) < 3:
             return math.nan
         t, m = np.array(s).T
@@ -184,20 +189,24 @@ def part_soak(out: Path, minutes: float) -> None:
                                 duration=minutes * 60.0)
     sampler, procs = _launch(config, out / "soak", 10.0)
     run = read_run(out / "soak" / "run.mcap")
-    start = run.epoch_ns / 1e9 + 60.0
+    # The run's own window: from a minute after the epoch (start-up and the first allocations
+    # done) to its end, before the launcher reads the recording back for its analysis (which
+    # holds the whole file's columns: a memory peak after the run, not growth during it).
+    start, end = run.epoch_ns / 1e9 + 60.0, run.epoch_ns / 1e9 + config.duration
     table = Table(title=f"chain5 for {minutes:g} min (samples every 10 s; load now "
                         f"{os.getloadavg()[0]:.2f})")
-    for col in ("process", "RSS start MiB", "RSS end MiB", "growth MiB/h", "CPU % (mean)",
-                "missed", "late"):
+    for col in ("process", "RSS at 1 min MiB", "RSS at end MiB", "grew MiB", "growth MiB/h",
+                "CPU % (mean)", "missed", "late", "RSS after analysis"):
         table.add_column(col, justify="right")
-    end = time.time()
     for name in [r.id for r in config.robots] + ["recorder", LAUNCHER]:
-        s = sampler.samples.get(name, [])
+        s = sampler.rss_between(name, start, end)
         loop = procs.get("loops", {}).get(name, {})
-        table.add_row(name, f"{s[0][2]:.1f}" if s else "-", f"{s[-1][2]:.1f}" if s else "-",
-                      f"{sampler.growth_per_hour(name, start):+.2f}",
+        table.add_row(name, f"{s[0]:.1f}" if s else "-", f"{s[-1]:.1f}" if s else "-",
+                      f"{s[-1] - s[0]:+.2f}" if s else "-",
+                      f"{sampler.growth_per_hour(name, start, end):+.2f}",
                       f"{sampler.cpu(name, start, end):.1f}", str(loop.get("missed", "")),
-                      str(loop.get("late", "")))
+                      str(loop.get("late", "")),
+                      f"{sampler.rss(name):.1f}" if name == LAUNCHER else "")
     console.print(table)
     for r in config.followers():
         tel = run.telemetry.get(r.id)

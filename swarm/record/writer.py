@@ -11,7 +11,9 @@ process killed with SIGKILL therefore leaves a file whose complete chunks hold e
 file without summary or footer.
 
 ``close`` ends the last chunk and writes the summary (schemas, channels, statistics, chunk,
-metadata and attachment indexes) and the footer.
+metadata and attachment indexes) and the footer. Until then the chunk indexes wait in a
+temporary file (:mod:`swarm.record.chunkindex`), so the writer's memory does not grow with the
+length of the run.
 
 A ``RunWriter`` is not thread-safe: one thread owns it.
 """
@@ -29,6 +31,7 @@ from mcap.writer import CompressionType, Writer
 
 from swarm.net import keys
 from swarm.record import schemas
+from swarm.record.chunkindex import spill_chunk_indexes
 
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"
@@ -78,6 +81,7 @@ class RunWriter:
                 self._file, chunk_size=chunk_size, compression=_COMPRESSION[compression],
                 enable_data_crcs=True,
             )
+            self._chunk_indexes = spill_chunk_indexes(self._writer)  # memory flat in long runs
             self._writer.start(profile=PROFILE, library=LIBRARY)
         except BaseException:
             self._file.close()
@@ -212,6 +216,7 @@ class RunWriter:
             self._flush_os()
         finally:
             self._file.close()
+            self._chunk_indexes.close()
 
     def __enter__(self) -> RunWriter:
         return self
