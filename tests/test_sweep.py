@@ -296,7 +296,7 @@ def test_a_real_dask_cluster_gives_the_rows_of_the_local_run(capsys):
 
 
 def test_an_unreachable_scheduler_exits_1(capsys, monkeypatch):
-    monkeypatch.setattr(sweep, "CONNECT_TIMEOUT", 0.5)
+    monkeypatch.setattr("swarm.sim.execute.CONNECT_TIMEOUT", 0.5)
     code, out, err = in_process(capsys, "sweep", str(EXP2), "--set", "duration=1",
                                 "--scheduler", "tcp://127.0.0.1:9", "--quiet")
     assert code == 1 and out == "" and "cannot connect" in err

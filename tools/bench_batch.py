@@ -29,10 +29,11 @@ from rich.table import Table
 from swarm import config as cfg
 from swarm.sim.batch import simulate_batch
 from swarm.sim.engine import simulate
+from swarm.sim.execute import run_many
 from swarm.sim.formations import triangle_strip
 from swarm.sim.grid import with_values
 from swarm.sim.metrics import trace_document
-from swarm.sim.sweep import Distribution, run_many
+from swarm.sim.sweep import Distribution
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "configs" / "paper"

@@ -34,9 +34,9 @@ from swarm import config as cfg  # noqa: E402
 from swarm.sim import runs  # noqa: E402
 from swarm.sim.batch import simulate_batch  # noqa: E402
 from swarm.sim.engine import simulate  # noqa: E402
+from swarm.sim.execute import run_many  # noqa: E402
 from swarm.sim.formations import triangle_strip  # noqa: E402
 from swarm.sim.metrics import tail_mask, trace_document  # noqa: E402
-from swarm.sim.sweep import run_many  # noqa: E402
 from swarm.wire.status import Status, is_episode  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -45,6 +45,7 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     """Execute ``swarm sweep`` from parsed arguments; returns the exit code."""
     from swarm.sim import sweep
+    from swarm.sim.execute import ClusterError, check_scheduler
     from swarm.sim.grid import parse_axis
 
     config = load(args.config)
@@ -55,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         plan = sweep.plan(config, [parse_axis(text) for text in args.axes], args.seeds)
         if args.scheduler is not None:
-            sweep.check_scheduler(args.scheduler)
+            check_scheduler(args.scheduler)
     except ValueError as exc:  # GridError too: a path or value, named
         raise CommandError(str(exc)) from None
     if args.out is not None and (problem := out_problem(args.out)):
@@ -65,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
         try:
             doc = sweep.run_sweep(plan, workers=args.workers, scheduler=args.scheduler,
                                   on_done=on_done)
-        except sweep.ClusterError as exc:
+        except ClusterError as exc:
             raise CommandError(str(exc), 1) from None
     if args.json:
         sys.stdout.write(json.dumps(doc, indent=2) + "\n")

@@ -1,0 +1,252 @@
+"""Running chunks of work: in this process, in kept spawned processes, or on a Dask cluster.
+
+:func:`execute` hands an *engine* (``engine(configs) -> [result, ...]``, one result per config,
+in order) chunks of consecutive configs and puts the results back in the configs' order, so
+what it returns depends neither on the number of workers nor on where or in which order the
+chunks finish. An engine must be a top-level function: it is pickled by name into worker
+processes. Sweeps (:func:`swarm.sim.sweep.run_sweep`) and the studies of ``tools/``
+(:func:`run_many`, with a progress bar) run through it.
+
+Workers
+-------
+``workers=1`` runs in this process. More are spawned processes, kept for the next call
+(:func:`shutdown_pools` stops them, and they stop at exit). With a scheduler's address the
+chunks go to a Dask cluster instead, once every worker has shown it runs this swarm;
+:class:`ClusterError` says when the cluster cannot take the work.
+"""
+
+from __future__ import annotations
+
+import atexit
+import math
+import os
+import time
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from functools import partial
+from multiprocessing import get_context
+from typing import Any
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+from swarm import config as cfg
+from swarm.sim.batch import documents
+from swarm.sim.runs import group
+
+Engine = Callable[[Sequence[cfg.Config]], list[Any]]
+CONNECT_TIMEOUT = 10.0  # s to reach a Dask scheduler and see a worker
+
+
+class ClusterError(RuntimeError):
+    """A Dask scheduler that cannot be reached, has no worker, or whose workers lack swarm."""
+
+
+# ---- running batches ------------------------------------------------------------------------
+
+
+def execute(
+    engine: Engine,
+    configs: Sequence[cfg.Config],
+    workers: int | None = None,
+    scheduler: str | None = None,
+    chunk: int | None = None,
+    on_done: Callable[[int], None] | None = None,
+) -> list[Any]:
+    """``engine`` over ``configs`` in chunks, locally or on Dask; results in the configs' order.
+
+    The runs are chunked in order of their structure (:func:`swarm.sim.runs.group`), so that a
+    chunk holds as few structures as it can and each is a large batch for the batch engine;
+    the results are put back in the configs' order. ``workers=1`` runs in this process; more,
+    in spawned processes. Raises :class:`ClusterError` when the Dask cluster cannot take the
+    work.
+    """
+    order = [i for members in group(configs) for i in members]
+    configs = [configs[i] for i in order]
+    if scheduler is not None:
+        out = _on_dask(engine, configs, scheduler, chunk, on_done or _ignore)
+    else:
+        workers = max(1, workers or os.cpu_count() or 1)
+        size = chunk or chunk_size(len(configs), workers)
+        chunks = [list(configs[i:i + size]) for i in range(0, len(configs), size)]
+        out = _flat(_local(engine, chunks, min(workers, len(chunks)), on_done or _ignore))
+    results: list[Any] = [None] * len(out)
+    for i, r in zip(order, out, strict=True):
+        results[i] = r
+    return results
+
+
+TASKS_PER_SLOT = 4
+
+
+def chunk_size(n: int, slots: int) -> int:
+    """Runs per task: about four tasks per worker, enough to balance uneven runs and to move
+    the progress bar, few enough that each chunk is a batch large enough for arrays to pay."""
+    return max(1, math.ceil(n / (TASKS_PER_SLOT * max(1, slots))))
+
+
+_POOLS: dict[int, ProcessPoolExecutor] = {}
+
+
+def _pool(workers: int) -> ProcessPoolExecutor:
+    """A pool of ``workers`` spawned processes, kept for the next call: spawning imports
+    numpy and swarm afresh, a second or more per call that a study making twenty calls would
+    pay twenty times. Shut down at exit, or at once by a failure."""
+    pool = _POOLS.get(workers)
+    if pool is None:
+        # spawn, not fork: safe even when the parent holds threads (Zenoh, plotting).
+        pool = _POOLS[workers] = ProcessPoolExecutor(workers, mp_context=get_context("spawn"))
+        if len(_POOLS) == 1:
+            atexit.register(shutdown_pools)
+    return pool
+
+
+def shutdown_pools() -> None:
+    """Stop the kept worker processes."""
+    while _POOLS:
+        _POOLS.popitem()[1].shutdown(wait=True, cancel_futures=True)
+
+
+def _local(engine: Engine, chunks: list[list], workers: int,
+           on_done: Callable[[int], None]) -> list[list]:
+    results: list[list] = [[] for _ in chunks]
+    if workers <= 1:
+        for i, c in enumerate(chunks):
+            results[i] = engine(c)
+            on_done(len(c))
+        return results
+    pool = _pool(workers)
+    pending = {pool.submit(engine, c): i for i, c in enumerate(chunks)}
+    try:
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                i = pending.pop(fut)
+                results[i] = fut.result()
+                on_done(len(chunks[i]))
+    except BaseException:  # an error or Ctrl-C: drop what has not started, and the pool
+        for fut in pending:
+            fut.cancel()
+        _POOLS.pop(workers, None)
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    return results
+
+
+def check_scheduler(address: str) -> None:
+    """Raise ``ValueError`` naming ``address`` unless it reads as a Dask scheduler's address
+    (``tcp://HOST:PORT``, ``tls://...``, or ``HOST:PORT``); imports Dask."""
+    from distributed.comm import parse_address, parse_host_port
+    from distributed.comm.registry import get_backend
+
+    try:
+        scheme, location = parse_address(address)
+        get_backend(scheme)
+        if scheme != "inproc":
+            parse_host_port(location)
+    except ValueError as exc:
+        raise ValueError(f"--scheduler {address}: not a scheduler address ({exc})") from None
+
+
+def _on_dask(engine: Engine, configs: Sequence[cfg.Config], address: str, chunk: int | None,
+             on_done: Callable[[int], None]) -> list[Any]:
+    import distributed  # only a sweep on a cluster needs it
+
+    check_scheduler(address)
+    try:
+        client = distributed.Client(address, timeout=CONNECT_TIMEOUT, set_as_default=False)
+    except (OSError, TimeoutError) as exc:
+        raise ClusterError(f"--scheduler {address}: cannot connect: {exc}") from None
+    with client:
+        slots = _check_workers(client, address)
+        size = chunk or chunk_size(len(configs), slots)
+        chunks = [list(configs[i:i + size]) for i in range(0, len(configs), size)]
+        futures = client.map(engine, chunks, pure=False)
+        index = {f.key: i for i, f in enumerate(futures)}
+        results: list[list] = [[] for _ in chunks]
+        try:
+            for fut in distributed.as_completed(futures, loop=client.loop):
+                i = index[fut.key]
+                results[i] = fut.result()
+                on_done(len(chunks[i]))
+        except distributed.KilledWorker as exc:
+            raise ClusterError(f"--scheduler {address}: a worker died running a chunk: {exc}"
+                               ) from None
+    return _flat(results)
+
+
+def _check_workers(client: Any, address: str) -> int:
+    """The cluster's worker threads, once every worker has shown it imports our swarm."""
+    import swarm
+
+    try:
+        client.wait_for_workers(1, timeout=CONNECT_TIMEOUT)
+    except TimeoutError:
+        raise ClusterError(f"--scheduler {address}: no worker joined within "
+                           f"{CONNECT_TIMEOUT:g} s") from None
+    try:  # a lambda travels by value, so it needs no swarm on the worker to arrive there
+        versions = client.run(lambda: __import__("swarm").__version__)
+    except ImportError as exc:
+        raise ClusterError(f"--scheduler {address}: a worker cannot import swarm ({exc}); "
+                           "install this checkout on every worker") from None
+    other = {w: v for w, v in versions.items() if v != swarm.__version__}
+    if other:
+        raise ClusterError(f"--scheduler {address}: workers run another swarm: {other} "
+                           f"(here {swarm.__version__})")
+    return sum(client.nthreads().values())
+
+
+def _flat(chunks: Iterable[list]) -> list[Any]:
+    return [r for c in chunks for r in c]
+
+
+def _ignore(_: int) -> None:
+    pass
+
+
+# ---- many configs, one function each (tools/reproduce.py, tools/chain_study.py) ---------------
+
+
+def run_many(
+    configs: Sequence[cfg.Config],
+    workers: int | None = None,
+    label: str = "sweep",
+    progress: bool = True,
+    fn: Callable[[cfg.Config], Any] | None = None,
+    engine: Callable[[Sequence[cfg.Config]], list[Any]] = documents,
+) -> list[Any]:
+    """``engine(chunk)`` over ``configs`` (or ``fn(config)`` of each), results in order, in up
+    to ``workers`` processes, with a progress bar (runs, runs per second, time left) on
+    stderr.
+
+    By default the runs go through the batch engine (:func:`swarm.sim.batch.documents`: their
+    metrics documents) in a few large chunks per worker; another ``engine`` (configs -> one
+    result each) may return anything. A ``fn`` (any top-level, picklable function of a config)
+    is called run by run instead. Call from under ``if __name__ == "__main__":`` (spawned
+    workers).
+    """
+    with Progress(
+        TextColumn(label),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[rate]}"),
+        TimeRemainingColumn(),
+        console=Console(stderr=True),
+        transient=True,
+        disable=not progress,
+    ) as bar:
+        task = bar.add_task(label, total=len(configs), rate="")
+        t0 = time.perf_counter()
+
+        def done(n: int) -> None:
+            bar.advance(task, n)
+            runs = bar.tasks[0].completed
+            bar.update(task, rate=f"{runs / max(time.perf_counter() - t0, 1e-9):.1f} runs/s")
+
+        if fn is None:
+            return execute(engine, configs, workers, on_done=done)
+        return execute(partial(_each, fn), configs, workers, chunk=1, on_done=done)
+
+
+def _each(fn: Callable[[cfg.Config], Any], configs: Sequence[cfg.Config]) -> list[Any]:
+    return [fn(c) for c in configs]
