@@ -5,10 +5,11 @@ one ``swarm robot`` process per robot and one ``swarm record`` process connect t
 clients. The run starts as every run does (:mod:`swarm.node.start`, shared with ``swarm
 start`` and docker compose): once every robot and the recorder hold their liveliness tokens,
 the launcher sends the run's epoch on ``swarm/<formation>/start``, repeating it from its live
-status loop while the resend window is open. At the end it stops everything, reads the
-recording back and writes ``summary.json``, ``links.json``, ``report.md``, plots and
-``processes.json``, and returns the verdict (:mod:`swarm.node.outcome`): interrupted,
-diverged, or a robot that did not keep its rate.
+status loop while the resend window is open; that loop draws the live board
+(:mod:`swarm.node.board`). At the end it stops everything, reads the recording back and writes
+``summary.json``, ``links.json``, ``report.md``, plots and ``processes.json``, and returns the
+verdict (:mod:`swarm.node.outcome`): interrupted, diverged, or a robot that did not keep its
+rate.
 
 Secure by default: the launcher writes per-run secrets (:func:`swarm.net.secrets.write_secrets`:
 user/password per process and the formation's access control; ``security="tls"`` for mutual
@@ -27,25 +28,22 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import zenoh
-from rich import box
-from rich.console import Console, Group
+from rich.console import Console
 from rich.live import Live
 from rich.progress import BarColumn, Progress, TextColumn
-from rich.table import Table
 
 from swarm import config as cfg
 from swarm.net import keys
 from swarm.net.secrets import write_secrets
 from swarm.net.session import StopFlag, free_port, lean_runtime, open_session, zenoh_config
 from swarm.node import outcome
+from swarm.node.board import Board, render, take_telemetry, telemetry_feeds
 from swarm.node.outcome import Outcome
 from swarm.node.start import ALIVE_TIMEOUT, StartSignal, expected, not_alive, wait_alive
-from swarm.wire.messages import Telemetry, WireError, decode_telemetry_batch
-from swarm.wire.status import is_braking, label
 
 SECURITY = {"insecure": "none (insecure)", "auth": "user/password + access control",
             "tls": "mutual TLS + access control"}
@@ -61,16 +59,6 @@ class Child:
     exit_note: str | None = None
 
 
-@dataclass
-class Board:
-    """What the live status shows: newest telemetry per robot, deaths and lost tokens; the run
-    time (s) at which a signal stopped the run, if one did."""
-
-    telemetry: dict[str, Telemetry] = field(default_factory=dict)
-    events: list[str] = field(default_factory=list)
-    stopped_at: float | None = None
-
-
 def _spawn(name: str, args: list[str], logs: Path) -> Child:
     log = logs / f"{name}.log"
     env = dict(os.environ, SWARM_WATCH_PARENT="1", PYTHONUNBUFFERED="1")
@@ -84,39 +72,6 @@ def _spawn(name: str, args: list[str], logs: Path) -> Child:
     )
     handle.close()
     return Child(name, proc, log)
-
-
-def _status_table(config: cfg.Config, board: Board, children: list[Child]) -> Table:
-    # Short headers and no vertical rules: nine columns fit in 80 (a pipe, a small terminal).
-    table = Table(title=f"swarm launch: {config.name}", expand=False, box=box.SIMPLE_HEAD)
-    for col in ("robot", "status", "e1", "e2", "loop Hz", "missed", "age ms", "drops", "rej"):
-        table.add_column(col, justify="left" if col in ("robot", "status") else "right")
-    procs = {c.name: c for c in children}
-    for r in config.robots:
-        child = procs.get(r.id)
-        code = child.proc.poll() if child is not None else None
-        ended = "done" if code == 0 else "[red]exited[/]"
-        tel = board.telemetry.get(r.id)
-        if tel is None:
-            table.add_row(r.id, "waiting" if code is None else ended, *[""] * 7)
-            continue
-        said = label(tel.status, tel.leader)
-        status = ended if code is not None else "leader" if r.follow is None else said
-        if code is None and is_braking(tel.status):
-            status = f"[yellow]{said}[/]"
-        loop = (f"{tel.loop_hz:.1f}", str(tel.missed))
-        if r.follow is None:
-            table.add_row(r.id, status, "", "", *loop, "", "", "")
-            continue
-        e = tel.errors or (float("nan"), float("nan"))
-        ages = [s.age for s in tel.links.values() if s.age is not None]
-        table.add_row(
-            r.id, status, f"{e[0]:+.3f}", f"{e[1]:+.3f}", *loop,
-            f"{1000 * max(ages):.0f}" if ages else "-",
-            str(sum(s.dropped for s in tel.links.values())),
-            str(sum(s.rejected for s in tel.links.values())),
-        )
-    return table
 
 
 def launch(
@@ -226,12 +181,7 @@ def _launch(config, config_path, out, console, live, ready_timeout, foxglove_por
     router_file = secrets_dir / "router.json5" if secrets_dir else None
     started = False
     with open_session(_router_config(endpoint, router_file)) as router:
-        # The newest telemetry of each robot in a ring of one, taken when the board is drawn:
-        # decoding every message in this process (the router's) cost a tenth of a core at
-        # 40 robots. Only the formation's own robots have one: made-up names cannot grow it.
-        feeds = {r.id: router.declare_subscriber(keys.telemetry_key(formation, r.id),
-                                                 zenoh.handlers.RingChannel(1))
-                 for r in config.robots}
+        feeds = telemetry_feeds(router, config)
         subs = [
             *feeds.values(),
             router.liveliness().declare_subscriber(keys.formation_glob(formation), on_alive,
@@ -260,7 +210,7 @@ def _launch(config, config_path, out, console, live, ready_timeout, foxglove_por
             if view is not None:
                 view.close()
             _stop_all(children, board)
-            _take_telemetry(board, feeds, formation)  # the robots' last words
+            take_telemetry(board, feeds, formation)  # the robots' last words
             for s in subs:
                 s.undeclare()
     signal_name = outcome.signal_name(stop.signal)
@@ -310,19 +260,6 @@ def _wait_ready(config, router, children, timeout, stop, console) -> bool:
     return True
 
 
-def _take_telemetry(board: Board, feeds: dict, formation: str) -> None:
-    """Decode the newest telemetry each robot's ring holds into the board (refused: skipped)."""
-    for rid, feed in feeds.items():
-        sample = feed.try_recv()
-        if sample is None:
-            continue
-        try:
-            board.telemetry[rid] = decode_telemetry_batch(
-                sample.payload.to_bytes(), formation, rid)[-1]
-        except WireError:
-            pass
-
-
 def _run_live(config, board, children, router, start: StartSignal, stop, console, live, feeds):
     """The live board until the robots are done, putting the start while its window is open."""
     duration, epoch = config.duration, start.epoch
@@ -351,14 +288,17 @@ def _run_live(config, board, children, router, start: StartSignal, stop, console
                 board.events.append("robots did not finish in time; stopping them")
                 break
             progress.update(task, completed=min(max(t, 0.0), duration))
-            _take_telemetry(board, feeds, config.name)
+            take_telemetry(board, feeds, config.name)
             if live:
-                view.update(Group(_status_table(config, board, children), progress,
-                                  *board.events[-5:]), refresh=True)
+                view.update(render(config, board, _exit_codes(children), progress), refresh=True)
             time.sleep(0.05)
         if live:
-            view.update(Group(_status_table(config, board, children), progress,
-                              *board.events[-5:]), refresh=True)
+            view.update(render(config, board, _exit_codes(children), progress), refresh=True)
+
+
+def _exit_codes(children: list[Child]) -> dict[str, int | None]:
+    """Each child's exit code so far (``None``: still running), as the board shows them."""
+    return {c.name: c.proc.poll() for c in children}
 
 
 def _stop_all(children: list[Child], board: Board) -> None:
