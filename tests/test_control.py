@@ -20,7 +20,7 @@ from swarm.agent.follower import LeaderView, Limits, LLFollower, LPhiFollower
 from swarm.control.iol import IOL, invert_l_phi
 from swarm.control.linearized import Linearized
 from swarm.control.ll import LL, NEAR_SINGULAR, OK, LeaderLink
-from swarm.control.lqr import LQR, clqr, dlqr, hewer, zoh
+from swarm.control.lqr import LQR, clqr, dlqr, doubling, hewer, zoh
 from swarm.control.saturation import saturate
 from swarm.model.angles import wrap
 from swarm.model.geometry import l_phi, l_phi_rates, place_follower, theta12
@@ -296,6 +296,46 @@ def test_lqr_hewer_refinement_equals_dlqr_from_scratch(th12, v1, w1, target, d, 
     np.testing.assert_allclose(k_hewer, k_ref, atol=1e-7 * scale)
     k1 = ctl.gain(rel1, target)                      # second call: warm-started
     np.testing.assert_allclose(k1, k_ref, atol=1e-7 * scale)
+
+
+@SETTINGS
+@given(angles, speeds, rates, targets, offsets, st.sampled_from([0.0005, 0.001, 0.01, 0.1]),
+       st.sampled_from([(400.0, 400.0), (1.0, 1.0), (1e4, 10.0)]),
+       st.sampled_from([(1.0, 0.01), (0.01, 1e-4), (100.0, 1.0)]))
+def test_doubling_gain_equals_scipys_riccati_solution(th12, v1, w1, target, d, dt, q, r):
+    # scipy's solve_discrete_are (QZ) is the oracle; the doubling needs no starting gain.
+    _, (ad, bd) = _operating_point(th12, v1, w1, target, d, dt)
+    k, ok = doubling(tuple(ad.ravel()), tuple(bd.ravel()), q, r)
+    assert ok
+    k_ref = dlqr(ad, bd, np.diag(q), np.diag(r))
+    np.testing.assert_allclose(np.reshape(k, (2, 2)), k_ref, rtol=1e-8,
+                               atol=1e-9 * (1.0 + np.max(np.abs(k_ref))))
+
+
+def test_doubling_over_runs_equals_each_run_alone():
+    # Each run stops at its own convergence: its gain does not depend on its batch.
+    rng = np.random.default_rng(7)
+    target, d, dt = Target(1.0, 0.5), 0.1, 0.01
+    points = [_operating_point(*rng.uniform(-3, 3, 1), *rng.uniform(0.1, 2, 1),
+                               *rng.uniform(-2, 2, 1), target, d, dt)[1] for _ in range(25)]
+    ad = tuple(np.array([p[0].ravel()[i] for p in points]) for i in range(4))
+    bd = tuple(np.array([p[1].ravel()[i] for p in points]) for i in range(4))
+    q, r = (400.0, 400.0), (1.0, 0.01)
+    k, ok = doubling(ad, bd, q, r, xp=np)
+    assert ok.all()
+    for i, (a, b) in enumerate(points):
+        ki, oki = doubling(tuple(a.ravel()), tuple(b.ravel()), q, r)
+        assert oki and tuple(e[i] for e in k) == ki  # bit for bit
+
+
+def test_doubling_refuses_what_has_no_solution():
+    target, d, dt = Target(1.0, 0.5), 0.1, 0.01
+    _, (ad, bd) = _operating_point(0.2, 1.0, 0.3, target, d, dt)
+    k, ok = doubling(tuple(map(float, ad.ravel())), (math.nan,) * 4, (1.0, 1.0), (1.0, 1.0))
+    assert not ok
+    # A diverged run's non-finite operating point: no gain, and no exception.
+    k, ok = doubling((math.inf,) * 4, tuple(map(float, bd.ravel())), (1.0, 1.0), (1.0, 1.0))
+    assert not ok
 
 
 def test_hewer_gives_up_on_a_destabilising_start():

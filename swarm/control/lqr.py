@@ -17,13 +17,19 @@ weighs feedback inputs in (m/s)^2 and (rad/s)^2.
 
 Speed: ``(A, B)`` drifts slowly from one step to the next, so the discrete design refines the
 previous step's gain with Hewer's iteration (Newton's method on the Riccati equation: a 2x2
-Lyapunov solve and a gain update, quadratically convergent from a stabilising gain) and falls
-back to scipy's ``solve_discrete_are`` when there is no stabilising previous gain or the
-iteration does not settle. This is about ten times faster than calling scipy every step and
-gives the same gain to solver precision.
+Lyapunov solve and a gain update, quadratically convergent from a stabilising gain). Where
+there is no stabilising previous gain (the first step, or an operating point that moved far),
+the equation is solved afresh by the structure-preserving doubling algorithm (:func:`doubling`),
+which needs no starting gain. Both are written out on the 2x2 entries, so they run on floats in
+a robot and on arrays over thousands of runs in the batch simulator alike; scipy's
+``solve_discrete_are`` (a QZ decomposition per system, about 0.3 ms for a 2x2) is their oracle
+in the tests, and calling it run by run was what a batch spent most of its time on when many
+runs lost their stabilising gain at once (diverging Monte-Carlo seeds).
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -114,19 +120,7 @@ def hewer(ad: tuple, bd: tuple, q: tuple, r: tuple, k: tuple, iters: int = 8,
              -c11 * c12, 1.0 - (c11 * c22 + c12 * c21), -c21 * c22,
              -c12 * c12, -2.0 * c12 * c22, 1.0 - c22 * c22),
             (w11, w12, w22))
-        # K = (R + Bd^T P Bd)^{-1} Bd^T P Ad.
-        pb11, pb12 = p * b11 + s * b21, p * b12 + s * b22  # P Bd
-        pb21, pb22 = s * b11 + u * b21, s * b12 + u * b22
-        g11 = r1 + b11 * pb11 + b21 * pb21  # R + Bd^T P Bd
-        g12 = b11 * pb12 + b21 * pb22
-        g22 = r2 + b12 * pb12 + b22 * pb22
-        pa11, pa12 = p * a11 + s * a21, p * a12 + s * a22  # P Ad
-        pa21, pa22 = s * a11 + u * a21, s * a12 + u * a22
-        h11, h12 = b11 * pa11 + b21 * pa21, b11 * pa12 + b21 * pa22  # Bd^T P Ad
-        h21, h22 = b12 * pa11 + b22 * pa21, b12 * pa12 + b22 * pa22
-        det = g11 * g22 - g12 * g12
-        n11, n12 = (g22 * h11 - g12 * h21) / det, (g22 * h12 - g12 * h22) / det
-        n21, n22 = (g11 * h21 - g12 * h11) / det, (g11 * h22 - g12 * h12) / det
+        n11, n12, n21, n22 = _gain(p, s, u, ad, bd, r)  # K = (R + Bd^T P Bd)^{-1} Bd^T P Ad
         change = xp.maximum(xp.maximum(xp.abs(n11 - k11), xp.abs(n12 - k12)),
                             xp.maximum(xp.abs(n21 - k21), xp.abs(n22 - k22)))
         size = xp.maximum(xp.maximum(xp.abs(n11), xp.abs(n12)),
@@ -139,6 +133,98 @@ def hewer(ad: tuple, bd: tuple, q: tuple, r: tuple, k: tuple, iters: int = 8,
         if not xp.any(active):
             break
     return (k11, k12, k21, k22), ok
+
+
+def _gain(p, s, u, ad: tuple, bd: tuple, r: tuple) -> tuple:
+    """``K = (R + Bd^T P Bd)^{-1} Bd^T P Ad`` for the symmetric ``P = [[p, s], [s, u]]``."""
+    a11, a12, a21, a22 = ad
+    b11, b12, b21, b22 = bd
+    r1, r2 = r
+    pb11, pb12 = p * b11 + s * b21, p * b12 + s * b22  # P Bd
+    pb21, pb22 = s * b11 + u * b21, s * b12 + u * b22
+    g11 = r1 + b11 * pb11 + b21 * pb21  # R + Bd^T P Bd
+    g12 = b11 * pb12 + b21 * pb22
+    g22 = r2 + b12 * pb12 + b22 * pb22
+    pa11, pa12 = p * a11 + s * a21, p * a12 + s * a22  # P Ad
+    pa21, pa22 = s * a11 + u * a21, s * a12 + u * a22
+    h11, h12 = b11 * pa11 + b21 * pa21, b11 * pa12 + b21 * pa22  # Bd^T P Ad
+    h21, h22 = b12 * pa11 + b22 * pa21, b12 * pa12 + b22 * pa22
+    det = g11 * g22 - g12 * g12
+    return ((g22 * h11 - g12 * h21) / det, (g22 * h12 - g12 * h22) / det,
+            (g11 * h21 - g12 * h11) / det, (g11 * h22 - g12 * h12) / det)
+
+
+def doubling(ad: tuple, bd: tuple, q: tuple, r: tuple, iters: int = 60,
+             xp: Namespace = SCALAR) -> tuple[tuple, object]:
+    """The discrete LQR gain from scratch, by the structure-preserving doubling algorithm.
+
+    For ``P = Ad^T P Ad - Ad^T P Bd (R + Bd^T P Bd)^{-1} Bd^T P Ad + Q`` (Chu, Fan and Lin,
+    *Linear Algebra Appl.* 396, 2005): from ``A_0 = Ad``, ``G_0 = Bd R^{-1} Bd^T``, ``H_0 = Q``,
+
+        W_k = I + G_k H_k,
+        A_{k+1} = A_k W_k^{-1} A_k,
+        G_{k+1} = G_k + A_k W_k^{-1} G_k A_k^T,
+        H_{k+1} = H_k + A_k^T H_k W_k^{-1} A_k,
+
+    ``H_k`` converges quadratically to the stabilising ``P`` when ``(Ad, Bd)`` is
+    stabilisable and ``Q > 0`` (here ``Bd`` is invertible for ``l, d > 0``). Each iterate
+    doubles the horizon of the Riccati recursion, so a slow closed loop (poles near 1 at high
+    rates) costs a few more iterations, not thousands. Entries and returns as :func:`hewer`:
+    ``(k, ok)`` with ``ok`` False where ``iters`` did not settle or the numbers are not
+    finite; each run stops at its own convergence, so it gives the same gain in any batch.
+    """
+    a11, a12, a21, a22 = ad
+    b11, b12, b21, b22 = bd
+    q1, q2 = q
+    r1, r2 = r
+    g11 = b11 * b11 / r1 + b12 * b12 / r2  # G = Bd R^{-1} Bd^T, symmetric
+    g12 = b11 * b21 / r1 + b12 * b22 / r2
+    g22 = b21 * b21 / r1 + b22 * b22 / r2
+    h11, h12, h22 = q1 + 0.0 * g11, 0.0 * g11, q2 + 0.0 * g11  # H = Q, symmetric
+    active, ok = True, False
+    if xp is not SCALAR:
+        active = np.ones(np.broadcast(a11, b11, q1, r1).shape, dtype=bool)
+        ok = np.zeros_like(active)
+    for _ in range(iters):
+        # W^{-1} = adj(W) / det(W), W = I + G H.
+        w11, w12 = 1.0 + g11 * h11 + g12 * h12, g11 * h12 + g12 * h22
+        w21, w22 = g12 * h11 + g22 * h12, 1.0 + g12 * h12 + g22 * h22
+        det = w11 * w22 - w12 * w21
+        v11, v12, v21, v22 = w22 / det, -w12 / det, -w21 / det, w11 / det
+        x11, x12 = v11 * a11 + v12 * a21, v11 * a12 + v12 * a22  # X = W^{-1} A
+        x21, x22 = v21 * a11 + v22 * a21, v21 * a12 + v22 * a22
+        y11, y12 = v11 * g11 + v12 * g12, v11 * g12 + v12 * g22  # Y = W^{-1} G
+        y21, y22 = v21 * g11 + v22 * g12, v21 * g12 + v22 * g22
+        # A Y A^T and A^T H X, symmetrised (symmetric in exact arithmetic).
+        ay11, ay12 = a11 * y11 + a12 * y21, a11 * y12 + a12 * y22
+        ay21, ay22 = a21 * y11 + a22 * y21, a21 * y12 + a22 * y22
+        ng11 = g11 + ay11 * a11 + ay12 * a12
+        ng12 = g12 + 0.5 * (ay11 * a21 + ay12 * a22 + ay21 * a11 + ay22 * a12)
+        ng22 = g22 + ay21 * a21 + ay22 * a22
+        hx11, hx12 = h11 * x11 + h12 * x21, h11 * x12 + h12 * x22
+        hx21, hx22 = h12 * x11 + h22 * x21, h12 * x12 + h22 * x22
+        nh11 = h11 + a11 * hx11 + a21 * hx21
+        nh12 = h12 + 0.5 * (a11 * hx12 + a21 * hx22 + a12 * hx11 + a22 * hx21)
+        nh22 = h22 + a12 * hx12 + a22 * hx22
+        na11, na12 = a11 * x11 + a12 * x21, a11 * x12 + a12 * x22
+        na21, na22 = a21 * x11 + a22 * x21, a21 * x12 + a22 * x22
+        change = xp.maximum(xp.maximum(xp.abs(nh11 - h11), xp.abs(nh12 - h12)),
+                            xp.abs(nh22 - h22))
+        size = xp.maximum(xp.maximum(xp.abs(nh11), xp.abs(nh12)), xp.abs(nh22))
+        a11, a12 = xp.where(active, na11, a11), xp.where(active, na12, a12)
+        a21, a22 = xp.where(active, na21, a21), xp.where(active, na22, a22)
+        g11, g12, g22 = (xp.where(active, n, o) for n, o in
+                         ((ng11, g11), (ng12, g12), (ng22, g22)))
+        h11, h12, h22 = (xp.where(active, n, o) for n, o in
+                         ((nh11, h11), (nh12, h12), (nh22, h22)))
+        settled = xp.logical_and(active, change <= 1e-13 * (1.0 + size))
+        ok = xp.logical_or(ok, settled)
+        active = xp.logical_and(active, xp.logical_not(settled))
+        if not xp.any(active):
+            break
+    k = _gain(h11, h12, h22, ad, bd, r)
+    finite = xp.isfinite(k[0] + k[1] + k[2] + k[3])
+    return k, xp.logical_and(ok, finite)
 
 
 def dlqr(ad: np.ndarray, bd: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -216,19 +302,20 @@ class LQR:
         if xp is SCALAR:
             k, ok = hewer(ad, bd, self.q, self.r, self._k) if self._k else (None, False)
             if not ok:
-                k = tuple(dlqr(_matrix(ad), _matrix(bd), *self._weights()).ravel().tolist())
-            self._k = k
-            return k
+                k, ok = doubling(ad, bd, self.q, self.r)
+            self._k = k if ok else None  # no gain: the law's inputs are NaN, the robot brakes
+            return k if ok else (math.nan,) * 4
         prev = self._k or tuple(np.full(self._shape, np.nan) for _ in range(4))
         k, ok = hewer(ad, bd, self.q, self.r, prev, xp=np)  # a NaN start is not stabilising
         k = tuple(np.array(np.broadcast_to(e, self._shape), dtype=float) for e in k)
-        for i in np.flatnonzero(~ok & active):
-            if not all(np.isfinite(np.broadcast_to(e, self._shape)[i]) for e in (*ad, *bd)):
-                continue  # a diverged run: nothing to design for
-            ki = dlqr(_matrix(ad, i, self._shape), _matrix(bd, i, self._shape),
-                      *self._weights(i)).ravel()
-            for e, value in zip(k, ki, strict=True):
-                e[i] = value
+        afresh = np.flatnonzero(~ok & active)
+        if afresh.size:
+            def pick(entries):
+                return tuple(np.broadcast_to(e, self._shape)[afresh] for e in entries)
+
+            fresh, fine = doubling(pick(ad), pick(bd), pick(self.q), pick(self.r), xp=np)
+            for e, value in zip(k, fresh, strict=True):
+                e[afresh] = np.where(fine, value, np.nan)
         self._k = tuple(np.where(active, new, old) for new, old in zip(k, prev, strict=True))
         return k
 
