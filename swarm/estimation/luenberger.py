@@ -18,13 +18,14 @@ control period (zero-order hold), so at tick ``k`` the estimate uses measurement
 
 from __future__ import annotations
 
+import bisect
+
 import numpy as np
 
 from swarm.model.pair import Relative, Target, feedforward, linear_terms
 from swarm.model.xp import SCALAR, Namespace
 
 SERIES_LIMIT = 0.5  # largest row sum of |[F, G] dt| for which the power series is used
-SERIES_TERMS = 30
 
 
 class Luenberger:
@@ -103,54 +104,65 @@ class Luenberger:
                 phi[2] * e1 + phi[3] * e2 + sum(gamma[1][j] * u[j] for j in range(3)))
 
 
+def _degrees(limit: float = SERIES_LIMIT, tol: float = 5e-18, most: int = 40) -> list[float]:
+    """``r_n``, ``n = 1, 2, ...``: the largest norm for which ``n`` Horner levels sum
+    ``Psi = sum_k M^k / (k + 1)!`` to ``tol`` (the first term left out, ``r^(n+1) / (n+2)!``,
+    below ``tol``), until ``r_n`` passes ``limit``."""
+    out, fact = [], 2.0  # (n + 2)! at n = 0
+    for n in range(1, most):
+        fact *= n + 2
+        out.append((tol * fact) ** (1.0 / (n + 1)))
+        if out[-1] > limit:
+            break
+    return out
+
+
+DEGREES = np.array(_degrees())
+_DEGREES = DEGREES.tolist()  # for bisect on floats
+
+
 def zoh_pair(f: tuple, g: tuple, dt: float, xp: Namespace = SCALAR) -> tuple[tuple, tuple]:
     """``(expm(F dt), integral_0^dt expm(F s) ds G)``: exact ZOH sampling of ``x' = F x + G u``.
 
     ``F`` is 2x2 (four entries, row-major), ``G`` 2x3 (two rows of three); the results come
-    back the same way. Summed as the power series of the augmented matrix
-    ``[[F, G], [0, 0]] dt``, whose ``k``-th term is ``[[T_k, U_k], [0, 0]]`` with
-    ``T_k = T_{k-1} F dt / k`` and ``U_k = T_{k-1} G dt / k``. It converges fast here
-    (``|F dt| <= h1 dt``, a tenth or less at the rates used) and costs far less than scipy's
-    general ``expm``; larger ``|[F, G] dt|`` falls back to ``expm`` (run by run over arrays).
-    Each run stops adding terms at its own convergence, so a run gives the same result in any
-    batch.
+    back the same way. With ``M = F dt``,
+
+        Psi = sum_k M^k / (k + 1)!,   expm(F dt) = I + M Psi,   Gamma = Psi G dt,
+
+    ``Psi`` summed by Horner's rule, ``Psi = I + M/2 (I + M/3 (I + ... (I + M/(n+1))))``, to the
+    degree ``n`` that the run's own norm ``r`` (largest row sum of ``|[M, G dt]|``) needs
+    (:data:`DEGREES`): ``r`` is a tenth or less at the rates used, about ten levels. Each run
+    sums exactly its own levels (the others hold the identity), so a run gives the same result
+    in any batch. Larger ``r`` than :data:`SERIES_LIMIT` falls back to scipy's ``expm`` of the
+    augmented matrix (run by run over arrays).
     """
-    f11, f12, f21, f22 = (x * dt for x in f)
+    m11, m12, m21, m22 = (x * dt for x in f)
     g1, g2 = tuple(x * dt for x in g[0]), tuple(x * dt for x in g[1])
-    rows = xp.maximum(xp.abs(f11) + xp.abs(f12) + sum(xp.abs(x) for x in g1),
-                      xp.abs(f21) + xp.abs(f22) + sum(xp.abs(x) for x in g2))
-    t11, t12, t21, t22 = 1.0, 0.0, 0.0, 1.0
-    p11, p12, p21, p22 = 1.0, 0.0, 0.0, 1.0
-    q1, q2 = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
-    active = rows <= SERIES_LIMIT
-    for k in range(1, SERIES_TERMS):
-        if not xp.any(active):
-            break
-        u1 = [(t11 * g1[j] + t12 * g2[j]) / k for j in range(3)]
-        u2 = [(t21 * g1[j] + t22 * g2[j]) / k for j in range(3)]
-        t11, t12, t21, t22 = ((t11 * f11 + t12 * f21) / k, (t11 * f12 + t12 * f22) / k,
-                              (t21 * f11 + t22 * f21) / k, (t21 * f12 + t22 * f22) / k)
-        p11, p12 = xp.where(active, p11 + t11, p11), xp.where(active, p12 + t12, p12)
-        p21, p22 = xp.where(active, p21 + t21, p21), xp.where(active, p22 + t22, p22)
-        for j in range(3):
-            q1[j] = xp.where(active, q1[j] + u1[j], q1[j])
-            q2[j] = xp.where(active, q2[j] + u2[j], q2[j])
-        size = xp.maximum(xp.maximum(xp.maximum(xp.abs(t11), xp.abs(t12)),
-                                     xp.maximum(xp.abs(t21), xp.abs(t22))),
-                          max_abs(xp, *u1, *u2))
-        active = xp.logical_and(active, size >= 1e-17)
-    phi, gamma = (p11, p12, p21, p22), (tuple(q1), tuple(q2))
+    rows = xp.maximum(xp.abs(m11) + xp.abs(m12) + sum(xp.abs(x) for x in g1),
+                      xp.abs(m21) + xp.abs(m22) + sum(xp.abs(x) for x in g2))
+    finite = xp.where(rows <= SERIES_LIMIT, rows, 0.0)  # the rest: expm below
+    if xp is SCALAR:
+        degree = top = 1 + bisect.bisect_left(_DEGREES, finite)
+    else:
+        degree = 1 + np.searchsorted(DEGREES, finite)
+        top = int(degree.max(initial=1))
+    x11, x12, x21, x22 = 1.0, 0.0, 0.0, 1.0
+    for j in range(top, 0, -1):
+        c = 1.0 / (j + 1)
+        n11, n12 = 1.0 + c * (m11 * x11 + m12 * x21), c * (m11 * x12 + m12 * x22)
+        n21, n22 = c * (m21 * x11 + m22 * x21), 1.0 + c * (m21 * x12 + m22 * x22)
+        if j > 1 and xp is not SCALAR:  # every run has at least one level
+            deep = degree >= j
+            n11, n12 = xp.where(deep, n11, 1.0), xp.where(deep, n12, 0.0)
+            n21, n22 = xp.where(deep, n21, 0.0), xp.where(deep, n22, 1.0)
+        x11, x12, x21, x22 = n11, n12, n21, n22
+    phi = (1.0 + m11 * x11 + m12 * x21, m11 * x12 + m12 * x22,
+           m21 * x11 + m22 * x21, 1.0 + m21 * x12 + m22 * x22)
+    gamma = (tuple(x11 * g1[j] + x12 * g2[j] for j in range(3)),
+             tuple(x21 * g1[j] + x22 * g2[j] for j in range(3)))
     if xp.all(rows <= SERIES_LIMIT):
         return phi, gamma
-    return _expm_fallback(f11, f12, f21, f22, g1, g2, rows, phi, gamma, xp)
-
-
-def max_abs(xp: Namespace, *xs):
-    """Largest ``|x|`` of the arguments, elementwise."""
-    out = xp.abs(xs[0])
-    for x in xs[1:]:
-        out = xp.maximum(out, xp.abs(x))
-    return out
+    return _expm_fallback(m11, m12, m21, m22, g1, g2, rows, phi, gamma, xp)
 
 
 def _expm_fallback(f11, f12, f21, f22, g1, g2, rows, phi, gamma, xp):
