@@ -24,7 +24,7 @@ from swarm.analysis.plots import plot_overview  # noqa: E402
 from swarm.sim.engine import simulate  # noqa: E402
 from swarm.sim.sweep import Distribution, run_many, seeds  # noqa: E402
 from swarm.sim.sweep import kept as _kept  # noqa: E402
-from robustness import keep_maps, like_for_like, mismatch  # noqa: E402  (tools/)
+from robustness import keep_maps, like_for_like, mismatch, run_together  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -279,11 +279,11 @@ def main() -> int:
       "(stays within 0.05 m / 0.05 rad to the end). Tail RMS statistics over all runs.\n")
     w("| controller + estimator | kept | diverged | median tail RMS | 90th pct | max "
       "| median settle (s) |\n|---|---|---|---|---|---|---|")
-    dists: dict[str, list[dict]] = {}
-    for label, (cv, ev) in combos.items():
-        docs = runs(seeds(variant(3, controller=cv, observer=ev), n_seeds, rate=100.0),
-                        label=label)
-        dists[label] = docs
+    dists = run_together(
+        runs, {label: seeds(variant(3, controller=cv, observer=ev), n_seeds, rate=100.0)
+               for label, (cv, ev) in combos.items()},
+        f"exp3 Monte Carlo: {len(combos)} controller + estimator pairs")
+    for label, docs in dists.items():
         d = Distribution.of(docs, "r2")
         st = "-" if d.settle_median is None else f"{d.settle_median:.2f}"
         w(f"| {label} | {d.kept}/{d.runs} | {d.diverged} | {fmt(d.rms_median[0])} m, "

@@ -29,20 +29,32 @@ LOSSES = (0.0, 0.1, 0.2, 0.3, 0.5)  # i.i.d. per sample
 OMEGA_LIMITS = (5.0, 10.0, 20.0, 40.0, 80.0)  # rad/s
 
 
+def run_together(run: Callable[[list, str], list], named: dict, label: str) -> dict:
+    """Each entry's configs (``name -> list``) run in one call of ``run``, so that runs of
+    one structure from all entries share batches, and the pool balances the whole study
+    rather than one small cell at a time; the results come back per entry, in order."""
+    flat = [c for configs in named.values() for c in configs]
+    docs, out, at = run(flat, label), {}, 0
+    for name, configs in named.items():
+        out[name], at = docs[at:at + len(configs)], at + len(configs)
+    return out
+
+
 def keep_maps(base: cfg.Config, controllers: dict[str, cfg.Controller], n_seeds: int,
               run: Callable[[list, str], list], figure: Path) -> list[str]:
     """Keep fraction over latency x loss per controller, prediction off and on."""
     axes = [Axis("robots.r2.link.latency", LATENCIES), Axis("robots.r2.link.loss", LOSSES)]
+    plans = {(label, predict): sweep.plan(cfg.with_robot(base, "r2", controller=ctrl,
+                                                         link=cfg.Link(predict=predict)),
+                                          axes, n_seeds)
+             for label, ctrl in controllers.items() for predict in (False, True)}
+    docs = run_together(run, {key: plan.configs() for key, plan in plans.items()},
+                        f"keep maps: {len(controllers)} controllers, prediction off and on")
     maps: dict[tuple[str, bool], np.ndarray] = {}
-    for label, ctrl in controllers.items():
-        for predict in (False, True):
-            c = cfg.with_robot(base, "r2", controller=ctrl,
-                               link=cfg.Link(predict=predict))
-            plan = sweep.plan(c, axes, n_seeds)
-            docs = run(plan.configs(), f"keep map: {label}, predict {predict}")
-            cells = sweep.document(plan, docs)["cells"]
-            kept = np.array([x["kept"] / x["runs"] for x in cells])
-            maps[label, predict] = kept.reshape(len(LATENCIES), len(LOSSES))
+    for key, plan in plans.items():
+        cells = sweep.document(plan, docs[key])["cells"]
+        kept = np.array([x["kept"] / x["runs"] for x in cells])
+        maps[key] = kept.reshape(len(LATENCIES), len(LOSSES))
     _map_figure(maps, controllers, figure)
     out = [f"![keep probability over latency and loss](figures/{figure.name})\n",
            "| controller | prediction | every seed kept at every latency up to (no loss) | "
@@ -226,14 +238,15 @@ MISMATCH = {  # case -> {robot: Plant}
 def mismatch(base: cfg.Config, estimators: dict[str, cfg.Observer], n_seeds: int,
              run: Callable[[list, str], list], figure: Path) -> list[str]:
     """How each estimator degrades when the plant is not the model it assumes."""
-    results: dict[tuple[str, str], list[dict]] = {}
+    cases: dict[tuple[str, str], list[cfg.Config]] = {}
     for est_label, obs in estimators.items():
         for case, plants in MISMATCH.items():
             c = cfg.with_robot(base, "r2", observer=obs)
             for rid, plant in plants.items():
                 c = cfg.with_robot(c, rid, plant=plant)
-            results[est_label, case] = run(sweep.seeds(c, n_seeds), f"mismatch: {est_label}, "
-                                                                    f"{case}")
+            cases[est_label, case] = sweep.seeds(c, n_seeds)
+    results = run_together(run, cases, f"mismatch: {len(estimators)} estimators x "
+                                       f"{len(MISMATCH)} plants")
     out = ["| plant (unknown to the filter) | " + " | ".join(
         f"{e}: kept, median tail RMS, median estimate RMS" for e in estimators) + " |",
         "|---|" + "---|" * len(estimators)]
