@@ -99,12 +99,12 @@ def worth_batching(config: cfg.Config, n_runs: int) -> bool:
     """Whether ``n_runs`` runs of ``config``'s structure go faster as one batch than one by
     one on the reference engine. Measured (process time per run, batch over reference): Exp 2
     1.9 at 1 run, 0.96 at 2, 0.48 at 4; triangle_strip(10) 3.8, 1.9, 0.97 at 1, 2, 4; any
-    EKF 0.2 at 1 run (filterpy is slow); the LQR's per-run Hewer loop needs about 16."""
+    EKF 0.2 at 1 run (filterpy is slow); the LQR 1.6 at 4 runs, 0.84 at 8 (Exp 2, 5 s)."""
     followers = config.followers()
     if any(isinstance(r.observer, cfg.EKF) for r in followers):
         return True
     lqr = any(isinstance(runs.controller(r), cfg.LQR) for r in followers)
-    return n_runs >= (16 if lqr else 4)
+    return n_runs >= (8 if lqr else 4)
 
 
 def documents(configs: Sequence[cfg.Config]) -> list[dict]:
@@ -341,8 +341,13 @@ class _Follower:
         return v, w
 
 
-def _codes(status) -> np.ndarray:
+_CODE = {Status.OK: OK, Status.NEAR_SINGULAR: NEAR}
+
+
+def _codes(status) -> np.ndarray | int:
     """A brain's status (one for all runs, or strings over runs) as the log's int8 codes."""
+    if isinstance(status, Status):  # the common case: one status for every run
+        return _CODE.get(status, NONFINITE)
     return np.where(np.asarray(status) == Status.OK, OK,
                     np.where(np.asarray(status) == Status.NEAR_SINGULAR, NEAR, NONFINITE)
                     ).astype(np.int8)
