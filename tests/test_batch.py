@@ -84,13 +84,26 @@ def test_a_run_alone_is_the_reference_engines_run(name):
     assert_same(ref, got)
 
 
-def test_each_run_of_a_batch_is_the_run_alone():
+def _lqr_luenberger(rng) -> dict:
+    return {f"{FOLLOWER}.controller.r": [float(rng.uniform(0.1, 10)), 0.01],
+            f"{FOLLOWER}.observer.h1": float(rng.uniform(5, 20))}
+
+
+@pytest.mark.parametrize("base, gains", [
+    (lambda: load("exp3-ekf.toml", 3.0), lambda rng: {
+        f"{FOLLOWER}.controller.k": [float(rng.uniform(1, 4)), float(rng.uniform(1, 4))]}),
+    # The LQR's gain from scratch (the doubling) where runs lose their stabilising gain, and
+    # the observer's ZOH summed to each run's own degree.
+    (lambda: cfg.with_robot(load("exp3.toml", 3.0), "r2", controller=cfg.LQR()),
+     _lqr_luenberger),
+], ids=["iol+ekf", "lqr+luenberger"])
+def test_each_run_of_a_batch_is_the_run_alone(base, gains):
     # Seeds, gains, noise, latency and loss differ from run to run; a run's result must not
     # depend on its neighbours, bit for bit.
-    base = load("exp3-ekf.toml", 3.0)
+    base = base()
     rng = np.random.default_rng(7)
     configs = [with_values(msgspec.structs.replace(base, seed=int(rng.integers(1000))), {
-        f"{FOLLOWER}.controller.k": [float(rng.uniform(1, 4)), float(rng.uniform(1, 4))],
+        **gains(rng),
         f"{FOLLOWER}.sensor.range_noise_var": float(rng.choice([0.0, 0.001, 0.01])),
         f"{FOLLOWER}.link.latency": float(rng.choice([0.0, 0.03])),
         f"{FOLLOWER}.link.loss": float(rng.choice([0.0, 0.2])),
