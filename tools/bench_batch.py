@@ -33,7 +33,7 @@ from swarm.sim.execute import run_many
 from swarm.sim.formations import triangle_strip
 from swarm.sim.grid import with_values
 from swarm.sim.metrics import trace_document
-from swarm.sim.sweep import Distribution
+from swarm.sim.sweep import Distribution, one_by_one
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "configs" / "paper"
@@ -69,7 +69,9 @@ def throughput(table: Table, label: str, config: cfg.Config, runs: int) -> None:
 def monte_carlo(console: Console, runs: int, ref_runs: int) -> None:
     config = cfg.load_config(PAPER / "exp3-ekf.toml")
     docs, wall = timed(simulate_batch, seeded(config, runs))
-    ref_docs, ref_wall = timed(lambda: run_many(seeded(config, ref_runs), progress=False))
+    # The reference engine run by run on every core: the Monte Carlo as it was made before.
+    ref_docs, ref_wall = timed(lambda: run_many(seeded(config, ref_runs), progress=False,
+                                                engine=one_by_one))
     table = Table(title=f"Exp 3, IOL + EKF ({config.rate:g} Hz, {config.duration:g} s), "
                         "Monte Carlo over seeds")
     for col in ("engine", "seeds", "wall (s)", "kept", "median tail RMS (m, rad)",
