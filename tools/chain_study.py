@@ -667,7 +667,7 @@ def main() -> int:
     args = ap.parse_args()
     n_seeds = 2 if args.quick else args.seeds
     stage = Stages("tools/chain-study", "docs/chain-study.md and docs/figures/chain-*.png",
-                   "about 2.5 min with 2 workers (--quick: under 1 min)")
+                   "about 1 min with 2 workers (--quick: 2 seeds a scenario)")
     FIGS.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
 

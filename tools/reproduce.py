@@ -156,7 +156,7 @@ def main() -> int:
     map_seeds = 2 if args.quick else args.map_seeds
     stage = Stages("tools/reproduce",
                    "docs/reproduction.md and docs/figures/{exp*,rates,keep-maps,like}.png",
-                   "about 1 min on 2 cores (--quick: about 30 s)")
+                   "about 1.5 min on 2 cores (--quick: about 30 s)")
 
     def runs(configs: list[cfg.Config], label: str) -> list[dict]:
         stage(label, len(configs))
