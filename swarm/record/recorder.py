@@ -1,9 +1,9 @@
 """The recorder: everything a formation publishes over Zenoh, into one MCAP file.
 
-Zenoh callbacks only stamp the sample (``time.time_ns()`` at receipt) and enqueue it without
-blocking; the calling thread drains the queue every ``min(0.05, flush_every / 10)`` s, decodes
-with the strict wire decoders and writes JSON messages through
-:class:`~swarm.record.writer.RunWriter`:
+Data samples wait in Zenoh's own queue and liveliness changes are stamped by a callback
+(:mod:`swarm.record.drain`); the calling thread drains them every
+``min(0.05, flush_every / 10)`` s, decodes with the strict wire decoders and writes JSON
+messages through :class:`~swarm.record.writer.RunWriter`:
 
 - ``swarm/<f>/<robot>/state`` -> channel of the same topic, schema ``swarm.State``;
 - ``swarm/<f>/<robot>/telemetry`` -> schema ``swarm.Telemetry``, one MCAP message per tick
@@ -19,7 +19,6 @@ publish time is ``epoch_ns + t * 1e9`` from the sender's stamp ``t`` (events: re
 from __future__ import annotations
 
 import logging
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,6 +31,7 @@ from swarm.net import keys
 from swarm.net.session import StopFlag
 from swarm.record import schemas
 from swarm.record.admission import PERIOD_NS, Names, Seen, Throttle
+from swarm.record.drain import ALIVE, DATA, Inbox
 from swarm.record.foxglove import FoxgloveTap
 from swarm.record.writer import RunWriter
 from swarm.wire.bounds import Bounds, epoch_problem
@@ -47,12 +47,6 @@ log = logging.getLogger("swarm.record")
 DETAIL_MAX = 200
 MAX_IGNORED = 100  # distinct ignored keys told apart in RecordStats
 LIVELINESS_PER_S = 5  # liveliness events per robot per second; more are counted
-# A router timestamp older than this at its drain is not believed: a recorder starved of CPU
-# falls seconds behind (40 robots and other work on two cores: over 10 s), and its samples
-# must still be judged by when they reached the router, not refused as stale.
-STAMP_WINDOW_NS = 30_000_000_000
-DRAIN_MAX = 20_000  # samples per drain: the writer's flush deadline is checked between drains
-_DATA, _ALIVE, _GONE = 0, 1, 2
 
 
 @dataclass
@@ -87,68 +81,6 @@ class RecordStats:
         if key not in self.ignored and len(self.ignored) >= MAX_IGNORED:
             key = "(other keys)"
         self.ignored[key] = self.ignored.get(key, 0) + 1
-
-
-class _Inbox:
-    """The hand-off from Zenoh to the recording thread, which sleeps between drains.
-
-    Data samples wait in Zenoh's own queue (a FIFO channel: no Python runs per sample on
-    Zenoh's side, and no thread wakes for one; a callback per sample cost the recorder a
-    thread switch each, and under load made it slow enough for the router to drop samples
-    meant for it). Their receive time is the router's timestamp (the router stamps every
-    sample it routes), or the drain's time for a sample without a credible one. Liveliness
-    changes are rare and come through a callback that stamps and appends them.
-    """
-
-    def __init__(self, session: zenoh.Session, formation: str, capacity: int) -> None:
-        self.capacity = capacity
-        self._items: list[tuple[int, int, str, bytes]] = []
-        self._lock = threading.Lock()
-        self.overflow = 0
-        self._left: list[tuple[int, int, str, bytes]] = []  # taken, not yet handed out
-        self.data = session.declare_subscriber(keys.formation_glob(formation),
-                                               zenoh.handlers.FifoChannel(capacity))
-
-    def take(self) -> list[tuple[int, int, str, bytes]]:
-        """Everything queued so far, in receive-time order (and empty queues)."""
-        now, items, data = time.time_ns(), self._left, self.data
-        self._left = []
-        while data is not None and len(items) < DRAIN_MAX and \
-                (sample := data.try_recv()) is not None:
-            if sample.kind != zenoh.SampleKind.PUT:
-                continue
-            ts = sample.timestamp
-            ns = now if ts is None else ts.get_time_as_ntp64().as_nanos()  # Unix ns
-            if ns > now:  # arrived while this drain ran
-                now = time.time_ns()
-            # A publisher may set its own timestamp: one from the future (log times only grow,
-            # so it would drag every later one with it) or from long ago is not believed.
-            if not now - STAMP_WINDOW_NS <= ns <= now:
-                ns = now
-            items.append((ns, _DATA, str(sample.key_expr), sample.payload.to_bytes()))
-        with self._lock:
-            lively, self._items = self._items, []
-        if lively:  # sorted is stable: samples keep their arrival order among equal stamps
-            items = sorted(items + lively, key=lambda item: item[0])
-        return items
-
-    def close(self) -> None:
-        """Undeclare the data subscriber, keeping what it had queued for the next take."""
-        if self.data is not None:
-            left: list[tuple[int, int, str, bytes]] = []
-            while len(batch := self.take()) >= DRAIN_MAX:
-                left += batch
-            self._left = left + batch
-            self.data.undeclare()
-            self.data = None
-
-    def on_liveliness(self, sample: zenoh.Sample) -> None:
-        kind = _ALIVE if sample.kind == zenoh.SampleKind.PUT else _GONE
-        with self._lock:
-            if len(self._items) >= self.capacity:
-                self.overflow += 1
-                return
-            self._items.append((time.time_ns(), kind, str(sample.key_expr), b""))
 
 
 class _Sink:
@@ -231,11 +163,11 @@ class _Sink:
         if not robot:
             self.stats.ignore(key)
             return
-        self.lively.refuse(log_ns, robot, "alive" if kind == _ALIVE else "gone")
+        self.lively.refuse(log_ns, robot, "alive" if kind == ALIVE else "gone")
 
     def handle(self, recv_ns: int, kind: int, key: str, payload: bytes) -> None:
         log_ns = self._last_log = max(recv_ns, self._last_log)
-        if kind != _DATA:
+        if kind != DATA:
             self._liveliness(log_ns, kind, key)
             return
         if key == keys.start_key(self.formation):
@@ -370,7 +302,7 @@ def record(
             for item in inbox.take():
                 sink.handle(*item)
 
-        inbox = _Inbox(session, formation, capacity)
+        inbox = Inbox(session, formation, capacity)
         try:
             live = session.liveliness().declare_subscriber(
                 keys.alive_glob(formation), inbox.on_liveliness, history=True,
