@@ -4,10 +4,10 @@
 :meth:`~Inbox.take`, every sample queued since the last one as ``(recv_ns, kind, key,
 payload)``, in receive-time order; ``kind`` is :data:`DATA`, or :data:`ALIVE` / :data:`GONE`
 for a liveliness token appearing or vanishing. It is kept apart from the admission and writing
-of what it hands out because it owns the recording's clock: which stamp a sample's log
-time starts from (the router's, unless it is not credible), and how much one drain takes, so
-that a backlog cannot keep the loop of :func:`swarm.record.recorder.record` from its writer's
-flush deadline.
+of what it hands out (:mod:`swarm.record.sink`) because it owns the recording's clock: which
+stamp a sample's log time starts from (the router's, unless it is not credible), and how much
+one drain takes, so that a backlog cannot keep the loop of :func:`swarm.record.recorder.record`
+from its writer's flush deadline.
 """
 
 from __future__ import annotations
