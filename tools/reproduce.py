@@ -13,18 +13,19 @@ import time
 from pathlib import Path
 
 import matplotlib
+import msgspec
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from _stages import Stages  # noqa: E402  (tools/, the script's own directory)
+from robustness import keep_maps, like_for_like, mismatch, run_together  # noqa: E402
 
 from swarm import config as cfg  # noqa: E402
 from swarm.analysis.plots import plot_overview  # noqa: E402
 from swarm.sim.engine import simulate  # noqa: E402
 from swarm.sim.sweep import Distribution, run_many, seeds  # noqa: E402
 from swarm.sim.sweep import kept as _kept  # noqa: E402
-from robustness import keep_maps, like_for_like, mismatch, run_together  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -63,6 +64,15 @@ def variant(exp: int, **robot: object) -> cfg.Config:
     overrides = {k: robot.pop(k) for k in ("rate", "seed", "duration") if k in robot}
     c = cfg.with_robot(base(exp), "r2", **robot) if robot else base(exp)
     return cfg.with_overrides(c, **overrides)
+
+
+DIAGNOSTICS = {  # Exp 3 at its 1000 Hz without range noise: the observers' own dynamics
+    "linearized a=15 + luenberger, noise-free": variant(3, sensor=cfg.Sensor()),
+    "iol k=(2, 2) + luenberger, noise-free": variant(3, sensor=cfg.Sensor(),
+                                                     controller=cfg.IOL()),
+    "iol k=(2, 2) + ekf, noise-free": variant(3, sensor=cfg.Sensor(), controller=cfg.IOL(),
+                                              observer=cfg.EKF()),
+}
 
 
 def fmt(x: float) -> str:
@@ -158,9 +168,20 @@ def main() -> int:
                    "docs/reproduction.md and docs/figures/{exp*,rates,keep-maps,like}.png",
                    "about 1.5 min on 2 cores (--quick: about 30 s)")
 
+    done: dict[bytes, dict] = {}  # documents made ahead, by config
+
     def runs(configs: list[cfg.Config], label: str) -> list[dict]:
+        keys = [msgspec.json.encode(c) for c in configs]
+        if all(k in done for k in keys):
+            return [done[k] for k in keys]
         stage(label, len(configs))
         return run_many(configs, label=label)
+
+    def ahead(configs: list[cfg.Config], label: str) -> None:
+        """Run many small tables' configs in one call (few of them share a structure, so
+        together they keep both workers busy where each table alone would not)."""
+        for c, doc in zip(configs, runs(configs, label), strict=True):
+            done[msgspec.json.encode(c)] = doc
 
     FIGS.mkdir(parents=True, exist_ok=True)
     t_start = time.time()
@@ -179,6 +200,13 @@ def main() -> int:
       "`cos(gamma)`); and our scheduled discrete-time LQR (`lqr`), which re-solves the "
       "Riccati equation each step for the zero-order-hold sampling of the same `(A, B)` at the "
       f"control period (weights `Q = diag{cfg.LQR().q}`, `R = diag{cfg.LQR().r}`).\n")
+
+    ahead([*[variant(e, controller=c) for e in (1, 2) for c in controllers(e).values()],
+           *[variant(e, controller=c, rate=r) for e in (1, 2) for c in controllers(e).values()
+             for r in RATES],
+           *[variant(2, controller=c, limits=lim, rate=r) for c in controllers(2).values()
+             for lim in LIMITS.values() for r in (1000.0, 100.0)],
+           *DIAGNOSTICS.values()], "the tables of Exp 1 and 2, and the Exp 3 diagnostics")
 
     # Experiments 1 and 2 -----------------------------------------------------------------
     rate_results: dict[int, dict[str, list[dict]]] = {}
@@ -244,8 +272,9 @@ def main() -> int:
     out.extend(keep_maps(c2, controllers(2), map_seeds, runs, FIGS / "keep-maps.png"))
     c1 = cfg.with_overrides(base(1), duration=LIKE_DURATION)
     w("## The laws like for like\n")
-    w(f"Experiment 1 at {c1.rate:g} Hz, {c1.duration:g} s. Unbounded, the discrete LQR settles much faster than "
-      "the paper's law, with larger inputs; a fair comparison gives both the same inputs.\n")
+    w(f"Experiment 1 at {c1.rate:g} Hz, {c1.duration:g} s. Unbounded, the discrete LQR "
+      "settles much faster than the paper's law, with larger inputs; a fair comparison gives "
+      "both the same inputs.\n")
     gains = {
         f"linearized (paper), a = {GAIN_A[0]:g}..{GAIN_A[-1]:g}":
             [cfg.Linearized(a=float(a)) for a in GAIN_A],
@@ -300,14 +329,7 @@ def main() -> int:
       f"{fmt(d.rms_median[0])} m, {fmt(d.rms_median[1])} rad.\n")
     w("Diagnostics at 1000 Hz without range noise, so that only the observer's dynamics act:\n")
     w(HEADER)
-    diag = {
-        "linearized a=15 + luenberger, noise-free": variant(3, sensor=cfg.Sensor()),
-        "iol k=(2, 2) + luenberger, noise-free": variant(3, sensor=cfg.Sensor(),
-                                                         controller=cfg.IOL()),
-        "iol k=(2, 2) + ekf, noise-free": variant(3, sensor=cfg.Sensor(), controller=cfg.IOL(),
-                                                  observer=cfg.EKF()),
-    }
-    diag_docs = dict(zip(diag, runs(list(diag.values()), label="exp3 diagnostics"),
+    diag_docs = dict(zip(DIAGNOSTICS, runs(list(DIAGNOSTICS.values()), "exp3 diagnostics"),
                          strict=True))
     for label, doc in diag_docs.items():
         w(row(label, doc))
