@@ -25,6 +25,7 @@ OK, NEAR, NONFINITE, WAITING, STALE = range(5)
 
 
 _CODE = {Status.OK: OK, Status.NEAR_SINGULAR: NEAR}
+BLOCK = 16  # runs made contiguous at a time for their metrics (8 MB at 30 s and 1 kHz)
 
 
 def codes(status) -> np.ndarray | int:
@@ -88,18 +89,35 @@ class Logs:
         self.est[f.id][k, :, 0] = np.where(ran, d0, np.nan)
         self.est[f.id][k, :, 1] = np.where(ran, d1, np.nan)
 
+    def _block(self, fid: str, r: int) -> tuple[np.ndarray, np.ndarray | None]:
+        """Errors (and estimate errors) of runs ``r .. r + BLOCK`` as ``(run, tick, 2)``, each
+        run's ticks contiguous: the logs hold a tick's runs side by side, and the metrics of
+        one run read through them 16 times slower than through a copy."""
+        def runs_first(log: np.ndarray) -> np.ndarray:
+            return np.ascontiguousarray(log[:, r:r + BLOCK].transpose(1, 0, 2))
+        return runs_first(self.err[fid]), \
+            runs_first(self.est[fid]) if fid in self.est else None
+
     def results(self, end: np.ndarray, diverged: np.ndarray) -> list:
         """Each run's document (or Trace) from its ticks up to ``end`` (its last, inclusive)."""
         batch, out = self.batch, []
         c0 = batch.configs[0]
         dt = batch.dt
+        block: dict[str, tuple] = {}
         for r, config in enumerate(batch.configs):
             n = int(end[r]) + 1
             t = np.arange(n) * dt
             links = []
+            if not self.full and r % BLOCK == 0:
+                block = {fid: self._block(fid, r) for fid in batch.followers}
             for fid, f in batch.followers.items():
-                errors = self.err[fid][:n, r]
-                est = self.est[fid][:n, r] if fid in self.est else None
+                if self.full:
+                    errors = self.err[fid][:n, r]
+                    est = self.est[fid][:n, r] if fid in self.est else None
+                else:
+                    err_b, est_b = block[fid]
+                    errors = err_b[r % BLOCK, :n]
+                    est = None if est_b is None else est_b[r % BLOCK, :n]
                 if self.full:
                     codes = self.status[fid][:n, r].tolist()
                     lost = [feed.lost[:n, r].mean() if feed.lost is not None else 0.0

@@ -34,21 +34,41 @@ def tail_mask(t: np.ndarray, duration: float) -> np.ndarray:
     return t >= start - 1e-9
 
 
+def _outside(errors: np.ndarray, tol: np.ndarray) -> np.ndarray:
+    """Ticks with any error component outside its tolerance (NaN counts as outside)."""
+    # Column by column: numpy's reductions over a row of two cost 20 times the elementwise
+    # operations (a 30 s run at 1000 Hz: 0.5 ms against 25 us), and the batch simulator
+    # computes a document for every one of thousands of runs.
+    out = ~(np.abs(errors[:, 0]) <= tol[0])
+    for j in range(1, errors.shape[1]):
+        out |= ~(np.abs(errors[:, j]) <= tol[j])
+    return out
+
+
+def _finite(errors: np.ndarray) -> np.ndarray:
+    """Ticks whose error components are all finite."""
+    out = np.isfinite(errors[:, 0])
+    for j in range(1, errors.shape[1]):
+        out &= np.isfinite(errors[:, j])
+    return out
+
+
 def settle_time(t: np.ndarray, errors: np.ndarray, tol: np.ndarray) -> float | None:
     """Earliest tick time after which all later ticks are within ``tol``; ``None`` if never."""
     if len(t) == 0:
         return None
-    outside = np.any(~(np.abs(errors) <= tol), axis=1)  # NaN counts as outside
+    outside = _outside(errors, tol)
     if not outside.any():
         return float(t[0])
     last = int(np.flatnonzero(outside)[-1])
     return None if last == len(t) - 1 else float(t[last + 1])
 
 
-def _rms(x: np.ndarray) -> list[float]:
-    if len(x) == 0:
-        return [float("nan"), float("nan")]
-    return [float(v) for v in np.sqrt(np.mean(np.square(x), axis=0))]
+def _rms(x: np.ndarray, mask: np.ndarray) -> list[float]:
+    """Root mean square of each column of ``x`` over the rows of ``mask`` (NaN if none)."""
+    if not mask.any():
+        return [float("nan")] * x.shape[1]
+    return [float(np.sqrt(np.mean(np.square(x[:, j][mask])))) for j in range(x.shape[1])]
 
 
 def link_metrics(
@@ -64,27 +84,28 @@ def link_metrics(
     ``diverged`` flag reports them. When a run ended before the tail window (it diverged), the
     tail is taken over the last 10 s (or half) of what ran.
     """
-    finite = np.all(np.isfinite(errors), axis=1)
+    finite = _finite(errors)
     # Data that stops before the run does (a robot that died or froze in a recording) leaves
     # the link's end unknown: it cannot be called settled.
     ended_early = bool(len(t)) and not finite[-1]
-    t, errors = t[finite], errors[finite]
-    if est_errors is not None:
-        est_errors = est_errors[finite]
+    if not finite.all():
+        t, errors = t[finite], errors[finite]
+        if est_errors is not None:
+            est_errors = est_errors[finite]
     tail = tail_mask(t, duration)
     if len(t) and not tail.any():
         tail = tail_mask(t, float(t[-1]))
     est = None
     if est_errors is not None:
-        ok = tail & np.all(np.isfinite(est_errors), axis=1)
-        est = _rms(est_errors[ok])
+        est = _rms(est_errors, tail & _finite(est_errors))
+    n = errors.shape[1]
     return {
         "settle_time": None if ended_early else settle_time(t, errors, tolerances(scheme)),
-        "rms_tail": _rms(errors[tail]),
-        "max_abs": [float(v) for v in np.max(np.abs(errors), axis=0)]
+        "rms_tail": _rms(errors, tail),
+        "max_abs": [float(np.max(np.abs(errors[:, j]))) for j in range(n)]
         if len(errors)
-        else [0.0, 0.0],
-        "final": [float(v) for v in errors[-1]] if len(errors) else [0.0, 0.0],
+        else [0.0] * n,
+        "final": [float(v) for v in errors[-1]] if len(errors) else [0.0] * n,
         "est_rms_tail": est,
     }
 
