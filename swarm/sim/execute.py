@@ -84,8 +84,8 @@ def chunk_size(n: int, slots: int) -> int:
     """Runs per task: up to four tasks per worker, enough to balance uneven runs and to move
     the progress bar, but none much smaller than :data:`BATCH_MIN` runs, below which a batch's
     per-tick cost is mostly numpy's call overhead (100 runs of Exp 3 at 1000 Hz for 10 s on
-    two cores: eight chunks of 13 took 15.5 s, two of 50 took 4.3 s, at load 3). The number of tasks is a multiple
-    of the slots, so that none waits on a last small one."""
+    two cores: eight chunks of 13 took 15.5 s, two of 50 took 4.3 s, at load 3). The number
+    of tasks is a multiple of the slots, so that none waits on a last small one."""
     slots = max(1, slots)
     tasks = min(TASKS_PER_SLOT * slots, max(slots, n // BATCH_MIN))
     tasks -= tasks % slots

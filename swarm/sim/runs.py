@@ -18,12 +18,12 @@ import msgspec
 import numpy as np
 
 from swarm import config as cfg
+from swarm.agent.follower import Limits, LLFollower, LPhiFollower
 from swarm.control.iol import IOL
 from swarm.control.linearized import Linearized
 from swarm.control.ll import LL
 from swarm.control.lqr import LQR
 from swarm.estimation.ekf_batch import BatchEKF
-from swarm.agent.follower import Limits, LLFollower, LPhiFollower
 from swarm.estimation.luenberger import Luenberger
 from swarm.model.formation import Relation
 from swarm.model.pair import Target
