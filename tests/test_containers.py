@@ -16,6 +16,9 @@ import pytest
 from swarm import config as cfg
 from tests.conftest import ROOT
 
+# Its own worker: the image build and the containers' podman state are one machine's.
+pytestmark = pytest.mark.xdist_group("containers")
+
 CHAIN5 = cfg.load_config(ROOT / "configs" / "chain5.toml")
 
 

@@ -22,6 +22,10 @@ from swarm.lab.netns import PREFIX, NetLab
 from swarm.lab.verdicts import RECONVERGE_WITHIN, RESUME_WITHIN, STALE_WITHIN
 from tests.netlab import failed, require_lab, run_scenario
 
+# One worker runs them all, one after another: a lab sweeps the namespaces of dead labs, and
+# the scenarios share the addresses of one bridge (tools/test runs the suite under xdist).
+pytestmark = pytest.mark.xdist_group("netlab")
+
 SERVER = ("import socket, sys\n"
           "s = socket.socket(); s.bind(('0.0.0.0', 9000)); s.listen()\n"
           "u = socket.socket(socket.AF_INET, socket.SOCK_DGRAM); u.bind(('0.0.0.0', 9001))\n"
@@ -154,6 +158,7 @@ def test_two_second_partition_of_one_follower(chain5):
 
 
 @pytest.mark.slow
+@pytest.mark.serial  # whether TCP's retransmissions outrun the router's queue is timing: alone
 def test_loss_with_nftables_beside_the_in_app_loss(tmp_path):
     result = run_scenario("loss", tmp_path / "loss", p=0.2)
     assert result.ok, failed(result)
