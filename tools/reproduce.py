@@ -23,6 +23,7 @@ from robustness import keep_maps, like_for_like, mismatch, run_together  # noqa:
 
 from swarm import config as cfg  # noqa: E402
 from swarm.analysis.plots import plot_overview  # noqa: E402
+from swarm.sim.batch import documents  # noqa: E402
 from swarm.sim.engine import simulate  # noqa: E402
 from swarm.sim.sweep import Distribution, run_many, seeds  # noqa: E402
 from swarm.sim.sweep import kept as _kept  # noqa: E402
@@ -43,6 +44,12 @@ LIMITS = {
     "v 2 m/s, w 5 rad/s": cfg.Limits(v_max=2.0, omega_max=5.0),
     "v 1.5 m/s, w 2 rad/s": cfg.Limits(v_max=1.5, omega_max=2.0),
 }
+
+
+def document(config: cfg.Config) -> dict:
+    """One run's metrics document, by whichever engine is faster for it alone (a worker's
+    task; top level, so that it pickles)."""
+    return documents([config])[0]
 
 
 def controllers(exp: int) -> dict[str, cfg.Controller]:
@@ -170,17 +177,22 @@ def main() -> int:
 
     done: dict[bytes, dict] = {}  # documents made ahead, by config
 
-    def runs(configs: list[cfg.Config], label: str) -> list[dict]:
+    def runs(configs: list[cfg.Config], label: str, each: bool = False) -> list[dict]:
         keys = [msgspec.json.encode(c) for c in configs]
         if all(k in done for k in keys):
             return [done[k] for k in keys]
         stage(label, len(configs))
-        return run_many(configs, label=label)
+        return run_many(configs, label=label, fn=document if each else None)
 
     def ahead(configs: list[cfg.Config], label: str) -> None:
         """Run many small tables' configs in one call (few of them share a structure, so
-        together they keep both workers busy where each table alone would not)."""
-        for c, doc in zip(configs, runs(configs, label), strict=True):
+        together they keep both workers busy where each table alone would not), each
+        distinct config once (the tables share some: Exp 1 and 2 at their pinned 1000 Hz
+        appear in the rates and limits tables too), in the order given."""
+        unique = list({msgspec.json.encode(c): c for c in configs}.values())
+        # One task per run: these runs are few of a kind (mostly run by the reference engine)
+        # and their costs differ tenfold, so the workers take them one at a time.
+        for c, doc in zip(unique, runs(unique, label, each=True), strict=True):
             done[msgspec.json.encode(c)] = doc
 
     FIGS.mkdir(parents=True, exist_ok=True)
@@ -201,12 +213,15 @@ def main() -> int:
       "Riccati equation each step for the zero-order-hold sampling of the same `(A, B)` at the "
       f"control period (weights `Q = diag{cfg.LQR().q}`, `R = diag{cfg.LQR().r}`).\n")
 
-    ahead([*[variant(e, controller=c) for e in (1, 2) for c in controllers(e).values()],
+    # The diagnostics first: one of them (the EKF at 1000 Hz) is the longest run of all, and
+    # started last it would keep one worker busy after the other had finished.
+    ahead([*DIAGNOSTICS.values(),
+           *[variant(e, controller=c) for e in (1, 2) for c in controllers(e).values()],
            *[variant(e, controller=c, rate=r) for e in (1, 2) for c in controllers(e).values()
              for r in RATES],
            *[variant(2, controller=c, limits=lim, rate=r) for c in controllers(2).values()
-             for lim in LIMITS.values() for r in (1000.0, 100.0)],
-           *DIAGNOSTICS.values()], "the tables of Exp 1 and 2, and the Exp 3 diagnostics")
+             for lim in LIMITS.values() for r in (1000.0, 100.0)]],
+          "the tables of Exp 1 and 2, and the Exp 3 diagnostics")
 
     # Experiments 1 and 2 -----------------------------------------------------------------
     rate_results: dict[int, dict[str, list[dict]]] = {}
