@@ -32,7 +32,6 @@ from swarm.sim.engine import simulate
 from swarm.sim.execute import run_many
 from swarm.sim.formations import triangle_strip
 from swarm.sim.grid import with_values
-from swarm.sim.metrics import trace_document
 from swarm.sim.sweep import Distribution, one_by_one
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -57,13 +56,22 @@ def load() -> str:
     return ", ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-def throughput(table: Table, label: str, config: cfg.Config, runs: int) -> None:
+# Issue 10's baseline for Exp 2 with IOL: the simulator as it was when the issue was filed
+# (robot-steps/s, one interleaved run, low load). The reference engine has been made faster
+# since, so the ratio to it, measured in the same run, is the smaller one.
+FILED_EXP2 = (22e3, 28e3)
+
+
+def throughput(table: Table, label: str, config: cfg.Config, runs: int,
+               filed: tuple[float, float] | None = None) -> None:
     _, alone = timed(simulate, config)
     docs, wall = timed(simulate_batch, seeded(config, runs))
     ref_rate, rate = steps(config, 1) / alone, steps(config, runs) / wall
     diverged = sum(d["diverged"] for d in docs)  # a diverged run stops early: rate overstated
     table.add_row(label, f"{runs}", f"{ref_rate / 1e6:.3f}", f"{rate / 1e6:.2f}",
-                  f"{rate / ref_rate:.0f}x", f"{wall:.1f}", f"{diverged}", load())
+                  f"{rate / ref_rate:.0f}x",
+                  "-" if filed is None else f"{rate / filed[1]:.0f}-{rate / filed[0]:.0f}x",
+                  f"{wall:.1f}", f"{diverged}", load())
 
 
 def monte_carlo(console: Console, runs: int, ref_runs: int) -> None:
@@ -96,13 +104,13 @@ def main() -> None:
     console = Console(width=None if sys.stdout.isatty() else 140)
     print(f"{os.cpu_count()} cores, load average {load()} (1, 5, 15 min) at the start")
     table = Table(title="Batch engine against the reference engine (one process each)")
-    for col in ("case", "runs", "reference M steps/s", "batch M steps/s", "ratio", "batch wall (s)",
-                "diverged", "load (1, 5, 15 min)"):
+    for col in ("case", "runs", "reference M steps/s", "batch M steps/s", "ratio",
+                "ratio to the filed 22-28k", "batch wall (s)", "diverged", "load (1, 5, 15 min)"):
         table.add_column(col, justify="right")
     exp2 = with_values(cfg.load_config(PAPER / "exp2.toml"),
                        {"robots.r2.controller.kind": "iol"})
     exp2 = cfg.with_overrides(exp2, duration=exp2.duration / scale)
-    throughput(table, "Exp 2, IOL", exp2, 1000 // scale)
+    throughput(table, "Exp 2, IOL", exp2, 1000 // scale, FILED_EXP2)
     strip = triangle_strip(10, duration=60.0 / scale)
     throughput(table, "triangle_strip(10)", strip, 100 // scale)
     console.print(table)

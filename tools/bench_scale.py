@@ -118,6 +118,40 @@ class ProcSampler(threading.Thread):
         return float(np.polyfit(t - t[0], m, 1)[0] * 3600.0)
 
 
+def miss_events(run, robots: list[str]) -> list[tuple[float, str, int]]:
+    """``(tick time, robot, slots missed)`` for every tick that followed missed slots, from
+    each robot's recorded telemetry (its running count of missed slots)."""
+    events = []
+    for rid in robots:
+        tel = run.telemetry.get(rid)
+        if tel is None or not len(tel.t):
+            continue
+        jumps = np.diff(np.concatenate([[0], np.asarray(tel.missed)]))
+        events += [(float(t), rid, int(d)) for t, d in zip(tel.t, jumps, strict=True) if d > 0]
+    return sorted(events)
+
+
+def in_stalls(events: list[tuple[float, str, int]], n_robots: int, dt: float) -> int:
+    """Missed slots in machine-wide stalls: events within a period of which half the robots or
+    more also missed slots. A robot's own lateness (it waited for a core behind the others)
+    misses alone or with a few; a stall of the whole machine (every process held at once: the
+    hypervisor taking the virtual CPUs, or the kernel) makes every robot miss at its next tick,
+    within one period of the others."""
+    times = np.array([e[0] for e in events])
+    total = 0
+    for t, _, d in events:
+        lo, hi = np.searchsorted(times, [t - dt, t + dt], side="left")
+        if len({events[j][1] for j in range(lo, hi)}) * 2 >= n_robots:
+            total += d
+    return total
+
+
+def _steal() -> float:
+    """CPU time the hypervisor took from this machine so far, s (all CPUs, /proc/stat)."""
+    with open("/proc/stat") as f:
+        return int(f.readline().split()[8]) / CLK_TCK
+
+
 def _launch(config: cfg.Config, out: Path, period: float) -> tuple[ProcSampler, dict]:
     """Launch ``config`` into ``out`` with a sampler; returns it and ``processes.json``."""
     out.mkdir(parents=True, exist_ok=True)
@@ -144,7 +178,8 @@ def part_scale(out: Path, sizes: list[int], duration: float, batch: int = 1) -> 
     table = Table(title=f"triangle_strip(n) at {RATE:g} Hz for {duration:g} s, telemetry_batch "
                         f"{batch}, real processes on {os.cpu_count()} cores (load before: "
                         f"{os.getloadavg()[0]:.2f})")
-    for col in ("robots", "missed %", "late", "slowest Hz", "robot CPU % (mean, max)",
+    for col in ("robots", "missed %", "of which in stalls", "steal s", "late", "slowest Hz",
+                "robot CPU % (mean, max)",
                 "robot RSS MiB", "recorder CPU %", "recorder RSS", "router CPU %",
                 "recording ends at (s)", "recorded % of ticks"):
         table.add_column(col, justify="right")
@@ -152,7 +187,9 @@ def part_scale(out: Path, sizes: list[int], duration: float, batch: int = 1) -> 
         config = msgspec.structs.replace(
             triangle_strip(n, rate=RATE, duration=duration, name=f"scale{n}"),
             telemetry_batch=batch)
+        steal0 = _steal()
         sampler, procs = _launch(config, out / f"scale{n}", 0.5)
+        stolen = _steal() - steal0
         loops = procs.get("loops", {})
         ticks = sum(lp["ticks"] for lp in loops.values())
         missed = sum(lp["missed"] for lp in loops.values())
@@ -167,8 +204,10 @@ def part_scale(out: Path, sizes: list[int], duration: float, batch: int = 1) -> 
                 else math.nan for r in config.robots]
         kept = [(len(run.states.get(r.id, ())), len(run.telemetry.get(r.id, ())))
                 for r in config.robots]
+        stalled = in_stalls(miss_events(run, [r.id for r in config.robots]), n, config.dt)
         table.add_row(
-            str(n), f"{100 * missed / max(ticks + missed, 1):.3f}", str(late),
+            str(n), f"{100 * missed / max(ticks + missed, 1):.3f}",
+            f"{100 * stalled / max(missed, 1):.0f} %", f"{stolen:.2f}", str(late),
             f"{slowest:.1f}", f"{np.nanmean(cpus):.1f}, {np.nanmax(cpus):.1f}",
             f"{np.nanmean(rss):.0f}", f"{sampler.cpu('recorder', t0, t1):.1f}",
             f"{sampler.rss('recorder'):.0f}", f"{sampler.cpu(LAUNCHER, t0, t1):.1f}",
@@ -177,17 +216,22 @@ def part_scale(out: Path, sizes: list[int], duration: float, batch: int = 1) -> 
             f"{100 * sum(k[1] for k in kept) / max(ticks, 1):.2f}")
         console.print(table)  # each size as soon as it is measured: the sweep takes minutes
     console.print("  missed % = missed / (ticks + missed) slots over all robots (each robot's own "
-                  "telemetry, processes.json); CPU over the steady window epoch+1 s .. end-0.5 s; "
-                  "RSS at the last sample; 'recording ends at': the earliest robot's last "
-                  "recorded state; 'recorded': states, telemetry messages in the file per tick "
-                  "the robots ran.")
+                  "telemetry, processes.json); 'of which in stalls': the share of them missed "
+                  "within a period of half the robots or more missing too (the whole machine "
+                  "stopped: see in_stalls); 'steal s': CPU time the hypervisor took from the "
+                  "machine during the launch (/proc/stat); CPU over the steady window "
+                  "epoch+1 s .. end-0.5 s; RSS at the last sample; 'recording ends at': the "
+                  "earliest robot's last recorded state; 'recorded': states, telemetry messages "
+                  "in the file per tick the robots ran.")
 
 
 def part_soak(out: Path, minutes: float) -> None:
     base = cfg.load_config(ROOT / "configs" / "chain5.toml")
     config = cfg.with_overrides(msgspec.structs.replace(base, name="soak"),
                                 duration=minutes * 60.0)
+    steal0 = _steal()
     sampler, procs = _launch(config, out / "soak", 10.0)
+    stolen = _steal() - steal0
     run = read_run(out / "soak" / "run.mcap")
     # The run's own window: from a minute after the epoch (start-up and the first allocations
     # done) to its end, before the launcher reads the recording back for its analysis (which
@@ -215,6 +259,11 @@ def part_soak(out: Path, minutes: float) -> None:
                      zip(tel.t[::max(1, len(tel) // 6)], tel.missed[::max(1, len(tel) // 6)],
                          strict=True)]
             console.print(f"  {r.id} missed ticks over time: {', '.join(marks)}")
+    robots = [r.id for r in config.robots]
+    events = miss_events(run, robots)
+    console.print(f"  missed slots in all: {sum(e[2] for e in events)}, of which in machine-wide "
+                  f"stalls: {in_stalls(events, len(robots), config.dt)}; CPU time the "
+                  f"hypervisor took during the launch: {stolen:.1f} s")
 
 
 def main() -> None:
