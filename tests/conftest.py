@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import fcntl
 import json
 import os
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import pytest
@@ -42,37 +40,6 @@ def pytest_collection_modifyitems(config, items) -> None:
         config.hook.pytest_deselected(
             items=[i for i, s in zip(items, serial, strict=True) if s != (mode == "only")])
         items[:] = keep
-
-
-@pytest.fixture(autouse=True)
-def _alone_when_serial(request):
-    """Under pytest-xdist (tools/test), a test marked ``serial`` runs with no other test
-    running: it asserts what a real process achieves in real time while it floods the machine,
-    so it neither may share the cores nor should it slow the others' real-time runs.
-
-    A readers-writer lock across the workers, on two files of this test run: every test holds
-    the lock shared; a serial test takes it exclusively, first closing a gate that keeps new
-    tests from starting, so that it waits only for the running ones to end.
-    """
-    run = os.environ.get("PYTEST_XDIST_TESTRUNUID")
-    if run is None:  # one process: the tests run one at a time anyway
-        yield
-        return
-    base = Path(tempfile.gettempdir()) / f"swarm-tests-{run}"
-    serial = request.node.get_closest_marker("serial") is not None
-    with open(f"{base}.gate", "a") as gate, open(f"{base}.lock", "a") as lock:
-        fcntl.flock(gate, fcntl.LOCK_EX)
-        if serial:
-            fcntl.flock(lock, fcntl.LOCK_EX)
-        else:
-            fcntl.flock(gate, fcntl.LOCK_UN)
-            fcntl.flock(lock, fcntl.LOCK_SH)
-        try:
-            yield
-        finally:
-            fcntl.flock(lock, fcntl.LOCK_UN)
-            if serial:
-                fcntl.flock(gate, fcntl.LOCK_UN)
 
 
 @pytest.fixture(scope="session")

@@ -18,7 +18,8 @@ from swarm.wire.messages import Start, encode
 from tests.test_hostile_live import Procs, _wait_alive
 from tests.test_node_inprocess import PAIR
 
-# Alone on the machine (tests/conftest.py): a 10 kHz flood, and a follower's loop rate under it.
+# Alone on the machine (tools/test runs it after the others): a 10 kHz flood, and a
+# follower's loop rate under it.
 pytestmark = pytest.mark.serial
 
 FLOOD_S = 20.0

@@ -25,8 +25,8 @@ from tests.hostile import start_payloads, state_payloads, telemetry_payloads
 from tests.test_hostile import _pair, role_pose
 from tests.test_node_inprocess import PAIR
 
-# Alone on the machine (tests/conftest.py): 10,000 hostile payloads through a live router,
-# and the formation's own loop rate and errors under them.
+# Alone on the machine (tools/test runs it after the others): 10,000 hostile payloads
+# through a live router, and the formation's own loop rate and errors under them.
 pytestmark = pytest.mark.serial
 
 DURATION = 14.0

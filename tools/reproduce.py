@@ -189,11 +189,10 @@ def main() -> int:
         together they keep both workers busy where each table alone would not), each
         distinct config once (the tables share some: Exp 1 and 2 at their pinned 1000 Hz
         appear in the rates and limits tables too), in the order given."""
-        unique = list({msgspec.json.encode(c): c for c in configs}.values())
+        unique = {msgspec.json.encode(c): c for c in configs}
         # One task per run: these runs are few of a kind (mostly run by the reference engine)
         # and their costs differ tenfold, so the workers take them one at a time.
-        for c, doc in zip(unique, runs(unique, label, each=True), strict=True):
-            done[msgspec.json.encode(c)] = doc
+        done.update(zip(unique, runs(list(unique.values()), label, each=True), strict=True))
 
     FIGS.mkdir(parents=True, exist_ok=True)
     t_start = time.time()

@@ -114,11 +114,6 @@ class Logs:
                 if self.full:
                     errors = self.err[fid][:n, r]
                     est = self.est[fid][:n, r] if fid in self.est else None
-                else:
-                    err_b, est_b = block[fid]
-                    errors = err_b[r % BLOCK, :n]
-                    est = None if est_b is None else est_b[r % BLOCK, :n]
-                if self.full:
                     codes = self.status[fid][:n, r].tolist()
                     lost = [feed.lost[:n, r].mean() if feed.lost is not None else 0.0
                             for feed in f.feeds]
@@ -127,6 +122,9 @@ class Logs:
                                            [STATUSES[c] for c in codes], self.age[fid][:n, r],
                                            float(np.mean(lost))))
                 else:
+                    err_b, est_b = block[fid]
+                    errors = err_b[r % BLOCK, :n]
+                    est = None if est_b is None else est_b[r % BLOCK, :n]
                     links.append({"follower": fid, "leaders": list(f.leader_ids),
                                   "scheme": f.scheme,
                                   **link_metrics(t, errors, f.scheme, config.duration, est)})
