@@ -119,6 +119,7 @@ def _status_times(run, robot: str, status: str, leader: str) -> np.ndarray:
 
 
 @pytest.mark.slow
+@pytest.mark.serial  # each robot's own tick count is asserted (<= 1 % missed): alone
 def test_launch_of_three_robots_records_and_converges(tmp_path, metrics_schema):
     import jsonschema
 
