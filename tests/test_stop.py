@@ -1,0 +1,93 @@
+"""The stop flag (swarm.net.stop): SIGTERM and SIGINT end a waiting loop, whenever they come."""
+
+from __future__ import annotations
+
+import os
+import random
+import select
+import signal
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+from pathlib import Path
+
+from swarm.net.stop import StopFlag
+
+ROOT = Path(__file__).resolve().parents[1]
+
+ROUNDS = 1000
+
+
+def test_a_signal_at_any_moment_of_a_tight_wait_loop_stops_it():
+    """Regression: a handler that called threading.Event.set deadlocked when the signal came
+    as Event.wait returned holding its lock; over these 1,000 rounds that flag hung in 3 runs
+    of 4 (at rounds 17, 186 and 364). The signals come from this process,
+    at random moments, to a child that waits 0.5 ms at a time beside four idle threads (as
+    Zenoh's are)."""
+    code = textwrap.dedent("""
+        import threading, time
+        from swarm.net.stop import StopFlag
+        for _ in range(4):
+            threading.Thread(target=time.sleep, args=(1000,), daemon=True).start()
+        while True:
+            stop = StopFlag()
+            print("ready", flush=True)
+            while not stop.wait(0.0005):
+                pass
+            print(stop.signal, flush=True)
+    """)
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    p = subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE)
+    rng = random.Random(7)
+    poller = select.poll()
+    poller.register(p.stdout, select.POLLIN)
+    pending = b""
+
+    def line() -> str:
+        # Unbuffered: a line already read ahead into a buffer would not wake poll.
+        nonlocal pending
+        while b"\n" not in pending:
+            assert poller.poll(10_000), f"the child no longer answers (round {i} of {ROUNDS})"
+            chunk = os.read(p.stdout.fileno(), 4096)
+            assert chunk, f"the child ended (round {i} of {ROUNDS})"
+            pending += chunk
+        first, pending = pending.split(b"\n", 1)
+        return first.decode().strip()
+
+    try:
+        for i in range(ROUNDS):
+            assert line() == "ready", i
+            time.sleep(rng.uniform(0.0, 0.003))
+            sig = rng.choice([signal.SIGTERM, signal.SIGINT])
+            p.send_signal(sig)
+            assert line() == str(int(sig)), i
+    finally:
+        p.kill()
+        p.wait(10)
+
+
+def test_set_from_another_thread_wakes_a_waiter_at_once():
+    stop = StopFlag(install=False)
+    assert not stop.is_set() and not stop.wait(0.01)
+    threading.Timer(0.05, stop.set).start()
+    t0 = time.monotonic()
+    assert stop.wait(10.0)
+    assert time.monotonic() - t0 < 5.0 and stop.is_set() and stop.signal is None
+
+
+def test_sigterm_to_a_process_waiting_without_limit_ends_it():
+    code = textwrap.dedent("""
+        from swarm.net.stop import StopFlag
+        stop = StopFlag()
+        print("ready", flush=True)
+        print(stop.wait(None), stop.signal, flush=True)
+    """)
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    p = subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE,
+                         text=True)
+    assert p.stdout.readline().strip() == "ready"
+    p.send_signal(signal.SIGTERM)
+    assert p.communicate(timeout=10)[0].split() == ["True", str(int(signal.SIGTERM))]
+    assert p.returncode == 0
