@@ -63,10 +63,10 @@ def test_a_10_khz_flood_neither_slows_the_follower_nor_fills_the_recording(tmp_p
                 time.sleep(0.001)
             sub.undeclare()
             pub.undeclare()
-        codes = {rid: procs.procs[rid].wait(DURATION + 30) for rid in ("r1", "r2")}
+        codes = {rid: procs.wait(rid, DURATION + 30) for rid in ("r1", "r2")}
         time.sleep(0.5)
         procs.procs["recorder"].terminate()
-        codes["recorder"] = procs.procs["recorder"].wait(15)
+        codes["recorder"] = procs.wait("recorder", 15)
     finally:
         procs.stop()
     rate = flood / FLOOD_S

@@ -48,6 +48,15 @@ class Procs:
     def log(self, name: str) -> str:
         return (self.tmp / f"{name}.log").read_text()
 
+    def wait(self, name: str, timeout: float) -> int:
+        """``name``'s exit code; one that has not exited in ``timeout`` s fails the test with
+        the end of its output (where it stuck: a wedged teardown prints its stacks)."""
+        try:
+            return self.procs[name].wait(timeout)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"{name} still running {timeout:g} s later; its output ends:\n"
+                                 + self.log(name)[-4000:]) from None
+
     def stop(self) -> None:
         for p in self.procs.values():
             if p.poll() is None:
@@ -127,10 +136,10 @@ def test_10000_hostile_payloads_kill_nothing_and_the_formation_holds(tmp_path):
                 time.sleep(0.25)
         codes = {}
         for rid in ("r1", "r2"):
-            codes[rid] = procs.procs[rid].wait(DURATION + 30)
+            codes[rid] = procs.wait(rid, DURATION + 30)
         time.sleep(0.5)
         procs.procs["recorder"].terminate()
-        codes["recorder"] = procs.procs["recorder"].wait(15)
+        codes["recorder"] = procs.wait("recorder", 15)
     finally:
         procs.stop()
     assert sum(sent.values()) == 10_000

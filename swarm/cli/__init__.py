@@ -7,6 +7,7 @@ A subcommand's module imports what its run needs when it runs, so ``swarm sim`` 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from swarm import __version__
@@ -29,16 +30,27 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``swarm`` console script; returns the exit code."""
+    """Entry point of the ``swarm`` console script; returns the exit code.
+
+    A command whose Zenoh teardown wedged (:mod:`swarm.net.teardown`; its own work is done by
+    then) ends the process here with ``os._exit``: the interpreter's orderly exit would wait
+    for the wedged runtime.
+    """
     args = parser().parse_args(argv)
     try:
         code = args.func(args)
-        return code if isinstance(code, int) else 0
+        code = code if isinstance(code, int) else 0
     except CommandError as exc:
-        return fail(str(exc), exc.code, exc.who)
+        code = fail(str(exc), exc.code, exc.who)
     except KeyboardInterrupt:
         sys.stderr.write("swarm: interrupted\n")
-        return 130
+        code = 130
+    teardown = sys.modules.get("swarm.net.teardown")  # loaded only by commands with Zenoh
+    if teardown is not None and teardown.wedged():
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import zenoh
 
+from swarm.net import teardown
 from swarm.net.stop import StopFlag  # noqa: F401 - re-exported: callers import it here
 
 # Zenoh's runtimes (app, acc, tx, rx, net) all on one worker thread. By default a client has
@@ -198,7 +199,8 @@ def _connect_plan(conf: zenoh.Config) -> tuple[list[str], float] | None:
 def open_session(
     conf: zenoh.Config, on_wait: Callable[[str], None] | None = None, wait_notice: float = 0.5,
 ) -> Iterator[zenoh.Session]:
-    """Open a session and close it however the block ends (return, exception, signal).
+    """Open a session and close it however the block ends (return, exception, signal); the
+    close is waited for at most ``TEARDOWN_S`` s (:mod:`swarm.net.teardown`).
 
     Parameters
     ----------
@@ -235,5 +237,4 @@ def open_session(
     try:
         yield session
     finally:
-        with contextlib.suppress(Exception):
-            session.close()
+        teardown.within(session.close, "closing the session")

@@ -36,6 +36,7 @@ import math
 import sys
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import zenoh
 
@@ -43,7 +44,7 @@ from swarm import config as cfg
 from swarm.agent.phase import tick_offsets
 from swarm.agent.role import FollowerRole, LeaderRole, telemetry
 from swarm.model.unicycle import Pose, step
-from swarm.net import keys
+from swarm.net import keys, teardown
 from swarm.net.session import StopFlag
 from swarm.node.clock import Deadlines, RunClock
 from swarm.wire.bounds import epoch_problem
@@ -105,7 +106,7 @@ class RobotNode:
             else FollowerRole(config, self.robot, clock)
         )
         self.inboxes = getattr(self.role, "inboxes", [])
-        self._declared: list = []
+        self._declared: list[tuple[str, Any]] = []  # (what, entity), undeclared at the end
         self._complained = 0.0  # monotonic time of the last fault written to stderr
         self._state_pub = session.declare_publisher(keys.state_key(self.formation, robot_id))
         # Every robot publishes telemetry: a leader's carries its loop statistics and faults.
@@ -139,26 +140,27 @@ class RobotNode:
 
     def _subscribe(self) -> None:
         if not self.clock.started:
-            self._declared.append(self.session.declare_subscriber(
-                keys.start_key(self.formation), self._on_start))
+            self._declared.append(("start subscriber", self.session.declare_subscriber(
+                keys.start_key(self.formation), self._on_start)))
         for box in self.inboxes:
             # Direct: run on Zenoh's receiving thread rather than hand each sample to a Python
             # thread of its own, which cost a thread switch per sample (more CPU than the
             # inbox's work) and delayed the receive stamp by it. The inbox never blocks.
-            self._declared.append(self.session.declare_subscriber(
+            self._declared.append((f"{box.leader} state subscriber",
+                                   self.session.declare_subscriber(
                 keys.state_key(self.formation, box.leader), zenoh.handlers.Callback(
                     lambda s, box=box: box.on_payload(s.payload.to_bytes()), indirect=False),
-            ))
-            self._declared.append(self.session.liveliness().declare_subscriber(
+            )))
+            self._declared.append((f"{box.leader} liveliness subscriber",
+                                   self.session.liveliness().declare_subscriber(
                 keys.alive_key(self.formation, box.leader), zenoh.handlers.Callback(
                     lambda s, box=box: box.on_liveliness(s.kind == zenoh.SampleKind.PUT),
                     indirect=False),
                 history=True,
-            ))
+            )))
         # Declared last: once others see this robot alive, its subscribers already exist.
-        self._declared.append(
-            self.session.liveliness().declare_token(keys.alive_key(self.formation, self.robot.id))
-        )
+        self._declared.append(("liveliness token", self.session.liveliness().declare_token(
+            keys.alive_key(self.formation, self.robot.id))))
 
     def run(self, start_timeout: float | None = None) -> LoopStats:
         """Run the loop until the duration is reached or ``stop`` is set.
@@ -201,11 +203,8 @@ class RobotNode:
             if self._pending:  # stopped early: publish the rest, and let it leave
                 self._publish_pending()
                 time.sleep(0.02)
-            for entity in reversed(self._declared):
-                try:
-                    entity.undeclare()
-                except Exception:  # session may already be closing  # noqa: BLE001
-                    pass
+            for what, entity in reversed(self._declared):
+                teardown.within(entity.undeclare, f"undeclaring robot {self.robot.id}'s {what}")
         return self.loop
 
     def _rate(self, period: float) -> None:

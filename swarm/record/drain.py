@@ -43,14 +43,13 @@ class Inbox:
         self._items: list[tuple[int, int, str, bytes]] = []
         self._lock = threading.Lock()
         self.overflow = 0
-        self._left: list[tuple[int, int, str, bytes]] = []  # taken, not yet handed out
         self.data = session.declare_subscriber(keys.formation_glob(formation),
                                                zenoh.handlers.FifoChannel(capacity))
 
     def take(self) -> list[tuple[int, int, str, bytes]]:
         """Everything queued so far, in receive-time order (and empty queues)."""
-        now, items, data = time.time_ns(), self._left, self.data
-        self._left = []
+        now, data = time.time_ns(), self.data
+        items: list[tuple[int, int, str, bytes]] = []
         while data is not None and len(items) < DRAIN_MAX and \
                 (sample := data.try_recv()) is not None:
             if sample.kind != zenoh.SampleKind.PUT:
@@ -70,15 +69,18 @@ class Inbox:
             items = sorted(items + lively, key=lambda item: item[0])
         return items
 
-    def close(self) -> None:
-        """Undeclare the data subscriber, keeping what it had queued for the next take."""
+    def rest(self) -> list[tuple[int, int, str, bytes]]:
+        """Everything still queued, however many drains that takes (the recording's end)."""
+        items: list[tuple[int, int, str, bytes]] = []
+        while len(batch := self.take()) >= DRAIN_MAX:
+            items += batch
+        return items + batch
+
+    def undeclare(self) -> None:
+        """Undeclare the data subscriber (what it still held is dropped: take it first)."""
         if self.data is not None:
-            left: list[tuple[int, int, str, bytes]] = []
-            while len(batch := self.take()) >= DRAIN_MAX:
-                left += batch
-            self._left = left + batch
-            self.data.undeclare()
-            self.data = None
+            data, self.data = self.data, None
+            data.undeclare()
 
     def on_liveliness(self, sample: zenoh.Sample) -> None:
         kind = ALIVE if sample.kind == zenoh.SampleKind.PUT else GONE

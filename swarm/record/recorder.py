@@ -21,10 +21,11 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Any
 
 import zenoh
 
-from swarm.net import keys
+from swarm.net import keys, teardown
 from swarm.net.session import StopFlag
 from swarm.record.drain import Inbox
 from swarm.record.sink import RecordStats
@@ -39,8 +40,9 @@ def record(
 ) -> RecordStats:
     """Record ``swarm/<formation>/**`` and its liveliness tokens into the MCAP file ``path``.
 
-    Runs until ``stop`` is set, then undeclares its subscribers, writes what was still queued
-    and closes the file (summary and footer). Refused payloads are counted and reported as
+    Runs until ``stop`` is set, then writes what was still queued, closes the file (summary
+    and footer) and only then undeclares its subscribers and token (each within
+    :data:`swarm.net.teardown.TEARDOWN_S`). Refused payloads are counted and reported as
     throttled events, never raised; copies of a message already recorded are dropped. At most
     ``flush_every`` s of data is lost if the process is killed.
 
@@ -70,40 +72,40 @@ def record(
     t0 = time.monotonic()
     stats = RecordStats(path=str(path))
     tick = min(0.05, flush_every / 10)
-    with RunWriter(path, flush_every=flush_every) as writer:
-        writer.write_meta(formation, config_text, epoch_ns)
-        sink = _Sink(writer, formation, epoch_ns, stats, config_text)
-
-        def drain() -> None:
-            for item in inbox.take():
-                sink.handle(*item)
-
-        inbox = Inbox(session, formation, capacity)
-        try:
-            live = session.liveliness().declare_subscriber(
+    declared: list[tuple[str, Any]] = []  # undeclared once the file is finished
+    try:
+        with RunWriter(path, flush_every=flush_every) as writer:
+            writer.write_meta(formation, config_text, epoch_ns)
+            sink = _Sink(writer, formation, epoch_ns, stats, config_text)
+            inbox = Inbox(session, formation, capacity)
+            declared.append(("data subscriber", inbox))
+            declared.append(("liveliness subscriber", session.liveliness().declare_subscriber(
                 keys.alive_glob(formation), inbox.on_liveliness, history=True,
-            )
+            )))
             # Declared once subscribed: whoever waits for the recorder may start the run.
-            token = session.liveliness().declare_token(keys.recorder_alive_key(formation))
-            try:
-                while not stop.wait(tick):
-                    drain()
-                    # On the samples' own clock: the wall clock runs ahead of a backlog (a
-                    # recorder starved of CPU), and log times only grow, so it would drag
-                    # every later one to it. Refused samples move that clock too.
-                    sink.tick(sink.last_log)
-                    writer.poll()
-                    if until is not None and sink.epoch_ns and \
-                            time.time_ns() >= sink.epoch_ns + until * 1e9:
-                        break
-            finally:
-                token.undeclare()
-                live.undeclare()
-        finally:
-            inbox.close()
-        drain()
-        sink.tick(final=True)
-        stats.counts = dict(writer.counts)
+            declared.append(("liveliness token", session.liveliness().declare_token(
+                keys.recorder_alive_key(formation))))
+            while not stop.wait(tick):
+                for item in inbox.take():
+                    sink.handle(*item)
+                # On the samples' own clock: the wall clock runs ahead of a backlog (a
+                # recorder starved of CPU), and log times only grow, so it would drag
+                # every later one to it. Refused samples move that clock too.
+                sink.tick(sink.last_log)
+                writer.poll()
+                if until is not None and sink.epoch_ns and \
+                        time.time_ns() >= sink.epoch_ns + until * 1e9:
+                    break
+            # What was queued when the recording ended goes in, and the file is finished
+            # (summary, footer) before anything is undeclared: an undeclare can wedge in
+            # Zenoh (swarm.net.teardown), and the file must not wait on it.
+            for item in inbox.rest():
+                sink.handle(*item)
+            sink.tick(final=True)
+            stats.counts = dict(writer.counts)
+    finally:
+        for what, entity in reversed(declared):
+            teardown.within(entity.undeclare, f"undeclaring the recorder's {what}")
     stats.overflow = inbox.overflow
     stats.duration = time.monotonic() - t0
     return stats
