@@ -14,7 +14,8 @@ and the verdicts (:class:`Check`) that ``tools/netlab`` prints and the tests ass
 ``loss``           one leader and four identical followers: no loss, in-app loss P, nftables
                    loss P towards a follower over TCP, and over UDP; in-app and UDP give the
                    same verdicts and loss, set beside nftables' counters; TCP turns the drops
-                   into retransmission delays (and braking), figures only
+                   into retransmission delays (the data is older at use) and braking; its
+                   loss and errors are figures only
 ``long-partition`` a 12 s partition of chain5's last follower: the router closes its session
                    (lease), which re-establishes itself after the heal; it resumes and
                    reconverges, the others unaffected
@@ -161,7 +162,8 @@ def loss(config: Path, out: Path, p: float = 0.2, duration: float = 20.0,
                 "dropped_in_app": k["dropped"], "sent": k["sent"], "delivered": k["delivered"],
                 "latency_p99_ms": rounded(1000 * (k["latency_p99"] or math.nan), 2),
                 "delay_p99_ms": rounded(1000 * (k["delay_p99"] or math.nan), 2),
-                "episodes": len(rep.episodes),
+                "episodes": len(rep.episodes), "rejected": k["rejected"],
+                "braking": [[rounded(a, 2), rounded(b - a, 2)] for a, b, _ in rep.episodes],
             }
             if f in ("r4", "r5"):
                 seen, lost = counters[f"to_{f}_seen"], counters[f"to_{f}_lost"]
@@ -195,15 +197,19 @@ def loss(config: Path, out: Path, p: float = 0.2, duration: float = 20.0,
         result.check("over UDP the recorded loss is nftables' loss",
                      near(r5["recorded_loss_after"], r5["sent"]),
                      f"recorded {r5['recorded_loss_after']}, nftables {r5['nft_share']}")
-        # Over TCP a dropped packet is sent again, later: fewer samples lost than packets
-        # dropped (none, or those the router's queue shed while TCP backed off), and late.
-        result.check("over TCP nftables' drops are retransmitted: fewer lost, and late",
-                     r4["recorded_loss_after"] is not None
-                     and r4["recorded_loss_after"] < r4["nft_share"]
-                     and r4["latency_p99_ms"] > links["r2"]["latency_p99_ms"],
-                     f"recorded {r4['recorded_loss_after']} of {r4['nft_share']} dropped, "
-                     f"latency p99 {r4['latency_p99_ms']} ms vs {links['r2']['latency_p99_ms']} "
-                     f"ms without loss; {r4['episodes']} braking episodes, max |e| after "
+        # Over TCP a dropped packet is sent again, and the samples behind it wait for it
+        # (head-of-line blocking): the leader's data is older at use than on the lossless
+        # link. How many samples are lost besides is chance, a figure and not a verdict: none
+        # while the retransmissions keep up, those the router's queue sheds while TCP backs
+        # off (0.009-0.04 in most runs; 0.19 and 0.71 once each, docs/deploy.md).
+        result.check("over TCP nftables' drops are retransmitted: the data is late",
+                     None not in (r4["delay_p99_ms"], links["r2"]["delay_p99_ms"])
+                     and r4["delay_p99_ms"] > links["r2"]["delay_p99_ms"],
+                     f"age at use p99 {r4['delay_p99_ms']} ms vs {links['r2']['delay_p99_ms']} "
+                     f"ms without loss (latency p99 {r4['latency_p99_ms']} vs "
+                     f"{links['r2']['latency_p99_ms']} ms); recorded loss "
+                     f"{r4['recorded_loss_after']} of {r4['nft_share']} dropped, "
+                     f"{r4['rejected']} refused; braking {r4['braking']}; max |e| after "
                      f"{r4['max_after_loss']}")
 
     return _scenario("loss", out, body)
