@@ -203,11 +203,11 @@ def dist_table(title: str, rows: list[tuple[str, dict]]) -> Table:
 # ---- part 1: latency --------------------------------------------------------------------------
 
 PING_PUB = textwrap.dedent("""
-    import signal, struct, sys, threading, time, zenoh
+    import signal, struct, sys, time, zenoh
     endpoint, size, rate = sys.argv[1], int(sys.argv[2]), float(sys.argv[3])
-    stop = threading.Event()
+    stop = []  # a handler that takes a lock can deadlock (swarm/net/stop.py): a list, sleeps
     for s in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(s, lambda *_: stop.set())
+        signal.signal(s, lambda *_: stop.append(1))
     conf = zenoh.Config()
     conf.insert_json5("mode", '"client"')
     conf.insert_json5("connect/endpoints", '["%s"]' % endpoint)
@@ -217,10 +217,10 @@ PING_PUB = textwrap.dedent("""
     pad = b"\\0" * (size - 12)
     period, k, t0 = 1.0 / rate, 0, time.monotonic() + 0.1
     print("ready", flush=True)
-    while not stop.is_set():
+    while not stop:
         delay = t0 + k * period - time.monotonic()
         if delay > 0:
-            stop.wait(delay)
+            time.sleep(delay)
         pub.put(struct.pack("<qI", time.time_ns(), k) + pad)
         k += 1
     pub.undeclare()
@@ -228,11 +228,11 @@ PING_PUB = textwrap.dedent("""
 """)
 
 PING_SUB = textwrap.dedent("""
-    import signal, struct, sys, threading, time, zenoh
+    import signal, struct, sys, time, zenoh
     endpoint, out = sys.argv[1], sys.argv[2]
-    stop = threading.Event()
+    stop = []  # a handler that takes a lock can deadlock (swarm/net/stop.py): a list, sleeps
     for s in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(s, lambda *_: stop.set())
+        signal.signal(s, lambda *_: stop.append(1))
     rows = []
     def on_sample(sample):
         now = time.time_ns()
@@ -245,8 +245,8 @@ PING_SUB = textwrap.dedent("""
     session = zenoh.open(conf)
     sub = session.declare_subscriber("bench/ping", on_sample)
     print("ready", flush=True)
-    while not stop.wait(0.1):
-        pass
+    while not stop:
+        time.sleep(0.1)
     sub.undeclare()
     session.close()
     with open(out, "w") as f:
