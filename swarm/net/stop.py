@@ -37,7 +37,7 @@ class StopFlag:
 
     def _install(self) -> None:
         global _installed
-        read, write = os.pipe2(os.O_CLOEXEC)
+        read, write = os.pipe()  # not inherited by children (PEP 446); pipe2 is Linux-only
         os.set_blocking(write, False)  # set_wakeup_fd's requirement; the reader blocks
         signal.set_wakeup_fd(write, warn_on_full_buffer=False)
         for sig in _SIGNALS:
