@@ -51,6 +51,21 @@ def test_a_stuck_step_is_cut_short_with_its_stack_and_the_later_steps_are_skippe
     assert "threading.py" in out.stderr and "<string>" in out.stderr, out.stderr
 
 
+def test_the_stacks_reach_a_stderr_without_a_file_descriptor():
+    # As under a capturing test runner: faulthandler needs a descriptor, the fallback does not.
+    out = _python("""
+        import io, sys, threading
+        from swarm.net import teardown
+        sys.stderr = buf = io.StringIO()
+        teardown.within(lambda: threading.Event().wait(), "a stuck step", timeout=0.2)
+        sys.stderr = sys.__stderr__
+        print(buf.getvalue())
+    """)
+    assert out.returncode == 0, out.stderr
+    assert "did not finish a stuck step" in out.stdout and "Thread 0x" in out.stdout
+    assert "threading.py" in out.stdout, out.stdout
+
+
 def test_a_command_whose_teardown_wedged_still_exits_with_its_code():
     # A non-daemon thread that never ends stands for the wedged runtime: an orderly exit would
     # wait for it forever (the timeout below), os._exit does not.

@@ -19,6 +19,7 @@ from __future__ import annotations
 import faulthandler
 import sys
 import threading
+import traceback
 from collections.abc import Callable
 
 TEARDOWN_S = 5.0  # s one step may take (each takes milliseconds unless Zenoh is wedged)
@@ -51,7 +52,11 @@ def within(step: Callable[[], object], what: str, timeout: float = TEARDOWN_S) -
     _wedged.set()
     sys.stderr.write(f"swarm: Zenoh did not finish {what} within {timeout:g} s; the process "
                      "exits without it (stacks follow)\n")
-    faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+    try:
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+    except (OSError, ValueError):  # a stderr without a file descriptor (captured)
+        for ident, frame in sys._current_frames().items():
+            sys.stderr.write(f"Thread {ident:#x}:\n" + "".join(traceback.format_stack(frame)))
     sys.stderr.flush()
     return False
 
