@@ -1,0 +1,47 @@
+"""Wait (at most ``--within`` s) until this machine is quiet: less than ``--busy`` of its CPU
+time in use over one second, after ``sync`` has written back the dirty pages.
+
+tools/test runs it between its parallel run and the serial tests, whose real-time figures
+(loop rates under a flood, missed ticks) must not be measured against what the parallel run
+left behind: write-back of the recordings it wrote, containers being cleaned up. It says what
+it saw, so that a serial test that fails in CI can be read against it. Linux (/proc/stat).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+
+def _cpu() -> tuple[int, int]:
+    """(idle, total) jiffies of all CPUs so far."""
+    with open("/proc/stat") as f:
+        fields = [int(x) for x in f.readline().split()[1:]]
+    return fields[3] + fields[4], sum(fields)  # idle + iowait
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--busy", type=float, default=0.15, help="share of CPU time (0-1)")
+    ap.add_argument("--within", type=float, default=20.0, help="longest wait, s")
+    args = ap.parse_args()
+    t0 = time.monotonic()
+    os.sync()
+    busy = 1.0
+    while True:
+        idle0, total0 = _cpu()
+        time.sleep(1.0)
+        idle1, total1 = _cpu()
+        busy = 1.0 - (idle1 - idle0) / max(total1 - total0, 1)
+        if busy < args.busy or time.monotonic() - t0 >= args.within:
+            break
+    load = os.getloadavg()[0]
+    sys.stderr.write(f"settle: {busy:.0%} of the CPUs busy after {time.monotonic() - t0:.1f} s "
+                     f"(load average {load:.2f})\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
