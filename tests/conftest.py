@@ -31,9 +31,6 @@ def pytest_addoption(parser) -> None:
 
 
 def pytest_collection_modifyitems(config, items) -> None:
-    # The tests that xdist keeps on one worker in order (a group: the network namespaces, the
-    # containers) first, so that the longest group starts at once instead of ending the run.
-    items.sort(key=lambda i: i.get_closest_marker("xdist_group") is None)
     mode = config.getoption("--serial")
     if mode == "with":
         return
