@@ -29,7 +29,6 @@ def main() -> int:
     args = ap.parse_args()
     t0 = time.monotonic()
     os.sync()
-    busy = 1.0
     while True:
         idle0, total0 = _cpu()
         time.sleep(1.0)

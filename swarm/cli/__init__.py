@@ -13,6 +13,7 @@ import sys
 from swarm import __version__
 from swarm.cli import analyze, compose, launch, record, robot, router, secrets, sim, start, sweep
 from swarm.cli.common import CommandError, Parser, fail
+from swarm.net import teardown  # no Zenoh in it
 
 COMMANDS = (sim, sweep, launch, robot, record, router, start, analyze, secrets, compose)
 
@@ -45,8 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         sys.stderr.write("swarm: interrupted\n")
         code = 130
-    teardown = sys.modules.get("swarm.net.teardown")  # loaded only by commands with Zenoh
-    if teardown is not None and teardown.wedged():
+    if teardown.wedged():
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(code)

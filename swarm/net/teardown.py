@@ -21,6 +21,7 @@ import sys
 import threading
 import traceback
 from collections.abc import Callable
+from typing import Any
 
 TEARDOWN_S = 5.0  # s one step may take (each takes milliseconds unless Zenoh is wedged)
 
@@ -59,6 +60,13 @@ def within(step: Callable[[], object], what: str, timeout: float = TEARDOWN_S) -
             sys.stderr.write(f"Thread {ident:#x}:\n" + "".join(traceback.format_stack(frame)))
     sys.stderr.flush()
     return False
+
+
+def undeclare(declared: list[tuple[str, Any]], owner: str) -> None:
+    """Undeclare ``(what, entity)`` pairs, the last declared first, each :func:`within` the
+    deadline (``owner``, e.g. ``"robot r2"``, names them in the report of one that wedges)."""
+    for what, entity in reversed(declared):
+        within(entity.undeclare, f"undeclaring {owner}'s {what}")
 
 
 def wedged() -> bool:

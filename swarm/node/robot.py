@@ -203,8 +203,7 @@ class RobotNode:
             if self._pending:  # stopped early: publish the rest, and let it leave
                 self._publish_pending()
                 time.sleep(0.02)
-            for what, entity in reversed(self._declared):
-                teardown.within(entity.undeclare, f"undeclaring robot {self.robot.id}'s {what}")
+            teardown.undeclare(self._declared, f"robot {self.robot.id}")
         return self.loop
 
     def _rate(self, period: float) -> None:

@@ -104,8 +104,7 @@ def record(
             sink.tick(final=True)
             stats.counts = dict(writer.counts)
     finally:
-        for what, entity in reversed(declared):
-            teardown.within(entity.undeclare, f"undeclaring the recorder's {what}")
+        teardown.undeclare(declared, "the recorder")
     stats.overflow = inbox.overflow
     stats.duration = time.monotonic() - t0
     return stats
