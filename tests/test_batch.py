@@ -3,11 +3,14 @@ simulated time) run by run, whatever the batch, the laws, the observers or the l
 
 from __future__ import annotations
 
+import math
+
 import msgspec
 import numpy as np
 import pytest
 
 from swarm import config as cfg
+from swarm.agent.phase import tick_offsets
 from swarm.sim import formations, runs
 from swarm.sim.batch import documents, simulate_batch
 from swarm.sim.engine import simulate
@@ -173,3 +176,56 @@ def test_plant_settings_are_checked():
         with_values(c, {"robots.r1.plant.scale": [0.0, 1.0]})
     with pytest.raises(Exception, match="plant"):
         with_values(c, {"robots.r2.plant.noise": [-0.1, 0.0]})
+
+
+def _observed_chain(n: int, observer: dict, rate: float = 100.0) -> cfg.Config:
+    """An ``l-phi`` chain of ``n`` robots, each follower estimating its leader's bearing. At
+    100 Hz the phase steps of 2 ms wrap past the period at the sixth robot, which then ticks
+    before its leader within a period (and reads the previous one)."""
+    robots = [{"id": "r1", "pose": [0.0, 0.0, 0.0],
+               "leader": {"v": "0.6", "omega": "0.3*sin(0.4*t)"}}]
+    for i in range(2, n + 1):
+        robots.append({
+            "id": f"r{i}", "pose": [-1.0 * (i - 1) - 0.15, 0.1 * (-1) ** i, 0.05 * (-1) ** i],
+            "follow": {"scheme": "l-phi", "leader": f"r{i - 1}", "l": 1.0, "phi": math.pi},
+            "controller": {"kind": "iol", "k": [1.5, 1.5]}, "observer": observer,
+            "limits": {"v_max": 2.0, "omega_max": 3.0}, "sensor": {"range_noise_var": 0.0004}})
+    return cfg.from_builtins({"name": f"observed-chain{n}", "duration": 3.0, "rate": rate,
+                              "d": 0.1, "seed": 3, "robots": robots}, "<observed chain>")
+
+
+@pytest.mark.parametrize("observer", [{"kind": "luenberger", "h1": 10.0},
+                                      {"kind": "ekf", "q": [0.01, 0.01], "p0": [0.1, 0.1]}],
+                         ids=["luenberger", "ekf"])
+def test_a_deep_chain_of_observers_is_the_reference_engines_run(observer):
+    # Seven followers of one brain structure run stacked, at seven skews. From r6 on the
+    # phases wrap: r6 ticks at the period's start, before its leader r5. The estimate errors
+    # need each leader's true pose at its follower's tick, from either side of its own tick.
+    c = _observed_chain(8, observer)
+    offsets = tick_offsets(c)
+    assert offsets["r6"] < offsets["r5"]  # the wrap this test is about
+    ref, got = simulate(c), simulate_batch([c], trace=True)[0]
+    for rid in ref.poses:
+        np.testing.assert_allclose(got.poses[rid], ref.poses[rid], rtol=1e-9, atol=1e-12)
+    for a, b in zip(ref.links, got.links, strict=True):
+        assert a.follower == b.follower
+        np.testing.assert_allclose(b.errors, a.errors, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(b.est_errors, a.est_errors, rtol=1e-9, atol=1e-12)
+        assert [str(s) for s in a.status] == [str(s) for s in b.status]
+    assert_same(trace_document(ref), simulate_batch([c])[0])
+
+
+def test_stacked_followers_with_their_own_links_are_each_run_alone():
+    # The strip's five l-l followers share one stacked brain; every run and every follower
+    # has its own latency, jitter and loss, so each column reads its own schedule.
+    base = cfg.with_overrides(formations.triangle_strip(7), duration=2.0)
+    rng = np.random.default_rng(11)
+    configs = [with_values(msgspec.structs.replace(base, seed=int(rng.integers(1000))), {
+        f"robots.r{i}.link.{k}": v for i in range(2, 8) for k, v in (
+            ("latency", float(rng.choice([0.0, 0.012]))),
+            ("jitter", float(rng.choice([0.0, 0.004]))),
+            ("loss", float(rng.choice([0.0, 0.15]))))}) for _ in range(6)]
+    together = simulate_batch(configs)
+    for c, doc in zip(configs, together, strict=True):
+        assert simulate_batch([c])[0] == doc
+    assert_same(trace_document(simulate(configs[0])), together[0])

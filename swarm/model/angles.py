@@ -26,9 +26,12 @@ def wrap(angle, xp: Namespace = SCALAR):
     float or numpy.ndarray
         The equivalent angle in (-pi, pi].
     """
+    inside = xp.logical_and(angle > -math.pi, angle <= math.pi)
+    if xp.all(inside):  # the common case, returned exactly
+        return angle
     a = xp.fmod(angle + math.pi, TWO_PI)
     a = xp.where(a <= 0.0, a + TWO_PI, a)
-    return a - math.pi
+    return xp.where(inside, angle, a - math.pi)
 
 
 def wrap_array(angle) -> np.ndarray:

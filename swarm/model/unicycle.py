@@ -34,12 +34,13 @@ def velocity(pose: Pose, v: float, omega: float, d: float) -> tuple[float, float
     return (v * c - d * omega * s, v * s + d * omega * c, omega)
 
 
-def _sinc(x, xp: Namespace = SCALAR):
-    """sin(x)/x with its limit 1 at 0 (the series below 1e-6, where it is exact to rounding)."""
+def _sinc(x, sin_x, xp: Namespace = SCALAR):
+    """sin(x)/x from ``sin_x = sin(x)``, with its limit 1 at 0 (the series below 1e-6, where it
+    is exact to rounding)."""
     small = xp.abs(x) < 1e-6
     if not xp.any(small):
-        return xp.sin(x) / x
-    return xp.where(small, 1.0 - x * x / 6.0, xp.sin(x) / xp.where(small, 1.0, x))
+        return sin_x / x
+    return xp.where(small, 1.0 - x * x / 6.0, sin_x / xp.where(small, 1.0, x))
 
 
 def advance(x, y, th, v, omega, dt, d: float, xp: Namespace = SCALAR):
@@ -49,7 +50,13 @@ def advance(x, y, th, v, omega, dt, d: float, xp: Namespace = SCALAR):
 
         a(t + dt) = a + v dt sinc(omega dt / 2) (cos(theta + omega dt / 2), sin(...)),
 
-    and the offset point follows the new heading. The form has no branch at ``omega = 0``.
+    and the offset point follows the new heading. With ``h = omega dt / 2`` and
+    ``m = theta + h`` the two together are
+
+        p(t + dt) = p + v dt sinc(h) (cos m, sin m) + 2 d sin(h) (-sin m, cos m),
+
+    three sines and cosines where the textbook form takes seven, and no difference of two
+    nearly equal cosines at small turns. The form has no branch at ``omega = 0``.
 
     Parameters
     ----------
@@ -70,12 +77,15 @@ def advance(x, y, th, v, omega, dt, d: float, xp: Namespace = SCALAR):
         ``(x, y, theta)`` after ``dt``, heading wrapped to (-pi, pi].
     """
     half = 0.5 * omega * dt
-    chord = v * dt * _sinc(half, xp)
+    sin_half = xp.sin(half)
+    chord = v * dt * _sinc(half, sin_half, xp)
     mid = th + half
-    th1 = th + omega * dt
-    x1 = x + chord * xp.cos(mid) + d * (xp.cos(th1) - xp.cos(th))
-    y1 = y + chord * xp.sin(mid) + d * (xp.sin(th1) - xp.sin(th))
-    return x1, y1, wrap(th1, xp)
+    cos_mid, sin_mid = xp.cos(mid), xp.sin(mid)
+    # d (cos th1 - cos th, sin th1 - sin th) by the sum-to-product identities
+    turn = 2.0 * d * sin_half
+    x1 = x + chord * cos_mid - turn * sin_mid
+    y1 = y + chord * sin_mid + turn * cos_mid
+    return x1, y1, wrap(th + omega * dt, xp)
 
 
 def step(pose: Pose, v: float, omega: float, dt: float, d: float) -> Pose:

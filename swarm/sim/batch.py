@@ -8,14 +8,19 @@ engine with one run, sweeps and studies run it with many; a run gives the same r
 and in any batch.
 
 Time, as in a distributed run: robot ``i`` ticks at ``k dt + o_i`` (its phase in the follow
-graph, :func:`swarm.agent.phase.tick_offsets`). Within period ``k`` the robots are visited in
-phase order (leaders first among equal phases); each robot's period is integrated in two parts
-with its inputs held, from ``k dt`` to its tick with the previous inputs and from there to
-``(k + 1) dt`` with the new ones. At its tick a leader takes its profile's inputs; a follower
-takes the newest delivered sample of each leader, brakes if it has none (``waiting``) or it is
-older than ``stale_after`` (``stale``), else predicts it forward (``predict = true``),
-measures, estimates, applies its law and saturates. Its state goes into its history for its
-own followers.
+graph, :func:`swarm.agent.phase.tick_offsets`). Each robot's period is integrated in two
+parts with its inputs held, from ``k dt`` to its tick with the previous inputs and from there
+to ``(k + 1) dt`` with the new ones. At its tick a leader takes its profile's inputs; a
+follower takes the newest delivered sample of each leader, brakes if it has none
+(``waiting``) or it is older than ``stale_after`` (``stale``), else predicts it forward
+(``predict = true``), measures, estimates, applies its law and saturates. Its state goes into
+the ring (:class:`swarm.sim.links.Ring`) for its own followers.
+
+The loop is skewed, a wavefront down the follow graph: at step ``s`` robot ``i`` runs its
+tick ``s - sigma_i``, one step behind its deepest leader, so every sample a follower may use
+was computed at an earlier step, and all followers of one brain structure, at any depth, run
+as one stacked array (:mod:`swarm.sim.squad`). A ten-robot chain then costs two brain calls a
+step instead of nine; no run's numbers change, only the order they are computed in.
 
 The formation errors of the metrics are taken from the true poses at ``k dt``, an estimate is
 compared with the truth at its follower's tick, and a run stops counting (``diverged``) after
@@ -28,33 +33,21 @@ engine that feeds recordings.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
 from swarm import config as cfg
-from swarm.agent.follower import LeaderView
 from swarm.agent.phase import tick_offsets
 from swarm.control.saturation import brake
-from swarm.estimation.prediction import predict_pose
 from swarm.model.plant import actual_inputs
-from swarm.model.unicycle import Pose, advance
+from swarm.model.unicycle import advance
 from swarm.sim import runs
-from swarm.sim.batchlogs import OK, STALE, WAITING, Logs, codes
+from swarm.sim.batchlogs import Logs
 from swarm.sim.engine import simulate
-from swarm.sim.links import Feed, History
+from swarm.sim.links import Feed, Ring
 from swarm.sim.metrics import trace_document
+from swarm.sim.squad import Member, Squad
 from swarm.sim.streams import NormalStreams, plant_seed
-
-
-@dataclass
-class _Robot:
-    """One robot of the batch: its row in the batch's stacked state, and its history."""
-
-    cfg: cfg.Robot
-    row: int
-    offset: float
-    history: History | None = None
 
 
 def simulate_batch(configs: Sequence[cfg.Config], trace: bool = False,
@@ -125,7 +118,14 @@ def documents(configs: Sequence[cfg.Config]) -> list[dict]:
 
 
 class _Batch:
-    """The runs' state: every robot's pose and inputs stacked, ``(robots, runs)`` each."""
+    """The runs' state: every robot's pose and inputs stacked, ``(robots, runs)`` each.
+
+    The batch is skewed: at step ``s`` robot ``i`` runs its tick ``k_i = s - sigma_i``, a
+    leader's ``sigma`` 0 and a follower's one more than its deepest leader's, so that each
+    follower reads samples computed at earlier steps and the followers of one brain structure
+    at any depths tick together (:mod:`swarm.sim.squad`). Each robot's kinematics is its own,
+    so the skew changes no run's numbers, only the order they are computed in.
+    """
 
     def __init__(self, configs: list[cfg.Config], trace: bool) -> None:
         c0 = configs[0]
@@ -135,45 +135,73 @@ class _Batch:
         self.n_ticks = int(round(c0.duration * c0.rate)) + 1
         offsets = tick_offsets(c0)
         order = [c0.robot(rid) for rid in c0.topological_order()]
-        self.robots = {r.id: _Robot(r, i, offsets[r.id]) for i, r in enumerate(order)}
+        self.ids = [r.id for r in order]
+        rows = {rid: i for i, rid in enumerate(self.ids)}
         poses = np.array([[c.robot(r.id).pose for c in configs] for r in order], dtype=float)
         self.x, self.y, self.th = (poses[:, :, i].copy() for i in range(3))
         self.v, self.w = np.zeros((len(order), n)), np.zeros((len(order), n))  # commanded
         self.tv, self.tw = np.zeros((len(order), n)), np.zeros((len(order), n))  # moved with
-        self.bodies = {r.id: _Body(configs, r.id) for r in order if r.plant is not None}
+        self.bodies = {rows[r.id]: _Body(configs, r.id) for r in order if r.plant is not None}
         self.offsets = np.array([[offsets[r.id]] for r in order])
         self.since = np.zeros((len(order), 1))  # phase (s) of each robot's held pose
-        self.phased = sorted(order, key=lambda r: offsets[r.id])  # stable: leaders first
-        self.leaders = {r.id: _LeaderInputs(r, offsets[r.id], c0.dt, self.n_ticks,
-                                            runs.limits(r)) for r in order if r.leader}
-        self.followers = {r.id: _Follower(configs, r, offsets, self.n_ticks)
-                          for r in order if r.follow is not None}
-        for f in self.followers.values():
-            for feed in f.feeds:
-                depth = feed.depth(c0.dt, f.stale_after, f.offset)
-                src = self.robots[feed.leader]
-                if src.history is None or src.history.depth < depth:
-                    src.history = History(max(depth, src.history.depth if src.history else 0),
-                                          n)
-
-    def pose(self, rid: str) -> Pose:
-        """True pose of ``rid`` held now (at the period's start, or at its tick once it ticked)."""
-        i = self.robots[rid].row
-        return Pose(self.x[i], self.y[i], self.th[i])
+        self.leaders = [(rows[r.id], _LeaderInputs(r, offsets[r.id], c0.dt, self.n_ticks,
+                                                   runs.limits(r)))
+                        for r in order if r.leader]
+        sigma = {r.id: 0 for r in order if r.leader}
+        feeds, depth = {}, 1
+        for r in order:
+            if r.follow is None:
+                continue
+            feeds[r.id] = [Feed(configs, r.id, lid, offsets, self.n_ticks)
+                           for lid in r.leader_ids]
+            sigma[r.id] = 1 + max(sigma[lid] for lid in r.leader_ids)
+            stale_after = runs.column(runs.of(configs, r.id), lambda x: runs.link(x).stale_after)
+            for feed in feeds[r.id]:
+                depth = max(depth, sigma[r.id] - sigma[feed.leader] + 1
+                            + feed.depth(c0.dt, stale_after, offsets[r.id]))
+        self.sigma = np.array([sigma[rid] for rid in self.ids])
+        self.sigma_max = int(self.sigma.max())
+        self.ring = Ring(depth, self.sigma, n)
+        self.followers = {rid: Member(configs, rid, rows[rid], sigma[rid], offsets[rid], f)
+                          for rid, f in feeds.items()}
+        kinds: dict[tuple, list[Member]] = {}
+        for rid, m in self.followers.items():
+            kinds.setdefault(runs.brain_kind(c0.robot(rid)), []).append(m)
+        self.squads = [Squad(configs, members, rows, self.n_ticks) for members in kinds.values()]
 
     def run(self, progress) -> list:
         n_ticks, dt, n = self.n_ticks, self.dt, self.n_runs
         logs = Logs(self, n_ticks)
-        end = np.full(n, n_ticks - 1)
-        alive = np.ones(n, dtype=bool)
-        every = max(1, n_ticks // 100)
+        end = np.full(n, n_ticks - 1)  # each run's last tick: the first one that diverged
+        diverged = np.zeros(n, dtype=bool)
+        steps = n_ticks + self.sigma_max
+        every = max(1, steps // 100)
         movers = np.flatnonzero(self.offsets[:, 0] > 0)
-        for k in range(n_ticks):
-            if k:  # every robot to the period's start, with the inputs of its last tick
-                self.x, self.y, self.th = advance(self.x, self.y, self.th, self.tv, self.tw,
-                                                  dt - self.since, self.d, np)
-                self.since[:] = 0.0
-            logs.period(k)
+        for s in range(steps):
+            k = s - self.sigma
+            live = (k >= 0) & (k < n_ticks)
+            # Every robot past its first tick to its period's start, with its last inputs.
+            moving = live & (k >= 1)
+            if moving.any():
+                moved = advance(self.x, self.y, self.th, self.tv, self.tw, dt - self.since,
+                                self.d, np)
+                if moving.all():
+                    self.x, self.y, self.th = moved
+                else:
+                    rows = moving[:, None]
+                    self.x, self.y, self.th = (np.where(rows, a, b) for a, b in
+                                               zip(moved, (self.x, self.y, self.th),
+                                                   strict=True))
+                self.since[moving] = 0.0
+            self.ring.put(Ring.START, s, (self.x, self.y, self.th))
+            logs.period(s)
+            for sq in self.squads:
+                e, bad, _ = sq.errors(s, self, self.ring)
+                logs.errors(sq, s, e)
+                if bad.any():
+                    ks = s - sq.sigma
+                    end = np.minimum(end, np.where(bad, ks[:, None], n_ticks).min(axis=0))
+                    diverged |= bad.any(axis=0)
             # Each robot's pose at its tick: its inputs are held until then (robots that tick
             # at the period's start are there already).
             at_tick = [self.x, self.y, self.th]
@@ -182,43 +210,40 @@ class _Batch:
                                 self.tv[movers], self.tw[movers], self.offsets[movers], self.d,
                                 np)
                 at_tick = [_with_rows(b, movers, a) for a, b in zip(ahead, at_tick, strict=True)]
-            diverged = np.zeros(n, dtype=bool)
-            for r in self.phased:
-                rb = self.robots[r.id]
-                i = rb.row
-                pose = Pose(at_tick[0][i], at_tick[1][i], at_tick[2][i])
-                if r.leader is not None:
-                    v, w = self.leaders[r.id].at(k)
-                else:
-                    f = self.followers[r.id]
-                    v, w = f.tick(k, k * dt + rb.offset, pose, self, alive, logs)
-                    diverged |= logs.diverged(f, k)
-                self.x[i], self.y[i], self.th[i] = pose
-                self.v[i], self.w[i] = v, w
-                self.tv[i], self.tw[i] = self.bodies[r.id](v, w) if r.id in self.bodies else (v, w)
-                self.since[i] = rb.offset
-                logs.inputs(r.id, k, v, w)
-                if rb.history is not None:
-                    rb.history.put(k, (*pose, self.v[i], self.w[i]))
-            newly = diverged & alive
-            end[newly] = k
-            alive &= ~newly
-            if not alive.any():
+            v, w = self.v.copy(), self.w.copy()
+            ticked = live.copy()
+            for i, inputs in self.leaders:
+                if live[i]:
+                    v[i], w[i] = inputs.at(k[i])
+            for sq in self.squads:
+                sv, sw, sq_live = sq.tick(s, at_tick, self, end, logs)
+                v[sq.rows], w[sq.rows] = sv, sw
+                ticked[sq.rows] = sq_live
+            tv, tw = v.copy(), w.copy()
+            for i, body in self.bodies.items():
+                if live[i]:
+                    tv[i], tw[i] = body(v[i], w[i])
+            rows = live[:, None]
+            if live.all():
+                self.x, self.y, self.th = at_tick
+                self.v, self.w, self.tv, self.tw = v, w, tv, tw
+                self.since[:] = self.offsets
+            else:
+                self.x, self.y, self.th = (np.where(rows, a, b) for a, b in
+                                           zip(at_tick, (self.x, self.y, self.th), strict=True))
+                self.v, self.w = np.where(rows, v, self.v), np.where(rows, w, self.w)
+                self.tv, self.tw = np.where(rows, tv, self.tv), np.where(rows, tw, self.tw)
+                self.since[live] = self.offsets[live]
+            logs.inputs(s, self.v, self.w)
+            self.ring.put(Ring.TICK, s, (self.x, self.y, self.th, self.v, self.w))
+            self.ring.put(Ring.BODY, s, (self.tv, self.tw))
+            if s >= int(end.max()) + self.sigma_max:  # every robot is past every run's end
                 break
-            if progress is not None and k % every == 0:
-                progress(k / (n_ticks - 1) if n_ticks > 1 else 1.0)
+            if progress is not None and s % every == 0:
+                progress(s / (steps - 1) if steps > 1 else 1.0)
         if progress is not None:
             progress(1.0)
-        return logs.results(end, ~alive)
-
-    def pose_at(self, rid: str, phase: float) -> Pose:
-        """True pose of ``rid`` at ``phase`` (s) into the current period."""
-        i = self.robots[rid].row
-        since = float(self.since[i, 0])
-        if phase == since:
-            return self.pose(rid)
-        return Pose(*advance(self.x[i], self.y[i], self.th[i], self.tv[i], self.tw[i],
-                             phase - since, self.d, np))
+        return logs.results(end, diverged)
 
 
 def _with_rows(a: np.ndarray, rows: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -233,7 +258,7 @@ class _Body:
 
     def __init__(self, configs: list[cfg.Config], rid: str) -> None:
         def col(get):
-            return runs.column(configs, rid, lambda r: get(r.plant))
+            return runs.column(runs.of(configs, rid), lambda r: get(r.plant))
 
         self.scale = (col(lambda p: p.scale[0]), col(lambda p: p.scale[1]))
         self.noise = (col(lambda p: p.noise[0]), col(lambda p: p.noise[1]))
@@ -268,68 +293,3 @@ class _LeaderInputs:
 
     def at(self, k: int) -> tuple[float, float]:
         return self.v[k], self.w[k]
-
-
-class _Follower:
-    """One follower over runs: its feeds, its brain (the robots' own, over arrays), braking."""
-
-    def __init__(self, configs: list[cfg.Config], robot: cfg.Robot, offsets: dict[str, float],
-                 n_ticks: int) -> None:
-        rid, c0 = robot.id, configs[0]
-        self.id, self.offset, self.dt, self.d = rid, offsets[rid], c0.dt, c0.d
-        self.relation = runs.relation(configs, rid)
-        self.scheme = self.relation.scheme
-        self.leader_ids = list(robot.leader_ids)
-        self.feeds = [Feed(configs, rid, lid, offsets, n_ticks) for lid in self.leader_ids]
-        link = runs.link
-        self.stale_after = runs.column(configs, rid, lambda r: link(r).stale_after)
-        self.stale_min = float(self.stale_after.min())
-        self.predict = np.array([link(c.robot(rid)).predict for c in configs])
-        self.predict_all = bool(self.predict.all())
-        self.decel = runs.column(configs, rid, lambda r: runs.limits(r).brake_decel)
-        self.alpha = runs.column(configs, rid, lambda r: runs.limits(r).brake_alpha)
-        self.brain = runs.brain(configs, rid)
-        self.estimator = getattr(self.brain, "estimator", None)
-
-    def tick(self, k: int, t: float, own: Pose, batch: _Batch, alive: np.ndarray, logs):
-        """This tick's inputs in every run (the robot's FollowerRole.tick, over runs).
-
-        The leaders' samples come from the feeds; a run with no sample yet (``waiting``) or a
-        stale one brakes, the others run the brain. On ideal links the sample's age is one
-        number for all runs, which spares the per-run tests where nothing can be stale.
-        """
-        n = batch.n_runs
-        views, status, trouble, oldest = [], OK, False, -np.inf
-        for feed in self.feeds:
-            newest = feed.at(k)
-            sx, sy, sth, sv, sw = batch.robots[feed.leader].history.get(newest)
-            age = t - (newest * self.dt + feed.send_offset)
-            waiting = np.asarray(newest < 0)  # an array even on ideal links: ~ must be "not"
-            if logs.full:
-                oldest = np.maximum(oldest, np.where(waiting, np.nan, age))
-            if feed.lag is None or waiting or age > self.stale_min:
-                stale = ~waiting & (age > self.stale_after)
-                if logs.full:
-                    status = np.where(~trouble & waiting, WAITING, status)
-                    status = np.where(~trouble & stale, STALE, status)
-                trouble = trouble | waiting | stale
-            pose = Pose(sx, sy, sth)
-            if feed.lag is None or age > 0:  # else the sample is of this very instant
-                ahead = predict_pose(pose, sv, sw, age, self.d, np)
-                pose = ahead if self.predict_all else Pose(
-                    *(np.where(self.predict, a, b) for a, b in zip(ahead, pose, strict=True)))
-            views.append(LeaderView(pose, sv, sw))
-        ran = alive if trouble is False else ~trouble & alive
-        cmd = self.brain.tick(own, views[0] if self.scheme == "l-phi" else tuple(views), ran)
-        v, w = cmd.v, cmd.w
-        if trouble is not False or not alive.all():
-            i = batch.robots[self.id].row
-            bv, bw = brake(batch.v[i], batch.w[i], self.decel, self.alpha, self.dt, np)
-            v, w = np.where(ran, v, bv), np.where(ran, w, bw)
-            if self.estimator is not None:
-                self.estimator.applied(v, w)  # what was applied, braking or not
-        if logs.full:
-            status = np.where(ran, codes(cmd.status), np.broadcast_to(status, (n,)))
-            logs.age[self.id][k] = oldest
-        logs.follower(self, k, own, batch, ran, cmd.saturated, status, cmd.estimate)
-        return v, w

@@ -13,7 +13,6 @@ from typing import Any
 
 import numpy as np
 
-from swarm.model import formation
 from swarm.sim.engine import LinkTrace, Trace
 from swarm.sim.metrics import document, link_metrics
 from swarm.wire.status import Status
@@ -38,56 +37,67 @@ def codes(status) -> np.ndarray | int:
 
 
 class Logs:
-    """What a batch keeps per tick: errors for the metrics; with ``trace``, all of it."""
+    """What a batch keeps per tick: errors for the metrics; with ``trace``, all of it.
+
+    The batch is skewed (robot ``i`` runs its tick ``k`` at step ``k + sigma_i``), so each log
+    is kept by step, ``(steps, members, runs, ...)`` per squad, and each follower's view of
+    it (``err[fid]`` and the others) is its ticks ``0 .. K - 1``: the slice from its skew on.
+    """
 
     def __init__(self, batch: Any, n_ticks: int) -> None:
         self.batch, n = batch, batch.n_runs
-        shape = (n_ticks, n)
-        self.err = {f: np.full((*shape, 2), np.nan) for f in batch.followers}
-        self.est = {f: np.full((*shape, 2), np.nan)
-                    for f, fo in batch.followers.items() if fo.estimator is not None}
+        steps = n_ticks + batch.sigma_max
         self.full = batch.trace
-        if self.full:
-            self.poses = {r: np.full((*shape, 3), np.nan) for r in batch.robots}
-            self.u = {r: np.full((*shape, 2), np.nan) for r in batch.robots}
-            self.sat = {f: np.zeros(shape, dtype=bool) for f in batch.followers}
-            self.status = {f: np.zeros(shape, dtype=np.int8) for f in batch.followers}
-            self.age = {f: np.full(shape, np.nan) for f in batch.followers}
-        self._k = -1
 
-    def period(self, k: int) -> None:
-        """Errors (and poses) at the period's start, from every robot's true pose."""
-        batch = self.batch
-        if self.full:
-            for rid in batch.robots:
-                self.poses[rid][k] = np.stack(batch.pose(rid), axis=-1)
-        for fid, f in batch.followers.items():
-            q = formation.measure(f.relation, batch.pose(fid),
-                                  [batch.pose(lid) for lid in f.leader_ids], np)
-            e = formation.errors(f.relation, q, np)
-            self.err[fid][k, :, 0], self.err[fid][k, :, 1] = e
+        def per_squad(shape: tuple, fill, dtype=float, only=None) -> tuple[dict, dict]:
+            logs, views = {}, {}
+            for sq in batch.squads:
+                if only is not None and not only(sq):
+                    continue
+                logs[sq] = np.full((steps, len(sq.members), n, *shape), fill, dtype=dtype)
+                for j, m in enumerate(sq.members):
+                    views[m.id] = logs[sq][m.sigma:m.sigma + n_ticks, j]
+            return logs, views
 
-    def diverged(self, f: Any, k: int) -> np.ndarray:
-        """Runs whose errors of tick ``k`` are not finite or past the divergence bounds."""
-        e = self.err[f.id][k]
-        b0, b1 = formation.divergence_bounds(f.relation)
-        return ~((np.abs(e[:, 0]) <= b0) & (np.abs(e[:, 1]) <= b1))  # NaN compares False
+        def per_robot(width: int) -> tuple[np.ndarray, dict]:
+            log = np.full((steps, len(batch.ids), n, width), np.nan)
+            return log, {rid: log[batch.sigma[i]:batch.sigma[i] + n_ticks, i]
+                         for i, rid in enumerate(batch.ids)}
 
-    def inputs(self, rid: str, k: int, v, w) -> None:
+        self._err, self.err = per_squad((2,), np.nan)
+        self._est, self.est = per_squad((2,), np.nan, only=lambda sq: sq.estimator is not None)
         if self.full:
-            self.u[rid][k, :, 0], self.u[rid][k, :, 1] = v, w
+            self._poses, self.poses = per_robot(3)
+            self._u, self.u = per_robot(2)
+            self._sat, self.sat = per_squad((), False, bool)
+            self._status, self.status = per_squad((), 0, np.int8)
+            self._age, self.age = per_squad((), np.nan)
 
-    def follower(self, f: Any, k, own, batch, ran, sat, status, estimate) -> None:
+    def period(self, s: int) -> None:
+        """Every robot's true pose at the start of its period of step ``s`` (traces only)."""
         if self.full:
-            self.sat[f.id][k] = sat & ran
-            self.status[f.id][k] = status
-        if estimate is None:
-            return
-        leaders = [batch.pose_at(lid, f.offset) for lid in f.leader_ids]
-        q = formation.measure(f.relation, own, leaders, np)
-        d0, d1 = formation.difference(f.relation, estimate, q, np)
-        self.est[f.id][k, :, 0] = np.where(ran, d0, np.nan)
-        self.est[f.id][k, :, 1] = np.where(ran, d1, np.nan)
+            b = self.batch
+            self._poses[s] = np.stack((b.x, b.y, b.th), axis=-1)
+
+    def errors(self, squad: Any, s: int, e: tuple) -> None:
+        shape = self._err[squad].shape[1:3]
+        self._err[squad][s, ..., 0] = np.reshape(e[0], shape)
+        self._err[squad][s, ..., 1] = np.reshape(e[1], shape)
+
+    def inputs(self, s: int, v: np.ndarray, w: np.ndarray) -> None:
+        if self.full:
+            self._u[s, ..., 0], self._u[s, ..., 1] = v, w
+
+    def estimate(self, squad: Any, s: int, d: tuple, ran: np.ndarray) -> None:
+        shape = self._est[squad].shape[1:3]
+        self._est[squad][s, ..., 0] = np.reshape(np.where(ran, d[0], np.nan), shape)
+        self._est[squad][s, ..., 1] = np.reshape(np.where(ran, d[1], np.nan), shape)
+
+    def follower_trace(self, squad: Any, s: int, sat, status, oldest) -> None:
+        shape = self._sat[squad].shape[1:3]
+        self._sat[squad][s] = np.reshape(sat, shape)
+        self._status[squad][s] = np.reshape(status, shape)
+        self._age[squad][s] = np.reshape(np.broadcast_to(oldest, (shape[0] * shape[1],)), shape)
 
     def _block(self, fid: str, r: int) -> tuple[np.ndarray, np.ndarray | None]:
         """Errors (and estimate errors) of runs ``r .. r + BLOCK`` as ``(run, tick, 2)``, each

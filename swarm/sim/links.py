@@ -14,8 +14,7 @@ at once. On an ideal link ``newest_j`` is ``j`` (the leader ticks first in the p
 ``j - 1`` (its offset wrapped past the follower's), the same in every run.
 
 Data older than the link's ``stale_after`` is never used (the follower brakes), so a leader's
-states are kept only as far back as some follower may still use them: a ring of
-:attr:`History.depth` periods.
+states are kept only as far back as some follower may still use them: a :class:`Ring`.
 """
 
 from __future__ import annotations
@@ -93,21 +92,38 @@ class Feed:
         return int(lag[usable].max(initial=0)) + 1
 
 
-class History:
-    """The last ``depth`` states a robot published, per run: ``(x, y, theta, v, omega)``."""
+class Ring:
+    """Every robot's recent states over runs, kept by step: ``(10, depth, robots, runs)``.
 
-    def __init__(self, depth: int, n_runs: int) -> None:
-        self.depth = depth
-        self.rows = np.full((5, depth, n_runs), np.nan)
+    Robot row ``i`` runs its tick ``k`` at step ``k + sigma_i`` of the skewed batch
+    (:class:`swarm.sim.batch._Batch`); the ring keeps, in slot ``step % depth``, what each
+    robot published at its tick (:data:`TICK`: ``x, y, theta, v, omega``), the inputs its body
+    moved with from then on (:data:`BODY`: ``v, omega``, noisy where it has a plant) and its
+    true pose at the period's start (:data:`START`: ``x, y, theta``). Followers read their
+    leaders' samples here, the metrics their leaders' true poses; a tick more than ``depth``
+    steps old is gone.
+    """
+
+    TICK, BODY, START = slice(0, 5), slice(5, 7), slice(7, 10)
+
+    def __init__(self, depth: int, sigma: np.ndarray, n_runs: int) -> None:
+        self.depth, self.sigma = depth, sigma
+        self.a = np.full((10, depth, len(sigma), n_runs), np.nan)
         self._cols = np.arange(n_runs)
 
-    def put(self, k: int, state: tuple) -> None:
-        """Store the state of tick ``k`` (five arrays over runs)."""
-        self.rows[:, k % self.depth, :] = state
+    def put(self, part: slice, s: int, values) -> None:
+        """Store ``values`` (one ``(robots, runs)`` array per field of ``part``) at step ``s``."""
+        slot = self.a[part, s % self.depth]
+        for i, v in enumerate(values):
+            slot[i] = v
 
-    def get(self, newest) -> np.ndarray:
-        """States of ticks ``newest`` (an int, or an int per run): ``(5, R)``; garbage where
-        ``newest < 0`` (nothing delivered) or the data is stale."""
-        if isinstance(newest, (int, np.integer)):  # a copy: the ring is overwritten later
-            return self.rows[:, newest % self.depth, :].copy()
-        return self.rows[:, newest % self.depth, self._cols]
+    def get(self, part: slice, k: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """Fields ``part`` of ticks ``k`` of robot ``rows``: ``(fields, M, runs)`` for ``rows``
+        ``(M,)`` and ``k`` ``(M, 1)`` (one tick per row) or ``(M, runs)``; garbage where
+        ``k < 0`` (nothing delivered) or the tick has left the ring (stale data)."""
+        at = (k + self.sigma[rows][:, None]) % self.depth
+        if at.shape == (1, 1):  # one robot, one tick: a view (read within the step only)
+            return self.a[part, int(at[0, 0]), int(rows[0]), None, :]
+        if k.shape[1] == 1:
+            return self.a[part, at[:, 0], rows, :]
+        return self.a[part, at, rows[:, None], self._cols]

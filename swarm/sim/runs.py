@@ -59,10 +59,20 @@ def group(configs: Sequence[cfg.Config]) -> list[list[int]]:
     return list(groups.values())
 
 
-def column(configs: Sequence[cfg.Config], rid: str, get: Callable[[cfg.Robot], float]
-           ) -> np.ndarray:
-    """``get(robot)`` of robot ``rid`` in every run, as a float array over runs."""
-    return np.array([float(get(c.robot(rid))) for c in configs])
+Columns = Sequence[tuple[cfg.Config, str]]
+"""What one stacked array is over: ``(run's config, robot id)`` per column. A batch's robot is
+one run per column (:func:`of`); the batch simulator stacks followers of one brain structure
+(their ``(robot, run)`` pairs) into one array, so that one array operation serves them all."""
+
+
+def of(configs: Sequence[cfg.Config], rid: str) -> list[tuple[cfg.Config, str]]:
+    """Robot ``rid`` in every run of ``configs``, one column per run."""
+    return [(c, rid) for c in configs]
+
+
+def column(cols: Columns, get: Callable[[cfg.Robot], float]) -> np.ndarray:
+    """``get(robot)`` of each column's robot, as a float array over the columns."""
+    return np.array([float(get(c.robot(rid))) for c, rid in cols])
 
 
 def controller(robot: cfg.Robot) -> cfg.Controller:
@@ -81,12 +91,18 @@ def noise_std(robot: cfg.Robot) -> float:
     return math.sqrt((robot.sensor or cfg.DEFAULT_SENSOR).range_noise_var)
 
 
-def law(configs: Sequence[cfg.Config], rid: str):
-    """The l-phi law of follower ``rid`` over runs (:mod:`swarm.control`, ``xp = numpy``)."""
-    c0, d, dt = controller(configs[0].robot(rid)), configs[0].d, configs[0].dt
+def _first(cols: Columns) -> tuple[cfg.Config, cfg.Robot]:
+    c, rid = cols[0]
+    return c, c.robot(rid)
+
+
+def law(cols: Columns):
+    """The l-phi law over the columns (:mod:`swarm.control`, ``xp = numpy``)."""
+    c, r0 = _first(cols)
+    c0, d, dt = controller(r0), c.d, c.dt
 
     def col(get):
-        return column(configs, rid, lambda r: get(controller(r)))
+        return column(cols, lambda r: get(controller(r)))
 
     if isinstance(c0, cfg.IOL):
         return IOL(col(lambda c: c.k[0]), col(lambda c: c.k[1]), d, np)
@@ -99,59 +115,66 @@ def law(configs: Sequence[cfg.Config], rid: str):
     raise TypeError(f"unknown controller {c0!r}")
 
 
-def ll_law(configs: Sequence[cfg.Config], rid: str) -> LL:
-    """The l-l law of follower ``rid`` over runs."""
+def ll_law(cols: Columns) -> LL:
+    """The l-l law over the columns."""
     def col(i):
-        return column(configs, rid, lambda r: controller(r).k[i])
+        return column(cols, lambda r: controller(r).k[i])
 
-    return LL(col(0), col(1), configs[0].d, xp=np)
+    return LL(col(0), col(1), cols[0][0].d, xp=np)
 
 
-def estimator(configs: Sequence[cfg.Config], rid: str, target: Target):
-    """The bearing estimator of follower ``rid`` over runs, or ``None``."""
-    o0, d, dt = configs[0].robot(rid).observer, configs[0].d, configs[0].dt
+def estimator(cols: Columns, target: Target):
+    """The bearing estimator over the columns, or ``None``."""
+    c, r0 = _first(cols)
+    o0, d, dt = r0.observer, c.d, c.dt
     if o0 is None or isinstance(o0, cfg.NoObserver):
         return None
 
     def col(get):
-        return column(configs, rid, lambda r: get(r.observer))
+        return column(cols, lambda r: get(r.observer))
 
     if isinstance(o0, cfg.Luenberger):
         return Luenberger(col(lambda o: o.h1), target, d, dt, np)
     if isinstance(o0, cfg.EKF):
-        var = column(configs, rid, lambda r: (r.sensor or cfg.DEFAULT_SENSOR).range_noise_var)
+        var = column(cols, lambda r: (r.sensor or cfg.DEFAULT_SENSOR).range_noise_var)
         return BatchEKF((col(lambda o: o.q[0]), col(lambda o: o.q[1])),
                         (col(lambda o: o.p0[0]), col(lambda o: o.p0[1])), var, target.phi,
                         d, dt, np)
     raise TypeError(f"unknown observer {o0!r}")
 
 
-def relation(configs: Sequence[cfg.Config], rid: str) -> Relation:
-    """Follower ``rid``'s :class:`~swarm.model.formation.Relation`, its targets over runs."""
-    r0 = configs[0].robot(rid)
-    follow = r0.follow
-    if isinstance(follow, cfg.LPhi):
-        target = (column(configs, rid, lambda r: r.follow.l),
-                  column(configs, rid, lambda r: r.follow.phi))
+def relation(cols: Columns) -> Relation:
+    """The followers' :class:`~swarm.model.formation.Relation`, its targets over the columns
+    (its leaders those of the first column's robot)."""
+    _, r0 = _first(cols)
+    if isinstance(r0.follow, cfg.LPhi):
+        target = (column(cols, lambda r: r.follow.l), column(cols, lambda r: r.follow.phi))
     else:
-        target = (column(configs, rid, lambda r: r.follow.l[0]),
-                  column(configs, rid, lambda r: r.follow.l[1]))
+        target = (column(cols, lambda r: r.follow.l[0]), column(cols, lambda r: r.follow.l[1]))
     return Relation(r0.relation.scheme, r0.relation.leaders, target)
 
 
-def brain(configs: Sequence[cfg.Config], rid: str) -> LPhiFollower | LLFollower:
-    """Follower ``rid``'s brain over runs: what :func:`swarm.agent.brain.build_follower` builds
-    for one robot, with arrays over runs and one noise stream per run."""
-    c0 = configs[0]
-    robot = c0.robot(rid)
-    index = [r.id for r in c0.robots].index(rid)
-    noise = NormalStreams([[c.seed, index] for c in configs])
-    std = column(configs, rid, noise_std)
-    lim = Limits(column(configs, rid, lambda r: limits(r).v_max),
-                 column(configs, rid, lambda r: limits(r).omega_max), limits(robot).saturation)
-    rel = relation(configs, rid)
+def brain(cols: Columns) -> LPhiFollower | LLFollower:
+    """The followers' brain over the columns: what :func:`swarm.agent.brain.build_follower`
+    builds for one robot, with arrays over columns and each column's own noise stream (the
+    one its robot draws from in a run alone). The columns share a :func:`brain_kind`."""
+    c0, robot = _first(cols)
+    index = {r.id: i for i, r in enumerate(c0.robots)}  # the robot list is structure
+    noise = NormalStreams([[c.seed, index[rid]] for c, rid in cols])
+    std = column(cols, noise_std)
+    lim = Limits(column(cols, lambda r: limits(r).v_max),
+                 column(cols, lambda r: limits(r).omega_max), limits(robot).saturation)
+    rel = relation(cols)
     if rel.scheme == "l-phi":
         target = Target(*rel.target)
-        return LPhiFollower(law(configs, rid), target, estimator(configs, rid, target), std, lim,
-                            xp=np, noise=noise)
-    return LLFollower(ll_law(configs, rid), rel.target, std, lim, xp=np, noise=noise)
+        return LPhiFollower(law(cols), target, estimator(cols, target), std, lim, xp=np,
+                            noise=noise)
+    return LLFollower(ll_law(cols), rel.target, std, lim, xp=np, noise=noise)
+
+
+def brain_kind(robot: cfg.Robot) -> tuple:
+    """What followers must share to run as one stacked brain: scheme, law, observer kind and
+    saturation mode (their numbers may differ)."""
+    c, o = controller(robot), robot.observer
+    return (robot.relation.scheme, type(c).__name__, getattr(c, "discrete", None),
+            type(o).__name__, limits(robot).saturation)

@@ -1,0 +1,208 @@
+"""Followers of one brain structure, stacked: one array operation serves all of them.
+
+A squad is the followers of a batch that share a :func:`swarm.sim.runs.brain_kind` (scheme,
+law, observer, saturation mode). Their ``(follower, run)`` pairs are the columns of one brain
+(member-major: member ``m``'s runs are columns ``m R .. (m + 1) R``), so a chain of ten l-l
+followers costs about what one costs: numpy's call overhead, not arithmetic, sets the pace of
+a follower's tick on arrays of a hundred runs.
+
+Members may sit at different depths of the follow graph. The batch is *skewed*
+(:class:`swarm.sim.batch._Batch`): at step ``s`` member ``m`` runs its tick
+``k_m = s - sigma_m``, where ``sigma_m`` exceeds the skew of each of its leaders, so that every
+sample it may read (the leader's tick ``k_m`` or older) was computed at an earlier step. A
+member outside its ticks (``k_m < 0`` before its first, ``k_m >= K`` after its last) runs
+inactive: its brain's state and noise stream stay untouched and the batch does not move it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from swarm import config as cfg
+from swarm.agent.follower import LeaderView
+from swarm.control.saturation import brake
+from swarm.estimation.prediction import predict_pose
+from swarm.model import formation
+from swarm.model.formation import Relation
+from swarm.model.unicycle import Pose, advance
+from swarm.sim import runs
+from swarm.sim.batchlogs import OK, STALE, WAITING, codes
+from swarm.sim.links import Feed, Ring
+
+
+class Member:
+    """One follower of a squad: where it sits, what it reads, and its own view of the logs."""
+
+    def __init__(self, configs: Sequence[cfg.Config], rid: str, row: int, sigma: int,
+                 offset: float, feeds: list[Feed]) -> None:
+        self.id, self.row, self.sigma, self.offset, self.feeds = rid, row, sigma, offset, feeds
+        robot = configs[0].robot(rid)
+        self.leader_ids = list(robot.leader_ids)
+        self.scheme = robot.relation.scheme
+        self.relation: Relation = runs.relation(runs.of(configs, rid))
+        self.estimator: Any = None  # set by its squad: whether it estimates
+
+
+class _Slot:
+    """Leader slot ``j`` (the first, or the second of an l-l follower) of every member."""
+
+    def __init__(self, members: list[Member], j: int, rows: dict[str, int], dt: float,
+                 n_ticks: int, n_runs: int) -> None:
+        feeds = [m.feeds[j] for m in members]
+        self.rows = np.array([rows[f.leader] for f in feeds])
+        self.send = np.array([[f.send_offset] for f in feeds])  # (M, 1) s
+        self.ideal = all(f.lag is not None for f in feeds)
+        if self.ideal:
+            self.lag = np.array([[f.lag] for f in feeds])
+            self.newest_all = None
+        else:  # (M, K, R): each member's schedule, ideal ones written out
+            self.newest_all = np.empty((len(feeds), n_ticks, n_runs), dtype=np.int64)
+            for i, f in enumerate(feeds):
+                self.newest_all[i] = f.newest if f.newest is not None else \
+                    (np.arange(n_ticks) - f.lag)[:, None]
+        self.dt = dt
+
+    def newest(self, k: np.ndarray) -> np.ndarray:
+        """Each member's newest sample at its tick ``k`` (clipped to its ticks): ``(M, 1)`` on
+        ideal links, ``(M, R)`` otherwise."""
+        if self.ideal:
+            return k[:, None] - self.lag
+        return self.newest_all[np.arange(len(k)), k]
+
+
+class Squad:
+    """Followers of one brain structure over runs: their stacked brain, feeds and limits."""
+
+    def __init__(self, configs: Sequence[cfg.Config], members: list[Member],
+                 rows: dict[str, int], n_ticks: int) -> None:
+        c0 = configs[0]
+        self.members, self.n_runs, self.n_ticks = members, len(configs), n_ticks
+        self.dt, self.d = c0.dt, c0.d
+        self.scheme = members[0].scheme
+        cols = [(c, m.id) for m in members for c in configs]
+        self.rows = np.array([m.row for m in members])
+        self.sigma = np.array([m.sigma for m in members])
+        self.offset = np.array([m.offset for m in members])
+        self.slots = [_Slot(members, j, rows, c0.dt, n_ticks, len(configs))
+                      for j in range(len(members[0].feeds))]
+        link = runs.link
+        self.stale_after = runs.column(cols, lambda r: link(r).stale_after)
+        self.stale_min = float(self.stale_after.min())
+        self.predict = np.array([link(c.robot(rid)).predict for c, rid in cols])
+        self.predict_all = bool(self.predict.all())
+        self.decel = runs.column(cols, lambda r: runs.limits(r).brake_decel)
+        self.alpha = runs.column(cols, lambda r: runs.limits(r).brake_alpha)
+        self.relation = runs.relation(cols)
+        self.bounds = formation.divergence_bounds(self.relation)
+        self.brain = runs.brain(cols)
+        self.estimator = getattr(self.brain, "estimator", None)
+        for m in members:
+            m.estimator = self.estimator
+
+    def ticks(self, s: int) -> tuple[np.ndarray, np.ndarray]:
+        """Each member's tick at step ``s``, and whether it is one of its ticks."""
+        k = s - self.sigma
+        return k, (k >= 0) & (k < self.n_ticks)
+
+    def _spread(self, per_member: np.ndarray) -> np.ndarray:
+        """A value per member (``(M,)`` or ``(M, 1)``) over its columns: ``(M R,)``, or ``(1,)``
+        (broadcasting) for a squad of one."""
+        flat = np.reshape(per_member, -1)
+        return flat if len(flat) == 1 else np.repeat(flat, self.n_runs)
+
+    def errors(self, s: int, batch: Any, ring: Ring) -> tuple[tuple, np.ndarray, np.ndarray]:
+        """True formation errors at the start of each member's period (its pose now, its
+        leaders' from the ring), and which runs each member's errors put past the divergence
+        bounds: ``((e0, e1) over columns, bad (M, R), live (M,))``."""
+        k, live = self.ticks(s)
+        kc = (k if live.all() else np.clip(k, 0, self.n_ticks - 1))[:, None]
+        own = Pose(*(a[self.rows].reshape(-1) for a in (batch.x, batch.y, batch.th)))
+        leaders = [Pose(*ring.get(Ring.START, kc, slot.rows).reshape(3, -1))
+                   for slot in self.slots]
+        e = formation.errors(self.relation, formation.measure(self.relation, own, leaders, np),
+                             np)
+        b0, b1 = self.bounds
+        bad = ~((np.abs(e[0]) <= b0) & (np.abs(e[1]) <= b1))  # NaN compares False
+        return e, bad.reshape(len(k), -1) & live[:, None], live
+
+    def tick(self, s: int, at: Sequence[np.ndarray], batch: Any, end: np.ndarray,
+             logs: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """This step's inputs of every member in every run (the robot's FollowerRole.tick,
+        over columns): ``(v, w)`` as ``(M, R)`` and which members ticked.
+
+        The leaders' samples come from the ring, as the feeds schedule them; a column with no
+        sample yet (``waiting``) or a stale one brakes, the others run the brain. On ideal
+        links the sample's age is one number per member, which spares the per-run tests where
+        nothing can be stale.
+        """
+        n_members, n = len(self.members), self.n_runs
+        k, live_m = self.ticks(s)
+        kc = k if live_m.all() else np.clip(k, 0, self.n_ticks - 1)
+        t = (kc * self.dt + self.offset)[:, None]  # (M, 1) s
+        live = self._spread(live_m)
+        alive = ((k[:, None] <= end[None, :]) & live_m[:, None]).reshape(-1)
+        views, status, trouble, oldest = [], OK, False, -np.inf
+        ring = batch.ring
+        for slot in self.slots:
+            newest = slot.newest(kc)
+            sample = ring.get(Ring.TICK, newest, slot.rows).reshape(5, -1)
+            age = t - (newest * self.dt + slot.send)  # (M, 1) or (M, R)
+            waiting = newest < 0
+            if age.shape[1] == 1:
+                age, waiting = self._spread(age), self._spread(waiting)
+            else:
+                age, waiting = age.reshape(-1), waiting.reshape(-1)
+            if logs.full:
+                oldest = np.maximum(oldest, np.where(waiting, np.nan, age))
+            if not slot.ideal or waiting.any() or age.max() > self.stale_min:
+                stale = ~waiting & (age > self.stale_after)
+                if logs.full:
+                    status = np.where(~trouble & waiting, WAITING, status)
+                    status = np.where(~trouble & stale, STALE, status)
+                trouble = trouble | waiting | stale
+            pose = Pose(*sample[:3])
+            sv, sw = sample[3], sample[4]
+            if not slot.ideal or age.max() > 0:  # else every sample is of this very instant
+                ahead = predict_pose(pose, sv, sw, age, self.d, np)
+                pose = ahead if self.predict_all else Pose(
+                    *(np.where(self.predict, a, b) for a, b in zip(ahead, pose, strict=True)))
+            views.append(LeaderView(pose, sv, sw))
+        own = Pose(*(a[self.rows].reshape(-1) for a in at))
+        ran = alive if trouble is False else ~trouble & alive
+        cmd = self.brain.tick(own, views[0] if self.scheme == "l-phi" else tuple(views), ran)
+        v, w = cmd.v, cmd.w
+        if trouble is not False or not alive.all():
+            bv, bw = brake(batch.v[self.rows].reshape(-1), batch.w[self.rows].reshape(-1),
+                           self.decel, self.alpha, self.dt, np)
+            v, w = np.where(ran, v, bv), np.where(ran, w, bw)
+            if self.estimator is not None:
+                self.estimator.applied(v, w, live)  # what was applied, braking or not
+        if logs.full:
+            status = np.where(ran, codes(cmd.status), np.broadcast_to(status, (n_members * n,)))
+            logs.follower_trace(self, s, cmd.saturated & ran, status, oldest)
+        if cmd.estimate is not None:
+            logs.estimate(self, s, self._estimate_errors(kc, own, cmd.estimate, ring), ran)
+        return np.reshape(v, (n_members, n)), np.reshape(w, (n_members, n)), live_m
+
+    def _estimate_errors(self, k: np.ndarray, own: Pose, estimate, ring: Ring) -> tuple:
+        """The estimate's error against the true pair at each member's tick: the leader's
+        true pose then, moved on from its tick (or, where the leader ticks later in the
+        period, from the period's start) with the inputs its body held."""
+        slot = self.slots[0]
+        here = ring.get(slice(None), k[:, None], slot.rows)
+        before = ring.get(Ring.BODY, np.maximum(k - 1, 0)[:, None], slot.rows)
+        after = self.offset - slot.send[:, 0]  # s from the leader's tick to ours
+        ticked = (after >= 0)[:, None]  # the leader has ticked in this period
+        start = np.where(ticked[None], here[Ring.TICK][:3], here[Ring.START])
+        held = np.where((k > 0)[None, :, None], before, 0.0)  # inputs before tick 0
+        body = np.where(ticked[None], here[Ring.BODY], held)
+        ahead = np.broadcast_to(np.where(ticked, after[:, None], self.offset[:, None]),
+                                start[0].shape)
+        moved = advance(*start, *body, ahead, self.d, np)
+        truth = Pose(*(np.where(ahead == 0, a, b).reshape(-1)
+                       for a, b in zip(start, moved, strict=True)))
+        q = formation.measure(self.relation, own, [truth], np)
+        return formation.difference(self.relation, estimate, q, np)
