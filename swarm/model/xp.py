@@ -23,7 +23,7 @@ import math
 from types import ModuleType
 from typing import Any
 
-__all__ = ["SCALAR", "Namespace", "namespace_of"]
+__all__ = ["ARRAY", "SCALAR", "Namespace", "namespace_of"]
 
 
 def _where(condition: Any, a: Any, b: Any) -> Any:
@@ -71,8 +71,36 @@ class _Scalar:
 SCALAR = _Scalar()
 """The namespace of Python floats."""
 
-Namespace = _Scalar | ModuleType
-"""Either :data:`SCALAR` or :mod:`numpy`."""
+class _Array:
+    """numpy's names over arrays, with ``any`` and ``all`` as bare ufunc reductions.
+
+    ``numpy.any`` spends about 1.4 us of Python around a 0.6 us reduction (800 booleans), and
+    a batch step asks a few dozen times; ``logical_or.reduce(a, axis=None)`` is the same
+    answer. Every other name is numpy's own, looked up once.
+    """
+
+    def __init__(self) -> None:
+        import numpy as np
+
+        self._np = np
+        lor, land = np.logical_or.reduce, np.logical_and.reduce
+        self.any = lambda a: lor(a, axis=None)
+        self.all = lambda a: land(a, axis=None)
+
+    def __getattr__(self, name: str) -> Any:
+        value = getattr(self._np, name)
+        self.__dict__[name] = value
+        return value
+
+    def __repr__(self) -> str:
+        return "ARRAY"
+
+
+ARRAY = _Array()
+"""numpy, for arrays over runs (the batch simulator)."""
+
+Namespace = _Scalar | _Array | ModuleType
+""":data:`SCALAR`, :data:`ARRAY` or :mod:`numpy` itself."""
 
 
 def namespace_of(x: Any) -> Namespace:

@@ -41,6 +41,7 @@ from swarm.agent.phase import tick_offsets
 from swarm.control.saturation import brake
 from swarm.model.plant import actual_inputs
 from swarm.model.unicycle import advance
+from swarm.model.xp import ARRAY
 from swarm.sim import runs
 from swarm.sim.batchlogs import Logs
 from swarm.sim.engine import simulate
@@ -143,7 +144,6 @@ class _Batch:
         self.tv, self.tw = np.zeros((len(order), n)), np.zeros((len(order), n))  # moved with
         self.bodies = {rows[r.id]: _Body(configs, r.id) for r in order if r.plant is not None}
         self.offsets = np.array([[offsets[r.id]] for r in order])
-        self.since = np.zeros((len(order), 1))  # phase (s) of each robot's held pose
         self.leaders = [(rows[r.id], _LeaderInputs(r, offsets[r.id], c0.dt, self.n_ticks,
                                                    runs.limits(r)))
                         for r in order if r.leader]
@@ -180,11 +180,12 @@ class _Batch:
         for s in range(steps):
             k = s - self.sigma
             live = (k >= 0) & (k < n_ticks)
-            # Every robot past its first tick to its period's start, with its last inputs.
+            # Every robot past its first tick to its period's start, with its last inputs (from
+            # its tick, at its offset); a robot before its first tick stands still.
             moving = live & (k >= 1)
             if moving.any():
-                moved = advance(self.x, self.y, self.th, self.tv, self.tw, dt - self.since,
-                                self.d, np)
+                moved = advance(self.x, self.y, self.th, self.tv, self.tw, dt - self.offsets,
+                                self.d, ARRAY)
                 if moving.all():
                     self.x, self.y, self.th = moved
                 else:
@@ -192,7 +193,6 @@ class _Batch:
                     self.x, self.y, self.th = (np.where(rows, a, b) for a, b in
                                                zip(moved, (self.x, self.y, self.th),
                                                    strict=True))
-                self.since[moving] = 0.0
             self.ring.put(Ring.START, s, (self.x, self.y, self.th))
             logs.period(s)
             for sq in self.squads:
@@ -203,22 +203,20 @@ class _Batch:
                     end = np.minimum(end, np.where(bad, ks[:, None], n_ticks).min(axis=0))
                     diverged |= bad.any(axis=0)
             # Each robot's pose at its tick: its inputs are held until then (robots that tick
-            # at the period's start are there already).
+            # at the period's start are there already; before its first tick, the inputs are 0
+            # and the step exact).
             at_tick = [self.x, self.y, self.th]
             if len(movers):
                 ahead = advance(self.x[movers], self.y[movers], self.th[movers],
                                 self.tv[movers], self.tw[movers], self.offsets[movers], self.d,
-                                np)
+                                ARRAY)
                 at_tick = [_with_rows(b, movers, a) for a, b in zip(ahead, at_tick, strict=True)]
             v, w = self.v.copy(), self.w.copy()
-            ticked = live.copy()
             for i, inputs in self.leaders:
                 if live[i]:
                     v[i], w[i] = inputs.at(k[i])
             for sq in self.squads:
-                sv, sw, sq_live = sq.tick(s, at_tick, self, end, logs)
-                v[sq.rows], w[sq.rows] = sv, sw
-                ticked[sq.rows] = sq_live
+                v[sq.rows], w[sq.rows] = sq.tick(s, at_tick, self, end, logs)
             tv, tw = v.copy(), w.copy()
             for i, body in self.bodies.items():
                 if live[i]:
@@ -227,13 +225,11 @@ class _Batch:
             if live.all():
                 self.x, self.y, self.th = at_tick
                 self.v, self.w, self.tv, self.tw = v, w, tv, tw
-                self.since[:] = self.offsets
             else:
                 self.x, self.y, self.th = (np.where(rows, a, b) for a, b in
                                            zip(at_tick, (self.x, self.y, self.th), strict=True))
                 self.v, self.w = np.where(rows, v, self.v), np.where(rows, w, self.w)
                 self.tv, self.tw = np.where(rows, tv, self.tv), np.where(rows, tw, self.tw)
-                self.since[live] = self.offsets[live]
             logs.inputs(s, self.v, self.w)
             self.ring.put(Ring.TICK, s, (self.x, self.y, self.th, self.v, self.w))
             self.ring.put(Ring.BODY, s, (self.tv, self.tw))

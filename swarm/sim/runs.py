@@ -27,6 +27,7 @@ from swarm.estimation.ekf_batch import BatchEKF
 from swarm.estimation.luenberger import Luenberger
 from swarm.model.formation import Relation
 from swarm.model.pair import Target
+from swarm.model.xp import ARRAY
 from swarm.sim.streams import NormalStreams
 
 # Numbers that fix a batch's time grid: they are structure, not per-run parameters.
@@ -105,13 +106,13 @@ def law(cols: Columns):
         return column(cols, lambda r: get(controller(r)))
 
     if isinstance(c0, cfg.IOL):
-        return IOL(col(lambda c: c.k[0]), col(lambda c: c.k[1]), d, np)
+        return IOL(col(lambda c: c.k[0]), col(lambda c: c.k[1]), d, ARRAY)
     if isinstance(c0, cfg.Linearized):
-        return Linearized(col(lambda c: c.a), d, np)
+        return Linearized(col(lambda c: c.a), d, ARRAY)
     if isinstance(c0, cfg.LQR):
         return LQR((col(lambda c: c.q[0]), col(lambda c: c.q[1])),
                    (col(lambda c: c.r[0]), col(lambda c: c.r[1])), d,
-                   dt if c0.discrete else None, np)
+                   dt if c0.discrete else None, ARRAY)
     raise TypeError(f"unknown controller {c0!r}")
 
 
@@ -120,7 +121,7 @@ def ll_law(cols: Columns) -> LL:
     def col(i):
         return column(cols, lambda r: controller(r).k[i])
 
-    return LL(col(0), col(1), cols[0][0].d, xp=np)
+    return LL(col(0), col(1), cols[0][0].d, xp=ARRAY)
 
 
 def estimator(cols: Columns, target: Target):
@@ -134,12 +135,12 @@ def estimator(cols: Columns, target: Target):
         return column(cols, lambda r: get(r.observer))
 
     if isinstance(o0, cfg.Luenberger):
-        return Luenberger(col(lambda o: o.h1), target, d, dt, np)
+        return Luenberger(col(lambda o: o.h1), target, d, dt, ARRAY)
     if isinstance(o0, cfg.EKF):
         var = column(cols, lambda r: (r.sensor or cfg.DEFAULT_SENSOR).range_noise_var)
         return BatchEKF((col(lambda o: o.q[0]), col(lambda o: o.q[1])),
                         (col(lambda o: o.p0[0]), col(lambda o: o.p0[1])), var, target.phi,
-                        d, dt, np)
+                        d, dt, ARRAY)
     raise TypeError(f"unknown observer {o0!r}")
 
 
@@ -167,9 +168,9 @@ def brain(cols: Columns) -> LPhiFollower | LLFollower:
     rel = relation(cols)
     if rel.scheme == "l-phi":
         target = Target(*rel.target)
-        return LPhiFollower(law(cols), target, estimator(cols, target), std, lim, xp=np,
+        return LPhiFollower(law(cols), target, estimator(cols, target), std, lim, xp=ARRAY,
                             noise=noise)
-    return LLFollower(ll_law(cols), rel.target, std, lim, xp=np, noise=noise)
+    return LLFollower(ll_law(cols), rel.target, std, lim, xp=ARRAY, noise=noise)
 
 
 def brain_kind(robot: cfg.Robot) -> tuple:

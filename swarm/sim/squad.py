@@ -28,6 +28,7 @@ from swarm.estimation.prediction import predict_pose
 from swarm.model import formation
 from swarm.model.formation import Relation
 from swarm.model.unicycle import Pose, advance
+from swarm.model.xp import ARRAY
 from swarm.sim import runs
 from swarm.sim.batchlogs import OK, STALE, WAITING, codes
 from swarm.sim.links import Feed, Ring
@@ -122,16 +123,16 @@ class Squad:
         own = Pose(*(a[self.rows].reshape(-1) for a in (batch.x, batch.y, batch.th)))
         leaders = [Pose(*ring.get(Ring.START, kc, slot.rows).reshape(3, -1))
                    for slot in self.slots]
-        e = formation.errors(self.relation, formation.measure(self.relation, own, leaders, np),
-                             np)
+        q = formation.measure(self.relation, own, leaders, ARRAY)
+        e = formation.errors(self.relation, q, ARRAY)
         b0, b1 = self.bounds
         bad = ~((np.abs(e[0]) <= b0) & (np.abs(e[1]) <= b1))  # NaN compares False
         return e, bad.reshape(len(k), -1) & live[:, None], live
 
     def tick(self, s: int, at: Sequence[np.ndarray], batch: Any, end: np.ndarray,
-             logs: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+             logs: Any) -> tuple[np.ndarray, np.ndarray]:
         """This step's inputs of every member in every run (the robot's FollowerRole.tick,
-        over columns): ``(v, w)`` as ``(M, R)`` and which members ticked.
+        over columns): ``(v, w)``, each ``(M, R)``.
 
         The leaders' samples come from the ring, as the feeds schedule them; a column with no
         sample yet (``waiting``) or a stale one brakes, the others run the brain. On ideal
@@ -166,7 +167,7 @@ class Squad:
             pose = Pose(*sample[:3])
             sv, sw = sample[3], sample[4]
             if not slot.ideal or age.max() > 0:  # else every sample is of this very instant
-                ahead = predict_pose(pose, sv, sw, age, self.d, np)
+                ahead = predict_pose(pose, sv, sw, age, self.d, ARRAY)
                 pose = ahead if self.predict_all else Pose(
                     *(np.where(self.predict, a, b) for a, b in zip(ahead, pose, strict=True)))
             views.append(LeaderView(pose, sv, sw))
@@ -176,7 +177,7 @@ class Squad:
         v, w = cmd.v, cmd.w
         if trouble is not False or not alive.all():
             bv, bw = brake(batch.v[self.rows].reshape(-1), batch.w[self.rows].reshape(-1),
-                           self.decel, self.alpha, self.dt, np)
+                           self.decel, self.alpha, self.dt, ARRAY)
             v, w = np.where(ran, v, bv), np.where(ran, w, bw)
             if self.estimator is not None:
                 self.estimator.applied(v, w, live)  # what was applied, braking or not
@@ -185,7 +186,7 @@ class Squad:
             logs.follower_trace(self, s, cmd.saturated & ran, status, oldest)
         if cmd.estimate is not None:
             logs.estimate(self, s, self._estimate_errors(kc, own, cmd.estimate, ring), ran)
-        return np.reshape(v, (n_members, n)), np.reshape(w, (n_members, n)), live_m
+        return np.reshape(v, (n_members, n)), np.reshape(w, (n_members, n))
 
     def _estimate_errors(self, k: np.ndarray, own: Pose, estimate, ring: Ring) -> tuple:
         """The estimate's error against the true pair at each member's tick: the leader's
@@ -201,8 +202,8 @@ class Squad:
         body = np.where(ticked[None], here[Ring.BODY], held)
         ahead = np.broadcast_to(np.where(ticked, after[:, None], self.offset[:, None]),
                                 start[0].shape)
-        moved = advance(*start, *body, ahead, self.d, np)
+        moved = advance(*start, *body, ahead, self.d, ARRAY)
         truth = Pose(*(np.where(ahead == 0, a, b).reshape(-1)
                        for a, b in zip(start, moved, strict=True)))
-        q = formation.measure(self.relation, own, [truth], np)
-        return formation.difference(self.relation, estimate, q, np)
+        q = formation.measure(self.relation, own, [truth], ARRAY)
+        return formation.difference(self.relation, estimate, q, ARRAY)
