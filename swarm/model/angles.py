@@ -9,10 +9,15 @@ import numpy as np
 from swarm.model.xp import SCALAR, Namespace
 
 TWO_PI = 2.0 * math.pi
+INV_TWO_PI = 1.0 / TWO_PI
 
 
 def wrap(angle, xp: Namespace = SCALAR):
-    """Wrap an angle to the interval (-pi, pi].
+    """Wrap an angle to the interval (-pi, pi] (to rounding at -pi).
+
+    ``angle + 2 pi floor((pi - angle) / (2 pi))``: an angle already in the interval comes back
+    exactly, and there is no branch, which on arrays costs less than testing which elements
+    need wrapping (numpy's ``fmod`` alone costs more than the whole formula).
 
     Parameters
     ----------
@@ -24,14 +29,9 @@ def wrap(angle, xp: Namespace = SCALAR):
     Returns
     -------
     float or numpy.ndarray
-        The equivalent angle in (-pi, pi].
+        The equivalent angle in (-pi, pi]; NaN for a value that is not finite.
     """
-    inside = xp.logical_and(angle > -math.pi, angle <= math.pi)
-    if xp.all(inside):  # the common case, returned exactly
-        return angle
-    a = xp.fmod(angle + math.pi, TWO_PI)
-    a = xp.where(a <= 0.0, a + TWO_PI, a)
-    return xp.where(inside, angle, a - math.pi)
+    return angle + TWO_PI * xp.floor((math.pi - angle) * INV_TWO_PI)
 
 
 def wrap_array(angle) -> np.ndarray:

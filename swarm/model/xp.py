@@ -12,9 +12,9 @@ compute (no division by a zero the condition excludes: guard the divisor, not th
 Booleans combine with ``xp.logical_and`` / ``logical_or`` / ``logical_not`` (``~`` on a
 Python bool is an integer).
 
-Basic arithmetic (``+ - * /``, ``sqrt``, ``fmod``) is correctly rounded in both, so a kernel
-gives the same bits on floats and on arrays; ``cos``, ``sin``, ``atan2``, ``hypot`` may differ
-in the last place between :mod:`math` and numpy.
+Basic arithmetic (``+ - * /``, ``sqrt``, ``fmod``, ``floor``) is correctly rounded in both, so
+a kernel gives the same bits on floats and on arrays; ``cos``, ``sin``, ``atan2``, ``hypot`` may
+differ in the last place between :mod:`math` and numpy.
 """
 
 from __future__ import annotations
@@ -50,6 +50,10 @@ def _not(a: Any) -> bool:
     return not a
 
 
+def _floor(a: float) -> float:
+    return float(math.floor(a)) if math.isfinite(a) else a
+
+
 class _Scalar:
     """numpy's names over Python floats (see the module docstring).
 
@@ -60,7 +64,7 @@ class _Scalar:
     def __init__(self) -> None:
         self.__dict__.update(
             pi=math.pi, inf=math.inf, cos=math.cos, sin=math.sin, arctan2=math.atan2,
-            hypot=math.hypot, sqrt=math.sqrt, fmod=math.fmod, copysign=math.copysign,
+            hypot=math.hypot, sqrt=math.sqrt, fmod=math.fmod, floor=_floor, copysign=math.copysign,
             isfinite=math.isfinite, abs=abs, where=_where, maximum=_maximum, minimum=_minimum,
             logical_and=_and, logical_or=_or, logical_not=_not, any=bool, all=bool)
 

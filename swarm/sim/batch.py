@@ -176,7 +176,7 @@ class _Batch:
         diverged = np.zeros(n, dtype=bool)
         steps = n_ticks + self.sigma_max
         every = max(1, steps // 100)
-        movers = np.flatnonzero(self.offsets[:, 0] > 0)
+        movers = bool((self.offsets > 0).any())
         for s in range(steps):
             k = s - self.sigma
             live = (k >= 0) & (k < n_ticks)
@@ -202,15 +202,10 @@ class _Batch:
                     ks = s - sq.sigma
                     end = np.minimum(end, np.where(bad, ks[:, None], n_ticks).min(axis=0))
                     diverged |= bad.any(axis=0)
-            # Each robot's pose at its tick: its inputs are held until then (robots that tick
-            # at the period's start are there already; before its first tick, the inputs are 0
-            # and the step exact).
-            at_tick = [self.x, self.y, self.th]
-            if len(movers):
-                ahead = advance(self.x[movers], self.y[movers], self.th[movers],
-                                self.tv[movers], self.tw[movers], self.offsets[movers], self.d,
-                                ARRAY)
-                at_tick = [_with_rows(b, movers, a) for a, b in zip(ahead, at_tick, strict=True)]
+            # Each robot's pose at its tick: its inputs are held until then. A robot that ticks
+            # at the period's start steps by 0, exactly (as does one before its first tick).
+            at_tick = advance(self.x, self.y, self.th, self.tv, self.tw, self.offsets, self.d,
+                              ARRAY) if movers else (self.x, self.y, self.th)
             v, w = self.v.copy(), self.w.copy()
             for i, inputs in self.leaders:
                 if live[i]:
@@ -240,13 +235,6 @@ class _Batch:
         if progress is not None:
             progress(1.0)
         return logs.results(end, diverged)
-
-
-def _with_rows(a: np.ndarray, rows: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """A copy of ``a`` with ``rows`` replaced by ``values``."""
-    out = a.copy()
-    out[rows] = values
-    return out
 
 
 class _Body:

@@ -49,29 +49,31 @@ class Logs:
         steps = n_ticks + batch.sigma_max
         self.full = batch.trace
 
-        def per_squad(shape: tuple, fill, dtype=float, only=None) -> tuple[dict, dict]:
+        # Every step writes every log (garbage outside a robot's ticks, outside its view), so
+        # the logs start empty: filling them costs a pass over memory the size of the logs.
+        def per_squad(shape: tuple, dtype=float, only=None) -> tuple[dict, dict]:
             logs, views = {}, {}
             for sq in batch.squads:
                 if only is not None and not only(sq):
                     continue
-                logs[sq] = np.full((steps, len(sq.members), n, *shape), fill, dtype=dtype)
+                logs[sq] = np.empty((steps, len(sq.members), n, *shape), dtype=dtype)
                 for j, m in enumerate(sq.members):
                     views[m.id] = logs[sq][m.sigma:m.sigma + n_ticks, j]
             return logs, views
 
         def per_robot(width: int) -> tuple[np.ndarray, dict]:
-            log = np.full((steps, len(batch.ids), n, width), np.nan)
+            log = np.empty((steps, len(batch.ids), n, width))
             return log, {rid: log[batch.sigma[i]:batch.sigma[i] + n_ticks, i]
                          for i, rid in enumerate(batch.ids)}
 
-        self._err, self.err = per_squad((2,), np.nan)
-        self._est, self.est = per_squad((2,), np.nan, only=lambda sq: sq.estimator is not None)
+        self._err, self.err = per_squad((2,))
+        self._est, self.est = per_squad((2,), only=lambda sq: sq.estimator is not None)
         if self.full:
             self._poses, self.poses = per_robot(3)
             self._u, self.u = per_robot(2)
-            self._sat, self.sat = per_squad((), False, bool)
-            self._status, self.status = per_squad((), 0, np.int8)
-            self._age, self.age = per_squad((), np.nan)
+            self._sat, self.sat = per_squad((), bool)
+            self._status, self.status = per_squad((), np.int8)
+            self._age, self.age = per_squad(())
 
     def period(self, s: int) -> None:
         """Every robot's true pose at the start of its period of step ``s`` (traces only)."""
@@ -95,7 +97,7 @@ class Logs:
 
     def follower_trace(self, squad: Any, s: int, sat, status, oldest) -> None:
         shape = self._sat[squad].shape[1:3]
-        self._sat[squad][s] = np.reshape(sat, shape)
+        self._sat[squad][s] = np.reshape(np.broadcast_to(sat, (shape[0] * shape[1],)), shape)
         self._status[squad][s] = np.reshape(status, shape)
         self._age[squad][s] = np.reshape(np.broadcast_to(oldest, (shape[0] * shape[1],)), shape)
 

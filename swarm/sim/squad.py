@@ -102,11 +102,17 @@ class Squad:
         self.estimator = getattr(self.brain, "estimator", None)
         for m in members:
             m.estimator = self.estimator
+        self._step: tuple | None = None
 
-    def ticks(self, s: int) -> tuple[np.ndarray, np.ndarray]:
-        """Each member's tick at step ``s``, and whether it is one of its ticks."""
-        k = s - self.sigma
-        return k, (k >= 0) & (k < self.n_ticks)
+    def ticks(self, s: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+        """Each member's tick at step ``s``, whether it is one of its ticks, the tick clipped to
+        its ticks (to index with) and whether every member is within its ticks."""
+        if self._step is None or self._step[0] != s:
+            k = s - self.sigma
+            live = (k >= 0) & (k < self.n_ticks)
+            every = bool(live.all())
+            self._step = (s, k, live, k if every else np.clip(k, 0, self.n_ticks - 1), every)
+        return self._step[1:]
 
     def _spread(self, per_member: np.ndarray) -> np.ndarray:
         """A value per member (``(M,)`` or ``(M, 1)``) over its columns: ``(M R,)``, or ``(1,)``
@@ -118,8 +124,8 @@ class Squad:
         """True formation errors at the start of each member's period (its pose now, its
         leaders' from the ring), and which runs each member's errors put past the divergence
         bounds: ``((e0, e1) over columns, bad (M, R), live (M,))``."""
-        k, live = self.ticks(s)
-        kc = (k if live.all() else np.clip(k, 0, self.n_ticks - 1))[:, None]
+        k, live, kc, _ = self.ticks(s)
+        kc = kc[:, None]
         own = Pose(*(a[self.rows].reshape(-1) for a in (batch.x, batch.y, batch.th)))
         leaders = [Pose(*ring.get(Ring.START, kc, slot.rows).reshape(3, -1))
                    for slot in self.slots]
@@ -140,11 +146,12 @@ class Squad:
         nothing can be stale.
         """
         n_members, n = len(self.members), self.n_runs
-        k, live_m = self.ticks(s)
-        kc = k if live_m.all() else np.clip(k, 0, self.n_ticks - 1)
+        k, live_m, kc, every = self.ticks(s)
         t = (kc * self.dt + self.offset)[:, None]  # (M, 1) s
         live = self._spread(live_m)
-        alive = ((k[:, None] <= end[None, :]) & live_m[:, None]).reshape(-1)
+        # True: every column is within its ticks and before its run's end (the common case).
+        alive = True if every and k.max() <= end.min() else \
+            ((k[:, None] <= end[None, :]) & live_m[:, None]).reshape(-1)
         views, status, trouble, oldest = [], OK, False, -np.inf
         ring = batch.ring
         for slot in self.slots:
@@ -175,7 +182,7 @@ class Squad:
         ran = alive if trouble is False else ~trouble & alive
         cmd = self.brain.tick(own, views[0] if self.scheme == "l-phi" else tuple(views), ran)
         v, w = cmd.v, cmd.w
-        if trouble is not False or not alive.all():
+        if trouble is not False or alive is not True:
             bv, bw = brake(batch.v[self.rows].reshape(-1), batch.w[self.rows].reshape(-1),
                            self.decel, self.alpha, self.dt, ARRAY)
             v, w = np.where(ran, v, bv), np.where(ran, w, bw)
