@@ -76,11 +76,13 @@ SCALAR = _Scalar()
 """The namespace of Python floats."""
 
 class _Array:
-    """numpy's names over arrays, with ``any`` and ``all`` as bare ufunc reductions.
+    """numpy's names over arrays, with faster ``any``, ``all`` and ``hypot``.
 
     ``numpy.any`` spends about 1.4 us of Python around a 0.6 us reduction (800 booleans), and
     a batch step asks a few dozen times; ``logical_or.reduce(a, axis=None)`` is the same
-    answer. Every other name is numpy's own, looked up once.
+    answer. ``numpy.hypot`` guards against overflow at 6.6 ns an element (800 of them), where
+    ``sqrt(a a + b b)`` takes 3: the distances here are metres, and one that overflows is a
+    diverged run either way. Every other name is numpy's own, looked up once.
     """
 
     def __init__(self) -> None:
@@ -88,8 +90,10 @@ class _Array:
 
         self._np = np
         lor, land = np.logical_or.reduce, np.logical_and.reduce
+        sqrt = np.sqrt
         self.any = lambda a: lor(a, axis=None)
         self.all = lambda a: land(a, axis=None)
+        self.hypot = lambda a, b: sqrt(a * a + b * b)
 
     def __getattr__(self, name: str) -> Any:
         value = getattr(self._np, name)

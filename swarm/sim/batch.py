@@ -161,13 +161,17 @@ class _Batch:
                             + feed.depth(c0.dt, stale_after, offsets[r.id]))
         self.sigma = np.array([sigma[rid] for rid in self.ids])
         self.sigma_max = int(self.sigma.max())
-        self.ring = Ring(depth, self.sigma, n)
+        # Errors are computed a block of steps at a time (Squad.errors); the period-start poses
+        # are kept that long, plus the skews. A block's temporaries stay near 32 MB.
+        self.block = max(1, min(16, (1 << 22) // (len(order) * n)))
+        self.ring = Ring(depth, self.block + self.sigma_max + 1, self.sigma, n)
         self.followers = {rid: Member(configs, rid, rows[rid], sigma[rid], offsets[rid], f)
                           for rid, f in feeds.items()}
         kinds: dict[tuple, list[Member]] = {}
         for rid, m in self.followers.items():
             kinds.setdefault(runs.brain_kind(c0.robot(rid)), []).append(m)
-        self.squads = [Squad(configs, members, rows, self.n_ticks) for members in kinds.values()]
+        self.squads = [Squad(configs, members, rows, self.sigma, self.n_ticks)
+                       for members in kinds.values()]
 
     def run(self, progress) -> list:
         n_ticks, dt, n = self.n_ticks, self.dt, self.n_runs
@@ -176,6 +180,7 @@ class _Batch:
         diverged = np.zeros(n, dtype=bool)
         steps = n_ticks + self.sigma_max
         every = max(1, steps // 100)
+        first = 0  # the first step whose errors are not yet computed
         movers = bool((self.offsets > 0).any())
         for s in range(steps):
             k = s - self.sigma
@@ -195,13 +200,6 @@ class _Batch:
                                                    strict=True))
             self.ring.put(Ring.START, s, (self.x, self.y, self.th))
             logs.period(s)
-            for sq in self.squads:
-                e, bad, _ = sq.errors(s, self, self.ring)
-                logs.errors(sq, s, e)
-                if bad.any():
-                    ks = s - sq.sigma
-                    end = np.minimum(end, np.where(bad, ks[:, None], n_ticks).min(axis=0))
-                    diverged |= bad.any(axis=0)
             # Each robot's pose at its tick: its inputs are held until then. A robot that ticks
             # at the period's start steps by 0, exactly (as does one before its first tick).
             at_tick = advance(self.x, self.y, self.th, self.tv, self.tw, self.offsets, self.d,
@@ -228,13 +226,29 @@ class _Batch:
             logs.inputs(s, self.v, self.w)
             self.ring.put(Ring.TICK, s, (self.x, self.y, self.th, self.v, self.w))
             self.ring.put(Ring.BODY, s, (self.tv, self.tw))
-            if s >= int(end.max()) + self.sigma_max:  # every robot is past every run's end
-                break
+            if s - first + 1 == self.block or s == steps - 1:
+                end, diverged = self._errors(first, s, logs, end, diverged)
+                first = s + 1
+                if s >= int(end.max()) + self.sigma_max:  # every robot past every run's end
+                    break
             if progress is not None and s % every == 0:
                 progress(s / (steps - 1) if steps > 1 else 1.0)
         if progress is not None:
             progress(1.0)
         return logs.results(end, diverged)
+
+    def _errors(self, s0: int, s1: int, logs: Logs, end: np.ndarray, diverged: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """The errors of steps ``s0 .. s1`` into the logs, and each run's end (its first tick
+        past the divergence bounds) and verdict with them. A run found diverged a block late
+        has run on meanwhile; nothing after its end is kept."""
+        for sq in self.squads:
+            e, bad, k = sq.errors(s0, s1, self.ring)
+            logs.errors(sq, s0, s1, e)
+            if bad.any():
+                end = np.minimum(end, np.where(bad, k[:, :, None], self.n_ticks).min(axis=(0, 1)))
+                diverged = diverged | bad.any(axis=(0, 1))
+        return end, diverged
 
 
 class _Body:

@@ -81,10 +81,11 @@ class Logs:
             b = self.batch
             self._poses[s] = np.stack((b.x, b.y, b.th), axis=-1)
 
-    def errors(self, squad: Any, s: int, e: tuple) -> None:
-        shape = self._err[squad].shape[1:3]
-        self._err[squad][s, ..., 0] = np.reshape(e[0], shape)
-        self._err[squad][s, ..., 1] = np.reshape(e[1], shape)
+    def errors(self, squad: Any, s0: int, s1: int, e: tuple) -> None:
+        """The errors of steps ``s0 .. s1``, each ``(B, M R)``."""
+        shape = (s1 - s0 + 1, *self._err[squad].shape[1:3])
+        self._err[squad][s0:s1 + 1, ..., 0] = np.reshape(e[0], shape)
+        self._err[squad][s0:s1 + 1, ..., 1] = np.reshape(e[1], shape)
 
     def inputs(self, s: int, v: np.ndarray, w: np.ndarray) -> None:
         if self.full:

@@ -93,27 +93,35 @@ class Feed:
 
 
 class Ring:
-    """Every robot's recent states over runs, kept by step: ``(10, depth, robots, runs)``.
+    """Every robot's recent states over runs, kept by step.
 
     Robot row ``i`` runs its tick ``k`` at step ``k + sigma_i`` of the skewed batch
     (:class:`swarm.sim.batch._Batch`); the ring keeps, in slot ``step % depth``, what each
-    robot published at its tick (:data:`TICK`: ``x, y, theta, v, omega``), the inputs its body
-    moved with from then on (:data:`BODY`: ``v, omega``, noisy where it has a plant) and its
-    true pose at the period's start (:data:`START`: ``x, y, theta``). Followers read their
-    leaders' samples here, the metrics their leaders' true poses; a tick more than ``depth``
-    steps old is gone.
+    robot published at its tick (:data:`TICK`: ``x, y, theta, v, omega``) and the inputs its
+    body moved with from then on (:data:`BODY`: ``v, omega``, noisy where it has a plant),
+    ``(7, depth, robots, runs)``; and apart, ``start_depth`` steps deep, its true pose at the
+    period's start (:data:`START`: ``x, y, theta``), which the metrics read a block of steps at
+    a time. Followers read their leaders' samples here, the metrics their leaders' true poses;
+    a tick more than ``depth`` (``start_depth``) steps old is gone.
     """
 
-    TICK, BODY, START = slice(0, 5), slice(5, 7), slice(7, 10)
+    TICK, BODY, START = slice(0, 5), slice(5, 7), slice(0, 3)
 
-    def __init__(self, depth: int, sigma: np.ndarray, n_runs: int) -> None:
-        self.depth, self.sigma = depth, sigma
-        self.a = np.full((10, depth, len(sigma), n_runs), np.nan)
+    def __init__(self, depth: int, start_depth: int, sigma: np.ndarray, n_runs: int) -> None:
+        self.depth, self.start_depth, self.sigma = depth, start_depth, sigma
+        self.a = np.full((7, depth, len(sigma), n_runs), np.nan)
+        self.starts = np.full((3, start_depth, len(sigma), n_runs), np.nan)
         self._cols = np.arange(n_runs)
+
+    def _of(self, part: slice) -> tuple[np.ndarray, int]:
+        if part is Ring.START:
+            return self.starts, self.start_depth
+        return self.a[part], self.depth
 
     def put(self, part: slice, s: int, values) -> None:
         """Store ``values`` (one ``(robots, runs)`` array per field of ``part``) at step ``s``."""
-        slot = self.a[part, s % self.depth]
+        a, depth = self._of(part)
+        slot = a[:, s % depth]
         for i, v in enumerate(values):
             slot[i] = v
 
@@ -121,9 +129,16 @@ class Ring:
         """Fields ``part`` of ticks ``k`` of robot ``rows``: ``(fields, M, runs)`` for ``rows``
         ``(M,)`` and ``k`` ``(M, 1)`` (one tick per row) or ``(M, runs)``; garbage where
         ``k < 0`` (nothing delivered) or the tick has left the ring (stale data)."""
-        at = (k + self.sigma[rows][:, None]) % self.depth
+        a, depth = self._of(part)
+        at = (k + self.sigma[rows][:, None]) % depth
         if at.shape == (1, 1):  # one robot, one tick: a view (read within the step only)
-            return self.a[part, int(at[0, 0]), int(rows[0]), None, :]
+            return a[:, int(at[0, 0]), int(rows[0]), None, :]
         if k.shape[1] == 1:
-            return self.a[part, at[:, 0], rows, :]
-        return self.a[part, at, rows[:, None], self._cols]
+            return a[:, at[:, 0], rows, :]
+        return a[:, at, rows[:, None], self._cols]
+
+    def start_block(self, steps: np.ndarray, shift: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """Period-start poses of robot ``rows`` (``(M,)``) at steps ``steps + shift`` (``(B,)``
+        plus ``(M,)``): ``(3, B, M, runs)``."""
+        return self.starts[:, (steps[:, None] + shift[None, :]) % self.start_depth,
+                           rows[None, :]]

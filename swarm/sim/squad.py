@@ -78,7 +78,7 @@ class Squad:
     """Followers of one brain structure over runs: their stacked brain, feeds and limits."""
 
     def __init__(self, configs: Sequence[cfg.Config], members: list[Member],
-                 rows: dict[str, int], n_ticks: int) -> None:
+                 rows: dict[str, int], sigma: np.ndarray, n_ticks: int) -> None:
         c0 = configs[0]
         self.members, self.n_runs, self.n_ticks = members, len(configs), n_ticks
         self.dt, self.d = c0.dt, c0.d
@@ -103,6 +103,13 @@ class Squad:
         for m in members:
             m.estimator = self.estimator
         self._step: tuple | None = None
+        # Where each member's leaders' period-start poses of the member's tick sit in the
+        # ring, relative to the member's own step: sigma_leader - sigma_member.
+        self._no_shift = np.zeros(len(members), dtype=np.int64)
+        self._leader_starts = []
+        for j in range(len(members[0].feeds)):
+            rows_j = np.array([rows[m.feeds[j].leader] for m in members])
+            self._leader_starts.append((sigma[rows_j] - self.sigma, rows_j))
 
     def ticks(self, s: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
         """Each member's tick at step ``s``, whether it is one of its ticks, the tick clipped to
@@ -120,20 +127,26 @@ class Squad:
         flat = np.reshape(per_member, -1)
         return flat if len(flat) == 1 else np.repeat(flat, self.n_runs)
 
-    def errors(self, s: int, batch: Any, ring: Ring) -> tuple[tuple, np.ndarray, np.ndarray]:
-        """True formation errors at the start of each member's period (its pose now, its
-        leaders' from the ring), and which runs each member's errors put past the divergence
-        bounds: ``((e0, e1) over columns, bad (M, R), live (M,))``."""
-        k, live, kc, _ = self.ticks(s)
-        kc = kc[:, None]
-        own = Pose(*(a[self.rows].reshape(-1) for a in (batch.x, batch.y, batch.th)))
-        leaders = [Pose(*ring.get(Ring.START, kc, slot.rows).reshape(3, -1))
-                   for slot in self.slots]
+    def errors(self, s0: int, s1: int, ring: Ring) -> tuple[tuple, np.ndarray, np.ndarray]:
+        """True formation errors at the start of each member's periods of steps ``s0 .. s1``
+        (from the ring's period-start poses, a block of steps at once: the errors feed nothing
+        back), and which runs they put past the divergence bounds.
+
+        Returns ``((e0, e1), bad, k)``: the errors ``(B, M R)``, ``bad`` ``(B, M, R)`` (only
+        within each member's ticks) and each member's tick at each step ``(B, M)``.
+        """
+        steps = np.arange(s0, s1 + 1)
+        k = steps[:, None] - self.sigma[None, :]
+        live = (k >= 0) & (k < self.n_ticks)
+        b = len(steps)
+        own = Pose(*ring.start_block(steps, self._no_shift, self.rows).reshape(3, b, -1))
+        leaders = [Pose(*ring.start_block(steps, shift, rows).reshape(3, b, -1))
+                   for shift, rows in self._leader_starts]
         q = formation.measure(self.relation, own, leaders, ARRAY)
         e = formation.errors(self.relation, q, ARRAY)
         b0, b1 = self.bounds
         bad = ~((np.abs(e[0]) <= b0) & (np.abs(e[1]) <= b1))  # NaN compares False
-        return e, bad.reshape(len(k), -1) & live[:, None], live
+        return e, bad.reshape(b, len(self.members), -1) & live[:, :, None], k
 
     def tick(self, s: int, at: Sequence[np.ndarray], batch: Any, end: np.ndarray,
              logs: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -200,11 +213,12 @@ class Squad:
         true pose then, moved on from its tick (or, where the leader ticks later in the
         period, from the period's start) with the inputs its body held."""
         slot = self.slots[0]
-        here = ring.get(slice(None), k[:, None], slot.rows)
+        here = ring.get(slice(0, 7), k[:, None], slot.rows)
+        here_start = ring.get(Ring.START, k[:, None], slot.rows)
         before = ring.get(Ring.BODY, np.maximum(k - 1, 0)[:, None], slot.rows)
         after = self.offset - slot.send[:, 0]  # s from the leader's tick to ours
         ticked = (after >= 0)[:, None]  # the leader has ticked in this period
-        start = np.where(ticked[None], here[Ring.TICK][:3], here[Ring.START])
+        start = np.where(ticked[None], here[Ring.TICK][:3], here_start)
         held = np.where((k > 0)[None, :, None], before, 0.0)  # inputs before tick 0
         body = np.where(ticked[None], here[Ring.BODY], held)
         ahead = np.broadcast_to(np.where(ticked, after[:, None], self.offset[:, None]),
