@@ -74,9 +74,9 @@ class _Braking:
 class LeaderRole(_Braking):
     """A leader: inputs from its profile of ``t``; a profile that fails brakes the robot."""
 
-    def __init__(self, robot: cfg.Robot, dt: float) -> None:
+    def __init__(self, robot: cfg.Robot, dt: float, profile=None) -> None:
         self.robot, self.dt = robot, dt
-        self.profile = robot.profile()
+        self.profile = profile or robot.profile()  # anything called with t: (v, omega)
         self.u = (0.0, 0.0)
         self.faults, self.last_fault = 0, ""
 

@@ -31,6 +31,8 @@ def wrap(angle, xp: Namespace = SCALAR):
     float or numpy.ndarray
         The equivalent angle in (-pi, pi]; NaN for a value that is not finite.
     """
+    if xp is SCALAR and -math.pi < angle <= math.pi:  # a robot's tick: no arithmetic
+        return angle
     return angle + TWO_PI * xp.floor((math.pi - angle) * INV_TWO_PI)
 
 

@@ -8,7 +8,7 @@ import numpy as np
 
 from swarm.model.expr import Expr, ExprError, compile_expr
 
-__all__ = ["LeaderProfile"]
+__all__ = ["LeaderProfile", "Tabulated"]
 
 V_NAMES = frozenset({"t"})
 OMEGA_NAMES = frozenset({"t", "v"})
@@ -75,6 +75,32 @@ class LeaderProfile:
 
     def __hash__(self) -> int:
         return hash((self.v_text, self.omega_text))
+
+
+class Tabulated:
+    """A profile evaluated ahead at the instants a simulation will ask for, looked up there.
+
+    A simulated leader asks for its inputs at its tick times, known before the run; one
+    evaluation over all of them (:meth:`LeaderProfile.arrays`, the values the batch simulator
+    uses too) replaces an expression evaluation per tick. Any other instant, or every instant
+    of a profile that fails somewhere, is evaluated as it comes.
+    """
+
+    __slots__ = ("profile", "table")
+
+    def __init__(self, profile: LeaderProfile, times: list[float]) -> None:
+        self.profile = profile
+        try:
+            v, omega = profile.arrays(np.array(times))
+            self.table = dict(zip(times, zip(v.tolist(), omega.tolist(), strict=True),
+                                  strict=True))
+        except ExprError:
+            self.table = {}
+
+    def __call__(self, t: float) -> tuple[float, float]:
+        """Inputs at time ``t`` (s), as :meth:`LeaderProfile.__call__`."""
+        u = self.table.get(t)
+        return u if u is not None else self.profile(t)
 
 
 def _compile(text: str, names: frozenset[str], key: str) -> Expr:

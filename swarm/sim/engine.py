@@ -38,6 +38,7 @@ from swarm.agent.phase import tick_offsets
 from swarm.agent.role import FollowerRole, LeaderRole, telemetry
 from swarm.model import formation
 from swarm.model.plant import actual_inputs
+from swarm.model.profile import Tabulated
 from swarm.model.unicycle import Pose, step
 from swarm.sim.streams import plant_seed
 from swarm.wire.messages import State, Telemetry
@@ -97,7 +98,13 @@ def simulate(
     offsets = tick_offsets(config)
     phased = sorted(order, key=lambda r: offsets[r.id])  # stable: leaders first among equals
     clock = _SimClock()
-    roles = {r.id: LeaderRole(r, dt) if r.leader is not None else FollowerRole(config, r, clock)
+    n_ticks = int(round(config.duration * config.rate)) + 1
+
+    def leader(r: cfg.Robot) -> LeaderRole:  # its profile at its tick times, ahead
+        times = [k * dt + offsets[r.id] for k in range(n_ticks)]  # as the loop computes them
+        return LeaderRole(r, dt, Tabulated(r.profile(), times))
+
+    roles = {r.id: leader(r) if r.leader is not None else FollowerRole(config, r, clock)
              for r in order}
     # Each leader's state goes into the inbox its followers keep for it (latency, jitter and
     # loss applied there, on simulated time).
@@ -105,7 +112,6 @@ def simulate(
     for role in roles.values():
         for box in getattr(role, "inboxes", []):
             outlets[box.leader].append(box)
-    n_ticks = int(round(config.duration * config.rate)) + 1
     # Each robot's motion since its last event: (pose, phase in the period (s), inputs held).
     held = {r.id: (Pose(*r.pose), 0.0, (0.0, 0.0)) for r in order}
     ids = [r.id for r in config.robots]
