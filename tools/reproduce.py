@@ -177,12 +177,13 @@ def main() -> int:
 
     done: dict[bytes, dict] = {}  # documents made ahead, by config
 
-    def runs(configs: list[cfg.Config], label: str, each: bool = False) -> list[dict]:
+    def runs(configs: list[cfg.Config], label: str, fn=None) -> list:
+        """Metrics documents of ``configs`` (or ``fn(config)`` of each, one task a run)."""
         keys = [msgspec.json.encode(c) for c in configs]
-        if all(k in done for k in keys):
+        if fn is None and all(k in done for k in keys):
             return [done[k] for k in keys]
         stage(label, len(configs))
-        return run_many(configs, label=label, fn=document if each else None)
+        return run_many(configs, label=label, fn=fn)
 
     def ahead(configs: list[cfg.Config], label: str) -> None:
         """Run many small tables' configs in one call (few of them share a structure, so
@@ -192,7 +193,7 @@ def main() -> int:
         unique = {msgspec.json.encode(c): c for c in configs}
         # One task per run: these runs are few of a kind (mostly run by the reference engine)
         # and their costs differ tenfold, so the workers take them one at a time.
-        done.update(zip(unique, runs(list(unique.values()), label, each=True), strict=True))
+        done.update(zip(unique, runs(list(unique.values()), label, document), strict=True))
 
     FIGS.mkdir(parents=True, exist_ok=True)
     t_start = time.time()

@@ -19,7 +19,6 @@ import numpy as np
 
 from swarm import config as cfg
 from swarm.sim import sweep
-from swarm.sim.batch import simulate_batch, worth_batching
 from swarm.sim.engine import simulate
 from swarm.sim.grid import Axis
 from swarm.sim.metrics import trace_document
@@ -104,9 +103,11 @@ def _map_figure(maps, controllers, path: Path) -> None:
 
 
 def like_for_like(base: cfg.Config, controllers: dict[str, cfg.Controller],
-                  gains: dict[str, list[cfg.Controller]], run: Callable[[list, str], list],
+                  gains: dict[str, list[cfg.Controller]], run: Callable[..., list],
                   figure: Path) -> list[str]:
-    """The laws under the same input limits, and settle time against peak input."""
+    """The laws under the same input limits, and settle time against peak input.
+
+    ``run(configs, label, fn)`` returns ``fn(config)`` of each config, in order."""
     out = ["**Under the same input limits** (`omega_max` as given, `v_max` unbounded, "
            "curvature-preserving saturation):\n",
            "| controller | " + " | ".join(f"w <= {w:g} rad/s" for w in OMEGA_LIMITS) + " |",
@@ -114,10 +115,15 @@ def like_for_like(base: cfg.Config, controllers: dict[str, cfg.Controller],
     limited = {label: [cfg.with_robot(base, "r2", controller=c,
                                       limits=cfg.Limits(omega_max=w)) for w in OMEGA_LIMITS]
                for label, c in controllers.items()}
-    flat = run([c for cs in limited.values() for c in cs], "like for like: input limits")
+    swept = {label: [cfg.with_robot(base, "r2", controller=c) for c in ctrls]
+             for label, ctrls in gains.items()}
+    # One task per run: these runs are few of a kind (the reference engine's), and a law's
+    # gain sweep run in the parent would leave the workers idle meanwhile.
+    every = [c for cs in (*limited.values(), *swept.values()) for c in cs]
+    done = iter(run(every, "like for like: input limits and gain sweeps", peak_and_document))
     settle: dict[str, list] = {}
-    for i, label in enumerate(limited):
-        docs = flat[i * len(OMEGA_LIMITS):(i + 1) * len(OMEGA_LIMITS)]
+    for label, configs in limited.items():
+        docs = [next(done)[1] for _ in configs]
         settle[label] = [None if d["diverged"] else d["links"][0]["settle_time"] for d in docs]
         out.append(f"| {label} | " + " | ".join(
             "diverged" if d["diverged"] else
@@ -125,14 +131,11 @@ def like_for_like(base: cfg.Config, controllers: dict[str, cfg.Controller],
             zip(docs, settle[label], strict=True)) + " |")
     out.append("")
     curves = {}
-    for label, ctrls in gains.items():
-        configs = [cfg.with_robot(base, "r2", controller=c) for c in ctrls]
-        traces = simulate_batch(configs, trace=True) if worth_batching(configs[0], len(ctrls)) \
-            else [simulate(c) for c in configs]
-        peaks = [float(np.max(np.abs(t.inputs["r2"][:, 1]))) for t in traces]
-        settles = [trace_document(t)["links"][0]["settle_time"] for t in traces]
-        curves[label] = (np.array(peaks), np.array([np.nan if s is None else s
-                                                    for s in settles]))
+    for label, configs in swept.items():
+        results = [next(done) for _ in configs]
+        settles = [doc["links"][0]["settle_time"] for _, doc in results]
+        curves[label] = (np.array([peak for peak, _ in results]),
+                         np.array([np.nan if s is None else s for s in settles]))
     _like_figure(settle, curves, figure)
     out.append(f"![settle time against input limit and peak input](figures/{figure.name})\n")
     out.append("**At equal peak input** (each law's gain swept without limits; settle time "
@@ -153,6 +156,13 @@ def like_for_like(base: cfg.Config, controllers: dict[str, cfg.Controller],
     tight = {label: s[0] for label, s in settle.items()}
     out.append(_finding(tight, fixed, curves, peaks_common))
     return out
+
+
+def peak_and_document(config: cfg.Config) -> tuple[float, dict]:
+    """The follower ``r2``'s peak ``|omega|`` (rad/s) in a run of ``config``, and the run's
+    metrics document (the reference engine: one run of a kind)."""
+    trace = simulate(config)
+    return float(np.max(np.abs(trace.inputs["r2"][:, 1]))), trace_document(trace)
 
 
 def _at_peak(peak: np.ndarray, st: np.ndarray, p: float) -> float | None:
