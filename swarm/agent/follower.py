@@ -129,6 +129,7 @@ class LPhiFollower:
         self.law, self.target, self.estimator = law, target, estimator
         self.noise_std, self.limits, self.xp = range_noise_std, limits, xp
         self.noisy = range_noise_std > 0
+        self.any_noisy = bool(xp.any(self.noisy))  # else no draw, no noise arithmetic
         self.noise = noise or Noise(rng if rng is not None else np.random.default_rng(0))
 
     def tick(self, own: Pose, leader: LeaderView, active=True) -> Command:
@@ -136,12 +137,15 @@ class LPhiFollower:
         xp = self.xp
         l, phi = l_phi(leader.pose, own, xp)
         th12 = theta12(leader.pose, own, xp)
-        n = self.noise.draw(xp.logical_and(active, self.noisy))
         # A noisy range can come out below zero, which no sensor reports and which would
         # reflect the EKF's state: floor it where a noisy reading is no longer informative.
         # A noise-free range is the truth, kept off the laws' 1 / l singularity.
-        z = xp.where(self.noisy, xp.maximum(l + self.noise_std * n, MIN_RANGE),
-                     xp.maximum(l, EXACT_FLOOR))
+        if self.any_noisy:
+            n = self.noise.draw(xp.logical_and(active, self.noisy))
+            z = xp.where(self.noisy, xp.maximum(l + self.noise_std * n, MIN_RANGE),
+                         xp.maximum(l, EXACT_FLOOR))
+        else:
+            z = xp.maximum(l, EXACT_FLOOR)
         estimate = None
         if self.estimator is not None:
             l, phi = estimate = self.estimator.update(z, th12, leader.v, leader.w, active)
@@ -178,12 +182,14 @@ class LLFollower:
         self.law, self.targets = law, targets
         self.noise_std, self.limits, self.xp = range_noise_std, limits, xp
         self.noisy = range_noise_std > 0
+        self.any_noisy = bool(xp.any(self.noisy))  # else no draw, no noise arithmetic
         self.noise = noise or Noise(rng if rng is not None else np.random.default_rng(0))
 
     def _link(self, own: Pose, leader: LeaderView, active) -> LeaderLink:
         xp = self.xp
         l, phi = l_phi(leader.pose, own, xp)
-        l = l + self.noise_std * self.noise.draw(xp.logical_and(active, self.noisy))
+        if self.any_noisy:
+            l = l + self.noise_std * self.noise.draw(xp.logical_and(active, self.noisy))
         gamma = theta12(leader.pose, own, xp) + phi
         return LeaderLink(l, phi, gamma, leader.v, leader.w)
 

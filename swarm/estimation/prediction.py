@@ -15,11 +15,14 @@ def predict_pose(pose: Pose, v, w, age, d: float, xp: Namespace = SCALAR) -> Pos
     """Leader pose ``age`` s after ``pose``, its inputs held (exact ZOH). ``age <= 0`` keeps it.
 
     The pose's coordinates and the other arguments may be arrays over runs (``xp = numpy``).
+    The heading is not wrapped (it is within a turn of the sample's): the follower's bearing
+    and relative heading, the only uses of it, wrap their own results.
     """
     ahead = age > 0.0
     if not xp.any(ahead):  # every sample is of this instant (or from the future: kept)
         return Pose(*pose)
-    x, y, th = advance(pose[0], pose[1], pose[2], v, w, xp.where(ahead, age, 0.0), d, xp)
+    x, y, th = advance(pose[0], pose[1], pose[2], v, w, xp.where(ahead, age, 0.0), d, xp,
+                       wrapped=False)
     if xp.all(ahead):
         return Pose(x, y, th)
     return Pose(xp.where(ahead, x, pose[0]), xp.where(ahead, y, pose[1]),

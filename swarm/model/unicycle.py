@@ -43,7 +43,7 @@ def _sinc(x, sin_x, xp: Namespace = SCALAR):
     return xp.where(small, 1.0 - x * x / 6.0, sin_x / xp.where(small, 1.0, x))
 
 
-def advance(x, y, th, v, omega, dt, d: float, xp: Namespace = SCALAR):
+def advance(x, y, th, v, omega, dt, d: float, xp: Namespace = SCALAR, wrapped: bool = True):
     """Exact zero-order-hold step of Eq. 1 on coordinates: ``(x, y, theta)`` after ``dt``.
 
     The axle centre ``a = p - d (cos theta, sin theta)`` advances along the chord of its arc,
@@ -70,13 +70,17 @@ def advance(x, y, th, v, omega, dt, d: float, xp: Namespace = SCALAR):
         Offset of the controlled point ahead of the axle, m.
     xp : namespace
         :data:`~swarm.model.xp.SCALAR` for floats, :mod:`numpy` for arrays over runs.
+    wrapped : bool
+        Wrap the heading to (-pi, pi]; ``False`` leaves ``theta + omega dt`` as it is, for a
+        pose whose every use wraps its own angles (a predicted leader pose).
 
     Returns
     -------
     tuple
-        ``(x, y, theta)`` after ``dt``, heading wrapped to (-pi, pi].
+        ``(x, y, theta)`` after ``dt``.
     """
-    half = 0.5 * omega * dt
+    turned = omega * dt
+    half = 0.5 * turned
     sin_half = xp.sin(half)
     chord = v * dt * _sinc(half, sin_half, xp)
     mid = th + half
@@ -85,7 +89,7 @@ def advance(x, y, th, v, omega, dt, d: float, xp: Namespace = SCALAR):
     turn = 2.0 * d * sin_half
     x1 = x + chord * cos_mid - turn * sin_mid
     y1 = y + chord * sin_mid + turn * cos_mid
-    return x1, y1, wrap(th + omega * dt, xp)
+    return x1, y1, wrap(th + turned, xp) if wrapped else th + turned
 
 
 def step(pose: Pose, v: float, omega: float, dt: float, d: float) -> Pose:

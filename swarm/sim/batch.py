@@ -87,13 +87,11 @@ def worth_batching(config: cfg.Config, n_runs: int) -> bool:
     """Whether ``n_runs`` runs of ``config``'s structure go faster as one batch than one by
     one on the reference engine. Measured (process time per run, batch over reference, at
     f749fc5): Exp 2 with the paper's law 2.4 at 1 run, 1.2 at 2, 0.61 at 4; the LQR 6.1, 1.5
-    at 4, 0.81 at 8, the Luenberger observer 6.6, 1.4 at 4, 0.73 at 8 (their per-run
-    kernels are long on arrays); any EKF 0.97 at 1 run (filterpy is slow); triangle_strip(10)
-    1.0 at 1 run, 0.54 at 2 (its followers run stacked)."""
+    at 4, 0.81 at 8, the Luenberger observer 6.6, 1.4 at 4, 0.73 at 8 (their per-run kernels
+    are long on arrays); an EKF (filterpy is slow) 0.97 at 1 run at 100 Hz but 1.8 at 1000 Hz,
+    0.95 at 2; triangle_strip(10) 1.0 at 1 run, 0.54 at 2 (its followers run stacked)."""
     followers = config.followers()
-    if any(isinstance(r.observer, cfg.EKF) for r in followers):
-        return True
-    if len(followers) >= 3:
+    if len(followers) >= 3 or any(isinstance(r.observer, cfg.EKF) for r in followers):
         return n_runs >= 2
     slow = any(isinstance(runs.controller(r), cfg.LQR) or isinstance(r.observer, cfg.Luenberger)
                for r in followers)
