@@ -186,12 +186,16 @@ class LLFollower:
         self.noise = noise or Noise(rng if rng is not None else np.random.default_rng(0))
 
     def _link(self, own: Pose, leader: LeaderView, active) -> LeaderLink:
+        """Distance, bearing and ``gamma = theta12 + phi`` to one leader (Eq. 2). The law
+        uses the two angles only through their cosines and sines, so they are not wrapped;
+        ``gamma`` is ``pi - theta_own + eps``, the leader's heading cancelling."""
         xp = self.xp
-        l, phi = l_phi(leader.pose, own, xp)
+        dx, dy = leader.pose[0] - own[0], leader.pose[1] - own[1]
+        l, eps = xp.hypot(dx, dy), xp.arctan2(dy, dx)
         if self.any_noisy:
             l = l + self.noise_std * self.noise.draw(xp.logical_and(active, self.noisy))
-        gamma = theta12(leader.pose, own, xp) + phi
-        return LeaderLink(l, phi, gamma, leader.v, leader.w)
+        return LeaderLink(l, (math.pi - leader.pose[2]) + eps, (math.pi - own[2]) + eps,
+                          leader.v, leader.w)
 
     def tick(self, own: Pose, leaders: tuple[LeaderView, LeaderView], active=True) -> Command:
         """Inputs for this control period from the follower's pose and its two leaders."""

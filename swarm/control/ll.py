@@ -26,7 +26,10 @@ NEAR_SINGULAR = "near-singular"
 
 
 class LeaderLink(NamedTuple):
-    """One leader of an ``l-l`` follower: distance (m), bearing (rad), gamma (rad), inputs."""
+    """One leader of an ``l-l`` follower: distance (m), bearing (rad), gamma (rad), inputs.
+
+    The law uses the angles only through their cosines and sines: they need not be wrapped.
+    """
 
     l: float
     phi: float
