@@ -103,6 +103,15 @@ class Squad:
         for m in members:
             m.estimator = self.estimator
         self._step: tuple | None = None
+        # On ideal links, once every member is past its first ticks, a sample's age is one
+        # number per member, o_f - o_l + lag dt: kept, with whether it needs predicting.
+        self._lag_max = max((int(slot.lag.max()) for slot in self.slots if slot.ideal), default=0)
+        for slot in self.slots:
+            slot.steady = None
+            if slot.ideal:
+                age = self._spread(self.offset[:, None] - slot.send + slot.lag * self.dt)
+                if not (age > self.stale_after).any():
+                    slot.steady = (age, bool(age.max() > 0))
         # Where each member's leaders' period-start poses of the member's tick sit in the
         # ring, relative to the member's own step: sigma_leader - sigma_member.
         self._no_shift = np.zeros(len(members), dtype=np.int64)
@@ -167,26 +176,31 @@ class Squad:
             ((k[:, None] <= end[None, :]) & live_m[:, None]).reshape(-1)
         views, status, trouble, oldest = [], OK, False, -np.inf
         ring = batch.ring
+        steady = every and not logs.full and int(k.min()) >= self._lag_max
         for slot in self.slots:
             newest = slot.newest(kc)
             sample = ring.get(Ring.TICK, newest, slot.rows).reshape(5, -1)
-            age = t - (newest * self.dt + slot.send)  # (M, 1) or (M, R)
-            waiting = newest < 0
-            if age.shape[1] == 1:
-                age, waiting = self._spread(age), self._spread(waiting)
+            if steady and slot.steady is not None:
+                age, to_predict = slot.steady
             else:
-                age, waiting = age.reshape(-1), waiting.reshape(-1)
-            if logs.full:
-                oldest = np.maximum(oldest, np.where(waiting, np.nan, age))
-            if not slot.ideal or waiting.any() or age.max() > self.stale_min:
-                stale = ~waiting & (age > self.stale_after)
+                age = t - (newest * self.dt + slot.send)  # (M, 1) or (M, R)
+                waiting = newest < 0
+                if age.shape[1] == 1:
+                    age, waiting = self._spread(age), self._spread(waiting)
+                else:
+                    age, waiting = age.reshape(-1), waiting.reshape(-1)
                 if logs.full:
-                    status = np.where(~trouble & waiting, WAITING, status)
-                    status = np.where(~trouble & stale, STALE, status)
-                trouble = trouble | waiting | stale
+                    oldest = np.maximum(oldest, np.where(waiting, np.nan, age))
+                if not slot.ideal or waiting.any() or age.max() > self.stale_min:
+                    stale = ~waiting & (age > self.stale_after)
+                    if logs.full:
+                        status = np.where(~trouble & waiting, WAITING, status)
+                        status = np.where(~trouble & stale, STALE, status)
+                    trouble = trouble | waiting | stale
+                to_predict = not slot.ideal or age.max() > 0  # else a sample of this instant
             pose = Pose(*sample[:3])
             sv, sw = sample[3], sample[4]
-            if not slot.ideal or age.max() > 0:  # else every sample is of this very instant
+            if to_predict:
                 ahead = predict_pose(pose, sv, sw, age, self.d, ARRAY)
                 pose = ahead if self.predict_all else Pose(
                     *(np.where(self.predict, a, b) for a, b in zip(ahead, pose, strict=True)))
