@@ -112,8 +112,12 @@ def test_each_run_of_a_batch_is_the_run_alone(base, gains):
         f"{FOLLOWER}.link.loss": float(rng.choice([0.0, 0.2])),
     }) for _ in range(12)]
     together = simulate_batch(configs)
-    for c, doc in zip(configs, together, strict=True):
-        assert simulate_batch([c])[0] == doc
+    # Other neighbours, other places in the batch, and three runs alone (a batch of one costs
+    # as much as a batch of twelve, and the LQR with the observer is long on arrays).
+    regrouped = simulate_batch(configs[6:][::-1]) + simulate_batch(configs[:6][::-1])
+    assert regrouped == together[6:][::-1] + together[:6][::-1]
+    for i in (0, 5, 11):
+        assert simulate_batch([configs[i]])[0] == together[i]
     assert len({d["links"][0]["rms_tail"][0] for d in together}) == len(configs)
 
 
