@@ -12,7 +12,7 @@ import pytest
 from swarm import config as cfg
 from swarm.agent.phase import tick_offsets
 from swarm.sim import formations, runs
-from swarm.sim.batch import documents, simulate_batch
+from swarm.sim.batch import _Batch, documents, simulate_batch
 from swarm.sim.engine import simulate
 from swarm.sim.grid import with_values
 from swarm.sim.metrics import trace_document
@@ -233,3 +233,42 @@ def test_stacked_followers_with_their_own_links_are_each_run_alone():
     for c, doc in zip(configs, together, strict=True):
         assert simulate_batch([c])[0] == doc
     assert_same(trace_document(simulate(configs[0])), together[0])
+
+
+def test_squads_of_different_kinds_at_different_depths_are_each_the_reference_run():
+    # An l-phi chain whose followers alternate law and observer: three squads of two members
+    # at different depths, some links impaired; one run against the reference engine
+    # (traces), and four seeds as one batch against each run alone.
+    kinds = [({"kind": "iol", "k": [1.5, 1.5]}, {"kind": "ekf", "q": [0.01, 0.01],
+                                                 "p0": [0.1, 0.1]}),
+             ({"kind": "linearized", "a": 4.0}, None),
+             ({"kind": "iol", "k": [1.5, 1.5]}, {"kind": "ekf", "q": [0.02, 0.01],
+                                                 "p0": [0.1, 0.1]}),
+             ({"kind": "lqr"}, {"kind": "luenberger", "h1": 8.0}),
+             ({"kind": "linearized", "a": 5.0}, None),
+             ({"kind": "lqr"}, {"kind": "luenberger", "h1": 10.0})]
+    c = _observed_chain(len(kinds) + 1, {"kind": "none"})
+    values = {}
+    for i, (controller, observer) in enumerate(kinds, start=2):
+        values[f"robots.r{i}.controller.kind"] = controller["kind"]
+        for key, value in controller.items():
+            if key != "kind":
+                values[f"robots.r{i}.controller.{key}"] = value
+        values[f"robots.r{i}.observer.kind"] = observer["kind"] if observer else "none"
+        for key, value in (observer or {}).items():
+            if key != "kind":
+                values[f"robots.r{i}.observer.{key}"] = value
+    values |= {"robots.r3.link.latency": 0.012, "robots.r4.link.loss": 0.2,
+               "robots.r6.link.jitter": 0.004, "robots.r6.link.latency": 0.006}
+    c = with_values(c, values)
+    assert sorted(len(sq.members) for sq in _Batch([c], False).squads) == [2, 2, 2]
+    ref, got = simulate(c), simulate_batch([c], trace=True)[0]
+    for a, b in zip(ref.links, got.links, strict=True):
+        np.testing.assert_allclose(b.errors, a.errors, rtol=1e-9, atol=1e-9)
+        if a.est_errors is not None:
+            np.testing.assert_allclose(b.est_errors, a.est_errors, rtol=1e-9, atol=1e-9)
+        assert [str(s) for s in a.status] == [str(s) for s in b.status]
+    configs = [msgspec.structs.replace(c, seed=s) for s in (1, 2, 3, 4)]
+    together = simulate_batch(configs)
+    assert [simulate_batch([x])[0] for x in configs] == together
+    assert_same(trace_document(simulate(configs[2])), together[2])
