@@ -169,8 +169,6 @@ class Squad:
         """
         n_members, n = len(self.members), self.n_runs
         k, live_m, kc, every = self.ticks(s)
-        t = (kc * self.dt + self.offset)[:, None]  # (M, 1) s
-        live = self._spread(live_m)
         # True: every column is within its ticks and before its run's end (the common case).
         alive = True if every and k.max() <= end.min() else \
             ((k[:, None] <= end[None, :]) & live_m[:, None]).reshape(-1)
@@ -183,6 +181,7 @@ class Squad:
             if steady and slot.steady is not None:
                 age, to_predict = slot.steady
             else:
+                t = (kc * self.dt + self.offset)[:, None]  # (M, 1) s
                 age = t - (newest * self.dt + slot.send)  # (M, 1) or (M, R)
                 waiting = newest < 0
                 if age.shape[1] == 1:
@@ -213,8 +212,8 @@ class Squad:
             bv, bw = brake(batch.v[self.rows].reshape(-1), batch.w[self.rows].reshape(-1),
                            self.decel, self.alpha, self.dt, ARRAY)
             v, w = np.where(ran, v, bv), np.where(ran, w, bw)
-            if self.estimator is not None:
-                self.estimator.applied(v, w, live)  # what was applied, braking or not
+            if self.estimator is not None:  # what was applied, braking or not
+                self.estimator.applied(v, w, self._spread(live_m))
         if logs.full:
             status = np.where(ran, codes(cmd.status), np.broadcast_to(status, (n_members * n,)))
             logs.follower_trace(self, s, cmd.saturated & ran, status, oldest)
