@@ -272,3 +272,14 @@ def test_squads_of_different_kinds_at_different_depths_are_each_the_reference_ru
     together = simulate_batch(configs)
     assert [simulate_batch([x])[0] for x in configs] == together
     assert_same(trace_document(simulate(configs[2])), together[2])
+
+
+def test_a_phased_run_is_the_same_beside_neighbours_that_take_other_paths():
+    # chain5's 2 ms phases give every follower a sample age that is not a round number. A
+    # neighbour with an impaired link, or with a stale_after shorter than a phase, makes its
+    # batch compute ages run by run; the ideal run must come out bit for bit as it does alone.
+    c = cfg.with_overrides(cfg.load_config(ROOT / "configs" / "chain5.toml"), duration=3.0)
+    assert len(set(tick_offsets(c).values())) == 5
+    alone = simulate_batch([c])[0]
+    for values in ({"robots.r3.link.latency": 0.02}, {"robots.r3.link.stale_after": 0.001}):
+        assert simulate_batch([c, with_values(c, values)])[0] == alone

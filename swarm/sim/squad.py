@@ -103,15 +103,21 @@ class Squad:
         for m in members:
             m.estimator = self.estimator
         self._step: tuple | None = None
-        # On ideal links, once every member is past its first ticks, a sample's age is one
-        # number per member, o_f - o_l + lag dt: kept, with whether it needs predicting.
+        # On ideal links, once every member is past its first ticks, nothing is waiting and
+        # (unless a stale_after is shorter than a phase) nothing is stale: each tick's ages
+        # are tabled ahead, by the very arithmetic of the full path (a run's bits must not
+        # depend on which path its batch takes), with whether any needs predicting.
         self._lag_max = max((int(slot.lag.max()) for slot in self.slots if slot.ideal), default=0)
+        self._members = np.arange(len(members))
+        ticks = np.arange(n_ticks)[:, None]
         for slot in self.slots:
             slot.steady = None
             if slot.ideal:
-                age = self._spread(self.offset[:, None] - slot.send + slot.lag * self.dt)
-                if not (age > self.stale_after).any():
-                    slot.steady = (age, bool(age.max() > 0))
+                table = (ticks * self.dt + self.offset) - ((ticks - slot.lag[:, 0]) * self.dt
+                                                           + slot.send[:, 0])  # (K, M) s
+                late = self._spread(table[self._lag_max:].max(axis=0, initial=-np.inf))
+                if not (late > self.stale_after).any():
+                    slot.steady = (table, bool((table > 0).any()))
         # Where each member's leaders' period-start poses of the member's tick sit in the
         # ring, relative to the member's own step: sigma_leader - sigma_member.
         self._no_shift = np.zeros(len(members), dtype=np.int64)
@@ -179,7 +185,8 @@ class Squad:
             newest = slot.newest(kc)
             sample = ring.get(Ring.TICK, newest, slot.rows).reshape(5, -1)
             if steady and slot.steady is not None:
-                age, to_predict = slot.steady
+                table, to_predict = slot.steady
+                age = self._spread(table[kc, self._members])
             else:
                 t = (kc * self.dt + self.offset)[:, None]  # (M, 1) s
                 age = t - (newest * self.dt + slot.send)  # (M, 1) or (M, R)
