@@ -15,9 +15,12 @@ INV_TWO_PI = 1.0 / TWO_PI
 def wrap(angle, xp: Namespace = SCALAR):
     """Wrap an angle to the interval (-pi, pi] (to rounding at -pi).
 
-    ``angle + 2 pi floor((pi - angle) / (2 pi))``: an angle already in the interval comes back
-    exactly, and there is no branch, which on arrays costs less than testing which elements
-    need wrapping (numpy's ``fmod`` alone costs more than the whole formula).
+    ``angle + 2 pi floor((pi - angle) / (2 pi))``: there is no branch, which on arrays costs
+    less than testing which elements need wrapping (numpy's ``fmod`` alone costs more than the
+    whole formula). An angle already in the interval comes back exactly, but for two cases on
+    arrays: ``-0.0`` becomes ``0.0``, and an angle within about 4e-16 above ``-pi`` comes back
+    as ``pi`` plus an ulp (``pi - angle`` rounds to ``2 pi``). Floats skip the arithmetic for
+    an angle in the interval.
 
     Parameters
     ----------
