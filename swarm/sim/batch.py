@@ -212,7 +212,7 @@ class _Batch:
                 if live[i]:
                     v[i], w[i] = inputs.at(k[i])
             for sq in self.squads:
-                v[sq.rows], w[sq.rows] = sq.tick(s, at_tick, self, end, logs)
+                v[sq.take], w[sq.take] = sq.tick(s, at_tick, self, end, logs)
             tv, tw = (v.copy(), w.copy()) if self.bodies else (v, w)  # what the bodies move with
             for i, body in self.bodies.items():
                 if live[i]:

@@ -85,6 +85,12 @@ class Squad:
         self.scheme = members[0].scheme
         cols = [(c, m.id) for m in members for c in configs]
         self.rows = np.array([m.row for m in members])
+        # The members' rows of the batch's (robots, runs) arrays: a slice where they are
+        # consecutive (a chain's followers of one kind usually are), so reading and writing
+        # them takes no copy.
+        r0 = int(self.rows[0])
+        consecutive = bool((self.rows == np.arange(r0, r0 + len(members))).all())
+        self.take = slice(r0, r0 + len(members)) if consecutive else self.rows
         self.sigma = np.array([m.sigma for m in members])
         self.offset = np.array([m.offset for m in members])
         self.slots = [_Slot(members, j, rows, c0.dt, n_ticks, len(configs))
@@ -211,12 +217,12 @@ class Squad:
                 pose = ahead if self.predict_all else Pose(
                     *(np.where(self.predict, a, b) for a, b in zip(ahead, pose, strict=True)))
             views.append(LeaderView(pose, sv, sw))
-        own = Pose(*(a[self.rows].reshape(-1) for a in at))
+        own = Pose(*(a[self.take].reshape(-1) for a in at))
         ran = alive if trouble is False else ~trouble & alive
         cmd = self.brain.tick(own, views[0] if self.scheme == "l-phi" else tuple(views), ran)
         v, w = cmd.v, cmd.w
         if trouble is not False or alive is not True:
-            bv, bw = brake(batch.v[self.rows].reshape(-1), batch.w[self.rows].reshape(-1),
+            bv, bw = brake(batch.v[self.take].reshape(-1), batch.w[self.take].reshape(-1),
                            self.decel, self.alpha, self.dt, ARRAY)
             v, w = np.where(ran, v, bv), np.where(ran, w, bw)
             if self.estimator is not None:  # what was applied, braking or not
