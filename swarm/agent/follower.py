@@ -18,7 +18,7 @@ from swarm.control.ll import LL, LeaderLink
 from swarm.control.saturation import saturate
 from swarm.estimation.base import BearingEstimator
 from swarm.model.angles import wrap
-from swarm.model.geometry import l_phi, theta12
+from swarm.model.geometry import l_phi, range_and_direction, theta12
 from swarm.model.pair import Relative, Target
 from swarm.model.unicycle import Pose
 from swarm.model.xp import SCALAR, Namespace
@@ -190,8 +190,7 @@ class LLFollower:
         uses the two angles only through their cosines and sines, so they are not wrapped;
         ``gamma`` is ``pi - theta_own + eps``, the leader's heading cancelling."""
         xp = self.xp
-        dx, dy = leader.pose[0] - own[0], leader.pose[1] - own[1]
-        l, eps = xp.hypot(dx, dy), xp.arctan2(dy, dx)
+        l, eps = range_and_direction(leader.pose, own, xp)
         if self.any_noisy:
             l = l + self.noise_std * self.noise.draw(xp.logical_and(active, self.noisy))
         return LeaderLink(l, (math.pi - leader.pose[2]) + eps, (math.pi - own[2]) + eps,

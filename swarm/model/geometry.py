@@ -26,9 +26,17 @@ def l_phi(leader: Pose, follower: Pose, xp: Namespace = SCALAR) -> tuple[float, 
     Both poses in the same world frame; the result does not depend on that frame. The poses'
     coordinates are floats, or arrays over runs with ``xp = numpy``.
     """
+    l, eps = range_and_direction(leader, follower, xp)
+    return l, wrap(math.pi - leader[2] + eps, xp)
+
+
+def range_and_direction(leader: Pose, follower: Pose,
+                        xp: Namespace = SCALAR) -> tuple[float, float]:
+    """``l = |p1 - p2|`` (m) and ``eps12 = atan2(y1 - y2, x1 - x2)`` (rad), the direction from
+    the follower to the leader in the world frame (rad, in (-pi, pi])."""
     dx = leader[0] - follower[0]
     dy = leader[1] - follower[1]
-    return xp.hypot(dx, dy), wrap(math.pi - leader[2] + xp.arctan2(dy, dx), xp)
+    return xp.hypot(dx, dy), xp.arctan2(dy, dx)
 
 
 def theta12(leader: Pose, follower: Pose, xp: Namespace = SCALAR) -> float:

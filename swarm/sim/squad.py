@@ -44,14 +44,13 @@ class Member:
         self.leader_ids = list(robot.leader_ids)
         self.scheme = robot.relation.scheme
         self.relation: Relation = runs.relation(runs.of(configs, rid))
-        self.estimator: Any = None  # set by its squad: whether it estimates
 
 
 class _Slot:
     """Leader slot ``j`` (the first, or the second of an l-l follower) of every member."""
 
-    def __init__(self, members: list[Member], j: int, rows: dict[str, int], dt: float,
-                 n_ticks: int, n_runs: int) -> None:
+    def __init__(self, members: list[Member], j: int, rows: dict[str, int], n_ticks: int,
+                 n_runs: int) -> None:
         feeds = [m.feeds[j] for m in members]
         self.rows = np.array([rows[f.leader] for f in feeds])
         self.send = np.array([[f.send_offset] for f in feeds])  # (M, 1) s
@@ -64,7 +63,7 @@ class _Slot:
             for i, f in enumerate(feeds):
                 self.newest_all[i] = f.newest if f.newest is not None else \
                     (np.arange(n_ticks) - f.lag)[:, None]
-        self.dt = dt
+        self.steady: tuple | None = None  # set by the squad: its ideal ages, tabled
 
     def newest(self, k: np.ndarray) -> np.ndarray:
         """Each member's newest sample at its tick ``k`` (clipped to its ticks): ``(M, 1)`` on
@@ -93,7 +92,7 @@ class Squad:
         self.take = slice(r0, r0 + len(members)) if consecutive else self.rows
         self.sigma = np.array([m.sigma for m in members])
         self.offset = np.array([m.offset for m in members])
-        self.slots = [_Slot(members, j, rows, c0.dt, n_ticks, len(configs))
+        self.slots = [_Slot(members, j, rows, n_ticks, len(configs))
                       for j in range(len(members[0].feeds))]
         link = runs.link
         self.stale_after = runs.column(cols, lambda r: link(r).stale_after)
@@ -106,9 +105,6 @@ class Squad:
         self.bounds = formation.divergence_bounds(self.relation)
         self.brain = runs.brain(cols)
         self.estimator = getattr(self.brain, "estimator", None)
-        for m in members:
-            m.estimator = self.estimator
-        self._step: tuple | None = None
         # On ideal links, once every member is past its first ticks, nothing is waiting and
         # (unless a stale_after is shorter than a phase) nothing is stale: each tick's ages
         # are tabled ahead, by the very arithmetic of the full path (a run's bits must not
@@ -117,7 +113,6 @@ class Squad:
         self._members = np.arange(len(members))
         ticks = np.arange(n_ticks)[:, None]
         for slot in self.slots:
-            slot.steady = None
             if slot.ideal:
                 table = (ticks * self.dt + self.offset) - ((ticks - slot.lag[:, 0]) * self.dt
                                                            + slot.send[:, 0])  # (K, M) s
@@ -135,12 +130,10 @@ class Squad:
     def ticks(self, s: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
         """Each member's tick at step ``s``, whether it is one of its ticks, the tick clipped to
         its ticks (to index with) and whether every member is within its ticks."""
-        if self._step is None or self._step[0] != s:
-            k = s - self.sigma
-            live = (k >= 0) & (k < self.n_ticks)
-            every = bool(live.all())
-            self._step = (s, k, live, k if every else np.clip(k, 0, self.n_ticks - 1), every)
-        return self._step[1:]
+        k = s - self.sigma
+        live = (k >= 0) & (k < self.n_ticks)
+        every = bool(live.all())
+        return k, live, k if every else np.clip(k, 0, self.n_ticks - 1), every
 
     def _spread(self, per_member: np.ndarray) -> np.ndarray:
         """A value per member (``(M,)`` or ``(M, 1)``) over its columns: ``(M R,)``, or ``(1,)``
