@@ -142,20 +142,20 @@ def zoh_pair(f: tuple, g: tuple, dt: float, xp: Namespace = SCALAR) -> tuple[tup
                       xp.abs(m21) + xp.abs(m22) + sum(xp.abs(x) for x in g2))
     finite = xp.where(rows <= SERIES_LIMIT, rows, 0.0)  # the rest: expm below
     if xp is SCALAR:
-        degree = top = 1 + bisect.bisect_left(_DEGREES, finite)
+        top = 1 + bisect.bisect_left(_DEGREES, finite)
+        coef = [1.0 / (j + 1) for j in range(top, 0, -1)]
     else:
         degree = 1 + np.searchsorted(DEGREES, finite)
         top = int(degree.max(initial=1))
+        # Level j's factor 1/(j + 1) for the runs that sum it, 0 for the others: a level of
+        # factor 0 leaves the identity it is given as it is (up to the sign of a zero), so
+        # each run sums exactly its own levels without a select per level.
+        js = np.arange(top, 0, -1).reshape((top,) + (1,) * degree.ndim)
+        coef = np.where(degree >= js, 1.0 / (js + 1.0), 0.0)
     x11, x12, x21, x22 = 1.0, 0.0, 0.0, 1.0
-    for j in range(top, 0, -1):
-        c = 1.0 / (j + 1)
-        n11, n12 = 1.0 + c * (m11 * x11 + m12 * x21), c * (m11 * x12 + m12 * x22)
-        n21, n22 = c * (m21 * x11 + m22 * x21), 1.0 + c * (m21 * x12 + m22 * x22)
-        if j > 1 and xp is not SCALAR:  # every run has at least one level
-            deep = degree >= j
-            n11, n12 = xp.where(deep, n11, 1.0), xp.where(deep, n12, 0.0)
-            n21, n22 = xp.where(deep, n21, 0.0), xp.where(deep, n22, 1.0)
-        x11, x12, x21, x22 = n11, n12, n21, n22
+    for c in coef:
+        x11, x12, x21, x22 = (1.0 + c * (m11 * x11 + m12 * x21), c * (m11 * x12 + m12 * x22),
+                              c * (m21 * x11 + m22 * x21), 1.0 + c * (m21 * x12 + m22 * x22))
     phi = (1.0 + m11 * x11 + m12 * x21, m11 * x12 + m12 * x22,
            m21 * x11 + m22 * x21, 1.0 + m21 * x12 + m22 * x22)
     gamma = (tuple(x11 * g1[j] + x12 * g2[j] for j in range(3)),
