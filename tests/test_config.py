@@ -419,6 +419,17 @@ def test_with_robot_and_overrides_validate_through_msgspec() -> None:
         with_robot(cfg, "r1", link=Link())
     assert with_robot(cfg, "r2", controller=LQR()).robot("r2").controller == LQR()
     assert with_overrides(cfg, rate=50.0, seed=3) == msgspec.structs.replace(cfg, rate=50.0, seed=3)
+    # A seed alone takes a shortcut past the checks (none depends on it): the same config,
+    # and the same refusals, as the full path.
+    for seed in (0, 7, 2**62):
+        fast = with_overrides(cfg, seed=seed)
+        full = from_builtins({**msgspec.to_builtins(cfg), "seed": seed}, "full")
+        assert fast == full and msgspec.json.encode(fast) == msgspec.json.encode(full)
+    with pytest.raises(ConfigError, match=r"^--seed: must be >= 0, got -1$"):
+        with_overrides(cfg, seed=-1)
+    for bad in (1.5, True):
+        with pytest.raises(ConfigError, match=r"seed: expected int >= 0"):
+            with_overrides(cfg, seed=bad)
 
 
 def test_translator_keeps_the_words_of_a_table_check() -> None:

@@ -183,6 +183,10 @@ def with_overrides(
         changes[key] = value
     if not changes:
         return cfg
+    if changes.keys() == {"seed"} and type(seed) is int and seed < 2**63:
+        # Nothing a config is checked for depends on its seed: a Monte Carlo's thousands of
+        # copies need not each evaluate its leader's profile again.
+        return msgspec.structs.replace(cfg, seed=seed)
     return from_builtins({**msgspec.to_builtins(cfg), **changes}, f"overrides {changes}")
 
 
