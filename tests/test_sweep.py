@@ -12,6 +12,7 @@ import pytest
 
 from swarm import config as cfg
 from swarm.sim import sweep
+from swarm.sim.execute import chunk_size, plan_tasks
 from swarm.sim.grid import Axis, GridError, make_grid, parse_axis, parse_values, with_values
 from tests.conftest import ROOT
 from tests.test_batch import assert_same
@@ -229,6 +230,31 @@ def test_the_engine_is_one_function_and_chunking_does_not_change_the_result():
     assert a == b and sum(done) == 6 and done == [1] * 6
     assert [c["kept"] for c in a["cells"]] == [3, 0]
     assert a["cells"][1]["rms_tail_median"] == [1.0, 200.0]
+
+
+
+def test_tasks_hold_one_structure_each_and_the_dearest_start_first():
+    exp3 = cfg.load_config(EXP3)
+    lqr = cfg.with_robot(exp3, "r2", controller=cfg.LQR())
+    iol = cfg.with_robot(exp3, "r2", controller=cfg.IOL())
+    lu = cfg.with_robot(iol, "r2", observer=cfg.Luenberger())
+    kinds = [iol, lu, lqr, cfg.with_robot(lqr, "r2", observer=cfg.Luenberger())]
+    # Interleaved, so that consecutive runs are never of one structure.
+    configs = [cfg.with_overrides(kinds[i % 4], seed=i) for i in range(400)]
+    tasks = plan_tasks(configs, slots=2)
+    assert sorted(i for t in tasks for i in t) == list(range(400))
+    # Two structures or more per slot: one whole structure a task, the LQR's first.
+    assert [len(t) for t in tasks] == [100] * 4
+    assert [t[0] % 4 for t in tasks] == [3, 2, 1, 0]
+    assert all(len({i % 4 for i in t}) == 1 for t in tasks)
+    # Fewer: each structure split into chunks of about chunk_size, none mixing two.
+    two = [cfg.with_overrides(kinds[i % 2], seed=i) for i in range(200)]
+    tasks = plan_tasks(two, slots=2)
+    assert all(len({two[i].robot("r2").observer is None for i in t}) == 1 for t in tasks)
+    assert sorted(i for t in tasks for i in t) == list(range(200))
+    assert max(len(t) for t in tasks) == chunk_size(200, 2) and len(tasks) == 6
+    # A fixed chunk: consecutive runs in structure order.
+    assert [len(t) for t in plan_tasks(configs, slots=2, chunk=150)] == [150, 150, 100]
 
 
 # ---- outputs --------------------------------------------------------------------------------

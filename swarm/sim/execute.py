@@ -21,7 +21,7 @@ import atexit
 import math
 import os
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from functools import partial
 from multiprocessing import get_context
@@ -55,24 +55,22 @@ def execute(
 ) -> list[Any]:
     """``engine`` over ``configs`` in chunks, locally or on Dask; results in the configs' order.
 
-    The runs are chunked in order of their structure (:func:`swarm.sim.runs.group`), so that a
-    chunk holds as few structures as it can and each is a large batch for the batch engine;
-    the results are put back in the configs' order. ``workers=1`` runs in this process; more,
-    in spawned processes. Raises :class:`ClusterError` when the Dask cluster cannot take the
-    work.
+    The runs are chunked by their structure (:func:`plan_tasks`), so that each chunk is a
+    batch as large as the balance of the work allows, and the results are put back in the
+    configs' order. ``workers=1`` runs in this process; more, in spawned processes. Raises
+    :class:`ClusterError` when the Dask cluster cannot take the work.
     """
-    order = [i for members in group(configs) for i in members]
-    configs = [configs[i] for i in order]
     if scheduler is not None:
-        out = _on_dask(engine, configs, scheduler, chunk, on_done or _ignore)
+        tasks, out = _on_dask(engine, configs, scheduler, chunk, on_done or _ignore)
     else:
         workers = max(1, workers or os.cpu_count() or 1)
-        size = chunk or chunk_size(len(configs), workers)
-        chunks = [list(configs[i:i + size]) for i in range(0, len(configs), size)]
-        out = _flat(_local(engine, chunks, min(workers, len(chunks)), on_done or _ignore))
-    results: list[Any] = [None] * len(out)
-    for i, r in zip(order, out, strict=True):
-        results[i] = r
+        tasks = plan_tasks(configs, workers, chunk)
+        out = _local(engine, [[configs[i] for i in t] for t in tasks],
+                     min(workers, len(tasks)), on_done or _ignore)
+    results: list[Any] = [None] * len(configs)
+    for task, rs in zip(tasks, out, strict=True):
+        for i, r in zip(task, rs, strict=True):
+            results[i] = r
     return results
 
 
@@ -80,12 +78,59 @@ TASKS_PER_SLOT = 4
 BATCH_MIN = 32
 
 
+def plan_tasks(configs: Sequence[cfg.Config], slots: int,
+               chunk: int | None = None) -> list[list[int]]:
+    """The tasks for ``slots`` workers: lists of indices into ``configs``, each of one
+    structure (:func:`swarm.sim.runs.group`), largest first.
+
+    A batch's runs cost less the more of them it holds (Exp 3 at 100 Hz with the LQR and an
+    EKF, one core: 15.4 s for 1000 runs in batches of 250, 10.1 s in batches of 500, 8.3 s in
+    one), so a structure is split no more than the balance of the work needs:
+
+    - with at least two structures per slot, each structure is one task (split only beyond
+      a slot's share of all the runs), and the tasks start in the order of their estimated
+      cost (:func:`cost`), largest first, so that no large one starts last;
+    - with fewer, each structure is split into tasks of about :func:`chunk_size` runs.
+
+    ``chunk`` fixes the runs per task instead (consecutive runs in structure order).
+    """
+    groups = group(configs)
+    if chunk is not None:
+        order = [i for g in groups for i in g]
+        return [order[i:i + chunk] for i in range(0, len(order), chunk)]
+    slots = max(1, slots)
+    n = len(configs)
+    if len(groups) >= 2 * slots:
+        cap = max(BATCH_MIN, math.ceil(n / slots))
+    else:
+        cap = chunk_size(n, slots)
+    tasks = []
+    for g in groups:
+        size = math.ceil(len(g) / math.ceil(len(g) / cap))
+        tasks += [g[i:i + size] for i in range(0, len(g), size)]
+    return sorted(tasks, key=lambda t: -len(t) * cost(configs[t[0]]))  # stable
+
+
+def cost(config: cfg.Config) -> float:
+    """A run's cost in the batch engine, roughly, for ordering tasks only (it never changes a
+    result): control ticks times a weight per follower, from the per-run costs measured in
+    batches of 1000 (Exp 3 at 100 Hz, one core): about 1.5 ms a second of run for the paper's
+    law or IOL, five times that for the LQR (Hewer's iteration), plus 3 for a Luenberger
+    observer and 2 for an EKF."""
+    weight = 0.0
+    for r in config.followers():
+        weight += 5.0 if isinstance(r.controller, cfg.LQR) else 1.0
+        weight += {cfg.Luenberger: 2.0, cfg.EKF: 1.5}.get(type(r.observer), 0.0)
+    return config.duration * config.rate * max(weight, 1.0)
+
+
 def chunk_size(n: int, slots: int) -> int:
-    """Runs per task: up to four tasks per worker, enough to balance uneven runs and to move
-    the progress bar, but none much smaller than :data:`BATCH_MIN` runs, below which a batch's
-    per-tick cost is mostly numpy's call overhead (100 runs of Exp 3 at 1000 Hz for 10 s on
-    two cores: eight chunks of 13 took 15.5 s, two of 50 took 4.3 s, at load 3). The number
-    of tasks is a multiple of the slots, so that none waits on a last small one."""
+    """Runs per task when few structures share the work: up to four tasks per worker, enough
+    to balance uneven runs and to move the progress bar, but none much smaller than
+    :data:`BATCH_MIN` runs, below which a batch's per-tick cost is mostly numpy's call
+    overhead (100 runs of Exp 3 at 1000 Hz for 10 s on two cores: eight chunks of 13 took
+    15.5 s, two of 50 took 4.3 s, at load 3). The number of tasks is a multiple of the
+    slots, so that none waits on a last small one."""
     slots = max(1, slots)
     tasks = min(TASKS_PER_SLOT * slots, max(slots, n // BATCH_MIN))
     tasks -= tasks % slots
@@ -156,7 +201,8 @@ def check_scheduler(address: str) -> None:
 
 
 def _on_dask(engine: Engine, configs: Sequence[cfg.Config], address: str, chunk: int | None,
-             on_done: Callable[[int], None]) -> list[Any]:
+             on_done: Callable[[int], None]) -> tuple[list[list[int]], list[list]]:
+    """The tasks (:func:`plan_tasks`, for the cluster's threads) and their results, on Dask."""
     import distributed  # only a sweep on a cluster needs it
 
     check_scheduler(address)
@@ -165,9 +211,8 @@ def _on_dask(engine: Engine, configs: Sequence[cfg.Config], address: str, chunk:
     except (OSError, TimeoutError) as exc:
         raise ClusterError(f"--scheduler {address}: cannot connect: {exc}") from None
     with client:
-        slots = _check_workers(client, address)
-        size = chunk or chunk_size(len(configs), slots)
-        chunks = [list(configs[i:i + size]) for i in range(0, len(configs), size)]
+        tasks = plan_tasks(configs, _check_workers(client, address), chunk)
+        chunks = [[configs[i] for i in t] for t in tasks]
         futures = client.map(engine, chunks, pure=False)
         index = {f.key: i for i, f in enumerate(futures)}
         results: list[list] = [[] for _ in chunks]
@@ -179,7 +224,7 @@ def _on_dask(engine: Engine, configs: Sequence[cfg.Config], address: str, chunk:
         except distributed.KilledWorker as exc:
             raise ClusterError(f"--scheduler {address}: a worker died running a chunk: {exc}"
                                ) from None
-    return _flat(results)
+    return tasks, results
 
 
 def _check_workers(client: Any, address: str) -> int:
@@ -201,10 +246,6 @@ def _check_workers(client: Any, address: str) -> int:
         raise ClusterError(f"--scheduler {address}: workers run another swarm: {other} "
                            f"(here {swarm.__version__})")
     return sum(client.nthreads().values())
-
-
-def _flat(chunks: Iterable[list]) -> list[Any]:
-    return [r for c in chunks for r in c]
 
 
 def _ignore(_: int) -> None:
