@@ -18,7 +18,8 @@ import msgspec
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from _stages import Stages  # noqa: E402  (tools/, the script's own directory)
+from _background import Drawer  # noqa: E402  (tools/, the script's own directory)
+from _stages import Stages  # noqa: E402
 from robustness import keep_maps, like_for_like, mismatch, run_together  # noqa: E402
 
 from swarm import config as cfg  # noqa: E402
@@ -110,12 +111,19 @@ HEADER = (
 )
 
 
-def figure(config: cfg.Config, name: str, title: str, traces: dict | None = None) -> str:
+def figure(draw: Drawer, config: cfg.Config, name: str, title: str,
+           traces: dict | None = None) -> str:
+    """The Markdown of an overview figure of ``config``'s run, simulated and drawn by
+    ``draw``; its trace goes into ``traces[name]`` once drawn."""
+    draw(_overview, config, name, title, traces)
+    return f"![{title}](figures/{name})"
+
+
+def _overview(config: cfg.Config, name: str, title: str, traces: dict | None) -> None:
     trace = simulate(config)
     plot_overview(trace, FIGS / name, title=title)
     if traces is not None:
         traces[name] = trace
-    return f"![{title}](figures/{name})"
 
 
 def rate_figure(results: dict[int, dict[str, list[dict]]], name: str) -> None:
@@ -163,6 +171,13 @@ def mc_figure(dists: dict[str, list[dict]], name: str) -> None:
 
 
 def main() -> int:
+    # Figures are simulated and drawn on a thread of their own while the workers run the
+    # next stage: seconds that would otherwise leave both cores idle.
+    with Drawer() as draw:
+        return _main(draw)
+
+
+def _main(draw: Drawer) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seeds", type=int, default=1000, help="Monte-Carlo seeds for Exp 3")
     ap.add_argument("--map-seeds", type=int, default=10,
@@ -173,7 +188,7 @@ def main() -> int:
     map_seeds = 2 if args.quick else args.map_seeds
     stage = Stages("tools/reproduce",
                    "docs/reproduction.md and docs/figures/{exp*,rates,keep-maps,like}.png",
-                   "about 1.5 min on 2 cores (--quick: about 30 s)")
+                   "about 1 min on 2 cores (--quick: about 30 s)")
 
     done: dict[bytes, dict] = {}  # documents made ahead, by config
 
@@ -231,7 +246,7 @@ def main() -> int:
         c0 = base(exp)
         w(f"## Experiment {exp}: {title}\n")
         w(f"`configs/paper/exp{exp}.toml`: {c0.description}; {c0.rate:g} Hz, {c0.duration:g} s.\n")
-        w(figure(c0, f"exp{exp}.png", f"Exp {exp}: paper's law, a = {PAPER_A[exp]:g}, "
+        w(figure(draw, c0, f"exp{exp}.png", f"Exp {exp}: paper's law, a = {PAPER_A[exp]:g}, "
                  f"{c0.rate:g} Hz (cf. paper Fig. {4 + exp})", traces) + "\n")
         ctrls = controllers(exp)
         docs = runs([variant(exp, controller=c) for c in ctrls.values()],
@@ -249,7 +264,7 @@ def main() -> int:
     # Control rate -------------------------------------------------------------------------
     w("## Control rate\n")
     w("Same configs, control rate lowered; zero-order hold, no input limits.\n")
-    rate_figure(rate_results, "rates.png")
+    draw(rate_figure, rate_results, "rates.png")
     w("![settle time against control rate](figures/rates.png)\n")
     for exp, by_ctrl in rate_results.items():
         w(f"Experiment {exp}:\n")
@@ -284,7 +299,7 @@ def main() -> int:
       "colour and number: the fraction that keeps the formation (does not diverge and settles "
       "within 0.05 m / 0.05 rad). Prediction steps the leader's last state forward by its "
       "age with its reported inputs.\n")
-    out.extend(keep_maps(c2, controllers(2), map_seeds, runs, FIGS / "keep-maps.png"))
+    out.extend(keep_maps(c2, controllers(2), map_seeds, runs, FIGS / "keep-maps.png", draw))
     c1 = cfg.with_overrides(base(1), duration=LIKE_DURATION)
     w("## The laws like for like\n")
     w(f"Experiment 1 at {c1.rate:g} Hz, {c1.duration:g} s. Unbounded, the discrete LQR "
@@ -298,7 +313,8 @@ def main() -> int:
         f"lqr, R = s (1, 0.01), s = {GAIN_R[0]:g}..{GAIN_R[-1]:g}":
             [cfg.LQR(r=(float(r), 0.01 * float(r))) for r in GAIN_R],
     }
-    out.extend(like_for_like(c1, controllers(1), gains, runs, FIGS / "like-for-like.png"))
+    out.extend(like_for_like(c1, controllers(1), gains, runs, FIGS / "like-for-like.png",
+                             draw))
 
     # Experiment 3 -------------------------------------------------------------------------
     w("## Experiment 3: bearing unknown, noisy range\n")
@@ -309,10 +325,10 @@ def main() -> int:
       "exactly with zero-order hold) and an EKF on the nonlinear Eq. 3 (filterpy, exact "
       f"propagation, `q = {cfg.EKF().q}` per second, `p0 = {cfg.EKF().p0}`). Both start from "
       "`(l_meas(0), phi_d)`.\n")
-    w(figure(c3, "exp3-paper.png", f"Exp 3, paper's setting: linearized a = 15 + Luenberger "
+    w(figure(draw, c3, "exp3-paper.png", f"Exp 3, paper's setting: linearized a = 15 + Luenberger "
              f"h1 = 10, {c3.rate:g} Hz, seed 0 (cf. paper Fig. 7)") + "\n")
     ekf = variant(3, controller=cfg.IOL(k=(2.0, 2.0)), observer=cfg.EKF(), rate=100.0)
-    w(figure(ekf, "exp3-ekf.png", "Exp 3: iol k = (2, 2) + EKF, 100 Hz, seed 0") + "\n")
+    w(figure(draw, ekf, "exp3-ekf.png", "Exp 3: iol k = (2, 2) + EKF, 100 Hz, seed 0") + "\n")
 
     combos = {f"{c} + {e}": (cv, ev) for c, cv in controllers(3).items()
               for e, ev in ESTIMATORS.items()}
@@ -334,7 +350,7 @@ def main() -> int:
           f"{fmt(d.rms_median[1])} rad | {fmt(d.rms_p90[0])} m, {fmt(d.rms_p90[1])} rad | "
           f"{fmt(d.rms_max[0])} m, {fmt(d.rms_max[1])} rad | {st} |")
     w("")
-    mc_figure(dists, "exp3-montecarlo.png")
+    draw(mc_figure, dists, "exp3-montecarlo.png")
     w("![Exp 3 Monte Carlo](figures/exp3-montecarlo.png)\n")
     n_paper = max(5, n_seeds // 10)
     paper_docs = runs(seeds(c3, n_paper), label="exp3 paper 1000 Hz")
@@ -358,10 +374,11 @@ def main() -> int:
       f"knows only the commanded inputs. Exp 3 with iol k = (2, 2) at {mm.rate:g} Hz, "
       f"{map_seeds * 5} seeds per case:\n")
     out.extend(mismatch(mm, {"bearing measured (no estimator)": cfg.NoObserver(), **ESTIMATORS},
-                        map_seeds * 5, runs, FIGS / "mismatch.png"))
+                        map_seeds * 5, runs, FIGS / "mismatch.png", draw))
 
     # Where the paper's law fails ----------------------------------------------------------
     w("## Where the paper's law fails, and why\n")
+    draw.finish()  # every figure, and the traces of Exp 1 and 2 for the text below
     w(failure_text(rate_results, lim_grid, lim_docs, dists, d, diag_docs, traces))
     w(f"\n---\nRegenerate with `tools/reproduce` (about {time.time() - t_start:.0f} s here; "
       "`--quick` for 10 Monte-Carlo seeds).\n")

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
+from _background import now  # tools/, the scripts' own directory
 
 from swarm import config as cfg
 from swarm.sim import sweep
@@ -40,8 +41,10 @@ def run_together(run: Callable[[list, str], list], named: dict, label: str) -> d
 
 
 def keep_maps(base: cfg.Config, controllers: dict[str, cfg.Controller], n_seeds: int,
-              run: Callable[[list, str], list], figure: Path) -> list[str]:
-    """Keep fraction over latency x loss per controller, prediction off and on."""
+              run: Callable[[list, str], list], figure: Path,
+              draw: Callable[..., None] = now) -> list[str]:
+    """Keep fraction over latency x loss per controller, prediction off and on; the figure
+    by ``draw(fn, *args)`` (at once by default; :class:`_background.Drawer` on a thread)."""
     axes = [Axis("robots.r2.link.latency", LATENCIES), Axis("robots.r2.link.loss", LOSSES)]
     plans = {(label, predict): sweep.plan(cfg.with_robot(base, "r2", controller=ctrl,
                                                          link=cfg.Link(predict=predict)),
@@ -54,7 +57,7 @@ def keep_maps(base: cfg.Config, controllers: dict[str, cfg.Controller], n_seeds:
         cells = sweep.document(plan, docs[key])["cells"]
         kept = np.array([x["kept"] / x["runs"] for x in cells])
         maps[key] = kept.reshape(len(LATENCIES), len(LOSSES))
-    _map_figure(maps, controllers, figure)
+    draw(_map_figure, maps, controllers, figure)
     out = [f"![keep probability over latency and loss](figures/{figure.name})\n",
            "| controller | prediction | every seed kept at every latency up to (no loss) | "
            "every seed kept at every loss up to (50 ms) | cells with every seed kept |",
@@ -104,7 +107,7 @@ def _map_figure(maps, controllers, path: Path) -> None:
 
 def like_for_like(base: cfg.Config, controllers: dict[str, cfg.Controller],
                   gains: dict[str, list[cfg.Controller]], run: Callable[..., list],
-                  figure: Path) -> list[str]:
+                  figure: Path, draw: Callable[..., None] = now) -> list[str]:
     """The laws under the same input limits, and settle time against peak input.
 
     ``run(configs, label, fn)`` returns ``fn(config)`` of each config, in order."""
@@ -136,7 +139,7 @@ def like_for_like(base: cfg.Config, controllers: dict[str, cfg.Controller],
         settles = [doc["links"][0]["settle_time"] for _, doc in results]
         curves[label] = (np.array([peak for peak, _ in results]),
                          np.array([np.nan if s is None else s for s in settles]))
-    _like_figure(settle, curves, figure)
+    draw(_like_figure, settle, curves, figure)
     out.append(f"![settle time against input limit and peak input](figures/{figure.name})\n")
     out.append("**At equal peak input** (each law's gain swept without limits; settle time "
                "read off each law's curve at the same peak `|omega|`, linear interpolation "
@@ -246,7 +249,8 @@ MISMATCH = {  # case -> {robot: Plant}
 
 
 def mismatch(base: cfg.Config, estimators: dict[str, cfg.Observer], n_seeds: int,
-             run: Callable[[list, str], list], figure: Path) -> list[str]:
+             run: Callable[[list, str], list], figure: Path,
+             draw: Callable[..., None] = now) -> list[str]:
     """How each estimator degrades when the plant is not the model it assumes."""
     cases: dict[tuple[str, str], list[cfg.Config]] = {}
     for est_label, obs in estimators.items():
@@ -274,7 +278,7 @@ def mismatch(base: cfg.Config, estimators: dict[str, cfg.Observer], n_seeds: int
                                                          f"{est:.4f} rad"))
         out.append(f"| {case} | " + " | ".join(cells) + " |")
     out.append("")
-    _mismatch_figure(table, estimators, figure)
+    draw(_mismatch_figure, table, estimators, figure)
     out.append(f"![estimators under model mismatch](figures/{figure.name})\n")
     filters = [e for e in estimators if np.isfinite(table[e, "none"][2])]
     worst = {e: max(MISMATCH, key=lambda c, e=e: table[e, c][2]) for e in filters}
