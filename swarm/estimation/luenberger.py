@@ -119,6 +119,8 @@ def _degrees(limit: float = SERIES_LIMIT, tol: float = 5e-18, most: int = 40) ->
 
 DEGREES = np.array(_degrees())
 _DEGREES = DEGREES.tolist()  # for bisect on floats
+# Horner's factors 1/(j + 1), j = n .. 1, for each degree n: made once, not at every tick.
+_FACTORS = [[1.0 / (j + 1) for j in range(n, 0, -1)] for n in range(len(_DEGREES) + 2)]
 
 
 def zoh_pair(f: tuple, g: tuple, dt: float, xp: Namespace = SCALAR) -> tuple[tuple, tuple]:
@@ -142,8 +144,7 @@ def zoh_pair(f: tuple, g: tuple, dt: float, xp: Namespace = SCALAR) -> tuple[tup
                       xp.abs(m21) + xp.abs(m22) + sum(xp.abs(x) for x in g2))
     finite = xp.where(rows <= SERIES_LIMIT, rows, 0.0)  # the rest: expm below
     if xp is SCALAR:
-        top = 1 + bisect.bisect_left(_DEGREES, finite)
-        coef = [1.0 / (j + 1) for j in range(top, 0, -1)]
+        coef = _FACTORS[1 + bisect.bisect_left(_DEGREES, finite)]
     else:
         degree = 1 + np.searchsorted(DEGREES, finite)
         top = int(degree.max(initial=1))
