@@ -96,8 +96,10 @@ def _lqr_luenberger(rng) -> dict:
     (lambda: load("exp3-ekf.toml", 3.0), lambda rng: {
         f"{FOLLOWER}.controller.k": [float(rng.uniform(1, 4)), float(rng.uniform(1, 4))]}),
     # The LQR's gain from scratch (the doubling) where runs lose their stabilising gain, and
-    # the observer's ZOH summed to each run's own degree.
-    (lambda: cfg.with_robot(load("exp3.toml", 3.0), "r2", controller=cfg.LQR()),
+    # the observer's ZOH summed to each run's own degree (7 to 10 levels here). At 200 Hz,
+    # not Exp 3's 1000: the same paths, a fifth of the steps.
+    (lambda: cfg.with_robot(cfg.with_overrides(load("exp3.toml", 3.0), rate=200.0), "r2",
+                            controller=cfg.LQR()),
      _lqr_luenberger),
 ], ids=["iol+ekf", "lqr+luenberger"])
 def test_each_run_of_a_batch_is_the_run_alone(base, gains):

@@ -23,8 +23,9 @@ FLIPS = 120  # seeded random single-bit flips per variant, each in a fresh copy
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory) -> Path:
-    """An 8 s chain5 simulation: states, telemetry, events-free, Foxglove channels, ~1 MB."""
-    config = cfg.with_overrides(cfg.load_config(ROOT / "configs" / "chain5.toml"), duration=8.0)
+    """A 5 s chain5 simulation: states, telemetry, events-free, Foxglove channels, ~0.6 MB in
+    twelve chunks (each flip is a whole read of it: the file is kept small)."""
+    config = cfg.with_overrides(cfg.load_config(ROOT / "configs" / "chain5.toml"), duration=5.0)
     path = tmp_path_factory.mktemp("flip") / "run.mcap"
     record_simulation(config, path, (ROOT / "configs" / "chain5.toml").read_text())
     return path
