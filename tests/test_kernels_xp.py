@@ -15,7 +15,7 @@ from swarm.control.lqr import LQR
 from swarm.control.saturation import saturate
 from swarm.estimation.ekf import EKF
 from swarm.estimation.ekf_batch import BatchEKF
-from swarm.estimation.luenberger import Luenberger
+from swarm.estimation.luenberger import Luenberger, zoh_pair
 from swarm.estimation.prediction import predict_pose
 from swarm.model.pair import Relative, Target
 from swarm.model.unicycle import Pose, advance, step
@@ -124,6 +124,34 @@ def test_luenberger_on_arrays_with_a_mask_is_each_run_alone(rng):
             assert (got[0][i], got[1][i]) == pytest.approx(want, rel=1e-12, abs=1e-12)
         for i in range(R):
             alone[i].applied(v2[i], w2[i])
+
+
+
+def test_the_observers_zoh_gives_a_run_the_same_bits_in_any_batch(rng):
+    """Each run sums its own number of series levels; the others' levels must leave it be:
+    same values and the same signs of zero (a straight leader, w1 = +-0, makes exact zeros),
+    and a diverged run's NaN does not depend on its neighbours either."""
+    def flat(res):
+        phi, gamma = res
+        return [np.asarray(e, float) for e in (*phi, *gamma[0], *gamma[1])]
+
+    for dt in (0.001, 0.01, 0.05):
+        w1 = rng.normal(0, 2, R) * (rng.random(R) > 0.3)
+        w1[::7] = -0.0
+        h1 = rng.uniform(1, 40, R)  # spreads the series' degree over the runs
+        f = [-h1, 1.0 * w1, -2.0 * w1, 0.0 * w1]
+        f[1][5] = np.inf
+        f[1][6] = np.nan
+        g = ((np.cos(w1), 0.1 * np.sin(w1), h1), (-np.sin(w1), 0.1 * np.cos(w1), w1))
+        with np.errstate(invalid="ignore", over="ignore"):  # the diverged runs' inf and NaN
+            together = flat(zoh_pair(tuple(f), g, dt, np))
+            lone = [flat(zoh_pair(tuple(e[i:i + 1] for e in f),
+                                  tuple(tuple(e[i:i + 1] for e in row) for row in g), dt, np))
+                    for i in range(R)]
+        for i, alone in enumerate(lone):
+            for a, b in zip(together, alone, strict=True):
+                assert np.array_equal(a[i:i + 1], b, equal_nan=True), (dt, i)
+                assert np.signbit(a[i]) == np.signbit(b[0]) or np.isnan(b[0]), (dt, i)
 
 
 def test_batch_ekf_is_filterpys_ekf_step_by_step(rng):

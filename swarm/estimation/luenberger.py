@@ -149,8 +149,10 @@ def zoh_pair(f: tuple, g: tuple, dt: float, xp: Namespace = SCALAR) -> tuple[tup
         degree = 1 + np.searchsorted(DEGREES, finite)
         top = int(degree.max(initial=1))
         # Level j's factor 1/(j + 1) for the runs that sum it, 0 for the others: a level of
-        # factor 0 leaves the identity it is given as it is (up to the sign of a zero), so
-        # each run sums exactly its own levels without a select per level.
+        # factor 0 leaves the identity it is given as it is, up to the sign of its zeros, so
+        # each run sums its own levels without a select per level. A zero's sign changes no
+        # other value here (no division), and the results' zeros are made +0 below: a run
+        # gives the same bits in any batch.
         js = np.arange(top, 0, -1).reshape((top,) + (1,) * degree.ndim)
         coef = np.where(degree >= js, 1.0 / (js + 1.0), 0.0)
     x11, x12, x21, x22 = 1.0, 0.0, 0.0, 1.0
@@ -161,6 +163,9 @@ def zoh_pair(f: tuple, g: tuple, dt: float, xp: Namespace = SCALAR) -> tuple[tup
            m21 * x11 + m22 * x21, 1.0 + m21 * x12 + m22 * x22)
     gamma = (tuple(x11 * g1[j] + x12 * g2[j] for j in range(3)),
              tuple(x21 * g1[j] + x22 * g2[j] for j in range(3)))
+    if xp is not SCALAR:  # -0.0 + 0.0 is +0.0; any other value is left as it is
+        phi = tuple(e + 0.0 for e in phi)
+        gamma = tuple(tuple(e + 0.0 for e in row) for row in gamma)
     if xp.all(rows <= SERIES_LIMIT):
         return phi, gamma
     return _expm_fallback(m11, m12, m21, m22, g1, g2, rows, phi, gamma, xp)
@@ -187,8 +192,10 @@ def _expm_fallback(f11, f12, f21, f22, g1, g2, rows, phi, gamma, xp):
     phi = [np.array(np.broadcast_to(x, shape), dtype=float) for x in phi]
     gamma = [[np.array(np.broadcast_to(x, shape), dtype=float) for x in row] for row in gamma]
     for i in np.flatnonzero(~(rows <= SERIES_LIMIT)):
-        if not np.isfinite(rows[i]):
-            continue  # a diverged run
+        if not np.isfinite(rows[i]):  # a diverged run: NaN, whatever shares its batch
+            for e in (*phi, *gamma[0], *gamma[1]):
+                e[i] = np.nan
+            continue
         full = block(i)
         for j, value in enumerate(full[:2, :2].ravel()):
             phi[j][i] = value
