@@ -255,6 +255,10 @@ def test_tasks_hold_one_structure_each_and_the_dearest_start_first():
     assert max(len(t) for t in tasks) == chunk_size(200, 2) and len(tasks) == 6
     # A fixed chunk: consecutive runs in structure order.
     assert [len(t) for t in plan_tasks(configs, slots=2, chunk=150)] == [150, 150, 100]
+    assert plan_tasks(configs, slots=2, chunk=0) == plan_tasks(configs, slots=2)
+    with pytest.raises(ValueError, match="chunk"):
+        plan_tasks(configs, slots=2, chunk=-1)
+    assert plan_tasks([], slots=2) == []
 
 
 # ---- outputs --------------------------------------------------------------------------------

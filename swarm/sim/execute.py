@@ -92,10 +92,13 @@ def plan_tasks(configs: Sequence[cfg.Config], slots: int,
       cost (:func:`cost`), largest first, so that no large one starts last;
     - with fewer, each structure is split into tasks of about :func:`chunk_size` runs.
 
-    ``chunk`` fixes the runs per task instead (consecutive runs in structure order).
+    ``chunk`` fixes the runs per task instead (consecutive runs in structure order); ``None``
+    or 0 leaves it to the rules above.
     """
+    if chunk is not None and chunk < 0:
+        raise ValueError(f"chunk: runs per task must be >= 0, got {chunk}")
     groups = group(configs)
-    if chunk is not None:
+    if chunk:
         order = [i for g in groups for i in g]
         return [order[i:i + chunk] for i in range(0, len(order), chunk)]
     slots = max(1, slots)
