@@ -157,6 +157,8 @@ def cell(params: dict[str, Any], docs: Sequence[Document]) -> Document:
 
 def seeds(config: cfg.Config, n: int, **overrides: Any) -> list[cfg.Config]:
     """``n`` copies of ``config`` with seeds ``0 .. n-1`` (and any other overrides)."""
+    if "seed" in overrides:
+        raise TypeError("seeds(): the seeds are 0 .. n-1; no seed override")
     config = cfg.with_overrides(config, **overrides)  # checked once, not once a seed
     return [cfg.with_overrides(config, seed=s) for s in range(n)]
 
