@@ -188,7 +188,7 @@ def _main(draw: Drawer) -> int:
     map_seeds = 2 if args.quick else args.map_seeds
     stage = Stages("tools/reproduce",
                    "docs/reproduction.md and docs/figures/{exp*,rates,keep-maps,like}.png",
-                   "about 1 min on 2 cores (--quick: about 30 s)")
+                   "about 1 min on 2 cores (--quick: about 40 s)")
 
     done: dict[bytes, dict] = {}  # documents made ahead, by config
 
