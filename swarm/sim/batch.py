@@ -3,9 +3,9 @@
 Every quantity of a robot (pose, inputs, its brain's state) is an array over the runs of the
 batch; the laws, observers, saturation, braking, prediction and kinematics are the kernels the
 robot processes run (:mod:`swarm.model.xp`: numpy here, floats there), and the links apply the
-robots' impairment rules and random streams (:mod:`swarm.sim.links`). ``swarm sim`` is this
-engine with one run, sweeps and studies run it with many; a run gives the same result alone
-and in any batch.
+robots' impairment rules and random streams (:mod:`swarm.sim.links`). Sweeps and studies run
+it (:func:`documents` picks it where enough runs share a structure); a run gives the same
+result alone and in any batch.
 
 Time, as in a distributed run: robot ``i`` ticks at ``k dt + o_i`` (its phase in the follow
 graph, :func:`swarm.agent.phase.tick_offsets`). Each robot's period is integrated in two
@@ -26,8 +26,8 @@ The formation errors of the metrics are taken from the true poses at ``k dt``, a
 compared with the truth at its follower's tick, and a run stops counting (``diverged``) after
 the first tick where an error is not finite or a distance error exceeds ten times its target
 (DESIGN.md section 5). :func:`swarm.sim.engine.simulate` runs the robots' own role objects on
-simulated time instead, one run at a time: the reference this engine is held equal to, and the
-engine that feeds recordings.
+simulated time instead, one run at a time: the reference this engine is held equal to, what
+``swarm sim`` runs (a lone run is faster there) and the engine that feeds recordings.
 """
 
 from __future__ import annotations

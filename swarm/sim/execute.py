@@ -117,9 +117,9 @@ def plan_tasks(configs: Sequence[cfg.Config], slots: int,
 def cost(config: cfg.Config) -> float:
     """A run's cost in the batch engine, roughly, for ordering tasks only (it never changes a
     result): control ticks times a weight per follower, from the per-run costs measured in
-    batches of 1000 (Exp 3 at 100 Hz, one core): about 1.5 ms a second of run for the paper's
-    law or IOL, five times that for the LQR (Hewer's iteration), plus 3 for a Luenberger
-    observer and 2 for an EKF."""
+    batches of 1000 (Exp 3 at 100 Hz, one core): weight 1 (about 1.5 ms a second of run) for
+    the paper's law or IOL, 5 for the LQR (Hewer's iteration), plus 2 for a Luenberger
+    observer and 1.5 for an EKF."""
     weight = 0.0
     for r in config.followers():
         weight += 5.0 if isinstance(r.controller, cfg.LQR) else 1.0
