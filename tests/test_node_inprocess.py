@@ -10,9 +10,10 @@ import time
 import msgspec
 import numpy as np
 import pytest
+import zenoh
 
 from swarm import config as cfg
-from swarm.net import keys
+from swarm.net import keys, teardown
 from swarm.net.session import StopFlag, free_port, open_session, zenoh_config
 from swarm.node.clock import LATE_SHARE, Deadlines, RunClock
 from swarm.node.robot import LoopStats, RobotNode
@@ -274,6 +275,38 @@ def test_lost_leader_token_is_noticed_within_0_2_s():
     lost = [m for m in tel if (m.status, m.leader) == (Status.LOST, "r1")]
     assert lost, [(m.status, m.leader) for m in tel[-5:]]
     assert lost[0].t - t_kill < 0.2
+
+
+def test_a_sample_drained_late_keeps_the_routers_arrival_time():
+    """The follower's intake holds samples until its tick drains them; their arrival is the
+    router's stamp, so a 0.3 s wait shows as the phase part of the age, not the network's.
+    A stamp an hour old (the publisher's own) is not believed: such a sample arrives at the
+    drain."""
+    c = pair(duration=5.0)
+    with Swarm(c, epoch_in=0.0) as sw, sw.client() as follower, sw.client() as leader:
+        node = RobotNode(c, "r2", follower, sw.clock, sw.stops["r2"])
+        node._subscribe()
+        box = node.inboxes[0]
+        time.sleep(0.3)  # subscriptions reach the router
+        pub = leader.declare_publisher(keys.state_key(c.name, "r1"))
+        old = sw.router.new_timestamp().to_string_rfc3339_lossy().split("/")[1]
+        old = zenoh.Timestamp.parse_rfc3339(f"2026-01-01T00:00:00Z/{old}")
+        seen = []
+        for seq, stamp in ((0, None), (1, old)):
+            sent = sw.clock.now()
+            pub.put(encode(State(c.name, "r1", seq, sent, 0.0, 0.0, 0.0, 0.0, 0.0)),
+                    timestamp=stamp)
+            time.sleep(0.3)
+            assert node._intake.drain() == 1
+            now = sw.clock.now()
+            assert box.pull(now).state.seq == seq
+            seen.append((box.stats(now), now - sent))
+        pub.undeclare()
+        teardown.undeclare(node._declared, "test follower")
+    (routed, waited), (forged, waited_forged) = seen
+    assert routed.latency < 0.05 and routed.phase > 0.25, routed
+    assert routed.queueing == 0.0 and routed.age == pytest.approx(waited, abs=0.01)
+    assert forged.latency > 0.25 and forged.phase < 0.01, forged
 
 
 def test_predict_flag_reaches_the_follower():

@@ -7,11 +7,13 @@ published earlier in the same period rather than in the previous one):
 
 1. integrate the robot's own model over the time since the last tick with the inputs held
    (exact zero-order hold, :func:`swarm.model.unicycle.step`);
-2. decide the inputs: :meth:`swarm.agent.role.LeaderRole.tick` (profile of ``t``) or
+2. take the leaders' samples that arrived since the last tick, each stamped with its arrival
+   (:class:`swarm.node.intake.Intake`), into their inboxes;
+3. decide the inputs: :meth:`swarm.agent.role.LeaderRole.tick` (profile of ``t``) or
    :meth:`swarm.agent.role.FollowerRole.tick` (newest leader data, predicted to ``t``, into
    the follower's brain; braking when the data is stale or the leader is gone), the same
    code the simulator runs;
-3. publish the state, stamped as it leaves (its pose stepped to that moment with the new
+4. publish the state, stamped as it leaves (its pose stepped to that moment with the new
    inputs), and the telemetry (stamped with the tick's time), which carries the loop's
    statistics (every robot's, a leader's too): its smoothed rate, ticks missed and ticks run
    late, and its faults.
@@ -47,6 +49,7 @@ from swarm.model.unicycle import Pose, step
 from swarm.net import keys, teardown
 from swarm.net.session import StopFlag
 from swarm.node.clock import Deadlines, RunClock
+from swarm.node.intake import Intake
 from swarm.wire.bounds import epoch_problem
 from swarm.wire.messages import State, Telemetry, WireError, decode_start, encode
 
@@ -114,6 +117,7 @@ class RobotNode:
             keys.telemetry_key(self.formation, robot_id))
         self._batch = config.telemetry_batch
         self._pending: list[Telemetry] = []  # ticks' telemetry not yet published (a batch)
+        self._intake: Intake | None = None  # the leaders' subscribers, once declared
 
     def _on_start(self, sample: zenoh.Sample) -> None:
         # A refused start signal is ignored (the starter repeats the real one) and counted.
@@ -142,15 +146,13 @@ class RobotNode:
         if not self.clock.started:
             self._declared.append(("start subscriber", self.session.declare_subscriber(
                 keys.start_key(self.formation), self._on_start)))
+        self._intake = Intake(self.session, [
+            (keys.state_key(self.formation, box.leader), box) for box in self.inboxes],
+            self.clock.now)
+        for box, sub in self._intake.subscribers:
+            self._declared.append((f"{box.leader} state subscriber", sub))
         for box in self.inboxes:
-            # Direct: run on Zenoh's receiving thread rather than hand each sample to a Python
-            # thread of its own, which cost a thread switch per sample (more CPU than the
-            # inbox's work) and delayed the receive stamp by it. The inbox never blocks.
-            self._declared.append((f"{box.leader} state subscriber",
-                                   self.session.declare_subscriber(
-                keys.state_key(self.formation, box.leader), zenoh.handlers.Callback(
-                    lambda s, box=box: box.on_payload(s.payload.to_bytes()), indirect=False),
-            )))
+            # Liveliness changes are rare: a direct callback on Zenoh's thread.
             self._declared.append((f"{box.leader} liveliness subscriber",
                                    self.session.liveliness().declare_subscriber(
                 keys.alive_key(self.formation, box.leader), zenoh.handlers.Callback(
@@ -222,6 +224,8 @@ class RobotNode:
         inputs (held from ``t`` on, as in the model), so that its stamp says how old it is
         when it leaves rather than when the tick began. Returns that stamp (run time, s).
         """
+        if self._intake is not None:
+            self._intake.drain()  # the leaders' samples since the last tick, into the inboxes
         role = self.role
         faults = role.faults
         decision = role.tick(t, self.pose)

@@ -1,9 +1,11 @@
 """A follower's inbox for one leader: validated, impaired, newest-first leader data.
 
-The Zenoh callback thread only decodes, validates and hands the sample to the link's
-impairment queue (:class:`swarm.wire.impairment.Impairment`); the robot's loop pulls what is
-due each tick. Nothing here sleeps in a Zenoh callback, and nothing here imports Zenoh: the
-simulator feeds the same inbox with :meth:`LeaderInbox.offer_state` on simulated time.
+The robot's loop hands it each payload as it drains its subscriber, with the sample's arrival
+time (:meth:`LeaderInbox.on_payload`: decode, validate, offer to the link's impairment queue,
+:class:`swarm.wire.impairment.Impairment`), then pulls what is due. Nothing here blocks, and
+nothing here imports Zenoh: the simulator feeds the same inbox with
+:meth:`LeaderInbox.offer_state` on simulated time. Liveliness news comes from Zenoh's thread
+(:meth:`LeaderInbox.on_liveliness`), hence the lock.
 
 Validation is in three steps, each refusal counted in :attr:`LeaderInbox.rejected` with its
 reason in :attr:`LeaderInbox.last_reject`, never raised: the payload's form
@@ -70,19 +72,28 @@ class LeaderInbox:
         self.delivered = 0
         self.alive: bool | None = None  # None: no liveliness news yet
 
-    # -- network thread ------------------------------------------------------------------
+    # -- arrivals: payloads from the loop's drain, liveliness from Zenoh's thread ----------
     def _refuse(self, why: str) -> None:
         with self._lock:
             self.rejected += 1
             self.last_reject = why[:REASON_MAX]
 
-    def on_payload(self, payload: bytes) -> None:
-        """Zenoh callback: validate, then offer to the impairment queue. Never raises."""
+    def on_payload(self, payload: bytes, received: float | None = None) -> None:
+        """Take one payload from the network: validate it, then offer it to the impairment
+        queue. Never raises.
+
+        ``received`` (run time, s) is when the sample arrived, if it waited before being
+        handed over (the robot drains its subscribers at each tick: the router's stamp,
+        :func:`swarm.node.intake.arrival`); now by default, and never later than now. The
+        plausibility checks are made at now; the arrival is what the link's latency and its
+        emulated delay count from.
+        """
         try:
             now = self.clock.now()
             if not math.isfinite(now):  # no run yet: no robot publishes before its start
                 self._refuse("state before the run's start")
                 return
+            arrived = now if received is None or not received < now else received
             try:
                 msg = decode_state(payload, self.formation, self.leader)
             except WireError as exc:
@@ -104,9 +115,9 @@ class LeaderInbox:
             if not admitted:
                 self._refuse(jump or f"sequence {msg.seq} at t = {msg.t:.3f} s does not follow")
                 return
-            self.impairment.offer(Received(msg, now, generation), now)
-        except Exception as exc:  # noqa: BLE001 - a callback that raises would kill nothing
-            # but lose the sample silently; count it like any other refusal.
+            self.impairment.offer(Received(msg, arrived, generation), arrived)
+        except Exception as exc:  # noqa: BLE001 - raising would kill nothing but lose the
+            # sample silently; count it like any other refusal.
             self._refuse(f"inbox error: {type(exc).__name__}: {exc}")
 
     def offer_state(self, msg: State, now: float) -> None:
