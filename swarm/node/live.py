@@ -13,7 +13,6 @@ view and other users of the SDK in the process) never share channels.
 
 from __future__ import annotations
 
-import json
 import threading
 import time
 
@@ -28,6 +27,7 @@ from swarm.record.foxglove import FoxgloveTap
 from swarm.wire.messages import WireError, decode_state, decode_telemetry_batch
 
 TELEMETRY_PERIOD = 0.1  # s between relayed telemetry messages of one robot
+_JSON = msgspec.json.Encoder()  # what the recorder writes with (the tap's trails are Raw)
 
 
 class LiveView:
@@ -123,7 +123,7 @@ class LiveView:
             channel = foxglove.Channel(topic, message_encoding="json", schema=schema,
                                        context=self._context)
             self._channels[topic] = channel
-        channel.log(json.dumps(message).encode(), log_time=log_ns)
+        channel.log(_JSON.encode(message), log_time=log_ns)  # as the recording encodes it
 
     # -- lifetime --------------------------------------------------------------------------
 

@@ -20,6 +20,8 @@ from __future__ import annotations
 import math
 from collections import deque
 
+import msgspec
+
 from swarm import config as cfg
 from swarm.model import formation
 from swarm.model.unicycle import Pose
@@ -98,6 +100,7 @@ SCHEMAS = {
 _PALETTE = [(0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16),
             (0.58, 0.4, 0.74), (0.55, 0.34, 0.29), (0.89, 0.47, 0.76), (0.5, 0.5, 0.5),
             (0.74, 0.74, 0.13), (0.09, 0.75, 0.81)]
+_POINT = msgspec.json.Encoder()
 _IDENTITY = {"position": {"x": 0.0, "y": 0.0, "z": 0.0},
              "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
 
@@ -154,7 +157,11 @@ class FoxgloveTap:
         self.tf_period, self.scene_period = 1.0 / tf_hz, 1.0 / scene_hz
         self.poses: dict[str, Pose] = {}
         self.order: list[str] = [r.id for r in config.robots] if config else []
-        self.paths: dict[str, deque] = {}
+        # Each robot's trail as its points' JSON, encoded once when the point is taken: a
+        # scene repeats every point of every trail (300 a robot), and building and encoding
+        # them anew was most of the recorder's cost for its Foxglove channels.
+        self.paths: dict[str, deque[bytes]] = {}
+        self._last_point: dict[str, tuple[float, float]] = {}
         self.trail_len = max(2, int(trail * 10))
         self._next_tf: dict[str, float] = {}
         self._next_scene = -math.inf
@@ -166,8 +173,10 @@ class FoxgloveTap:
             self.order.append(robot)
         self.poses[robot] = Pose(x, y, theta)
         path = self.paths.setdefault(robot, deque(maxlen=self.trail_len))
-        if not path or math.hypot(x - path[-1][0], y - path[-1][1]) > 0.02:
-            path.append((x, y))
+        last = self._last_point.get(robot)
+        if last is None or math.hypot(x - last[0], y - last[1]) > 0.02:
+            self._last_point[robot] = (x, y)
+            path.append(_POINT.encode({"x": x, "y": y, "z": 0.0}))
         if t >= self._next_tf.get(robot, -math.inf):
             # One robot per message, at that robot's own stamp: frames are never a tick stale.
             self._next_tf[robot] = t + self.tf_period
@@ -199,7 +208,7 @@ class FoxgloveTap:
             world = _empty_entity(ns, "world", f"path/{rid}")
             world["lines"].append({
                 "type": 0, "pose": _IDENTITY, "thickness": 0.03, "scale_invariant": False,
-                "points": [{"x": px, "y": py, "z": 0.0} for px, py in self.paths[rid]],
+                "points": msgspec.Raw(b"[" + b",".join(self.paths[rid]) + b"]"),
                 "color": _color(i, 0.6), "colors": [], "indices": []})
             entities.append(world)
             robot = self._robot(rid)
