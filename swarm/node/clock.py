@@ -12,6 +12,8 @@ from __future__ import annotations
 import math
 import time
 
+SHORT_WAIT = 0.02  # s: waits up to this long are plain sleeps (see RunClock.sleep_until)
+
 
 class RunClock:
     """Time since ``epoch`` (Unix s), read from ``time.monotonic``.
@@ -44,11 +46,17 @@ class RunClock:
         """Sleep until run time ``t`` s, returning early when ``stop`` (a StopFlag) is set."""
         # Waits in slices of at most a second: the wait returns on time even for an absurd
         # target (threading.Event.wait overflows on huge timeouts) and stays interruptible.
+        # A short wait (a tick's) is a plain sleep: a 100 Hz loop waiting on an Event cost
+        # 0.6-0.7 % of a core here against 0.4-0.5 % sleeping (the Event makes and takes a
+        # lock per wait), in each of 40 robots. The loop looks at the flag when it wakes:
+        # a signal, or a set from another thread, is seen at most SHORT_WAIT s late.
         while True:
             delay = t - self.now()
             if not delay > 0:
                 return
-            if stop is not None:
+            if delay <= SHORT_WAIT:
+                time.sleep(delay)
+            elif stop is not None:
                 if stop.wait(min(delay, 1.0)):
                     return
             else:
