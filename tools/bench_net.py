@@ -12,10 +12,13 @@ insecure like the bare ping it is compared with):
 
 latency
     Paper Exp 2 at 100 Hz with the follower on IOL k = (2, 2) and an ideal link, 20 s.
-    *Latency* of a leader sample = follower receive time (run clock, taken in the Zenoh
-    callback, which runs on Zenoh's receiving thread, before decoding) minus the leader's stamp
-    ``t`` (taken when the state is published, after the leader's tick: its profile evaluation
-    and integration are not in the figure, its encoding is). The follower publishes
+    *Latency* of a leader sample = its arrival as the follower knows it minus the leader's
+    stamp ``t`` (taken when the state is published, after the leader's tick: its profile
+    evaluation and integration are not in the figure, its encoding is). The follower drains
+    its leaders' samples at its tick, and their arrival is the router's Zenoh timestamp
+    (``swarm/node/intake.py``): since session 10 this is leader -> router, one hop, the same
+    path as the recorder's view below (before, it was the follower's own receive, stamped in
+    a callback on Zenoh's thread: two hops, like the ping). The follower publishes
     ``links[leader].latency`` of its newest sample in every telemetry message; consecutive
     ticks that still hold the same sample repeat the same value (and sample ``seq``, where
     telemetry carries it), so repeats are dropped to get one value per sample (a sample
@@ -342,7 +345,7 @@ def part_latency(out: Path, cfgdir: Path) -> None:
     console.print(dist_table(
         f"End-to-end state latency, no impairment ({config.name}: exp2, {RATE:g} Hz, "
         f"{duration:g} s, IOL; {size}-byte State)", [
-            ("swarm: leader stamp -> follower receive (telemetry)", s_ours),
+            ("swarm: leader stamp -> router, as the follower has it (telemetry)", s_ours),
             ("swarm: leader stamp -> router (recorder's log time, all states)", s_rec),
             ("bare zenoh-python ping (client-router-client)", s_bare),
         ]))
@@ -352,7 +355,7 @@ def part_latency(out: Path, cfgdir: Path) -> None:
         f"samples in the run window: {len(bare)} (received {len(rows)} of {ping_sent} sent "
         "overall)")
     rt = Table(title="Ours / bare ping (same machine, same moment)")
-    for col in ("statistic", "ours: follower (ms)", "ours: router (ms)", "bare (ms)",
+    for col in ("statistic", "ours: follower's (ms)", "ours: recorder's (ms)", "bare (ms)",
                 "follower / bare", "router / bare"):
         rt.add_column(col, justify="left" if col == "statistic" else "right")
     for k in ("p50", "p99", "max"):
@@ -368,7 +371,7 @@ def part_latency(out: Path, cfgdir: Path) -> None:
     console.print(dist_table(
         f"Age of r1's data at r2's use and its parts (r2 ticks {1e3 * lag:g} ms after r1)", [
             ("age at use (links.json delay), one per sample", s_use),
-            ("  network: receive - stamp", s_net),
+            ("  network: arrival (router's stamp) - stamp", s_net),
             ("  queueing: injected delay", s_queue),
             ("  phase: tick - release", s_phase),
             ("age at every tick (held samples repeat)", s_age)]))

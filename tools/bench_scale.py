@@ -11,7 +11,8 @@ scale
     robot process, of the recorder and of the launcher (the embedded router), and the
     recording's completeness (the last recorded state of every robot against the duration).
     Targets of issue 11: < 0.1 % missed and slowest robot >= 99 Hz at 40 robots, recording
-    complete to the end.
+    complete to the end. A real-time probe process outside the swarm (``tools/_freezes.py``)
+    notes when the whole machine stopped, so that the slots missed then are told apart.
 soak
     ``configs/chain5.toml`` for ``--soak`` minutes: RSS and CPU of every process every 10 s,
     missed ticks over time from the recorded telemetry, and each process's RSS growth per hour
@@ -40,6 +41,7 @@ from rich.console import Console
 from rich.table import Table
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _freezes import FreezeProbe, at_freezes  # noqa: E402
 from bench_net import _child_name, _proc_stat, config_toml  # noqa: E402
 
 from swarm import config as cfg  # noqa: E402
@@ -178,7 +180,8 @@ def part_scale(out: Path, sizes: list[int], duration: float, batch: int = 1) -> 
     table = Table(title=f"triangle_strip(n) at {RATE:g} Hz for {duration:g} s, telemetry_batch "
                         f"{batch}, real processes on {os.cpu_count()} cores (load before: "
                         f"{os.getloadavg()[0]:.2f})")
-    for col in ("robots", "missed %", "of which in stalls", "steal s", "late", "slowest Hz",
+    for col in ("robots", "missed %", "of which in stalls", "machine stops (probe)",
+                "missed outside stops %", "steal s", "late", "slowest Hz",
                 "robot CPU % (mean, max)",
                 "robot RSS MiB", "recorder CPU %", "recorder RSS", "router CPU %",
                 "recording ends at (s)", "recorded % of ticks"):
@@ -188,7 +191,8 @@ def part_scale(out: Path, sizes: list[int], duration: float, batch: int = 1) -> 
             triangle_strip(n, rate=RATE, duration=duration, name=f"scale{n}"),
             telemetry_batch=batch)
         steal0 = _steal()
-        sampler, procs = _launch(config, out / f"scale{n}", 0.5)
+        with FreezeProbe() as probe:
+            sampler, procs = _launch(config, out / f"scale{n}", 0.5)
         stolen = _steal() - steal0
         loops = procs.get("loops", {})
         ticks = sum(lp["ticks"] for lp in loops.values())
@@ -204,10 +208,16 @@ def part_scale(out: Path, sizes: list[int], duration: float, batch: int = 1) -> 
                 else math.nan for r in config.robots]
         kept = [(len(run.states.get(r.id, ())), len(run.telemetry.get(r.id, ())))
                 for r in config.robots]
-        stalled = in_stalls(miss_events(run, [r.id for r in config.robots]), n, config.dt)
+        events = miss_events(run, [r.id for r in config.robots])
+        stalled = in_stalls(events, n, config.dt)
+        frozen = at_freezes(events, probe.freezes, epoch, config.dt)
         table.add_row(
             str(n), f"{100 * missed / max(ticks + missed, 1):.3f}",
-            f"{100 * stalled / max(missed, 1):.0f} %", f"{stolen:.2f}", str(late),
+            f"{100 * stalled / max(missed, 1):.0f} %",
+            f"{len(probe.freezes)}, {probe.longest_ms():.0f} ms"
+            + ("" if probe.realtime else " (not real-time)"),
+            f"{100 * max(missed - frozen, 0) / max(ticks + missed, 1):.3f}",
+            f"{stolen:.2f}", str(late),
             f"{slowest:.1f}", f"{np.nanmean(cpus):.1f}, {np.nanmax(cpus):.1f}",
             f"{np.nanmean(rss):.0f}", f"{sampler.cpu('recorder', t0, t1):.1f}",
             f"{sampler.rss('recorder'):.0f}", f"{sampler.cpu(LAUNCHER, t0, t1):.1f}",
@@ -218,7 +228,10 @@ def part_scale(out: Path, sizes: list[int], duration: float, batch: int = 1) -> 
     console.print("  missed % = missed / (ticks + missed) slots over all robots (each robot's own "
                   "telemetry, processes.json); 'of which in stalls': the share of them missed "
                   "within a period of half the robots or more missing too (the whole machine "
-                  "stopped: see in_stalls); 'steal s': CPU time the hypervisor took from the "
+                  "stopped: see in_stalls); 'machine stops': wake-ups of a real-time process "
+                  "outside the swarm that came over 10 ms late (count, longest; "
+                  "tools/_freezes.py), 'missed outside stops': the slots missed other than "
+                  "within a period of one; 'steal s': CPU time the hypervisor took from the "
                   "machine during the launch (/proc/stat); CPU over the steady window "
                   "epoch+1 s .. end-0.5 s; RSS at the last sample; 'recording ends at': the "
                   "earliest robot's last recorded state; 'recorded': states, telemetry messages "
