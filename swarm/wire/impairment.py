@@ -1,10 +1,10 @@
 """Emulated network impairment of one directed leader -> follower link.
 
-The robot process receives leader samples in a Zenoh callback thread, which must never sleep.
-It hands every arriving sample to :meth:`Impairment.offer`, which decides whether the sample is
-lost and, if not, schedules its delivery ``delay`` seconds later. The robot's control loop (a
-different thread) calls :meth:`Impairment.due` once per tick and gets the samples whose delivery
-time has come. Both methods are thread-safe and never block on anything but a short lock.
+The robot's loop hands every leader sample it takes in to :meth:`Impairment.offer`, at the
+sample's arrival time (the router's stamp: :mod:`swarm.node.intake`), which decides whether the
+sample is lost and, if not, schedules its delivery ``delay`` seconds after that arrival. The
+loop then calls :meth:`Impairment.due` once per tick and gets the samples whose delivery time
+has come. Both methods are thread-safe and never block on anything but a short lock.
 
 Models
 ------
