@@ -280,8 +280,8 @@ def test_lost_leader_token_is_noticed_within_0_2_s():
 def test_a_sample_drained_late_keeps_the_routers_arrival_time():
     """The follower's intake holds samples until its tick drains them; their arrival is the
     router's stamp, so a 0.3 s wait shows as the phase part of the age, not the network's.
-    A stamp an hour old (the publisher's own) is not believed: such a sample arrives at the
-    drain."""
+    A publisher's own stamp an hour old, or one a second old (before the previous drain), is
+    not believed: such a sample arrives at the drain."""
     c = pair(duration=5.0)
     with Swarm(c, epoch_in=0.0) as sw, sw.client() as follower, sw.client() as leader:
         node = RobotNode(c, "r2", follower, sw.clock, sw.stops["r2"])
@@ -289,10 +289,15 @@ def test_a_sample_drained_late_keeps_the_routers_arrival_time():
         box = node.inboxes[0]
         time.sleep(0.3)  # subscriptions reach the router
         pub = leader.declare_publisher(keys.state_key(c.name, "r1"))
-        old = sw.router.new_timestamp().to_string_rfc3339_lossy().split("/")[1]
-        old = zenoh.Timestamp.parse_rfc3339(f"2026-01-01T00:00:00Z/{old}")
+        zid = sw.router.new_timestamp().to_string_rfc3339_lossy().split("/")[1]
+        hour_ago = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(time.time() - 3600))
+        old = zenoh.Timestamp.parse_rfc3339(f"{hour_ago}/{zid}")
+        # Within the 30 s any stamp may be, but before the previous drain: not believed either.
+        second = time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(time.time() - 1.0))
+        recent = zenoh.Timestamp.parse_rfc3339(f"{second}.{int(time.time() * 1e9) % 10**9:09d}Z"
+                                               f"/{zid}")
         seen = []
-        for seq, stamp in ((0, None), (1, old)):
+        for seq, stamp in ((0, None), (1, old), (2, recent)):
             sent = sw.clock.now()
             pub.put(encode(State(c.name, "r1", seq, sent, 0.0, 0.0, 0.0, 0.0, 0.0)),
                     timestamp=stamp)
@@ -303,10 +308,11 @@ def test_a_sample_drained_late_keeps_the_routers_arrival_time():
             seen.append((box.stats(now), now - sent))
         pub.undeclare()
         teardown.undeclare(node._declared, "test follower")
-    (routed, waited), (forged, waited_forged) = seen
+    (routed, waited), (forged, _), (early, _) = seen
     assert routed.latency < 0.05 and routed.phase > 0.25, routed
     assert routed.queueing == 0.0 and routed.age == pytest.approx(waited, abs=0.01)
-    assert forged.latency > 0.25 and forged.phase < 0.01, forged
+    for stats in (forged, early):
+        assert stats.latency > 0.25 and stats.phase < 0.01, stats
 
 
 def test_predict_flag_reaches_the_follower():

@@ -355,8 +355,9 @@ def part_latency(out: Path, cfgdir: Path) -> None:
         f"samples in the run window: {len(bare)} (received {len(rows)} of {ping_sent} sent "
         "overall)")
     rt = Table(title="Ours / bare ping (same machine, same moment)")
+    # Both of ours are one hop (leader -> router) against the ping's two.
     for col in ("statistic", "ours: follower's (ms)", "ours: recorder's (ms)", "bare (ms)",
-                "follower / bare", "router / bare"):
+                "follower's / bare", "recorder's / bare"):
         rt.add_column(col, justify="left" if col == "statistic" else "right")
     for k in ("p50", "p99", "max"):
         rt.add_row(k, ms(s_ours[k]), ms(s_rec[k]), ms(s_bare[k]),

@@ -26,7 +26,8 @@ The rule (:func:`tick_offsets`), in integer nanoseconds so that wrapping is exac
 ``delta`` is ``min(PHASE_STEP, T / 2)``. :data:`PHASE_STEP` (2 ms) has to cover a leader's
 tick (its stamp is taken at the top of the tick, before integration, profile and encoding),
 its publication and one hop through the router: on loopback that path measured 0.8 ms p50,
-1.3 ms p90 and 2.6 ms p99 (``tools/bench_net.py --part latency``, load 2.1 on 2 cores), so a
+1.3 ms p90 and 2.6 ms p99 (``tools/bench_net.py --part latency``, load 2.1 on 2 cores, when
+the follower still stamped its own receive; it now sees the router's stamp), so a
 sample misses its follower's tick (and is used one period later) in a few per cent of ticks
 only, while the age of the data at use is about 2 ms instead of a period (10 ms at 100 Hz).
 A longer step would miss less but make every use older, on every link, by the same amount.

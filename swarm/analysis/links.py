@@ -8,11 +8,12 @@ states:
   (tick time minus stamp) of each sample at the first follower tick whose newest sample it
   is (samples overtaken by newer ones before a tick are not in it); ``delay_p50`` and
   ``delay_p99`` in ``links.json`` (DESIGN.md section 5). Its three parts, per sample:
-  **network latency** (receive time minus stamp: the leader's tick after its stamp, the
-  publication, the router hop), **queueing** (the injected impairment delay: release from
-  the impairment queue minus receive time) and **phase** (the follower's tick minus the
-  release: how long the sample waited for the tick; with phased ticks about the phase step
-  on an ideal link, a period more where the sample missed the tick it was meant for).
+  **network latency** (arrival minus stamp, the arrival being the router's stamp of the
+  sample: the publication and the hop to the router), **queueing** (the injected impairment
+  delay: release from the impairment queue minus arrival) and **phase** (the follower's tick
+  minus the release: the hop from the router and the wait for the tick; with phased ticks
+  about the phase step on an ideal link, a period more where the sample missed the tick it
+  was meant for).
   Recordings from before the parts were reported have no queueing or phase (``None``);
 - **loss**: the share of the leader's recorded states that never reached the follower's loop
   (lost in the network or by the injected impairment), overall and per second, from the

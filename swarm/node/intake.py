@@ -3,18 +3,21 @@
 Each leader's state subscriber keeps what arrives in a Zenoh ring channel (:data:`RING`
 samples, the oldest dropped first); the robot's loop drains every ring at the top of its tick
 and hands each payload to its :class:`~swarm.wire.inbox.LeaderInbox` with the sample's
-arrival time. No Python runs on Zenoh's thread per sample. A callback per sample had cost
-about a fifth of a robot process's CPU (a switch into the interpreter on Zenoh's thread, cold,
-for each of an ``l-l`` follower's 200 samples a second; docs/benchmarks.md, session 10), and
-it let a flood on a leader's key run Python as fast as the flood came; a drain does at most
-:data:`RING` payloads per leader per tick.
+arrival time. No Python runs on Zenoh's thread per sample: a callback per sample had cost an
+``l-l`` follower half of its Zenoh thread's CPU (a switch into the interpreter, cold, for each
+of its 200 samples a second; docs/benchmarks.md, session 10). A drain takes at most
+:data:`RING` samples per leader, so a flood on a leader's key costs a bounded share of each
+tick (the rest of the flood is dropped by the ring, uncounted) and never holds the tick up.
 
-The arrival time is the router's timestamp of the sample (the router stamps what it routes),
-taken back to the robot's run clock (:func:`arrival`), so the latency part of the age of
-leader data at use (:class:`~swarm.wire.messages.LinkStats`) and the emulated delay of an
-impaired link still count from when the sample reached the router and not from the tick that
-found it. A sample without a credible stamp (no router on the path, a stamp from the future or
-more than :data:`STAMP_WINDOW` s old) counts as arriving when it is drained.
+The arrival time is the router's timestamp of the sample (the router stamps a sample that
+comes without one; robots never stamp theirs), taken back to the robot's run clock
+(:func:`arrival`), so the latency part of the age of leader data at use
+(:class:`~swarm.wire.messages.LinkStats`) and the emulated delay of an impaired link count
+from when the sample reached the router, not from the tick that found it. A stamp is believed
+only between the previous drain (less a period: the last hop) and now: a publisher may set its
+own stamp, and a router's clock may be off this machine's, and either may then move an
+arrival by at most about a period. A sample without a stamp, or with one outside that window,
+arrives when it is drained.
 """
 
 from __future__ import annotations
@@ -27,21 +30,22 @@ import zenoh
 from swarm.wire.inbox import LeaderInbox
 
 RING = 256  # samples per leader: 2.5 s of a 100 Hz leader, or a 25 kHz flood's share of a tick
-STAMP_WINDOW = 30.0  # s: a router stamp older than this is not believed (as in the recorder)
+STAMP_WINDOW = 30.0  # s: no stamp older than this is believed (as in the recorder)
 
 
-def arrival(sample: zenoh.Sample, now: float, wall_ns: int) -> float:
-    """When ``sample`` arrived, in run time (s), given the run time ``now`` and the wall clock
-    ``wall_ns`` (ns since the Unix epoch) read together.
+def arrival(sample: zenoh.Sample, now: float, wall_ns: int, earliest: float) -> float:
+    """When ``sample`` arrived, in run time (s): its router stamp if that falls within
+    ``[earliest, now]``, else ``now``.
 
-    The router's stamp is a wall-clock instant; its age on this machine's wall clock is taken
-    off ``now``, so the run clock's own origin (monotonic) never meets the wall clock's.
+    ``now`` (run time, s) and ``wall_ns`` (the wall clock, ns since the Unix epoch) are read
+    together: the stamp's age on this machine's wall clock is taken off ``now``, so the run
+    clock's own origin (monotonic) never meets the wall clock's.
     """
     ts = sample.timestamp
     if ts is None:
         return now
-    age = (wall_ns - ts.get_time_as_ntp64().as_nanos()) / 1e9
-    return now - age if 0.0 <= age <= STAMP_WINDOW else now
+    at = now - (wall_ns - ts.get_time_as_ntp64().as_nanos()) / 1e9
+    return at if earliest <= at <= now else now
 
 
 class Intake:
@@ -55,22 +59,31 @@ class Intake:
         Each leader's state key and the inbox its samples go to.
     now : callable
         The run clock (s).
+    period : float
+        The control period (s): how far before the previous drain a stamp is still believed.
     """
 
     def __init__(self, session: zenoh.Session, boxes: Iterable[tuple[str, LeaderInbox]],
-                 now: Callable[[], float]) -> None:
-        self.now = now
+                 now: Callable[[], float], period: float) -> None:
+        self.now, self.period = now, period
+        self._last = -STAMP_WINDOW  # run time (s) of the previous drain; before the run: any
         self.subscribers = [
             (box, session.declare_subscriber(key, zenoh.handlers.RingChannel(RING)))
             for key, box in boxes
         ]
 
     def drain(self) -> int:
-        """Hand every waiting sample to its inbox, oldest first; returns how many."""
+        """Hand the waiting samples to their inboxes, oldest first, at most :data:`RING` per
+        leader; returns how many. Raises what Zenoh raises for a closed session."""
         n = 0
+        now, wall = self.now(), time.time_ns()
+        earliest = max(self._last - self.period, now - STAMP_WINDOW)
         for box, sub in self.subscribers:
-            now, wall = self.now(), time.time_ns()
-            while (sample := sub.try_recv()) is not None:
-                box.on_payload(sample.payload.to_bytes(), arrival(sample, now, wall))
+            for _ in range(RING):
+                sample = sub.try_recv()
+                if sample is None:
+                    break
+                box.on_payload(sample.payload.to_bytes(), arrival(sample, now, wall, earliest))
                 n += 1
+        self._last = now
         return n

@@ -58,7 +58,8 @@ from swarm.wire.messages import State, Telemetry, WireError, decode_start, encod
 class LoopStats:
     """How the loop keeps time: ticks run, deadlines missed, ticks run late (see
     :class:`~swarm.node.clock.Deadlines`), smoothed rate (Hz); ticks that failed (``faults``,
-    each one braked) and start signals refused (``starts_refused``)."""
+    each one braked), start signals refused (``starts_refused``), publications that failed
+    and ticks whose intake failed (the session closing under the loop)."""
 
     ticks: int = 0
     missed: int = 0
@@ -67,6 +68,7 @@ class LoopStats:
     faults: int = 0
     starts_refused: int = 0
     publish_errors: int = 0
+    intake_errors: int = 0
 
 
 class RobotNode:
@@ -148,7 +150,7 @@ class RobotNode:
                 keys.start_key(self.formation), self._on_start)))
         self._intake = Intake(self.session, [
             (keys.state_key(self.formation, box.leader), box) for box in self.inboxes],
-            self.clock.now)
+            self.clock.now, self.dt)
         for box, sub in self._intake.subscribers:
             self._declared.append((f"{box.leader} state subscriber", sub))
         for box in self.inboxes:
@@ -225,7 +227,12 @@ class RobotNode:
         when it leaves rather than when the tick began. Returns that stamp (run time, s).
         """
         if self._intake is not None:
-            self._intake.drain()  # the leaders' samples since the last tick, into the inboxes
+            try:  # the leaders' samples since the last tick, into the inboxes
+                self._intake.drain()
+            except Exception as exc:  # noqa: BLE001 - the session may be closing under us;
+                # the inboxes then go stale and the follower brakes
+                self.loop.intake_errors += 1
+                self._complain(f"intake failed: {type(exc).__name__}: {exc}")
         role = self.role
         faults = role.faults
         decision = role.tick(t, self.pose)

@@ -30,9 +30,10 @@ REASON_MAX = 200  # characters of the last refusal kept for the status display
 
 
 class Received(NamedTuple):
-    """A leader state as it arrived: the message, its receive time (run time, s), the guard's
-    generation it belongs to, and (once the impairment queue let it go) its release time (run
-    time, s; the receive time plus the injected delay)."""
+    """A leader state as it arrived: the message, its arrival time (run time, s: on the
+    network path the router's stamp, :mod:`swarm.node.intake`), the guard's generation it
+    belongs to, and (once the impairment queue let it go) its release time (run time, s; the
+    arrival plus the injected delay)."""
 
     state: State
     received: float
@@ -103,10 +104,10 @@ class LeaderInbox:
             if why is not None:
                 self._refuse(why)
                 return
-            last = self._last_state
-            jump = None if self.bounds is None or last is None else \
-                self.bounds.continuity(last, msg)
-            with self._lock:
+            with self._lock:  # a liveliness reset (Zenoh's thread) must not come between
+                last = self._last_state
+                jump = None if self.bounds is None or last is None else \
+                    self.bounds.continuity(last, msg)
                 admitted = self._guard.admit(msg.seq, msg.t, hash(msg), jump is None)
                 if admitted:
                     self.received += 1

@@ -63,13 +63,13 @@ class LinkStats(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     validation; ``dropped``: lost by the injected impairment; ``delivered``: handed to the
     follower's loop; ``age``: age (s) of the newest delivered leader sample at this tick
     (tick time minus its stamp), or ``None`` before the first one, and its three parts,
-    ``age = latency + queueing + phase``: ``latency``, the network's share (receive time
-    minus stamp: the leader's tick after its stamp, publication, the router hop);
-    ``queueing``, the injected impairment delay it waited (release minus receive time; 0 on
-    an ideal link); ``phase``, the time from its release to this tick (the tick phase, plus
-    the periods it has been held since); ``seq``: that sample's sequence number (a change from
-    one tick to the next marks a delivery). ``queueing`` and ``phase`` are ``None`` in
-    telemetry from before they existed.
+    ``age = latency + queueing + phase``: ``latency``, the network's share (arrival minus
+    stamp, the arrival being the router's stamp of the sample: the publication and the hop
+    to the router); ``queueing``, the injected impairment delay it waited (release minus
+    arrival; 0 on an ideal link); ``phase``, the time from its release to this tick (the hop
+    from the router, the wait for the tick, plus the periods it has been held since);
+    ``seq``: that sample's sequence number (a change from one tick to the next marks a
+    delivery). ``queueing`` and ``phase`` are ``None`` in telemetry from before they existed.
     """
 
     received: Count = 0
