@@ -22,15 +22,16 @@ arrives when it is drained.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Iterable
 
 import zenoh
 
+from swarm.net.stamps import STAMP_WINDOW_NS, router_ns
 from swarm.wire.inbox import LeaderInbox
 
 RING = 256  # samples per leader: 2.5 s of a 100 Hz leader, or a 25 kHz flood's share of a tick
-STAMP_WINDOW = 30.0  # s: no stamp older than this is believed (as in the recorder)
 
 
 def arrival(sample: zenoh.Sample, now: float, wall_ns: int, earliest: float) -> float:
@@ -41,10 +42,10 @@ def arrival(sample: zenoh.Sample, now: float, wall_ns: int, earliest: float) -> 
     together: the stamp's age on this machine's wall clock is taken off ``now``, so the run
     clock's own origin (monotonic) never meets the wall clock's.
     """
-    ts = sample.timestamp
-    if ts is None:
+    ns = router_ns(sample)
+    if ns is None:
         return now
-    at = now - (wall_ns - ts.get_time_as_ntp64().as_nanos()) / 1e9
+    at = now - (wall_ns - ns) / 1e9
     return at if earliest <= at <= now else now
 
 
@@ -66,7 +67,7 @@ class Intake:
     def __init__(self, session: zenoh.Session, boxes: Iterable[tuple[str, LeaderInbox]],
                  now: Callable[[], float], period: float) -> None:
         self.now, self.period = now, period
-        self._last = -STAMP_WINDOW  # run time (s) of the previous drain; before the run: any
+        self._last = -math.inf  # run time (s) of the previous drain
         self.subscribers = [
             (box, session.declare_subscriber(key, zenoh.handlers.RingChannel(RING)))
             for key, box in boxes
@@ -77,7 +78,7 @@ class Intake:
         leader; returns how many. Raises what Zenoh raises for a closed session."""
         n = 0
         now, wall = self.now(), time.time_ns()
-        earliest = max(self._last - self.period, now - STAMP_WINDOW)
+        earliest = max(self._last - self.period, now - STAMP_WINDOW_NS / 1e9)
         for box, sub in self.subscribers:
             for _ in range(RING):
                 sample = sub.try_recv()

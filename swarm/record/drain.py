@@ -18,11 +18,8 @@ import time
 import zenoh
 
 from swarm.net import keys
+from swarm.net.stamps import STAMP_WINDOW_NS, router_ns
 
-# A router timestamp older than this at its drain is not believed: a recorder starved of CPU
-# falls seconds behind (40 robots and other work on two cores: over 10 s), and its samples
-# must still be judged by when they reached the router, not refused as stale.
-STAMP_WINDOW_NS = 30_000_000_000
 DRAIN_MAX = 20_000  # samples per drain: the writer's flush deadline is checked between drains
 DATA, ALIVE, GONE = 0, 1, 2
 
@@ -54,8 +51,9 @@ class Inbox:
                 (sample := data.try_recv()) is not None:
             if sample.kind != zenoh.SampleKind.PUT:
                 continue
-            ts = sample.timestamp
-            ns = now if ts is None else ts.get_time_as_ntp64().as_nanos()  # Unix ns
+            ns = router_ns(sample)
+            if ns is None:
+                ns = now
             if ns > now:  # arrived while this drain ran
                 now = time.time_ns()
             # A publisher may set its own timestamp: one from the future (log times only grow,
