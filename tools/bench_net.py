@@ -24,7 +24,11 @@ latency
     telemetry carries it), so repeats are dropped to get one value per sample (a sample
     overtaken by the next one between two ticks is not seen). The recorder logs every state at
     the router's Zenoh timestamp (log time minus publish time = stamp): a second, complete,
-    per-sample view, of leader -> router (one hop, not two). In the same run, at the same
+    per-sample view, of leader -> router (one hop, not two). The two-hop figure, leader stamp
+    to a follower's receive, comes from a *leader tap*: a fresh Python process, a Zenoh client
+    of the swarm's router subscribed to the leader's states with a callback that notes
+    ``time.time_ns()`` as the ping's subscriber does (the same client -> router -> client path
+    as a follower's; issue 11's target, p50 <= 1.5x the ping). In the same run, at the same
     moment, a bare zenoh-python ping: two fresh Python processes (subprocess, not fork), both
     Zenoh *clients* of a router on loopback (a second embedded router in this process: the
     same client -> router -> client topology; both routers run on Zenoh's default runtime,
@@ -105,6 +109,7 @@ from rich.table import Table
 from swarm import config as cfg
 from swarm.agent.phase import tick_offsets
 from swarm.analysis.links import follower_report
+from swarm.net import keys
 from swarm.net.session import free_port, zenoh_config
 from swarm.node.launch import launch
 from swarm.record.reader import read_run
@@ -150,7 +155,7 @@ def exp2_iol(duration: float) -> cfg.Config:
 
 
 def run_launch(config: cfg.Config, out: Path, cfgdir: Path, path: Path | None = None,
-               security: str = "auth") -> dict:
+               security: str = "auth", port: int | None = None) -> dict:
     """``launch`` ``config`` (written as TOML unless ``path`` is its file) into ``out``.
 
     ``security``: ``"auth"`` (launch's default: per-run user/password and access control),
@@ -165,7 +170,8 @@ def run_launch(config: cfg.Config, out: Path, cfgdir: Path, path: Path | None = 
     t0 = time.monotonic()
     console.print(f"[cyan]launching {config.name}: {len(config.robots)} robots, "
                   f"{config.rate:g} Hz, {config.duration:g} s, security {security} -> {out}[/]")
-    result = launch(config, path, out, duration=config.duration, live=False, security=security)
+    result = launch(config, path, out, duration=config.duration, live=False, security=security,
+                    port=port)
     console.print(f"[cyan]{config.name} done in {time.monotonic() - t0:.1f} s wall[/]")
     for problem in result.problems:  # a benchmark of a run that was not as asked says so
         console.print(f"[red]{config.name}: {problem}[/]")
@@ -258,6 +264,47 @@ PING_SUB = textwrap.dedent("""
 """)
 
 
+LEADER_TAP = textwrap.dedent("""
+    import signal, sys, time, zenoh
+    endpoint, key, out = sys.argv[1], sys.argv[2], sys.argv[3]
+    stop = []  # a handler that takes a lock can deadlock (swarm/net/stop.py): a list, sleeps
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, lambda *_: stop.append(1))
+    rows = []
+    def on_sample(sample):  # as little as the ping's subscriber does: decoded afterwards
+        rows.append((time.time_ns(), sample.payload.to_bytes()))
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"client"')
+    conf.insert_json5("connect/endpoints", '["%s"]' % endpoint)
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    print("ready", flush=True)
+    session = None
+    while session is None and not stop:  # the swarm's router comes up after this process
+        try:
+            session = zenoh.open(conf)
+        except Exception:
+            time.sleep(0.05)
+    if session is not None:
+        sub = session.declare_subscriber(key, on_sample)
+        while not stop:
+            time.sleep(0.1)
+        sub.undeclare()
+        session.close()
+    import msgspec
+    with open(out, "w") as f:
+        for now, payload in list(rows):
+            f.write("%d %r\\n" % (now, msgspec.msgpack.decode(payload)["t"]))
+""")
+
+
+def tap_latency(path: Path, epoch_ns: int, duration: float) -> np.ndarray:
+    """Leader stamp -> the tap's receive (s) of every state it received in the run window."""
+    rows = np.loadtxt(path, ndmin=2) if path.stat().st_size else np.zeros((0, 2))
+    recv_ns, t = rows[:, 0], rows[:, 1]
+    keep = (t >= 0) & (t <= duration)
+    return (recv_ns[keep] - (epoch_ns + t[keep] * 1e9)) / 1e9
+
+
 def state_size(formation: str) -> int:
     """Bytes of a typical encoded State of this formation's leader."""
     return len(encode(State(formation, "r1", 1234, 12.34, 5.678, -1.234, 0.789, 1.2, 0.3)))
@@ -298,7 +345,7 @@ def part_latency(out: Path, cfgdir: Path) -> None:
     config = renamed(exp2_iol(LATENCY_DURATION), "bench-latency")
     size = state_size(config.name)
     out.mkdir(parents=True, exist_ok=True)
-    ping_file = out / "ping.txt"
+    ping_file, tap_file = out / "ping.txt", out / "tap.txt"
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     console.print(f"[cyan]bare ping: router {endpoint}, {size}-byte payload at {RATE:g} Hz "
                   f"(2 client processes), running alongside the swarm[/]")
@@ -313,8 +360,16 @@ def part_latency(out: Path, cfgdir: Path) -> None:
                                stdout=subprocess.PIPE, stdin=subprocess.DEVNULL)
         procs.append(pub)
         _wait_ready(pub, "ping publisher")
+        # A subscriber to the leader's states on the swarm's router, in its own process: the
+        # follower drains its samples at its tick and no longer knows when each came in.
+        swarm_port = free_port()
+        tap = subprocess.Popen([sys.executable, "-c", LEADER_TAP, f"tcp/127.0.0.1:{swarm_port}",
+                                keys.state_key(config.name, "r1"), str(tap_file)],
+                               stdout=subprocess.PIPE, stdin=subprocess.DEVNULL)
+        procs.append(tap)
+        _wait_ready(tap, "leader tap")
         # Insecure, like the bare ping it is compared with (part security prices the rest).
-        run_launch(config, out / "swarm", cfgdir, security="insecure")
+        run_launch(config, out / "swarm", cfgdir, security="insecure", port=swarm_port)
     finally:
         for p in reversed(procs):  # publisher first, then the subscriber writes its file
             if p.poll() is None:
@@ -342,11 +397,13 @@ def part_latency(out: Path, cfgdir: Path) -> None:
     ping_sent = int(rows[:, 2].max()) + 1 if len(rows) else 0
 
     s_ours, s_rec, s_bare = pct(lat), pct(rec), pct(bare)
+    s_tap = pct(tap_latency(tap_file, epoch_ns, duration))
     console.print(dist_table(
         f"End-to-end state latency, no impairment ({config.name}: exp2, {RATE:g} Hz, "
         f"{duration:g} s, IOL; {size}-byte State)", [
             ("swarm: leader stamp -> router, as the follower has it (telemetry)", s_ours),
             ("swarm: leader stamp -> router (recorder's log time, all states)", s_rec),
+            ("swarm: leader stamp -> a subscriber's receive (client-router-client)", s_tap),
             ("bare zenoh-python ping (client-router-client)", s_bare),
         ]))
     console.print(
@@ -355,14 +412,16 @@ def part_latency(out: Path, cfgdir: Path) -> None:
         f"samples in the run window: {len(bare)} (received {len(rows)} of {ping_sent} sent "
         "overall)")
     rt = Table(title="Ours / bare ping (same machine, same moment)")
-    # Both of ours are one hop (leader -> router) against the ping's two.
-    for col in ("statistic", "ours: follower's (ms)", "ours: recorder's (ms)", "bare (ms)",
+    # The subscriber's is two hops like the ping's (the target: p50 <= 1.5x); the follower's
+    # and the recorder's are one (leader -> router).
+    for col in ("statistic", "ours: subscriber's (ms)", "ours: follower's (ms)",
+                "ours: recorder's (ms)", "bare (ms)", "subscriber's / bare",
                 "follower's / bare", "recorder's / bare"):
         rt.add_column(col, justify="left" if col == "statistic" else "right")
     for k in ("p50", "p99", "max"):
-        rt.add_row(k, ms(s_ours[k]), ms(s_rec[k]), ms(s_bare[k]),
-                   f"{s_ours[k] / s_bare[k]:.2f}x" if s_bare[k] > 0 else "-",
-                   f"{s_rec[k] / s_bare[k]:.2f}x" if s_bare[k] > 0 else "-")
+        rt.add_row(k, ms(s_tap[k]), ms(s_ours[k]), ms(s_rec[k]), ms(s_bare[k]),
+                   *(f"{s[k] / s_bare[k]:.2f}x" if s_bare[k] > 0 else "-"
+                     for s in (s_tap, s_ours, s_rec)))
     console.print(rt)
     s_age = pct(age_all)
     use = follower_report(run, "r2", ["r1"], config.dt).links[0]
@@ -385,7 +444,8 @@ def part_latency(out: Path, cfgdir: Path) -> None:
         " before the next tick, so the age at use (one per sample) hardly shows it; the age"
         " at every tick does.")
     (out / "figures.json").write_text(json.dumps(
-        {"follower": s_ours, "recorder": s_rec, "bare": s_bare, "age": s_age,
+        {"follower": s_ours, "recorder": s_rec, "subscriber": s_tap, "bare": s_bare,
+         "age": s_age,
          "age_at_use": s_use, "network": s_net, "queueing": s_queue, "phase": s_phase,
          "missed_share": missed, "payload_bytes": size}, indent=2) + "\n")
 

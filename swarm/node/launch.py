@@ -77,14 +77,15 @@ def _spawn(name: str, args: list[str], logs: Path) -> Child:
 def launch(
     config: cfg.Config, config_path: Path, out: Path, duration: float | None = None,
     console: Console | None = None, live: bool = True, ready_timeout: float = ALIVE_TIMEOUT,
-    foxglove_port: int | None = None, security: str = "auth",
+    foxglove_port: int | None = None, security: str = "auth", port: int | None = None,
 ) -> Outcome:
     """Run ``config`` as processes; write ``out/run.mcap``, ``out/summary.json`` and plots.
 
     With ``foxglove_port``, also serve a live Foxglove WebSocket view on that loopback port
     (:class:`swarm.node.live.LiveView`). ``security`` is ``"auth"`` (per-run user/password
     and access control, the default), ``"tls"`` (per-run CA, mutual TLS and access control)
-    or ``"insecure"`` (no authentication).
+    or ``"insecure"`` (no authentication). ``port``: the embedded router's port on 127.0.0.1
+    (a free one by default), for a tool that joins the run from outside.
 
     Returns the metrics document and the verdict; SIGINT and SIGTERM end the run early, and
     the outcome says so. Raises ``RuntimeError`` if the processes do not come up,
@@ -106,7 +107,7 @@ def launch(
     duration = config.duration
     out.mkdir(parents=True, exist_ok=True)
     (out / "logs").mkdir(exist_ok=True)
-    port = free_port()
+    port = free_port() if port is None else port
     endpoint = f"{'tls' if security == 'tls' else 'tcp'}/127.0.0.1:{port}"
     secrets_dir = None
     if security != "insecure":
