@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 
@@ -11,7 +12,7 @@ from mcap.reader import make_reader
 from swarm import config as cfg
 from swarm.model.geometry import l_phi
 from swarm.model.unicycle import Pose
-from swarm.record.foxglove import SCENE_TOPIC, TF_TOPIC, desired_slot
+from swarm.record.foxglove import SCENE_TOPIC, TF_TOPIC, TRAIL_STEP, FoxgloveTap, desired_slot
 from swarm.record.simrun import record_simulation
 from tests.conftest import ROOT
 
@@ -63,6 +64,31 @@ def test_scene_has_robots_paths_and_slots_that_converge(recording):
         line = slot["lines"][0]["points"]
         gap = math.hypot(line[0]["x"] - line[1]["x"], line[0]["y"] - line[1]["y"])
         assert gap < 0.05, (r.id, gap)  # converged formation: robot sits on its slot
+
+
+def test_a_trail_reaches_its_robot_with_points_a_step_apart_and_no_more_than_asked(recording):
+    c, msgs = recording
+    _, log_time, last = msgs[SCENE_TOPIC][-1]
+    here = {m["robot"]: m for k, v in msgs.items() if k.endswith("/state")
+            for _, lt, m in v if lt <= log_time}  # each robot's newest state by then
+    length = 6.0
+    for r in c.robots:
+        path = next(e for e in last["entities"] if e["id"] == f"path/{r.id}")
+        pts = [(p["x"], p["y"]) for p in path["lines"][0]["points"]]
+        steps = [math.dist(a, b) for a, b in itertools.pairwise(pts)]
+        assert min(steps) >= TRAIL_STEP and len(pts) <= round(length / TRAIL_STEP), r.id
+        assert len(pts) > 50, (r.id, len(pts))  # the robots drove about 5 m in 8 s
+        # A new point comes once the robot is a step from the last one.
+        assert math.dist(pts[-1], (here[r.id]["x"], here[r.id]["y"])) < TRAIL_STEP, r.id
+
+
+def test_trail_length_is_in_metres():
+    tap = FoxgloveTap(None, lambda *a: None, trail=2.0)
+    for k in range(4000):  # 4 m along x at 1 mm a state
+        tap.on_state("r1", k * 0.01, 0.001 * k, 0.0, 0.0, k)
+    xs = [json.loads(p)["x"] for p in tap.paths["r1"]]
+    assert len(xs) == round(2.0 / TRAIL_STEP) and xs[-1] > 3.9
+    assert xs[-1] - xs[0] == pytest.approx(2.0 - TRAIL_STEP, rel=0.02)
 
 
 def test_desired_slot_is_the_formation_geometry():

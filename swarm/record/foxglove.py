@@ -30,6 +30,10 @@ FRAME_TRANSFORMS = "foxglove.FrameTransforms"
 SCENE_UPDATE = "foxglove.SceneUpdate"
 TF_TOPIC = "/tf"
 SCENE_TOPIC = "/scene"
+# m between a trail's points. Every scene repeats every trail, so the spacing sets half a
+# recording's size: 2 cm made scenes 21 of a 40-robot run's 43.5 MB. At 5 cm a chord of a 1 m
+# radius turn strays 0.3 mm from the arc, well under the line's 3 cm width.
+TRAIL_STEP = 0.05
 
 _NUM = {"type": "number"}
 _TIME = {"type": "object", "required": ["sec", "nsec"],
@@ -148,21 +152,21 @@ class FoxgloveTap:
     tf_hz, scene_hz : float
         Rates of ``/tf`` and ``/scene`` messages (in the states' own time).
     trail : float
-        Length of the drawn path, s.
+        Length of the drawn path, m: a point every :data:`TRAIL_STEP` m of travel.
     """
 
     def __init__(self, config: cfg.Config | None, write, tf_hz: float = 20.0,
-                 scene_hz: float = 5.0, trail: float = 30.0) -> None:
+                 scene_hz: float = 5.0, trail: float = 6.0) -> None:
         self.config, self.write = config, write
         self.tf_period, self.scene_period = 1.0 / tf_hz, 1.0 / scene_hz
         self.poses: dict[str, Pose] = {}
         self.order: list[str] = [r.id for r in config.robots] if config else []
         # Each robot's trail as its points' JSON, encoded once when the point is taken: a
-        # scene repeats every point of every trail (300 a robot), and building and encoding
-        # them anew was most of the recorder's cost for its Foxglove channels.
+        # scene repeats every point of every trail, and building and encoding them anew was
+        # most of the recorder's cost for its Foxglove channels.
         self.paths: dict[str, deque[bytes]] = {}
         self._last_point: dict[str, tuple[float, float]] = {}
-        self.trail_len = max(2, int(trail * 10))
+        self.trail_len = max(2, round(trail / TRAIL_STEP))
         self._next_tf: dict[str, float] = {}
         self._next_scene = -math.inf
 
@@ -174,7 +178,7 @@ class FoxgloveTap:
         self.poses[robot] = Pose(x, y, theta)
         path = self.paths.setdefault(robot, deque(maxlen=self.trail_len))
         last = self._last_point.get(robot)
-        if last is None or math.hypot(x - last[0], y - last[1]) > 0.02:
+        if last is None or math.hypot(x - last[0], y - last[1]) >= TRAIL_STEP:
             self._last_point[robot] = (x, y)
             path.append(_POINT.encode({"x": x, "y": y, "z": 0.0}))
         if t >= self._next_tf.get(robot, -math.inf):
