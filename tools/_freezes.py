@@ -10,11 +10,15 @@ rest, which are the swarm's own (a robot waiting for a core behind the others).
 The probe asks for real-time scheduling (``SCHED_FIFO``), so that on a machine busy with the
 swarm it still runs when it wants to: a late wake-up is then a stop of the machine, not a
 queue for a core. Without the privilege it runs at normal priority and says so (its stops
-then include waits for a core). It costs about 0.5 % of a core (500 wake-ups a second).
+then include waits for a core). There is one probe per CPU, each pinned to its own: a stop
+of one virtual CPU holds the robots queued on it while the others run on (in session 11 a
+single probe, free to move, saw none of the moments when half the robots missed a slot
+together). Each costs about 0.5 % of a core (500 wake-ups a second).
 """
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -23,6 +27,7 @@ GAP = 0.010  # s: a wake-up this much later than due is a stop (a period at 100 
 
 _PROBE = f"""
 import os, sys, time
+os.sched_setaffinity(0, {{int(sys.argv[1])}})
 try:
     os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
     print("rt", flush=True)
@@ -40,25 +45,35 @@ while True:
 
 
 class FreezeProbe:
-    """The probe as a context manager: ``freezes`` holds ``(wall start s, length s)`` pairs
-    once the block ends, and ``realtime`` whether it ran under ``SCHED_FIFO``."""
+    """The probes as a context manager: ``freezes`` holds ``(wall start s, length s)`` pairs
+    once the block ends (``cpus``: the CPU of each), and ``realtime`` whether every probe ran
+    under ``SCHED_FIFO``."""
 
     def __init__(self) -> None:
         self.freezes: list[tuple[float, float]] = []
+        self.cpus: list[int] = []
         self.realtime = False
 
     def __enter__(self) -> FreezeProbe:
-        self._proc = subprocess.Popen([sys.executable, "-c", _PROBE], stdout=subprocess.PIPE,
-                                      text=True)
-        self.realtime = self._proc.stdout.readline().strip() == "rt"
+        self._procs = {cpu: subprocess.Popen([sys.executable, "-c", _PROBE, str(cpu)],
+                                             stdout=subprocess.PIPE, text=True)
+                       for cpu in sorted(os.sched_getaffinity(0))}
+        modes = [p.stdout.readline().strip() for p in self._procs.values()]
+        self.realtime = all(m == "rt" for m in modes)
         return self
 
     def __exit__(self, *exc: object) -> None:
-        self._proc.terminate()
-        out, _ = self._proc.communicate(timeout=10)
-        for line in out.splitlines():
-            start, length = map(float, line.split())
-            self.freezes.append((start, length))
+        for proc in self._procs.values():
+            proc.terminate()
+        found = []
+        for cpu, proc in self._procs.items():
+            out, _ = proc.communicate(timeout=10)
+            for line in out.splitlines():
+                start, length = map(float, line.split())
+                found.append((start, length, cpu))
+        found.sort()
+        self.freezes = [(start, length) for start, length, _ in found]
+        self.cpus = [cpu for _, _, cpu in found]
 
     def longest_ms(self) -> float:
         return 1e3 * max((f[1] for f in self.freezes), default=0.0)

@@ -11,8 +11,9 @@ scale
     robot process, of the recorder and of the launcher (the embedded router), and the
     recording's completeness (the last recorded state of every robot against the duration).
     Targets of issue 11: < 0.1 % missed and slowest robot >= 99 Hz at 40 robots, recording
-    complete to the end. A real-time probe process outside the swarm (``tools/_freezes.py``)
-    notes when the whole machine stopped, so that the slots missed then are told apart.
+    complete to the end. A real-time probe process per CPU outside the swarm
+    (``tools/_freezes.py``) notes when a CPU stopped, so that the slots missed then are told
+    apart.
 soak
     ``configs/chain5.toml`` for ``--soak`` minutes: RSS and CPU of every process every 10 s,
     missed ticks over time from the recorded telemetry, and each process's RSS growth per hour
@@ -225,17 +226,17 @@ def part_scale(out: Path, sizes: list[int], duration: float, batch: int = 1) -> 
             f"{100 * sum(k[0] for k in kept) / max(ticks, 1):.2f}, "
             f"{100 * sum(k[1] for k in kept) / max(ticks, 1):.2f}")
         console.print(table)  # each size as soon as it is measured: the sweep takes minutes
-    console.print("  missed % = missed / (ticks + missed) slots over all robots (each robot's own "
-                  "telemetry, processes.json); 'of which in stalls': the share of them missed "
+    console.print("  missed % = missed / (ticks + missed) slots over all robots (each robot's own"
+                  " telemetry, processes.json); 'of which in stalls': the share of them missed "
                   "within a period of half the robots or more missing too (the whole machine "
-                  "stopped: see in_stalls); 'machine stops': wake-ups of a real-time process "
-                  "outside the swarm that came over 10 ms late (count, longest; "
-                  "tools/_freezes.py), 'missed outside stops': the slots missed other than "
-                  "within a period of one; 'steal s': CPU time the hypervisor took from the "
-                  "machine during the launch (/proc/stat); CPU over the steady window "
-                  "epoch+1 s .. end-0.5 s; RSS at the last sample; 'recording ends at': the "
-                  "earliest robot's last recorded state; 'recorded': states, telemetry messages "
-                  "in the file per tick the robots ran.")
+                  "stopped: see in_stalls); 'machine stops': wake-ups of real-time processes "
+                  "outside the swarm, one pinned to each CPU, that came over 10 ms late (count, "
+                  "longest; tools/_freezes.py), 'missed outside stops': the slots missed other "
+                  "than within a period of one; 'steal s': CPU time the hypervisor took from the "
+                  "machine during the launch (/proc/stat); CPU over the steady window epoch+1 s "
+                  ".. end-0.5 s; RSS at the last sample; 'recording ends at': the earliest "
+                  "robot's last recorded state; 'recorded': states, telemetry messages in the "
+                  "file per tick the robots ran.")
 
 
 def part_soak(out: Path, minutes: float) -> None:
