@@ -45,13 +45,14 @@ while True:
 
 
 class FreezeProbe:
-    """The probes as a context manager: ``freezes`` holds ``(wall start s, length s)`` pairs
-    once the block ends (``cpus``: the CPU of each), and ``realtime`` whether every probe ran
-    under ``SCHED_FIFO``."""
+    """The probes as a context manager. Once the block ends, ``freezes`` holds the stops as
+    ``(wall start s, length s)`` pairs, those of different CPUs that overlap merged into one
+    (the whole machine stopped), and ``by_cpu`` how many stops each CPU's probe saw;
+    ``realtime`` says whether every probe ran under ``SCHED_FIFO``."""
 
     def __init__(self) -> None:
         self.freezes: list[tuple[float, float]] = []
-        self.cpus: list[int] = []
+        self.by_cpu: dict[int, int] = {}
         self.realtime = False
 
     def __enter__(self) -> FreezeProbe:
@@ -63,27 +64,47 @@ class FreezeProbe:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        for proc in self._procs.values():
-            proc.terminate()
         found = []
-        for cpu, proc in self._procs.items():
-            out, _ = proc.communicate(timeout=10)
-            for line in out.splitlines():
-                start, length = map(float, line.split())
-                found.append((start, length, cpu))
-        found.sort()
-        self.freezes = [(start, length) for start, length, _ in found]
-        self.cpus = [cpu for _, _, cpu in found]
+        try:
+            for proc in self._procs.values():
+                proc.terminate()
+            for cpu, proc in self._procs.items():
+                proc.wait(10)
+                # Read through the same buffered file as __enter__'s readline: a raw read (as
+                # communicate with a timeout does) would lose lines already buffered.
+                for line in proc.stdout.read().splitlines():
+                    start, length = map(float, line.split())
+                    found.append((start, length, cpu))
+        finally:
+            for proc in self._procs.values():
+                if proc.poll() is None:
+                    proc.kill()
+                    proc.wait(5)
+        self.freezes = merged([(start, length) for start, length, _ in found])
+        self.by_cpu = {cpu: sum(1 for *_, c in found if c == cpu) for cpu in self._procs}
 
     def longest_ms(self) -> float:
         return 1e3 * max((f[1] for f in self.freezes), default=0.0)
 
 
+def merged(stops: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """``(start, length)`` intervals (s), the overlapping ones joined, sorted by start."""
+    out: list[tuple[float, float]] = []
+    for start, length in sorted(stops):
+        if out and start <= out[-1][0] + out[-1][1]:
+            first, span = out[-1]
+            out[-1] = (first, max(span, start + length - first))
+        else:
+            out.append((start, length))
+    return out
+
+
 def at_freezes(events: list[tuple[float, str, int]], freezes: list[tuple[float, float]],
                epoch: float, dt: float) -> int:
     """Missed slots of ``events`` (``(tick run time s, robot, slots)``: the tick that found
-    them missed) whose tick came within a period after a freeze the probe saw (wall times;
-    ``epoch`` maps run time to wall time), or during it."""
+    them missed) whose tick came within a period after a freeze a probe saw (wall times;
+    ``epoch`` maps run time to wall time), or during it. Which robots were queued on a stopped
+    CPU is not known, so a stop of one CPU excuses every robot's misses at that moment."""
     total = 0
     for t, _, n in events:
         wall = epoch + t

@@ -298,11 +298,15 @@ LEADER_TAP = textwrap.dedent("""
 
 
 def tap_latency(path: Path, epoch_ns: int, duration: float) -> np.ndarray:
-    """Leader stamp -> the tap's receive (s) of every state it received in the run window."""
-    rows = np.loadtxt(path, ndmin=2) if path.stat().st_size else np.zeros((0, 2))
-    recv_ns, t = rows[:, 0], rows[:, 1]
+    """Leader stamp -> the tap's receive (s) of every state it received in the run window;
+    empty, with a warning, if the tap wrote nothing (it never connected, or was killed)."""
+    if not path.exists() or not path.stat().st_size:
+        console.print(f"[red]leader tap: no samples in {path}; its row stays empty[/]")
+        return np.empty(0)
+    recv_ns = np.loadtxt(path, dtype=np.int64, usecols=0, ndmin=1)  # exact: int64, not float
+    t = np.loadtxt(path, usecols=1, ndmin=1)
     keep = (t >= 0) & (t <= duration)
-    return (recv_ns[keep] - (epoch_ns + t[keep] * 1e9)) / 1e9
+    return (recv_ns[keep] - epoch_ns) / 1e9 - t[keep]
 
 
 def state_size(formation: str) -> int:
@@ -420,8 +424,8 @@ def part_latency(out: Path, cfgdir: Path) -> None:
         rt.add_column(col, justify="left" if col == "statistic" else "right")
     for k in ("p50", "p99", "max"):
         rt.add_row(k, ms(s_tap[k]), ms(s_ours[k]), ms(s_rec[k]), ms(s_bare[k]),
-                   *(f"{s[k] / s_bare[k]:.2f}x" if s_bare[k] > 0 else "-"
-                     for s in (s_tap, s_ours, s_rec)))
+                   *(f"{s[k] / s_bare[k]:.2f}x" if s_bare[k] > 0 and math.isfinite(s[k])
+                     else "-" for s in (s_tap, s_ours, s_rec)))
     console.print(rt)
     s_age = pct(age_all)
     use = follower_report(run, "r2", ["r1"], config.dt).links[0]

@@ -225,18 +225,21 @@ def part_scale(out: Path, sizes: list[int], duration: float, batch: int = 1) -> 
             f"{np.nanmin(ends):.2f} of {duration:g}",
             f"{100 * sum(k[0] for k in kept) / max(ticks, 1):.2f}, "
             f"{100 * sum(k[1] for k in kept) / max(ticks, 1):.2f}")
+        if probe.freezes:
+            console.print(f"  {n} robots: stops each CPU's probe saw: "
+                          + ", ".join(f"CPU {c}: {k}" for c, k in probe.by_cpu.items()))
         console.print(table)  # each size as soon as it is measured: the sweep takes minutes
     console.print("  missed % = missed / (ticks + missed) slots over all robots (each robot's own"
                   " telemetry, processes.json); 'of which in stalls': the share of them missed "
                   "within a period of half the robots or more missing too (the whole machine "
                   "stopped: see in_stalls); 'machine stops': wake-ups of real-time processes "
                   "outside the swarm, one pinned to each CPU, that came over 10 ms late (count, "
-                  "longest; tools/_freezes.py), 'missed outside stops': the slots missed other "
-                  "than within a period of one; 'steal s': CPU time the hypervisor took from the "
-                  "machine during the launch (/proc/stat); CPU over the steady window epoch+1 s "
-                  ".. end-0.5 s; RSS at the last sample; 'recording ends at': the earliest "
-                  "robot's last recorded state; 'recorded': states, telemetry messages in the "
-                  "file per tick the robots ran.")
+                  "longest; stops of several CPUs at once count once; tools/_freezes.py), 'missed"
+                  " outside stops': the slots missed other than within a period of one; 'steal "
+                  "s': CPU time the hypervisor took from the machine during the launch "
+                  "(/proc/stat); CPU over the steady window epoch+1 s .. end-0.5 s; RSS at the "
+                  "last sample; 'recording ends at': the earliest robot's last recorded state; "
+                  "'recorded': states, telemetry messages in the file per tick the robots ran.")
 
 
 def part_soak(out: Path, minutes: float) -> None:

@@ -31,7 +31,7 @@ SCENE_UPDATE = "foxglove.SceneUpdate"
 TF_TOPIC = "/tf"
 SCENE_TOPIC = "/scene"
 # m between a trail's points. Every scene repeats every trail, so the spacing sets half a
-# recording's size: 2 cm made scenes 21 of a 40-robot run's 43.5 MB. At 5 cm a chord of a 1 m
+# recording's size: 2 cm made scenes 21 of a 40-robot run's 44 MB. At 5 cm a chord of a 1 m
 # radius turn strays 0.3 mm from the arc, well under the line's 3 cm width.
 TRAIL_STEP = 0.05
 
