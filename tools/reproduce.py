@@ -177,6 +177,9 @@ def main() -> int:
         return _main(draw)
 
 
+QUICK_SEEDS, QUICK_MAP_SEEDS = 20, 2  # --quick: a smoke run
+
+
 def _main(draw: Drawer) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seeds", type=int, default=1000, help="Monte-Carlo seeds for Exp 3")
@@ -184,8 +187,8 @@ def _main(draw: Drawer) -> int:
                     help="seeds per latency x loss cell of the keep maps")
     ap.add_argument("--quick", action="store_true", help="few seeds, for a smoke run")
     args = ap.parse_args()
-    n_seeds = 20 if args.quick else args.seeds
-    map_seeds = 2 if args.quick else args.map_seeds
+    n_seeds = QUICK_SEEDS if args.quick else args.seeds
+    map_seeds = QUICK_MAP_SEEDS if args.quick else args.map_seeds
     stage = Stages("tools/reproduce",
                    "docs/reproduction.md and docs/figures/{exp*,rates,keep-maps,like}.png",
                    "about 1 min on 2 cores (--quick: about 40 s)")
@@ -381,7 +384,8 @@ def _main(draw: Drawer) -> int:
     draw.finish()  # every figure, and the traces of Exp 1 and 2 for the text below
     w(failure_text(rate_results, lim_grid, lim_docs, dists, d, diag_docs, traces))
     w(f"\n---\nRegenerate with `tools/reproduce` (about {time.time() - t_start:.0f} s here; "
-      "`--quick` for 10 Monte-Carlo seeds).\n")
+      f"`--quick` for {QUICK_SEEDS} Monte-Carlo seeds and {QUICK_MAP_SEEDS} per keep-map "
+      "cell).\n")
     (DOCS / "reproduction.md").write_text("\n".join(out))
     stage.done(f"{DOCS / 'reproduction.md'} and {len(list(FIGS.glob('*.png')))} figures")
     return 0
