@@ -50,6 +50,17 @@ def test_analyze_of_sim_recording_equals_the_simulator(sim_recording, metrics_sc
         assert f"]({png})" in report and (tmp_path / png).stat().st_size > 10_000
     links = json.loads((tmp_path / "links.json").read_text())
     assert {f["follower"] for f in links} == {"r2", "r3", "r4", "r5"}
+    # The report's link table gives the delay and its three parts as links.json has them.
+    rows = {line.split(" | ")[0].lstrip("| "): line for line in report.splitlines()
+            if " -> " in line and line.startswith("| ")}
+    for f in links:
+        for k in f["links"]:
+            cells = rows[f"{k['leader']} -> {f['follower']}"].strip("| ").split(" | ")
+            for i, part in enumerate(("delay", "latency", "queueing", "phase")):
+                want = " / ".join("-" if k[f"{part}_p{q}"] is None else
+                                  f"{1000 * k[f'{part}_p{q}']:.1f}" for q in (50, 99))
+                assert cells[6 + i] == want, (k["leader"], f["follower"], part)
+    assert any(k["phase_p50"] for f in links for k in f["links"])  # 2 ms phase steps
 
 
 @pytest.mark.slow

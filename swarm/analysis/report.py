@@ -47,8 +47,13 @@ def write_report(path: Path, doc: dict, reports, notes: list[str], figures: list
                      f"{_pair(k['rms_tail'], units)} | {_pair(k['max_abs'], units)} | "
                      f"{_pair(k['final'], units)} | {_pair(k['est_rms_tail'], ('m', 'rad'))} |")
     lines += ["", "## Leader data per link", "",
+              "Delay is the age of the leader's data at the tick that first uses it, in three "
+              "parts: network (the publication and the hop to the router), queueing (the "
+              "injected impairment delay) and phase (the hop from the router and the wait for "
+              "the follower's tick); each part's percentiles are its own.", "",
               "| link | sent | used | loss | injected drops | rejected | delay p50 / p99 (ms) "
-              "| network latency p50 / p99 (ms) |", "|---|---|---|---|---|---|---|---|"]
+              "| network p50 / p99 (ms) | queueing p50 / p99 (ms) | phase p50 / p99 (ms) |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
     for r in reports:
         for k in r.links:
             s = k.summary()
@@ -56,7 +61,8 @@ def write_report(path: Path, doc: dict, reports, notes: list[str], figures: list
                 f"| {k.leader} -> {k.follower} | {s['sent']} | {s['delivered']} | "
                 f"{100 * s['loss']:.1f} % | {s['dropped']} | {s['rejected']} | "
                 f"{_ms(s['delay_p50'])} / {_ms(s['delay_p99'])} | "
-                f"{_ms(s['latency_p50'])} / {_ms(s['latency_p99'])} |")
+                + " | ".join(f"{_ms(s[part + '_p50'])} / {_ms(s[part + '_p99'])}"
+                             for part in ("latency", "queueing", "phase")) + " |")
     lines += ["", "## Staleness and saturation", "",
               "| follower | stale or lost episodes | time stale or lost (s) | saturated (s) |",
               "|---|---|---|---|"]
