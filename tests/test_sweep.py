@@ -8,9 +8,11 @@ import subprocess
 import sys
 
 import jsonschema
+import numpy as np
 import pytest
 
 from swarm import config as cfg
+from swarm.analysis.sweepreport import _rms_scale, rms_scales
 from swarm.sim import sweep
 from swarm.sim.execute import chunk_size, plan_tasks
 from swarm.sim.grid import Axis, GridError, make_grid, parse_axis, parse_values, with_values
@@ -287,6 +289,31 @@ def test_out_writes_csv_figures_and_report_for_a_2d_grid(capsys, tmp_path):
     assert (out / "heatmap.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "kind" in stdout  # the cells table, without --json
     assert "wrote" in err
+
+
+def test_three_axes_draw_one_heatmap_per_value_of_the_third_on_one_colour_scale(
+        capsys, tmp_path):
+    out = tmp_path / "sw"
+    code, _, err = in_process(capsys, "sweep", str(EXP2), "--set", "duration=2",
+                              "--set", "rate=100,200", "--set", "d=0.1,0.2",
+                              "--set", "robots.r2.controller.a=2,8", "--quiet",
+                              "--workers", "1", "--out", str(out))
+    assert code == 0, err
+    assert {p.name for p in out.glob("heatmap-*.png")} == {"heatmap-1.png", "heatmap-2.png"}
+    doc = json.loads((out / "sweep.json").read_text())
+    med = np.array([c["rms_tail_median"] for c in doc["cells"]])
+    for j, scale in enumerate(rms_scales(doc)):  # every facet's colours span the whole sweep
+        lo, hi = (scale["norm"].vmin, scale["norm"].vmax) if "norm" in scale else \
+            (scale["vmin"], scale["vmax"])
+        assert (lo, hi) == (med[:, j].min(), med[:, j].max())
+
+
+def test_rms_colour_scale_is_log_over_a_decade_and_linear_within_one():
+    log = _rms_scale(np.array([0.01, 0.5, np.nan]))["norm"]
+    assert (log.vmin, log.vmax) == (0.01, 0.5)
+    lin = _rms_scale(np.array([0.2, 0.5]))
+    assert "norm" not in lin and (lin["vmin"], lin["vmax"]) == (0.2, 0.5)
+    assert _rms_scale(np.array([np.nan])) == {"cmap": "viridis_r"}
 
 
 def test_one_axis_draws_curves(capsys, tmp_path):
