@@ -172,7 +172,9 @@ def test_kill_9_follower_then_its_follower_stops_and_the_rest_go_on(tmp_path):
     finally:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
-    assert p.returncode == 0, stderr
+    # The rest went on, but a robot died: not the run asked for, and the verdict says why.
+    assert p.returncode == 1, stderr
+    assert "r2 killed by SIGKILL at t = " in stderr.strip().splitlines()[-1], stderr
     run = read_run(out / "run.mcap")
     t_kill = killed_at - run.epoch_ns / 1e9
     lost = _status_times(run, "r3", "lost", "r2")
@@ -191,6 +193,8 @@ def test_kill_9_follower_then_its_follower_stops_and_the_rest_go_on(tmp_path):
     assert summary["r2"]["settle_time"] is None and summary["r3"]["settle_time"] is None
     assert "r2" in stderr and "SIGKILL" in stderr
     assert "stopped sending" in stderr  # the analysis says why
+    notes = json.loads((out / "summary.json").read_text())["notes"]
+    assert any(n.startswith("r2 killed by SIGKILL at t = ") for n in notes), notes
 
 
 @pytest.mark.slow

@@ -57,6 +57,7 @@ class Child:
     proc: subprocess.Popen
     log: Path
     exit_note: str | None = None
+    fault: str | None = None  # why its end makes the run not the run asked for, if it does
 
 
 def _spawn(name: str, args: list[str], logs: Path) -> Child:
@@ -222,7 +223,8 @@ def _launch(config, config_path, out, console, live, ready_timeout, foxglove_por
         return Outcome(None, [f"interrupted by {signal_name} during start-up; nothing ran"],
                        stop.signal)
     return _summarize(config, config_path, out, board, loops, exits, console,
-                      echo_events=not live, signum=stop.signal)
+                      echo_events=not live, signum=stop.signal,
+                      faults=[c.fault for c in children if c.fault])
 
 
 def _live_view(config: cfg.Config, router: zenoh.Session, port: int):
@@ -278,6 +280,9 @@ def _run_live(config, board, children, router, start: StartSignal, stop, console
                     c.exit_note = outcome.describe_exit(code)
                     if not (code == 0 and t >= duration - 0.5):
                         board.events.append(f"t={max(t, 0):.2f} s: {c.name} {c.exit_note}")
+                        if not stop.is_set():  # a signal to the launcher stops them all
+                            c.fault = (f"{c.name} {c.exit_note} at t = {max(t, 0):.2f} s of "
+                                       f"{duration:g} s")
             if stop.is_set():
                 board.stopped_at = max(t, 0.0)
                 board.events.append(f"t={max(t, 0):.2f} s: interrupted by "
@@ -318,14 +323,17 @@ def _stop_all(children: list[Child], board: Board) -> None:
                 c.proc.kill()
                 c.proc.wait(5)
                 board.events.append(f"{c.name} did not stop on SIGINT; killed")
+                c.fault = c.fault or f"{c.name} did not stop on SIGINT and was killed"
             if c.exit_note is None:
                 c.exit_note = outcome.describe_exit(c.proc.returncode)
 
 
 def _summarize(config, config_path: Path, out: Path, board: Board, loops: dict, exits: dict,
-               console, echo_events: bool, signum: int | None) -> Outcome:
+               console, echo_events: bool, signum: int | None,
+               faults: list[str] | None = None) -> Outcome:
     """Analyse the recording like ``swarm analyze --out``, add what only the launcher knows
-    (an interruption), print the final table and return the verdict."""
+    (an interruption, processes that died or ended early: ``faults``), print the final table
+    and return the verdict."""
     from swarm.analysis.analyze import AnalysisError, analyze, write_outputs
     from swarm.analysis.summary import print_summary
 
@@ -343,6 +351,9 @@ def _summarize(config, config_path: Path, out: Path, board: Board, loops: dict, 
                         f"{board.stopped_at or 0:.2f} s of {config.duration:g} s; the metrics "
                         "cover what ran")
         notes.append(problems[-1])
+    for fault in faults or []:  # the rest of the swarm went on, but not the run asked for
+        problems.append(fault)
+        notes.append(fault)
     if result.doc["diverged"]:
         problems.append("the formation diverged")
     loops = outcome.merged_loops(result.doc, loops)
