@@ -4,6 +4,7 @@ session per robot on loopback): convergence, hostile input, stale and lost leade
 from __future__ import annotations
 
 import math
+import sys
 import threading
 import time
 
@@ -130,6 +131,25 @@ def test_deadlines_count_missed_slots_and_late_ticks_apart():
     assert LATE_SHARE == 0.5
     assert late == [False, False, False, True, True, False]
     assert d.late == 2
+
+
+def test_run_time_and_wall_clock_are_read_at_one_instant_while_another_thread_runs():
+    # A thread that holds the interpreter 1 ms at a time preempts this one, now and then
+    # between two clock reads: read naively, such a pair is a millisecond off.
+    stop = threading.Event()
+    hog = threading.Thread(target=lambda: [None for _ in iter(stop.is_set, True)])
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(0.001)
+    clock = RunClock(time.time())
+    hog.start()
+    try:
+        pairs = [clock.now_and_wall_ns() for _ in range(20_000)]
+    finally:
+        stop.set()
+        hog.join()
+        sys.setswitchinterval(interval)
+    offset = np.array([now - (wall - clock.epoch * 1e9) / 1e9 for now, wall in pairs])
+    assert np.ptp(offset) < 5e-5, np.ptp(offset)  # a naive read: 0.07-1.2 ms here
 
 
 def tail_errors(tel: list[Telemetry], since: float) -> np.ndarray:

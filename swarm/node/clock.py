@@ -13,6 +13,27 @@ import math
 import time
 
 SHORT_WAIT = 0.02  # s: waits up to this long are plain sleeps (see RunClock.sleep_until)
+PAIR_SPREAD = 20e-6  # s: two clocks read within this are read at one instant
+PAIR_TRIES = 4
+
+
+def mono_and_wall_ns() -> tuple[float, int]:
+    """``time.monotonic()`` (s) and ``time.time_ns()`` at one instant.
+
+    Read as monotonic, wall, monotonic until the two monotonic reads lie within
+    :data:`PAIR_SPREAD` (at most :data:`PAIR_TRIES` times; the last pair otherwise), the wall
+    read then paired with their midpoint. Two reads in a row can be a whole time slice apart
+    when the thread is preempted between them, on a busy machine now and then: a tick's arrival
+    times would then all move by milliseconds, and a process's run clock would keep such an
+    offset for its whole run.
+    """
+    for _ in range(PAIR_TRIES):
+        before = time.monotonic()
+        wall_ns = time.time_ns()
+        after = time.monotonic()
+        if after - before <= PAIR_SPREAD:
+            break
+    return (before + after) / 2, wall_ns
 
 
 class RunClock:
@@ -35,8 +56,14 @@ class RunClock:
     def start(self, epoch: float) -> None:
         """Fix the epoch (Unix s); later calls are ignored (the start signal is repeated)."""
         if self.epoch is None:
-            self._mono0 = time.monotonic() + (epoch - time.time())
+            mono, wall_ns = mono_and_wall_ns()
+            self._mono0 = mono + (epoch - wall_ns / 1e9)
             self.epoch = epoch
+
+    def now_and_wall_ns(self) -> tuple[float, int]:
+        """The run time (s) and the wall clock (ns since the Unix epoch) at one instant."""
+        mono, wall_ns = mono_and_wall_ns()
+        return mono - self._mono0, wall_ns
 
     def now(self) -> float:
         """Seconds since the epoch (negative before it, ``-inf`` before :meth:`start`)."""

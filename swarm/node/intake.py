@@ -23,7 +23,6 @@ arrives when it is drained.
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable, Iterable
 
 import zenoh
@@ -39,8 +38,9 @@ def arrival(sample: zenoh.Sample, now: float, wall_ns: int, earliest: float) -> 
     ``[earliest, now]``, else ``now``.
 
     ``now`` (run time, s) and ``wall_ns`` (the wall clock, ns since the Unix epoch) are read
-    together: the stamp's age on this machine's wall clock is taken off ``now``, so the run
-    clock's own origin (monotonic) never meets the wall clock's.
+    at one instant (:func:`swarm.node.clock.mono_and_wall_ns`): the stamp's age on this
+    machine's wall clock is taken off ``now``, so the run clock's own origin (monotonic) never
+    meets the wall clock's.
     """
     ns = router_ns(sample)
     if ns is None:
@@ -58,15 +58,16 @@ class Intake:
         The robot's session.
     boxes : iterable of (key, LeaderInbox)
         Each leader's state key and the inbox its samples go to.
-    now : callable
-        The run clock (s).
+    clock : callable
+        The run time (s) and the wall clock (ns since the Unix epoch) read at one instant
+        (:meth:`swarm.node.clock.RunClock.now_and_wall_ns`).
     period : float
         The control period (s): how far before the previous drain a stamp is still believed.
     """
 
     def __init__(self, session: zenoh.Session, boxes: Iterable[tuple[str, LeaderInbox]],
-                 now: Callable[[], float], period: float) -> None:
-        self.now, self.period = now, period
+                 clock: Callable[[], tuple[float, int]], period: float) -> None:
+        self.clock, self.period = clock, period
         self._last = -math.inf  # run time (s) of the previous drain
         self.subscribers = [
             (box, session.declare_subscriber(key, zenoh.handlers.RingChannel(RING)))
@@ -77,7 +78,7 @@ class Intake:
         """Hand the waiting samples to their inboxes, oldest first, at most :data:`RING` per
         leader; returns how many. Raises what Zenoh raises for a closed session."""
         n = 0
-        now, wall = self.now(), time.time_ns()
+        now, wall = self.clock()
         earliest = max(self._last - self.period, now - STAMP_WINDOW_NS / 1e9)
         for box, sub in self.subscribers:
             for _ in range(RING):

@@ -150,7 +150,7 @@ class RobotNode:
                 keys.start_key(self.formation), self._on_start)))
         self._intake = Intake(self.session, [
             (keys.state_key(self.formation, box.leader), box) for box in self.inboxes],
-            self.clock.now, self.dt)
+            self.clock.now_and_wall_ns, self.dt)
         for box, sub in self._intake.subscribers:
             self._declared.append((f"{box.leader} state subscriber", sub))
         for box in self.inboxes:
