@@ -303,10 +303,9 @@ def tap_latency(path: Path, epoch_ns: int, duration: float) -> np.ndarray:
     if not path.exists() or not path.stat().st_size:
         console.print(f"[red]leader tap: no samples in {path}; its row stays empty[/]")
         return np.empty(0)
-    recv_ns = np.loadtxt(path, dtype=np.int64, usecols=0, ndmin=1)  # exact: int64, not float
-    t = np.loadtxt(path, usecols=1, ndmin=1)
-    keep = (t >= 0) & (t <= duration)
-    return (recv_ns[keep] - epoch_ns) / 1e9 - t[keep]
+    rows = np.loadtxt(path, dtype=[("ns", np.int64), ("t", float)], ndmin=1)  # ns exact
+    keep = (rows["t"] >= 0) & (rows["t"] <= duration)
+    return (rows["ns"][keep] - epoch_ns) / 1e9 - rows["t"][keep]
 
 
 def state_size(formation: str) -> int:

@@ -134,21 +134,19 @@ def plot_sweep(doc: dict[str, Any], out: Path, title: str) -> tuple[list[str], s
         return [], (f"{len(axes)} axes: {len(rest)} heatmaps would be needed "
                     f"(at most {MAX_FACETS} are drawn); see cells.csv.")
     names = []
-    scales = rms_scales(doc)  # one colour scale for every facet: their colours compare
     for i, combo in enumerate(rest, 1):
         fixed = dict(zip((p for p, _ in axes[2:]), combo, strict=True))
-        plot_heatmap(doc, axes[:2], fixed, out / f"heatmap-{i}.png", title, scales)
+        plot_heatmap(doc, axes[:2], fixed, out / f"heatmap-{i}.png", title)
         names.append(f"heatmap-{i}.png")
     return names, None
 
 
 def plot_heatmap(doc: dict[str, Any], axes: list[tuple[str, list[Any]]],
-                 fixed: dict[str, Any], path: Path, title: str,
-                 scales: tuple[dict[str, Any], dict[str, Any]] | None = None) -> None:
+                 fixed: dict[str, Any], path: Path, title: str) -> None:
     """Keep fraction and median tail RMS (e0, e1) over two axes, the others at ``fixed``.
 
-    ``scales``: the colour scales of the e0 and e1 panels (:func:`rms_scales`); by default
-    those of the cells drawn."""
+    The RMS panels are coloured on the whole sweep's scales (:func:`rms_scales`), so that the
+    heatmaps of different ``fixed`` values compare."""
     (py, ys), (px, xs) = axes
     grid = {(_key(c["params"][py]), _key(c["params"][px])): c for c in doc["cells"]
             if all(c["params"][p] == v for p, v in fixed.items())}
@@ -157,12 +155,11 @@ def plot_heatmap(doc: dict[str, Any], axes: list[tuple[str, list[Any]]],
     counts = [[f"{c['kept']}/{c['runs']}" for c in row] for row in cells]
     med = np.array([[c["rms_tail_median"] for c in row] for row in cells]).transpose(2, 0, 1)
     unit = second_unit(doc)
+    scales = rms_scales(doc)
     panels = [(keep, "keep fraction (numbers: kept/runs)",
                dict(cmap="RdYlGn", vmin=0.0, vmax=1.0), counts),
-              (med[0], "median tail RMS e0 (m)", _rms_scale(med[0]) if scales is None
-               else scales[0], _texts(med[0])),
-              (med[1], f"median tail RMS e1 ({unit})", _rms_scale(med[1]) if scales is None
-               else scales[1], _texts(med[1]))]
+              (med[0], "median tail RMS e0 (m)", scales[0], _texts(med[0])),
+              (med[1], f"median tail RMS e1 ({unit})", scales[1], _texts(med[1]))]
     fig, axs = plt.subplots(1, 3, figsize=(5 + 1.6 * max(3, len(xs)), 1.6 + 0.45 * len(ys)
                                           + 2.2), squeeze=False)
     for ax, (z, label, style, texts) in zip(axs[0], panels, strict=True):

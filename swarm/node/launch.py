@@ -351,9 +351,8 @@ def _summarize(config, config_path: Path, out: Path, board: Board, loops: dict, 
                         f"{board.stopped_at or 0:.2f} s of {config.duration:g} s; the metrics "
                         "cover what ran")
         notes.append(problems[-1])
-    for fault in faults or []:  # the rest of the swarm went on, but not the run asked for
-        problems.append(fault)
-        notes.append(fault)
+    problems += faults or []  # the rest of the swarm went on, but not the run asked for
+    notes += faults or []
     if result.doc["diverged"]:
         problems.append("the formation diverged")
     loops = outcome.merged_loops(result.doc, loops)
