@@ -14,6 +14,13 @@ then include waits for a core). There is one probe per CPU, each pinned to its o
 of one virtual CPU holds the robots queued on it while the others run on (in session 11 a
 single probe, free to move, saw none of the moments when half the robots missed a slot
 together). Each costs about 0.5 % of a core (500 wake-ups a second).
+
+A stop is a wake-up over :data:`GAP` (3 ms) late. A real-time process alone on its CPU that
+waits 3 ms could not have run: the CPU was not the guest's. Stops shorter than a period
+matter: a robot already a few milliseconds behind its slot on a busy machine misses it when
+the CPU then stops for 7 (session 12: the idle VM stopped 25 times a minute for 3-31 ms, 15 of
+them both CPUs at once; with a 10 ms threshold the probe saw only 3 of them, and moments when
+half the robots missed together looked like the swarm's own).
 """
 
 from __future__ import annotations
@@ -23,7 +30,7 @@ import subprocess
 import sys
 
 PERIOD = 0.002  # s between the probe's wake-ups
-GAP = 0.010  # s: a wake-up this much later than due is a stop (a period at 100 Hz)
+GAP = 0.003  # s: a wake-up this much later than due is a stop
 
 _PROBE = f"""
 import os, sys, time
@@ -85,6 +92,15 @@ class FreezeProbe:
 
     def longest_ms(self) -> float:
         return 1e3 * max((f[1] for f in self.freezes), default=0.0)
+
+
+def covered(freezes: list[tuple[float, float]], t0: float, t1: float, dt: float) -> float:
+    """Share of ``[t0, t1]`` (wall times, s) within :func:`at_freezes`' window of a stop (a
+    period before it to a period after it): the share of misses that would fall there by
+    chance, were they unrelated to the stops."""
+    windows = merged([(start - dt, length + 2 * dt) for start, length in freezes])
+    inside = sum(max(0.0, min(t1, a + n) - max(t0, a)) for a, n in windows)
+    return inside / (t1 - t0) if t1 > t0 else 0.0
 
 
 def merged(stops: list[tuple[float, float]]) -> list[tuple[float, float]]:

@@ -12,8 +12,10 @@ scale
     recording's completeness (the last recorded state of every robot against the duration).
     Targets of issue 11: < 0.1 % missed and slowest robot >= 99 Hz at 40 robots, recording
     complete to the end. A real-time probe process per CPU outside the swarm
-    (``tools/_freezes.py``) notes when a CPU stopped, so that the slots missed then are told
-    apart.
+    (``tools/_freezes.py``) notes when a CPU stopped (a wake-up over 3 ms late), so that the
+    slots missed then are told apart; the same probes run alone for as long just before each
+    launch, and the machine's own stops are printed beside the run's (``--no-baseline`` skips
+    that). The share of both CPUs busy over the run comes from ``/proc/uptime``.
 soak
     ``configs/chain5.toml`` for ``--soak`` minutes: RSS and CPU of every process every 10 s,
     missed ticks over time from the recorded telemetry, and each process's RSS growth per hour
@@ -42,7 +44,7 @@ from rich.console import Console
 from rich.table import Table
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _freezes import FreezeProbe, at_freezes  # noqa: E402
+from _freezes import FreezeProbe, at_freezes, covered  # noqa: E402
 from bench_net import _child_name, _proc_stat, config_toml  # noqa: E402
 
 from swarm import config as cfg  # noqa: E402
@@ -74,6 +76,7 @@ class ProcSampler(threading.Thread):
         self.period = period
         self.stop = threading.Event()
         self.samples: dict[str, list[tuple[float, int, float]]] = {}  # name -> (t, ticks, MiB)
+        self.machine: list[tuple[float, float, float]] = []  # (t, busy s, all s)
         self.me = os.getpid()
 
     def _take(self, name: str, pid: int, now: float) -> None:
@@ -82,16 +85,34 @@ class ProcSampler(threading.Thread):
             self.samples.setdefault(name, []).append((now, st[1], rss))
 
     def run(self) -> None:
+        # Each pid is looked at once: a scan that read every process's stat and cmdline each
+        # time took 6 ms of a core in one go at 40 robots, a burst the robots queued behind.
+        known: dict[int, str] = {}
+        foreign: set[int] = set()
         while not self.stop.is_set():
             now = time.time()
+            self.machine.append((now, *_cpu_seconds()))
             self._take(LAUNCHER, self.me, now)
             for entry in os.scandir("/proc"):
-                if entry.name.isdigit():
-                    pid = int(entry.name)
-                    st = _proc_stat(pid)
-                    if st is not None and st[0] == self.me and (name := _child_name(pid)):
-                        self._take(name, pid, now)
+                if entry.name.isdigit() and (pid := int(entry.name)) not in foreign:
+                    if pid not in known:
+                        st = _proc_stat(pid)
+                        name = _child_name(pid) if st is not None and st[0] == self.me else None
+                        if name is None:
+                            foreign.add(pid)
+                            continue
+                        known[pid] = name
+                    self._take(known[pid], pid, now)
             self.stop.wait(self.period)
+
+    def busy(self, t0: float, t1: float) -> float:
+        """Share of the machine's CPU time (all CPUs) not idle between the samples nearest
+        ``[t0, t1]``, % (:func:`_cpu_seconds`)."""
+        a = next((x for x in self.machine if x[0] >= t0), None)
+        b = next((x for x in reversed(self.machine) if x[0] <= t1), None)
+        if a is None or b is None or b[2] <= a[2]:
+            return math.nan
+        return 100.0 * (b[1] - a[1]) / (b[2] - a[2])
 
     def cpu(self, name: str, t0: float, t1: float) -> float:
         """CPU % of one core of ``name`` between the samples nearest ``[t0, t1]``."""
@@ -149,10 +170,38 @@ def in_stalls(events: list[tuple[float, str, int]], n_robots: int, dt: float) ->
     return total
 
 
+def _cpu_seconds() -> tuple[float, float]:
+    """(busy, all) CPU seconds of every CPU since boot: ``/proc/uptime`` times the CPU count,
+    less its idle time. The idle time is measured (the kernel's tickless idle accounting);
+    the user and system ticks of ``/proc/stat`` are sampled at the timer tick, and here they
+    showed 10 robots (29 % of the machine by their own accounting) as 7 %: loops that wake
+    on a fixed grid hide between the ticks."""
+    with open("/proc/uptime") as f:
+        up, idle = map(float, f.read().split())
+    total = up * (os.cpu_count() or 1)
+    return total - idle, total
+
+
 def _steal() -> float:
     """CPU time the hypervisor took from this machine so far, s (all CPUs, /proc/stat)."""
     with open("/proc/stat") as f:
         return int(f.readline().split()[8]) / CLK_TCK
+
+
+def _stops_text(stops: list[tuple[float, float]]) -> str:
+    """``(start, length)`` stops as "N >= 10 ms (longest), M of 3-10 ms"."""
+    long = [n for _, n in stops if n >= 0.010]
+    return (f"{len(long)} (longest {1e3 * max((n for _, n in stops), default=0):.0f} ms), "
+            f"{len(stops) - len(long)}")
+
+
+def _idle_stops(seconds: float) -> list[tuple[float, float]]:
+    """The machine's own stops: the probes alone, with nothing of the swarm running, for
+    ``seconds`` (the baseline printed beside each run's stops)."""
+    console.print(f"[cyan]the probes alone for {seconds:g} s (the machine's own stops)[/]")
+    with FreezeProbe() as probe:
+        time.sleep(seconds)
+    return probe.freezes
 
 
 def _launch(config: cfg.Config, out: Path, period: float) -> tuple[ProcSampler, dict]:
@@ -177,24 +226,28 @@ def _launch(config: cfg.Config, out: Path, period: float) -> tuple[ProcSampler, 
     return sampler, json.loads((out / "processes.json").read_text())
 
 
-def part_scale(out: Path, sizes: list[int], duration: float, batch: int = 1) -> None:
-    table = Table(title=f"triangle_strip(n) at {RATE:g} Hz for {duration:g} s, telemetry_batch "
-                        f"{batch}, real processes on {os.cpu_count()} cores (load before: "
-                        f"{os.getloadavg()[0]:.2f})")
-    for col in ("robots", "missed %", "of which in stalls", "machine stops (probe)",
-                "missed outside stops %", "steal s", "late", "slowest Hz",
-                "robot CPU % (mean, max)",
-                "robot RSS MiB", "recorder CPU %", "recorder RSS", "router CPU %",
-                "recording ends at (s)", "recorded % of ticks"):
-        table.add_column(col, justify="right")
+def part_scale(out: Path, sizes: list[int], duration: float, batch: int = 1,
+               baseline: bool = True) -> None:
+    title = (f"triangle_strip(n) at {RATE:g} Hz for {duration:g} s, telemetry_batch {batch}, "
+             f"real processes on {os.cpu_count()} cores (load before: "
+             f"{os.getloadavg()[0]:.2f})")
+    slots = Table(title=f"Deadlines: {title}")
+    for col in ("robots", "missed %", "of which in stalls", "machine stops >= 10 ms, 3-10",
+                "idle machine's stops", "missed at stops (their share of the run)",
+                "missed outside stops %", "late", "slowest Hz", "recording ends at (s)",
+                "recorded % of ticks"):
+        slots.add_column(col, justify="right")
+    cost = Table(title="Cost: % of a core over the steady window, MiB at the end")
+    for col in ("robots", "machine busy %", "robot CPU % (mean, max)", "robot RSS MiB",
+                "recorder CPU %", "recorder RSS", "router CPU %"):
+        cost.add_column(col, justify="right")
     for n in sizes:
         config = msgspec.structs.replace(
             triangle_strip(n, rate=RATE, duration=duration, name=f"scale{n}"),
             telemetry_batch=batch)
-        steal0 = _steal()
+        idle = _idle_stops(duration) if baseline else None
         with FreezeProbe() as probe:
             sampler, procs = _launch(config, out / f"scale{n}", 0.5)
-        stolen = _steal() - steal0
         loops = procs.get("loops", {})
         ticks = sum(lp["ticks"] for lp in loops.values())
         missed = sum(lp["missed"] for lp in loops.values())
@@ -211,33 +264,43 @@ def part_scale(out: Path, sizes: list[int], duration: float, batch: int = 1) -> 
                 for r in config.robots]
         events = miss_events(run, [r.id for r in config.robots])
         stalled = in_stalls(events, n, config.dt)
-        frozen = at_freezes(events, probe.freezes, epoch, config.dt)
-        table.add_row(
+        stops = [(a, span) for a, span in probe.freezes if epoch <= a <= epoch + duration]
+        frozen = at_freezes(events, stops, epoch, config.dt)
+        slots.add_row(
             str(n), f"{100 * missed / max(ticks + missed, 1):.3f}",
             f"{100 * stalled / max(missed, 1):.0f} %",
-            f"{len(probe.freezes)}, {probe.longest_ms():.0f} ms"
-            + ("" if probe.realtime else " (not real-time)"),
+            _stops_text(stops) + ("" if probe.realtime else " (not real-time)"),
+            "-" if idle is None else _stops_text(idle),
+            f"{100 * frozen / max(missed, 1):.0f} % "
+            f"({100 * covered(stops, epoch, epoch + duration, config.dt):.1f} %)",
             f"{100 * max(missed - frozen, 0) / max(ticks + missed, 1):.3f}",
-            f"{stolen:.2f}", str(late),
-            f"{slowest:.1f}", f"{np.nanmean(cpus):.1f}, {np.nanmax(cpus):.1f}",
-            f"{np.nanmean(rss):.0f}", f"{sampler.cpu('recorder', t0, t1):.1f}",
-            f"{sampler.rss('recorder'):.0f}", f"{sampler.cpu(LAUNCHER, t0, t1):.1f}",
-            f"{np.nanmin(ends):.2f} of {duration:g}",
+            str(late), f"{slowest:.1f}", f"{np.nanmin(ends):.2f} of {duration:g}",
             f"{100 * sum(k[0] for k in kept) / max(ticks, 1):.2f}, "
             f"{100 * sum(k[1] for k in kept) / max(ticks, 1):.2f}")
+        cost.add_row(
+            str(n), f"{sampler.busy(t0, t1):.1f}",
+            f"{np.nanmean(cpus):.1f}, {np.nanmax(cpus):.1f}", f"{np.nanmean(rss):.0f}",
+            f"{sampler.cpu('recorder', t0, t1):.1f}", f"{sampler.rss('recorder'):.0f}",
+            f"{sampler.cpu(LAUNCHER, t0, t1):.1f}")
         if probe.freezes:
-            console.print(f"  {n} robots: stops each CPU's probe saw: "
+            console.print(f"  {n} robots: stops each CPU's probe saw (the whole launch): "
                           + ", ".join(f"CPU {c}: {k}" for c, k in probe.by_cpu.items()))
-        console.print(table)  # each size as soon as it is measured: the sweep takes minutes
+        console.print(slots)  # each size as soon as it is measured: the sweep takes minutes
+        console.print(cost)
     console.print("  missed % = missed / (ticks + missed) slots over all robots (each robot's own"
                   " telemetry, processes.json); 'of which in stalls': the share of them missed "
                   "within a period of half the robots or more missing too (the whole machine "
                   "stopped: see in_stalls); 'machine stops': wake-ups of real-time processes "
-                  "outside the swarm, one pinned to each CPU, that came over 10 ms late (count, "
-                  "longest; stops of several CPUs at once count once; tools/_freezes.py), 'missed"
-                  " outside stops': the slots missed other than within a period of one; 'steal "
-                  "s': CPU time the hypervisor took from the machine during the launch "
-                  "(/proc/stat); CPU over the steady window epoch+1 s .. end-0.5 s; RSS at the "
+                  "outside the swarm, one pinned to each CPU, that came over 3 ms late during the "
+                  "run (10 ms or more, with the longest; and 3-10 ms; stops of several CPUs at "
+                  "once count once;"
+                  " tools/_freezes.py); 'idle machine's stops': the same probes alone for as"
+                  " long just before the launch (the baseline); 'missed at stops': the share "
+                  "of the missed slots missed "
+                  "within a period of one, beside the share of the run within a period of one "
+                  "(what chance alone would put there); 'missed outside stops': the rest; "
+                  "'machine busy': the share of both CPUs not idle (/proc/uptime); "
+                  "CPU over the steady window epoch+1 s .. end-0.5 s; RSS at the "
                   "last sample; 'recording ends at': the earliest robot's last recorded state; "
                   "'recorded': states, telemetry messages in the file per tick the robots ran.")
 
@@ -291,11 +354,13 @@ def main() -> None:
     ap.add_argument("--soak", type=float, default=10.0, metavar="MINUTES")
     ap.add_argument("--telemetry-batch", type=int, default=1, metavar="TICKS",
                     help="the configs' telemetry_batch (scale part; 1: every tick, as by default)")
+    ap.add_argument("--no-baseline", action="store_true",
+                    help="scale part: skip the probes' idle run before each size")
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "bench")
     args = ap.parse_args()
     if args.part == "scale":
         part_scale(args.out, [int(n) for n in args.robots.split(",")], args.duration,
-                   args.telemetry_batch)
+                   args.telemetry_batch, not args.no_baseline)
     else:
         part_soak(args.out, args.soak)
 
