@@ -262,6 +262,65 @@ def test_record_real_zenoh_sessions(tmp_path):
     assert all(0 < len(e["detail"]) <= 200 for e in rejected)
 
 
+def test_a_recorder_behind_its_input_drains_zenoh_between_slices_and_loses_nothing(
+        tmp_path, monkeypatch):
+    """A sink slower than the arrivals (1 ms a sample against 2 samples a ms): the samples
+    still leave Zenoh's queue at least every SLICE items of work, where each one holds Zenoh's
+    receive buffer (a recorder seconds behind 40 robots grew to 600-700 MiB), and everything
+    is recorded in order. Before, each drain took everything queued and the next waited for
+    all of it to be written: the drains grew to most of the backlog."""
+    import swarm.record.recorder as recorder_mod
+
+    class SlowSink(recorder_mod._Sink):
+        def handle(self, *item):
+            time.sleep(0.001)
+            super().handle(*item)
+
+    taken: list[int] = []
+
+    class CountingInbox(recorder_mod.Inbox):
+        def take(self):
+            items = super().take()
+            taken.append(len(items))
+            return items
+
+    monkeypatch.setattr(recorder_mod, "_Sink", SlowSink)
+    monkeypatch.setattr(recorder_mod, "Inbox", CountingInbox)
+    monkeypatch.setattr(recorder_mod, "SLICE", 50)
+    n = 1500
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    out = tmp_path / "run.mcap"
+    epoch = time.time_ns()
+    with open_session(zenoh_config("router", listen=[ep])) as _router, \
+            open_session(zenoh_config("client", connect=[ep])) as pub, \
+            open_session(zenoh_config("client", connect=[ep])) as rec_session:
+        stop = StopFlag(install=False)
+        result: dict = {}
+        th = threading.Thread(target=lambda: result.update(stats=record(
+            rec_session, F, out, stop, config_text=CFG, epoch_ns=epoch)), daemon=True)
+        th.start()
+        try:
+            p = pub.declare_publisher(keys.state_key(F, "A"),
+                                      congestion_control=zenoh.CongestionControl.BLOCK)
+            _wait(lambda: p.matching_status.matching, 10, "the recorder's subscriber")
+            for seq in range(n):  # 2 a millisecond, in bursts of 20
+                p.put(encode(_state("A", seq, (time.time_ns() - epoch) / 1e9, theta=0.0)))
+                if seq % 20 == 19:
+                    time.sleep(0.01)
+            _wait(lambda: len(read_run(out).states.get("A", [])) == n, 30, "every state")
+        finally:
+            stop.set()
+            th.join(timeout=30)
+    assert not th.is_alive() and "stats" in result
+    assert result["stats"].counts[keys.state_key(F, "A")] == n
+    run_ = read_run(out)
+    np.testing.assert_array_equal(run_.states["A"].seq, np.arange(n))
+    assert np.all(np.diff(run_.states["A"].log_time) >= 0)
+    # Each drain got what arrived during one slice (50 ms of the slow sink: ~100), with room
+    # for a slow machine; draining everything queued at once had taken most of the 1500.
+    assert max(taken) <= 400, taken
+
+
 # -- the reader on damaged files ----------------------------------------------------------------
 
 

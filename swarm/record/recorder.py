@@ -2,7 +2,8 @@
 
 Data samples wait in Zenoh's own queue and liveliness changes are stamped by a callback
 (:mod:`swarm.record.drain`); the calling thread drains them every
-``min(0.05, flush_every / 10)`` s and hands them to :class:`~swarm.record.sink.Sink`, which
+``min(0.05, flush_every / 10)`` s (and before each :data:`SLICE` items while it is behind) and
+hands them to :class:`~swarm.record.sink.Sink`, which
 decodes them with the strict wire decoders, admits them and writes JSON messages through
 :class:`~swarm.record.writer.RunWriter`:
 
@@ -20,6 +21,7 @@ publish time is ``epoch_ns + t * 1e9`` from the sender's stamp ``t`` (events: re
 from __future__ import annotations
 
 import time
+from collections import deque
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +33,8 @@ from swarm.record.drain import Inbox
 from swarm.record.sink import RecordStats
 from swarm.record.sink import Sink as _Sink  # the name tests import from here
 from swarm.record.writer import RunWriter
+
+SLICE = 1_000  # items handled between two drains of Zenoh's queue (some 30 ms of work here)
 
 
 def record(
@@ -68,6 +72,8 @@ def record(
     capacity : int
         Receive queue size (samples, and liveliness changes apart); liveliness changes
         beyond it are counted in ``overflow`` and dropped, samples beyond it wait in Zenoh.
+        A recorder behind its input keeps up to this many drained items (their payloads
+        copied out of Zenoh), and one drain more, waiting for the sink.
     """
     t0 = time.monotonic()
     stats = RecordStats(path=str(path))
@@ -85,9 +91,15 @@ def record(
             # Declared once subscribed: whoever waits for the recorder may start the run.
             declared.append(("liveliness token", session.liveliness().declare_token(
                 keys.recorder_alive_key(formation))))
-            while not stop.wait(tick):
-                for item in inbox.take():
-                    sink.handle(*item)
+            pending: deque[tuple[int, int, str, bytes]] = deque()
+            while not stop.wait(0.0 if pending else tick):
+                # Zenoh's queue is emptied before each slice of work, not once per drain: a
+                # sample waiting there holds Zenoh's receive buffer (a recorder seconds behind
+                # 40 robots grew to 600-700 MiB), a copied payload here a few hundred bytes.
+                if len(pending) < capacity:
+                    pending.extend(inbox.take())
+                for _ in range(min(SLICE, len(pending))):
+                    sink.handle(*pending.popleft())
                 # On the samples' own clock: the wall clock runs ahead of a backlog (a
                 # recorder starved of CPU), and log times only grow, so it would drag
                 # every later one to it. Refused samples move that clock too.
@@ -99,7 +111,8 @@ def record(
             # What was queued when the recording ended goes in, and the file is finished
             # (summary, footer) before anything is undeclared: an undeclare can wedge in
             # Zenoh (swarm.net.teardown), and the file must not wait on it.
-            for item in inbox.rest():
+            pending.extend(inbox.rest())
+            for item in pending:
                 sink.handle(*item)
             sink.tick(final=True)
             stats.counts = dict(writer.counts)
