@@ -90,16 +90,18 @@ class FreezeProbe:
         self.freezes = merged([(start, length) for start, length, _ in found])
         self.by_cpu = {cpu: sum(1 for *_, c in found if c == cpu) for cpu in self._procs}
 
-    def longest_ms(self) -> float:
-        return 1e3 * max((f[1] for f in self.freezes), default=0.0)
+
+
+def windows(freezes: list[tuple[float, float]], dt: float) -> list[tuple[float, float]]:
+    """``(start, length)`` of the moments a miss is laid at a stop's door: from a period
+    before each stop to a period after it, overlapping ones joined."""
+    return merged([(start - dt, length + 2 * dt) for start, length in freezes])
 
 
 def covered(freezes: list[tuple[float, float]], t0: float, t1: float, dt: float) -> float:
-    """Share of ``[t0, t1]`` (wall times, s) within :func:`at_freezes`' window of a stop (a
-    period before it to a period after it): the share of misses that would fall there by
-    chance, were they unrelated to the stops."""
-    windows = merged([(start - dt, length + 2 * dt) for start, length in freezes])
-    inside = sum(max(0.0, min(t1, a + n) - max(t0, a)) for a, n in windows)
+    """Share of ``[t0, t1]`` (wall times, s) within the :func:`windows` of the stops: the
+    share of misses that would fall there by chance, were they unrelated to the stops."""
+    inside = sum(max(0.0, min(t1, a + n) - max(t0, a)) for a, n in windows(freezes, dt))
     return inside / (t1 - t0) if t1 > t0 else 0.0
 
 
@@ -118,12 +120,9 @@ def merged(stops: list[tuple[float, float]]) -> list[tuple[float, float]]:
 def at_freezes(events: list[tuple[float, str, int]], freezes: list[tuple[float, float]],
                epoch: float, dt: float) -> int:
     """Missed slots of ``events`` (``(tick run time s, robot, slots)``: the tick that found
-    them missed) whose tick came within a period after a freeze a probe saw (wall times;
-    ``epoch`` maps run time to wall time), or during it. Which robots were queued on a stopped
+    them missed) whose tick came within the :func:`windows` of the freezes the probes saw
+    (wall times; ``epoch`` maps run time to wall time). Which robots were queued on a stopped
     CPU is not known, so a stop of one CPU excuses every robot's misses at that moment."""
-    total = 0
-    for t, _, n in events:
-        wall = epoch + t
-        if any(start - dt <= wall <= start + length + dt for start, length in freezes):
-            total += n
-    return total
+    near = windows(freezes, dt)
+    return sum(n for t, _, n in events
+               if any(a <= epoch + t <= a + span for a, span in near))

@@ -68,6 +68,13 @@ def _rss(pid: int) -> float | None:
         return None
 
 
+def _within(samples: list, t0: float, t1: float) -> tuple:
+    """The first sample at or after ``t0`` and the last at or before ``t1`` (each timed by
+    its first field), None where there is none."""
+    return (next((x for x in samples if x[0] >= t0), None),
+            next((x for x in reversed(samples) if x[0] <= t1), None))
+
+
 class ProcSampler(threading.Thread):
     """Samples CPU ticks and RSS of this process and of its ``swarm`` children."""
 
@@ -108,17 +115,14 @@ class ProcSampler(threading.Thread):
     def busy(self, t0: float, t1: float) -> float:
         """Share of the machine's CPU time (all CPUs) not idle between the samples nearest
         ``[t0, t1]``, % (:func:`_cpu_seconds`)."""
-        a = next((x for x in self.machine if x[0] >= t0), None)
-        b = next((x for x in reversed(self.machine) if x[0] <= t1), None)
+        a, b = _within(self.machine, t0, t1)
         if a is None or b is None or b[2] <= a[2]:
             return math.nan
         return 100.0 * (b[1] - a[1]) / (b[2] - a[2])
 
     def cpu(self, name: str, t0: float, t1: float) -> float:
         """CPU % of one core of ``name`` between the samples nearest ``[t0, t1]``."""
-        s = self.samples.get(name, [])
-        a = next((x for x in s if x[0] >= t0), None)
-        b = next((x for x in reversed(s) if x[0] <= t1), None)
+        a, b = _within(self.samples.get(name, []), t0, t1)
         if a is None or b is None or b[0] - a[0] < 1.0:
             return math.nan
         return 100.0 * (b[1] - a[1]) / CLK_TCK / (b[0] - a[0])
