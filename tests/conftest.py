@@ -13,6 +13,20 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMA = ROOT.parent / "shared" / "contracts" / "metrics.schema.json"
 LOCAL_SCHEMA = ROOT / "docs" / "metrics.schema.json"
+IN_CI = os.environ.get("CI", "").strip().lower() in {"true", "1", "yes"}
+# tools/test --system: the tests that install packages or change the machine's network may run.
+SYSTEM = os.environ.get("SWARM_TEST_SYSTEM") == "1"
+
+
+def require_system(what: str) -> None:
+    """Skip a test that changes this machine (``what`` it does), unless ``tools/test --system``
+    asked for such tests; under CI=true, where every test must run, fail instead."""
+    if SYSTEM:
+        return
+    why = f"changes this machine ({what}): run it with tools/test --system"
+    if IN_CI:
+        pytest.fail(f"{why} (CI=true: every test must run)", pytrace=False)
+    pytest.skip(why)
 
 
 def run_swarm(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:

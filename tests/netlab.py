@@ -2,13 +2,13 @@
 and running a scenario of :mod:`swarm.lab.scenarios` into a test's directory.
 
 Namespaces need root (and a kernel or container that allows them) and nftables, which the
-lab installs with apt-get when it is missing. Where they cannot be made the tests skip with
+lab installs with apt-get when it is missing. They change the machine's network for a while,
+so they run only under ``tools/test --system``. Where they cannot be made the tests skip with
 the reason, except under ``CI=true``, where they must run: there they fail instead.
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
@@ -16,10 +16,9 @@ import pytest
 from swarm.lab import scenarios
 from swarm.lab.filter import ensure_nft
 from swarm.lab.netns import LabUnavailable, unavailable
-from tests.conftest import ROOT
+from tests.conftest import IN_CI, ROOT, require_system
 
 CHAIN5 = ROOT / "configs" / "chain5.toml"
-IN_CI = os.environ.get("CI", "").strip().lower() in {"true", "1", "yes"}
 
 _checked: list[str | None] = []  # once per session: the probe creates a namespace
 
@@ -39,6 +38,7 @@ def lab_unavailable() -> str | None:
 
 def require_lab() -> None:
     """Skip the calling test where no lab can run, or fail it under CI=true."""
+    require_system("network namespaces, veth pairs and nftables tables; installs nftables")
     why = lab_unavailable()
     if why is None:
         return

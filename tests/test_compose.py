@@ -235,7 +235,8 @@ def test_the_yaml_emitter_reads_back(doc):
 # The router image is Alpine (busybox's sh and grep); the swarm image is Debian (dash, GNU grep).
 SHELLS = [pytest.param(["/bin/sh"], id="sh"), pytest.param(
     ["busybox", "sh"], id="busybox", marks=pytest.mark.skipif(
-        shutil.which("busybox") is None, reason="no busybox here (apt-get install busybox)"))]
+        shutil.which("busybox") is None,
+        reason="no busybox here (tools/test --system installs it)"))]
 
 
 def _grep(pattern: list[str], shell: list[str]) -> bool:
@@ -364,7 +365,11 @@ def test_compose_commands_run_as_local_processes(tmp_path):
     run = read_run(mcap)
     assert not run.truncated
     for r in CHAIN5.robots:
-        assert len(run.states[r.id].t) >= 0.9 * 4 * CHAIN5.rate, r.id
+        # Every state each robot published, once: its ticks run, which with the slots it
+        # missed (what a busy machine cost it) make the whole 4 s.
+        seq, tel = run.states[r.id].seq, run.telemetry[r.id]
+        assert sorted(seq) == list(range(len(seq))), r.id
+        assert len(seq) + tel.missed[-1] >= 4 * CHAIN5.rate, (r.id, len(seq), tel.missed[-1])
     doc = json.loads((app / "out" / "compose" / "summary.json").read_text())
     assert doc["duration"] == 4 and not doc["diverged"] and len(doc["links"]) == 4
     assert (app / "out" / "compose" / "report.md").exists()

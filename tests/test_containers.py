@@ -2,7 +2,8 @@
 docker-compose.yml's services (as ``swarm compose`` writes them) under podman, waits for the run
 to end by itself and analyses the recording.
 
-Skips where no container engine can run; under CI=true only for that reason (any other reason to
+It changes the machine (packages, images), so it runs only under ``tools/test --system``. Skips
+where no container engine can run; under CI=true only for that reason (any other reason to
 skip, such as a package that could not be installed, fails)."""
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import subprocess
 import pytest
 
 from swarm import config as cfg
-from tests.conftest import ROOT
+from tests.conftest import ROOT, require_system
 
 # Its own worker: the image build and the containers' podman state are one machine's.
 pytestmark = pytest.mark.xdist_group("containers")
@@ -24,6 +25,8 @@ CHAIN5 = cfg.load_config(ROOT / "configs" / "chain5.toml")
 
 @pytest.mark.slow
 def test_chain5_runs_in_containers_and_every_link_settles():
+    require_system("installs podman, runc, mmdebstrap, docker-compose; builds images from a "
+                   "Debian base into podman's store and ~/.cache/swarm")
     r = subprocess.run([str(ROOT / "tools" / "compose-check"), "--duration", "20"], cwd=ROOT,
                        capture_output=True, text=True, timeout=1500,
                        env={k: v for k, v in os.environ.items() if k != "PYTHONPATH"})

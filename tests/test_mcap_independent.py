@@ -36,12 +36,11 @@ from swarm.record import schemas
 from swarm.record.recorder import record
 from swarm.record.writer import RunWriter
 from swarm.wire.messages import LinkStats, State, Telemetry, encode
+from tests.conftest import IN_CI, ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 MCAPCHECK = ROOT / "tools" / "mcapcheck"
 CHECK = MCAPCHECK / "check.mjs"
 NODE_PACKAGES = ("@mcap/core", "ajv", "@foxglove/wasm-zstd", "@foxglove/wasm-lz4", "@foxglove/crc")
-IN_CI = os.environ.get("CI", "").strip().lower() in {"true", "1", "yes"}
 CHECK_TIMEOUT = 120.0
 F = "indep"
 SCHEMA_NAMES = {schemas.STATE, schemas.TELEMETRY, schemas.EVENT, *schemas.FOXGLOVE_SCHEMAS}

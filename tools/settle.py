@@ -26,7 +26,11 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--busy", type=float, default=0.15, help="share of CPU time (0-1)")
     ap.add_argument("--within", type=float, default=20.0, help="longest wait, s")
+    ap.add_argument("--expect", type=int, default=0, metavar="N",
+                    help="CPU-bound processes meant to run beside the tests (tools/test "
+                         "--under-load): their share of the CPUs does not count as busy")
     args = ap.parse_args()
+    limit = args.busy + args.expect / (os.cpu_count() or 1)
     t0 = time.monotonic()
     os.sync()
     while True:
@@ -34,11 +38,12 @@ def main() -> int:
         time.sleep(1.0)
         idle1, total1 = _cpu()
         busy = 1.0 - (idle1 - idle0) / max(total1 - total0, 1)
-        if busy < args.busy or time.monotonic() - t0 >= args.within:
+        if busy < limit or time.monotonic() - t0 >= args.within:
             break
     load = os.getloadavg()[0]
+    meant = f"; {args.expect} CPU-bound processes meant to run" if args.expect else ""
     sys.stderr.write(f"settle: {busy:.0%} of the CPUs busy after {time.monotonic() - t0:.1f} s "
-                     f"(load average {load:.2f})\n")
+                     f"(load average {load:.2f}{meant})\n")
     return 0
 
 
