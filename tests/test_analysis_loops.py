@@ -33,7 +33,8 @@ def test_lossless_link_loses_nothing_in_any_second(tmp_path, latency):
     run = read_run(record(tmp_path, duo(duration=6.0, latency=latency)))
     k = follower_report(run, "r2", ["r1"], 0.01).links[0]
     assert k.dropped == 0 and len(k.loss_rate) == 6
-    assert np.nanmax(k.loss_rate) == 0.0, k.loss_rate
+    # Per-bin shares are sums of fractions of samples: zero to rounding, not bit for bit.
+    assert np.nanmax(k.loss_rate) == pytest.approx(0.0, abs=1e-12), k.loss_rate
 
 
 def test_lossy_link_per_second_matches_the_overall_loss(tmp_path):

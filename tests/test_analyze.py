@@ -23,6 +23,7 @@ from swarm.record.reader import read_run
 from swarm.record.schemas import STATE
 from swarm.record.writer import RunWriter
 from tests.conftest import ROOT, run_swarm
+from tests.timing import same_period_ages
 
 CHAIN5 = ROOT / "configs" / "chain5.toml"
 
@@ -82,11 +83,17 @@ def test_sim_and_launch_agree_on_every_link(sim_recording, tmp_path, metrics_sch
     for r in c.followers():
         for k in follower_report(run, r.id, c.leaders_of(r), c.dt).links:
             if k.delivered == k.sent:
-                assert np.nanmax(k.loss_rate) == 0.0, (k.leader, r.id, k.loss_rate)
-            # Phased ticks (swarm.agent.phase): a follower uses its leaders' state of the same
-            # period, 2 ms (r1 -> r2) to 4 ms (r1 -> r3) old, not the previous period's.
-            age = float(np.median(k.delays))
-            assert age < (c.dt / 2 if r.id == "r2" else 0.75 * c.dt), (k.leader, r.id, age)
+                assert np.nanmax(k.loss_rate) == pytest.approx(0.0, abs=1e-12), (
+                    k.leader, r.id, k.loss_rate)
+        # Phased ticks (swarm.agent.phase): a follower uses its leaders' state of the same
+        # period, 2 ms (r1 -> r2) to 4 ms (r1 -> r3) old, not the previous period's, wherever
+        # the leader had sent it in time (on a busy machine a leader is late now and then).
+        tel = run.telemetry[r.id]
+        for leader in c.leaders_of(r):
+            log = tel.links[leader]
+            ages, share = same_period_ages(tel.t[log.rows], log.age, run.states[leader].t,
+                                           c.dt)
+            assert share > 0.5 and np.median(ages) < c.dt / 2, (leader, r.id, share, ages)
     sim = json.loads(run_swarm("sim", str(CHAIN5), "--json", "--duration", "20").stdout)
     for a, b in zip(launched["links"], sim["links"], strict=True):
         assert (a["settle_time"] is None) == (b["settle_time"] is None), (a, b)

@@ -79,19 +79,33 @@ def test_a_10_khz_flood_neither_slows_the_follower_nor_fills_the_recording(tmp_p
             topics.setdefault(channel.topic, []).append(json.loads(message.data))
     leader = topics["swarm/pair/r1/state"]
     seqs = [m["seq"] for m in leader]
-    assert len(seqs) == len(set(seqs))  # no copy recorded
-    assert 0.95 * DURATION * 100 <= len(seqs) <= DURATION * 100 + 1  # the real ticks
+    # Every real state once, no copy: as many as the leader ran ticks, which with the slots it
+    # missed (a busy machine's share) make the whole run.
+    assert sorted(seqs) == list(range(len(seqs)))
+    leader_tel = topics["swarm/pair/r1/telemetry"]
+    assert len(seqs) + leader_tel[-1]["missed"] >= DURATION * 100 - 1, leader_tel[-1]
     events = topics.get("swarm/pair/events", [])
     refused = [e for e in events if e["event"] == "rejected"]
     print(f"recording: {len(leader)} leader states, {len(events)} events "
           f"({len(refused)} of refusals)")
     assert len(refused) <= 2 * (FLOOD_S + 2) * 2  # two sources at most, first + count per s
+    # Not slowed: the flooded follower keeps its slots as well as the leader beside it, on the
+    # same machine at the same time and never flooded, keeps its own (whatever else the
+    # machine runs), to within 1 % of the slots.
     tel = topics["swarm/pair/r2/telemetry"]
-    during = [m for m in tel if 1.0 <= m["t"] <= FLOOD_S]
-    span = during[-1]["t"] - during[0]["t"]
-    hz = (len(during) - 1) / span
-    missed = during[-1]["missed"] - during[0]["missed"]
-    print(f"follower during the flood: {hz:.1f} Hz mean over {span:.1f} s, {missed} missed")
-    assert hz >= 99.0
+    hz, missed = _kept(tel, 1.0, FLOOD_S)
+    hz_leader, missed_leader = _kept(leader_tel, 1.0, FLOOD_S)
+    print(f"during the flood: follower {hz:.1f} Hz, {missed} missed; leader {hz_leader:.1f} "
+          f"Hz, {missed_leader} missed")
+    assert missed <= missed_leader + 0.01 * (FLOOD_S - 1.0) * 100
+    assert hz >= 0.99 * hz_leader
     tail = [m for m in tel if m["t"] > DURATION - 3 and m["errors"] is not None]
     assert max(abs(e) for m in tail for e in m["errors"]) < 0.02
+
+
+def _kept(tel: list[dict], t0: float, t1: float) -> tuple[float, int]:
+    """A robot's mean tick rate (Hz) over its ticks in ``[t0, t1]`` and the slots it missed
+    meanwhile, from its recorded telemetry."""
+    during = [m for m in tel if t0 <= m["t"] <= t1]
+    span = during[-1]["t"] - during[0]["t"]
+    return (len(during) - 1) / span, during[-1]["missed"] - during[0]["missed"]

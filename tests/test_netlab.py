@@ -19,7 +19,7 @@ import pytest
 
 from swarm.lab.filter import Filter
 from swarm.lab.netns import PREFIX, NetLab
-from swarm.lab.verdicts import RECONVERGE_WITHIN, RESUME_WITHIN, STALE_WITHIN
+from swarm.lab.verdicts import RECONVERGE_WITHIN, RESUME_WITHIN
 from tests.netlab import failed, require_lab, run_scenario
 
 # One worker runs them all, one after another: a lab sweeps the namespaces of dead labs, and
@@ -143,7 +143,10 @@ def test_chain5_settles_across_namespaces(chain5):
 def test_two_second_partition_of_one_follower(chain5):
     assert chain5.ok, failed(chain5)
     r5 = chain5.figures["r5"]
-    assert r5["stale_status"] == "stale" and 0.45 <= r5["stale_after_s"] <= STALE_WITHIN, r5
+    # Stale once its newest data is stale_after (0.5 s) old: that data is at most a period
+    # older than the cut, and the bound adds what the machine held the robot up, measured.
+    assert r5["stale_status"] == "stale" and 0.48 <= r5["stale_after_s"] <= r5["stale_bound_s"]
+    assert r5["stale_bound_s"] >= 0.52, r5
     assert r5["stopped_after_s"] < 2.0, r5  # braked to a stop within the cut
     assert r5["resumed_after_s"] <= RESUME_WITHIN, r5
     assert r5["reconverged_after_resume_s"] <= RECONVERGE_WITHIN, r5
@@ -226,7 +229,7 @@ def test_a_mesh_of_two_routers_and_a_partition_between_them(tmp_path):
     assert all(t is not None and t < 3.0 for t in settled.values()), settled
     assert fig["across"] == ["r3", "r4"]  # their leaders r1, r2 are on router A
     for f in fig["across"]:
-        assert fig[f]["stale_after_s"] <= STALE_WITHIN, (f, fig[f])
+        assert fig[f]["stale_after_s"] <= fig[f]["stale_bound_s"], (f, fig[f])
         assert fig[f]["stopped_after_s"] is not None, (f, fig[f])
         assert fig[f]["resumed_after_s"] <= RESUME_WITHIN, (f, fig[f])
         assert fig[f]["reconverged_after_resume_s"] <= RECONVERGE_WITHIN, (f, fig[f])

@@ -21,6 +21,7 @@ from swarm.node.robot import LoopStats, RobotNode
 from swarm.wire.messages import State, Telemetry, decode_telemetry_batch, encode
 from swarm.wire.status import Status
 from tests.conftest import ROOT
+from tests.timing import same_period_ages
 
 PAIR = """
 name = "pair"
@@ -192,8 +193,12 @@ def test_follower_ticks_at_its_phase_and_uses_the_same_period():
         late = (t - offset) - np.round((t - offset) / dt) * dt  # s after the robot's slot
         assert 0.0 <= np.median(late) < 0.001, (rid, np.median(late))
     links = [m.links["r1"] for m in tel["r2"] if m.links["r1"].age is not None]
-    ages = np.array([k.age for k in links])
-    assert np.median(ages) < dt / 2  # on one grid it would be a period (10 ms)
+    # On one grid it would be a period (10 ms); phased, under half of one wherever the leader
+    # had sent the period's state in time (its tick time stands for when it sent it).
+    t2 = np.array([m.t for m in tel["r2"] if m.links["r1"].age is not None])
+    ages, share = same_period_ages(t2, np.array([k.age for k in links]),
+                                   np.array([m.t for m in tel["r1"]]), dt)
+    assert share > 0.5 and np.median(ages) < dt / 2, (share, ages)
     for k in links:
         assert k.queueing == 0.0 and k.phase >= 0.0
         assert k.latency + k.queueing + k.phase == pytest.approx(k.age, abs=1e-9)

@@ -40,6 +40,16 @@ def first_episode(run, robot: str, after: float) -> tuple[float, str] | None:
     return float(tel.t[i]), str(names[i])
 
 
+def longest_gap(run, robot: str, start: float, end: float) -> float:
+    """The longest time (s) between two consecutive recorded ticks of ``robot`` that overlap
+    ``[start, end]``: one period on time, more where its loop was held up (the machine's
+    scheduling delay as this robot met it); 0 with fewer than two ticks there."""
+    t = _tel(run, robot).t
+    i, j = int(np.searchsorted(t, start, side="right")) - 1, int(np.searchsorted(t, end))
+    span = t[max(i, 0):min(j + 1, len(t))]
+    return float(np.max(np.diff(span))) if len(span) >= 2 else 0.0
+
+
 def resumed(run, robot: str, after: float) -> float | None:
     """The first tick at or after ``after`` at which ``robot`` no longer brakes (its law runs
     on fresh leader data again), or ``None``."""

@@ -95,8 +95,8 @@ def _cut(lab: SwarmLab, nft: Filter, at: float, length: float, a: str,
     """Cut ``a`` off (from everyone, or from ``b``) at run time ``at`` for ``length`` s;
     marked ``"cut"`` and ``"heal"``."""
     lab.sleep_until(at)
-    lab.mark("cut")
     nft.cut(a, b)
+    lab.mark("cut")  # once the filter is in: until then packets flow (nft takes a while)
     lab.sleep_until(at + length)
     nft.heal(a, b)
     lab.mark("heal")
@@ -114,7 +114,8 @@ def chain5(config: Path, out: Path, duration: float = 20.0, victim: str = "r5",
         result.figures.update(secure=secure, cut=[rounded(t_cut), rounded(t_heal)],
                               cut_packets=nft.counters()[f"cut_{victim}"].packets)
         settled_before(result, analysis.trace, followers, t_cut)
-        result.figures[victim] = recovery(result, run, analysis.trace, victim, t_cut, t_heal)
+        result.figures[victim] = recovery(result, run, analysis.trace, victim, t_cut, t_heal,
+                                            lab.config)
         unaffected(result, analysis, [f for f in followers if f != victim], t_cut, duration)
 
     return _scenario("chain5", out, body)
@@ -335,7 +336,8 @@ def mesh(config: Path, out: Path, duration: float = 20.0, cut_at: float = 10.0,
                               cut_packets=nft.counters()["cut_router_router_b"].packets)
         settled_before(result, analysis.trace, followers, t_cut)
         for f in across:  # their statuses as B recorded them, their errors from A's record
-            result.figures[f] = recovery(result, run_b, analysis.trace, f, t_cut, t_heal)
+            result.figures[f] = recovery(result, run_b, analysis.trace, f, t_cut, t_heal,
+                                         lab.config)
         on_a = [f for f in followers if f not in on_b]
         unaffected(result, analysis, on_a, t_cut, duration)
         # On B, the followers of B's own robots keep their data: they follow their leaders
