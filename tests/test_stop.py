@@ -1,4 +1,5 @@
-"""The stop flag (swarm.net.stop): SIGTERM and SIGINT end a waiting loop, whenever they come."""
+"""The stop flag (swarm.net.stop): SIGTERM, SIGINT and SIGHUP end a waiting loop, whenever
+they come; a SIGHUP ignored at start (nohup) stays ignored."""
 
 from __future__ import annotations
 
@@ -91,3 +92,34 @@ def test_sigterm_to_a_process_waiting_without_limit_ends_it():
     p.send_signal(signal.SIGTERM)
     assert p.communicate(timeout=10)[0].split() == ["True", str(int(signal.SIGTERM))]
     assert p.returncode == 0
+
+
+def _waiter(**popen) -> subprocess.Popen:
+    code = textwrap.dedent("""
+        from swarm.net.stop import StopFlag
+        stop = StopFlag()
+        print("ready", flush=True)
+        print(stop.wait(None), stop.signal, flush=True)
+    """)
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    p = subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE,
+                         text=True, **popen)
+    assert p.stdout.readline().strip() == "ready"
+    return p
+
+
+def test_sighup_stops_a_process_as_sigterm_does():
+    p = _waiter()
+    p.send_signal(signal.SIGHUP)  # its terminal closed
+    assert p.communicate(timeout=10)[0].split() == ["True", str(int(signal.SIGHUP))]
+    assert p.returncode == 0
+
+
+def test_a_process_started_with_sighup_ignored_keeps_it_ignored():
+    # What nohup does: the process must outlive its terminal, and a hang-up must not stop it.
+    p = _waiter(preexec_fn=lambda: signal.signal(signal.SIGHUP, signal.SIG_IGN))
+    p.send_signal(signal.SIGHUP)
+    time.sleep(0.5)
+    assert p.poll() is None
+    p.send_signal(signal.SIGTERM)
+    assert p.communicate(timeout=10)[0].split() == ["True", str(int(signal.SIGTERM))]

@@ -13,6 +13,7 @@ import sys
 from swarm import __version__
 from swarm.cli import analyze, compose, launch, record, robot, router, secrets, sim, start, sweep
 from swarm.cli.common import CommandError, Parser, fail
+from swarm.cli.stdio import forgive_lost_output
 from swarm.net import teardown  # no Zenoh in it
 
 COMMANDS = (sim, sweep, launch, robot, record, router, start, analyze, secrets, compose)
@@ -33,10 +34,12 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``swarm`` console script; returns the exit code.
 
-    A command whose Zenoh teardown wedged (:mod:`swarm.net.teardown`; its own work is done by
-    then) ends the process here with ``os._exit``: the interpreter's orderly exit would wait
-    for the wedged runtime.
+    Output that cannot be written (a hung-up terminal, a pipe whose reader left) is dropped
+    (:mod:`swarm.cli.stdio`). A command whose Zenoh teardown wedged
+    (:mod:`swarm.net.teardown`; its own work is done by then) ends the process here with
+    ``os._exit``: the interpreter's orderly exit would wait for the wedged runtime.
     """
+    forgive_lost_output()  # a terminal closed or a reader gone must not stop the work
     args = parser().parse_args(argv)
     try:
         code = args.func(args)

@@ -43,5 +43,5 @@ def run(args: argparse.Namespace) -> int:
     stop = StopFlag()
     with zenoh_failures("swarm router"), open_session(conf):
         sys.stderr.write(f"swarm router: listening on {', '.join(listen)} ({secured})\n")
-        stop.wait(args.duration)  # None: until SIGINT or SIGTERM
+        stop.wait(args.duration)  # None: until SIGINT, SIGTERM or SIGHUP
     return 0

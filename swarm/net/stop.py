@@ -1,5 +1,10 @@
-"""The stop flag of a process loop: set by SIGINT/SIGTERM or by hand, with no Zenoh in it
-(so the command-line layer can hold one without loading Zenoh)."""
+"""The stop flag of a process loop: set by SIGINT, SIGTERM or SIGHUP or by hand, with no Zenoh
+in it (so the command-line layer can hold one without loading Zenoh).
+
+SIGHUP (the terminal closed) stops a process as SIGTERM does: it finishes what it writes
+instead of dying with it half done. A process started with SIGHUP ignored (``nohup``) keeps it
+ignored.
+"""
 
 from __future__ import annotations
 
@@ -7,12 +12,12 @@ import os
 import signal
 import threading
 
-_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 _installed: StopFlag | None = None  # the flag the signals set (the last one installed)
 
 
 class StopFlag:
-    """Set by SIGINT/SIGTERM (when installed in the main thread) or by :meth:`set`.
+    """Set by SIGINT, SIGTERM or SIGHUP (when installed in the main thread) or by :meth:`set`.
 
     Process loops poll it (or wait on it) so they end their loop, and sessions are closed by
     the ``finally`` of :func:`open_session`, instead of dying with a subscriber still holding
@@ -41,7 +46,8 @@ class StopFlag:
         os.set_blocking(write, False)  # set_wakeup_fd's requirement; the reader blocks
         signal.set_wakeup_fd(write, warn_on_full_buffer=False)
         for sig in _SIGNALS:
-            signal.signal(sig, self._handle)
+            if not (sig == signal.SIGHUP and signal.getsignal(sig) == signal.SIG_IGN):
+                signal.signal(sig, self._handle)
         if _installed is not None:
             _installed._uninstall()
         _installed, self._wakeup = self, write
