@@ -4,8 +4,11 @@
                  [--zenoh-config FILE] --out run.mcap [--epoch-ns N] [--duration S]
                  [--config CONFIG.toml]
 
-Ends on SIGINT/SIGTERM or after ``--duration``, finishing the file (summary and footer), exit
-code 0. Bad usage: one-line message, exit 2. The router cannot be reached: exit 1.
+Ends on SIGINT, SIGTERM or SIGHUP or after ``--duration``, finishing the file (summary and
+footer), exit code 0. Bad usage: one-line message, exit 2; so is an ``--out`` file that another
+recorder or launch is writing (:mod:`swarm.net.claim`: the file is held for the whole
+recording, and a recorder started by ``swarm launch`` inherits its launcher's claim). The
+router cannot be reached: exit 1.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from functools import partial
 from pathlib import Path
 
 from swarm.cli.common import fail, session_config, zenoh_failures
+from swarm.net import claim
 from swarm.net.options import add_zenoh_args, waiting_notice, watch_parent_if_launched
 from swarm.net.stop import StopFlag
 
@@ -85,7 +89,19 @@ def run(args: argparse.Namespace) -> int:
             config_text = args.config.read_text()
         except (OSError, UnicodeDecodeError) as exc:
             return _fail(f"--config {args.config}: {exc}")
+    try:
+        held = claim.inherited(args.out) or claim.claim(args.out)
+    except claim.Claimed as exc:
+        return _fail(f"--out {args.out}: being written by another recorder or launch"
+                     + (f" (pid {exc.pid})" if exc.pid else ""))
+    except OSError as exc:
+        return _fail(f"--out {args.out}: cannot open it: {exc.strerror or exc}")
+    with held:  # until the file is finished: another recorder would interleave with it
+        return _record(args, config_text)
 
+
+def _record(args: argparse.Namespace, config_text: str | None) -> int:
+    """Record into the claimed ``--out`` file until the stop; the exit code."""
     from swarm.net.session import lean_runtime, open_session
     from swarm.record.recorder import record
 
