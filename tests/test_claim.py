@@ -1,5 +1,6 @@
 """One writer per recording (swarm.net.claim), with real processes holding the locks: a second
-recorder of one file is refused and the first is unharmed."""
+recorder of one file is refused and the first is unharmed; the launch's secrets directories
+left by dead launchers are removed, those of live ones kept (swarm.node.secretsdir)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ import pytest
 
 from swarm.net import claim
 from swarm.net.session import free_port, open_session, zenoh_config
+from swarm.node import secretsdir
 from swarm.record.reader import read_run
 from tests.conftest import ROOT
 
@@ -115,3 +117,29 @@ def test_a_second_recorder_of_one_file_is_refused_at_once_and_the_first_finishes
                     p.wait(10)
     assert first.returncode == 0, err
     assert not read_run(out).truncated  # the first finished its file, unharmed
+
+
+def _dead_pid() -> int:
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    p.wait(30)
+    return p.pid
+
+
+def test_stale_secrets_are_removed_only_when_their_launcher_is_gone(tmp_path):
+    dead = _dead_pid()
+    stale = tmp_path / f"swarm-chain-5-secrets-{dead}-abc_1234"
+    alive = tmp_path / f"swarm-chain5-secrets-{os.getpid()}-abcd1234"
+    unheld = tmp_path / f"swarm-chain5-secrets-{dead}-being_made"  # no lock file yet
+    elsewhere = tmp_path / f"swarm-chain5-secrets-{dead}-otherpid"  # its lock is held
+    for d in (stale, alive, unheld, elsewhere):
+        d.mkdir(mode=0o700)
+        (d / "r1.json5").write_text("{}")
+    for d in (stale, alive, elsewhere):
+        (d / secretsdir.HELD).write_bytes(b"")
+    holder = _holder(elsewhere / secretsdir.HELD)  # a launcher in another pid namespace
+    try:
+        assert secretsdir.remove_stale(tmp_path) == [stale]
+    finally:
+        holder.stdin.close()
+        holder.wait(10)
+    assert not stale.exists() and alive.exists() and unheld.exists() and elsewhere.exists()

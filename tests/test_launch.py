@@ -217,7 +217,9 @@ def test_sigstop_leader_makes_its_follower_brake(tmp_path):
     assert p.returncode == 1, stderr
     loop = json.loads((out / "processes.json").read_text())["loops"]["r1"]
     assert loop["missed"] >= 120, loop
-    assert "swarm launch: r1 did not keep its rate" in stderr
+    verdict = stderr.strip().splitlines()[-1]
+    assert verdict.startswith("swarm launch: not as asked: ") and \
+        "r1 did not keep its rate" in verdict, stderr
     assert any("r1" in note for note in json.loads((out / "summary.json").read_text())["notes"])
     run = read_run(out / "run.mcap")
     t_stop = stopped_at - run.epoch_ns / 1e9
@@ -291,7 +293,8 @@ def test_a_diverged_launch_exits_1_with_its_outputs(tmp_path):
     stdout, stderr = p.communicate(timeout=120)
     assert json.loads((out / "summary.json").read_text())["diverged"] is True
     assert p.returncode == 1, stderr
-    assert "swarm launch: the formation diverged" in stderr and "DIVERGED" in stdout
+    assert stderr.strip().splitlines()[-1].startswith("swarm launch: not as asked: ")
+    assert "the formation diverged" in stderr.strip().splitlines()[-1] and "DIVERGED" in stdout
 
 
 def test_an_unservable_foxglove_port_fails_before_any_robot(tmp_path):

@@ -32,6 +32,9 @@ def write_report(path: Path, doc: dict, reports, notes: list[str], figures: list
     lines = [f"# Run report: {doc['name']}", "",
              f"Recording `{source}`; {doc['duration']:g} s analysed"
              + (", **diverged**" if doc["diverged"] else "") + ".", ""]
+    if (verdict := doc.get("verdict")) is not None:  # a launch's: whether it ran as asked
+        lines += [("**Verdict: as asked.**" if verdict["as_asked"] else
+                   "**Verdict: not as asked**: " + "; ".join(verdict["problems"])), ""]
     for n in notes:
         lines.append(f"> note: {n}")
     if notes:

@@ -9,24 +9,31 @@ status loop while the resend window is open; that loop draws the live board
 (:mod:`swarm.node.board`). At the end it stops everything, reads the recording back and writes
 ``summary.json``, ``links.json``, ``report.md``, plots and ``processes.json``, and returns the
 verdict (:mod:`swarm.node.outcome`): interrupted, diverged, or a robot that did not keep its
-rate.
+rate. On a terminal the live board shows the run; elsewhere (a pipe, a log, ``live=False``)
+plain progress lines do (:mod:`swarm.node.progress`).
+
+The run owns its output directory: it claims ``out/run.mcap`` (:mod:`swarm.net.claim`) before
+anything starts and holds it to the end, its recorder inheriting the claim, so a second launch
+into the same directory, or a recorder aimed at its file, is refused at once. A signal
+(SIGINT, SIGTERM, SIGHUP) ends the run early with every output written from what was recorded;
+a terminal that hung up only loses what would have been printed on it.
 
 Secure by default: the launcher writes per-run secrets (:func:`swarm.net.secrets.write_secrets`:
 user/password per process and the formation's access control; ``security="tls"`` for mutual
-TLS) into a private temporary directory (0700, files 0600), gives each child its own
-``--zenoh-config`` file, and removes the directory when the run ends. The router's own session
+TLS) into a private temporary directory (0700, files 0600, :mod:`swarm.node.secretsdir`),
+gives each child its own ``--zenoh-config`` file, and removes the directory when the run ends
+(and those left by launchers killed with SIGKILL when the next run starts). The router's own session
 (this process: telemetry, liveliness, start) is local to the router and not subject to its
 access control. ``security="insecure"`` runs without authentication, as before.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
-import shutil
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,12 +44,13 @@ from rich.live import Live
 from rich.progress import BarColumn, Progress, TextColumn
 
 from swarm import config as cfg
-from swarm.net import keys
+from swarm.net import claim, keys
 from swarm.net.secrets import write_secrets
 from swarm.net.session import StopFlag, free_port, lean_runtime, open_session, zenoh_config
-from swarm.node import outcome
+from swarm.node import outcome, secretsdir
 from swarm.node.board import Board, render, take_telemetry, telemetry_feeds
 from swarm.node.outcome import Outcome
+from swarm.node.progress import ProgressLines, interval
 from swarm.node.start import ALIVE_TIMEOUT, StartSignal, expected, not_alive, wait_alive
 
 SECURITY = {"insecure": "none (insecure)", "auth": "user/password + access control",
@@ -60,16 +68,21 @@ class Child:
     fault: str | None = None  # why its end makes the run not the run asked for, if it does
 
 
-def _spawn(name: str, args: list[str], logs: Path) -> Child:
+def _spawn(name: str, args: list[str], logs: Path, held: claim.Claim | None = None) -> Child:
+    """Start ``swarm ARGS`` as ``name``, its output into ``logs``; ``held``: a claim it inherits."""
     log = logs / f"{name}.log"
     env = dict(os.environ, SWARM_WATCH_PARENT="1", PYTHONUNBUFFERED="1")
+    env.pop(claim.ENV, None)
+    if held is not None:
+        env[claim.ENV] = str(held.fd)
     handle = log.open("wb")
-    # Own session: a Ctrl-C reaches only the launcher, which then stops the robots first and
-    # the recorder last. Children also stop by themselves if the launcher dies
-    # (SWARM_WATCH_PARENT), so none outlives it.
+    # Own session: a Ctrl-C or a hang-up reaches only the launcher, which then stops the
+    # robots first and the recorder last. Children also stop by themselves if the launcher
+    # dies (SWARM_WATCH_PARENT), so none outlives it.
     proc = subprocess.Popen(
         [sys.executable, "-m", "swarm", *args], stdout=handle, stderr=subprocess.STDOUT,
         stdin=subprocess.DEVNULL, env=env, start_new_session=True,
+        pass_fds=() if held is None else (held.fd,),
     )
     handle.close()
     return Child(name, proc, log)
@@ -79,6 +92,7 @@ def launch(
     config: cfg.Config, config_path: Path, out: Path, duration: float | None = None,
     console: Console | None = None, live: bool = True, ready_timeout: float = ALIVE_TIMEOUT,
     foxglove_port: int | None = None, security: str = "auth", port: int | None = None,
+    claimed: claim.Claim | None = None,
 ) -> Outcome:
     """Run ``config`` as processes; write ``out/run.mcap``, ``out/summary.json`` and plots.
 
@@ -86,12 +100,14 @@ def launch(
     (:class:`swarm.node.live.LiveView`). ``security`` is ``"auth"`` (per-run user/password
     and access control, the default), ``"tls"`` (per-run CA, mutual TLS and access control)
     or ``"insecure"`` (no authentication). ``port``: the embedded router's port on 127.0.0.1
-    (a free one by default), for a tool that joins the run from outside.
+    (a free one by default), for a tool that joins the run from outside. ``claimed``: the
+    caller's claim on ``out`` (:func:`claim_out`), else the launch takes it.
 
-    Returns the metrics document and the verdict; SIGINT and SIGTERM end the run early, and
-    the outcome says so. Raises ``RuntimeError`` if the processes do not come up,
+    Returns the metrics document and the verdict; SIGINT, SIGTERM and SIGHUP end the run
+    early, and the outcome says so. Raises ``RuntimeError`` if the processes do not come up,
     ``ValueError`` for a config that cannot be launched (a reserved robot id under secrets, a
-    Foxglove port that cannot be served), before any robot starts.
+    Foxglove port that cannot be served) or an ``out`` another run holds, before any robot
+    starts.
     """
     if security not in SECURITY:
         raise ValueError(f"launch: security must be one of {', '.join(SECURITY)}")
@@ -105,28 +121,57 @@ def launch(
         raise ValueError(f"launch: the config given differs from {config_path}, which the "
                          "robot processes will read; write it to a file and launch that")
     config = cfg.with_overrides(config, duration=duration)
-    duration = config.duration
+    held = claimed or claim_out(out)
+    try:
+        # From here a signal ends the run with its outputs written and its secrets removed.
+        stop = StopFlag()
+        return _with_secrets(config, config_path, out, console, live, ready_timeout,
+                             foxglove_port, security, port, stop, held)
+    finally:
+        if claimed is None:
+            held.release()
+
+
+def claim_out(out: Path) -> claim.Claim:
+    """Claim the output directory ``out`` (its ``run.mcap``) for one run; ``ValueError`` in
+    one line, naming the directory and the holder's pid, if another run holds it."""
     out.mkdir(parents=True, exist_ok=True)
+    try:
+        return claim.claim(out / "run.mcap")
+    except claim.Claimed as exc:
+        by = f" (pid {exc.pid})" if exc.pid else ""
+        raise ValueError(f"--out {out}: in use by another run{by}; wait for it to end or "
+                         "choose another --out") from None
+    except OSError as exc:
+        raise ValueError(f"--out {out}: cannot write run.mcap: {exc.strerror or exc}") from None
+
+
+def _with_secrets(config, config_path, out, console, live, ready_timeout, foxglove_port,
+                  security, port, stop, held) -> Outcome:
+    """The run with its secrets, if any, in a private directory removed however it ends."""
     (out / "logs").mkdir(exist_ok=True)
+    for stale in secretsdir.remove_stale():
+        console.print(f"swarm launch: removed {stale}, left by a launcher that was killed",
+                      markup=False, highlight=False, soft_wrap=True)
     port = free_port() if port is None else port
     endpoint = f"{'tls' if security == 'tls' else 'tcp'}/127.0.0.1:{port}"
-    secrets_dir = None
+    secrets_dir = secrets_held = None
     if security != "insecure":
         # Private to this user (mkdtemp makes it 0700) and to this run: removed at the end.
-        secrets_dir = Path(tempfile.mkdtemp(prefix=f"swarm-{config.name}-secrets-"))
-        try:
-            write_secrets(secrets_dir, config.name,
-                          {r.id: config.leaders_of(r) for r in config.robots},
-                          tls=security == "tls", port=port)
-        except ValueError as exc:
-            shutil.rmtree(secrets_dir, ignore_errors=True)
-            raise ValueError(f"launch: {exc} (or launch with --insecure)") from None
+        secrets_dir, secrets_held = secretsdir.make(config.name)
     try:
+        if secrets_dir is not None:
+            try:
+                write_secrets(secrets_dir, config.name,
+                              {r.id: config.leaders_of(r) for r in config.robots},
+                              tls=security == "tls", port=port)
+            except ValueError as exc:
+                raise ValueError(f"launch: {exc} (or launch with --insecure)") from None
         return _launch(config, config_path, out, console, live, ready_timeout, foxglove_port,
-                       endpoint, secrets_dir, security)
+                       endpoint, secrets_dir, security, stop, held)
     finally:
         if secrets_dir is not None:
-            shutil.rmtree(secrets_dir, ignore_errors=True)
+            secretsdir.remove(secrets_dir, secrets_held)
 
 
 ROUTER_QUEUE = 8  # 64 KiB batches queued per link (Zenoh's default 2)
@@ -155,11 +200,13 @@ def _zenoh_args(secrets_dir: Path | None, name: str, endpoint: str) -> list[str]
 
 
 def _launch(config, config_path, out, console, live, ready_timeout, foxglove_port, endpoint,
-            secrets_dir, security) -> Outcome:
+            secrets_dir, security, stop, held) -> Outcome:
     duration = config.duration
     logs = out / "logs"
-    stop = StopFlag()
     board = Board()
+    # The live board where someone watches a terminal; plain lines anywhere else.
+    lines = None if live and console.is_terminal else \
+        ProgressLines(config, console, interval(duration))
     children: list[Child] = []
     formation = config.name
     view = None
@@ -197,17 +244,20 @@ def _launch(config, config_path, out, console, live, ready_timeout, foxglove_por
                 "record", "--formation", formation,
                 *_zenoh_args(secrets_dir, "recorder", endpoint),
                 "--out", str(out / "run.mcap"), "--config", str(config_path),
-            ], logs))
+            ], logs, held))
             for r in config.robots:
                 children.append(_spawn(r.id, [
                     "robot", str(config_path), "--id", r.id,
                     *_zenoh_args(secrets_dir, r.id, endpoint), "--duration", repr(duration),
                 ], logs))
-            started = _wait_ready(config, router, children, ready_timeout, stop, console)
+            started = _wait_ready(config, router, children, ready_timeout, stop, console,
+                                  lines)
             if started:
                 start = StartSignal(formation)
                 run_end[0] = start.epoch + duration
-                _run_live(config, board, children, router, start, stop, console, live, feeds)
+                if lines is not None:
+                    lines.say(f"started: {len(config.robots)} robots and the recorder alive")
+                _run_live(config, board, children, router, start, stop, console, lines, feeds)
         finally:
             if view is not None:
                 view.close()
@@ -215,16 +265,25 @@ def _launch(config, config_path, out, console, live, ready_timeout, foxglove_por
             take_telemetry(board, feeds, formation)  # the robots' last words
             for s in subs:
                 s.undeclare()
+    if lines is not None:
+        lines.events(board)  # those of the stop
     signal_name = outcome.signal_name(stop.signal)
     loops = outcome.board_loops(config, board.telemetry)
     exits = {c.name: c.exit_note for c in children}
-    outcome.write_processes(out, exits, board.events, SECURITY[security], loops, signal_name)
+
+    def processes(verdict: dict | None) -> None:
+        outcome.write_processes(out, exits, board.events, SECURITY[security], loops,
+                                signal_name, verdict)
+
+    processes(None)  # there whatever the analysis does
     if not started:
-        return Outcome(None, [f"interrupted by {signal_name} during start-up; nothing ran"],
-                       stop.signal)
-    return _summarize(config, config_path, out, board, loops, exits, console,
-                      echo_events=not live, signum=stop.signal,
-                      faults=[c.fault for c in children if c.fault])
+        result = Outcome(None, [f"interrupted by {signal_name} during start-up; nothing ran"],
+                         stop.signal)
+    else:
+        result = _summarize(config, config_path, out, board, loops, exits, console,
+                            signum=stop.signal, faults=[c.fault for c in children if c.fault])
+    processes(result.verdict)
+    return result
 
 
 def _live_view(config: cfg.Config, router: zenoh.Session, port: int):
@@ -239,12 +298,17 @@ def _live_view(config: cfg.Config, router: zenoh.Session, port: int):
                          f"127.0.0.1:{port}: {why}") from None
 
 
-def _wait_ready(config, router, children, timeout, stop, console) -> bool:
-    """Wait as :func:`swarm.node.start.wait_alive` does, showing who is still awaited:
-    ``True`` once every robot and the recorder are alive, ``False`` if a signal came;
-    ``RuntimeError`` if a child exits first or someone is missing after ``timeout`` s."""
+def _wait_ready(config, router, children, timeout, stop, console,
+                lines: ProgressLines | None) -> bool:
+    """Wait as :func:`swarm.node.start.wait_alive` does, showing who is still awaited (on
+    the status line, or in a progress line every few seconds): ``True`` once every robot and
+    the recorder are alive, ``False`` if a signal came; ``RuntimeError`` if a child exits
+    first or someone is missing after ``timeout`` s."""
     want = expected(config)
-    with console.status("starting robots and recorder...") as status:
+    t0, said = time.monotonic(), [0.0]
+    shown = console.status("starting robots and recorder...") if lines is None else \
+        contextlib.nullcontext()
+    with shown as status:
         def progress(alive: set[str]) -> None:
             dead = [c for c in children if c.proc.poll() is not None]
             if dead:  # sooner than the timeout: its log says why
@@ -252,8 +316,13 @@ def _wait_ready(config, router, children, timeout, stop, console) -> bool:
                 raise RuntimeError(f"{dead[0].name} exited during start-up: " + " | ".join(tail))
             awaited = sorted(want - alive)
             more = f" and {len(awaited) - 4} more" if len(awaited) > 4 else ""
-            status.update(f"starting: {len(alive)} of {len(want)} alive; waiting for "
-                          f"{', '.join(awaited[:4])}{more}")
+            text = (f"starting: {len(alive)} of {len(want)} alive; waiting for "
+                    f"{', '.join(awaited[:4])}{more}")
+            if status is not None:
+                status.update(text)
+            elif time.monotonic() - t0 >= said[0] + lines.every:
+                said[0] = time.monotonic() - t0
+                lines.say(text)
 
         missing = wait_alive(router, config.name, want, timeout, stop, progress)
     if stop.is_set():
@@ -263,43 +332,62 @@ def _wait_ready(config, router, children, timeout, stop, console) -> bool:
     return True
 
 
-def _run_live(config, board, children, router, start: StartSignal, stop, console, live, feeds):
-    """The live board until the robots are done, putting the start while its window is open."""
-    duration, epoch = config.duration, start.epoch
+def _run_live(config, board, children, router, start: StartSignal, stop, console,
+              lines: ProgressLines | None, feeds):
+    """Show the run until the robots are done (the live board, or progress ``lines``),
+    putting the start while its window is open."""
+    duration = config.duration
     progress = Progress(TextColumn("run time"), BarColumn(), TextColumn("{task.completed:.1f} / "
                                                                         "{task.total:.1f} s"))
     task = progress.add_task("run", total=duration)
-    robots = [c for c in children if c.name != "recorder"]
-    with Live(console=console, refresh_per_second=4, transient=False, auto_refresh=False) as view:
-        while True:
-            t = time.time() - epoch
-            start.pump(router)
-            for c in children:
-                code = c.proc.poll()
-                if code is not None and c.exit_note is None:
-                    c.exit_note = outcome.describe_exit(code)
-                    if not (code == 0 and t >= duration - 0.5):
-                        board.events.append(f"t={max(t, 0):.2f} s: {c.name} {c.exit_note}")
-                        if not stop.is_set():  # a signal to the launcher stops them all
-                            c.fault = (f"{c.name} {c.exit_note} at t = {max(t, 0):.2f} s of "
-                                       f"{duration:g} s")
-            if stop.is_set():
-                board.stopped_at = max(t, 0.0)
-                board.events.append(f"t={max(t, 0):.2f} s: interrupted by "
-                                    f"{outcome.signal_name(stop.signal)}")
-                break
-            if all(c.proc.poll() is not None for c in robots):
-                break
-            if t > duration + 15.0:
-                board.events.append("robots did not finish in time; stopping them")
-                break
+    shown = contextlib.nullcontext() if lines is not None else \
+        Live(console=console, refresh_per_second=4, transient=False, auto_refresh=False)
+
+    def show(t: float) -> None:
+        if lines is not None:
+            lines.update(t, board)
+        else:
             progress.update(task, completed=min(max(t, 0.0), duration))
-            take_telemetry(board, feeds, config.name)
-            if live:
-                view.update(render(config, board, _exit_codes(children), progress), refresh=True)
-            time.sleep(0.05)
-        if live:
             view.update(render(config, board, _exit_codes(children), progress), refresh=True)
+
+    with shown as view:
+        t = _follow(config, board, children, router, start, stop, feeds, show)
+        if lines is not None:
+            lines.update(t, board, final=True)
+        else:
+            view.update(render(config, board, _exit_codes(children), progress), refresh=True)
+
+
+def _follow(config, board, children, router, start: StartSignal, stop, feeds, show) -> float:
+    """Watch the processes until the robots are done, a signal or the time is up, calling
+    ``show(t)`` after each look; the run time (s) it ends at."""
+    duration, epoch = config.duration, start.epoch
+    robots = [c for c in children if c.name != "recorder"]
+    while True:
+        t = time.time() - epoch
+        start.pump(router)
+        for c in children:
+            code = c.proc.poll()
+            if code is not None and c.exit_note is None:
+                c.exit_note = outcome.describe_exit(code)
+                if not (code == 0 and t >= duration - 0.5):
+                    board.events.append(f"t={max(t, 0):.2f} s: {c.name} {c.exit_note}")
+                    if not stop.is_set():  # a signal to the launcher stops them all
+                        c.fault = (f"{c.name} {c.exit_note} at t = {max(t, 0):.2f} s of "
+                                   f"{duration:g} s")
+        if stop.is_set():
+            board.stopped_at = max(t, 0.0)
+            board.events.append(f"t={max(t, 0):.2f} s: interrupted by "
+                                f"{outcome.signal_name(stop.signal)}")
+            return t
+        if all(c.proc.poll() is not None for c in robots):
+            return t
+        if t > duration + 15.0:
+            board.events.append("robots did not finish in time; stopping them")
+            return t
+        take_telemetry(board, feeds, config.name)
+        show(t)
+        time.sleep(0.05)
 
 
 def _exit_codes(children: list[Child]) -> dict[str, int | None]:
@@ -329,8 +417,7 @@ def _stop_all(children: list[Child], board: Board) -> None:
 
 
 def _summarize(config, config_path: Path, out: Path, board: Board, loops: dict, exits: dict,
-               console, echo_events: bool, signum: int | None,
-               faults: list[str] | None = None) -> Outcome:
+               console, signum: int | None, faults: list[str] | None = None) -> Outcome:
     """Analyse the recording like ``swarm analyze --out``, add what only the launcher knows
     (an interruption, processes that died or ended early: ``faults``), print the final table
     and return the verdict."""
@@ -360,7 +447,8 @@ def _summarize(config, config_path: Path, out: Path, board: Board, loops: dict, 
     problems += rates
     if "loops" not in result.doc:  # the analysis did not look at the loops: say it here
         notes += rates
-    doc = {**result.doc, "notes": notes} if notes else result.doc
+    doc = {**result.doc, "notes": notes} if notes else dict(result.doc)
+    doc["verdict"] = outcome.verdict(problems)
     write_outputs(out, doc, result.trace, result.reports, notes, mcap)
     stdout = Console()
     print_summary(doc, stdout)
@@ -368,7 +456,4 @@ def _summarize(config, config_path: Path, out: Path, board: Board, loops: dict, 
     for note in notes:
         if note not in problems:  # those end the output, as the verdict
             console.print(f"[yellow]note:[/] {note}", soft_wrap=True)
-    if echo_events:  # the live view already showed them
-        for e in board.events:
-            console.print(f"[yellow]{e}[/]", soft_wrap=True)
     return Outcome(doc, problems, signum)

@@ -40,10 +40,29 @@ class Outcome:
 
     @property
     def exit_code(self) -> int:
-        """128 + the signal if interrupted (130 Ctrl-C, 143 SIGTERM), 1 if not as asked, else 0."""
+        """128 + the signal if interrupted (130 Ctrl-C, 143 SIGTERM, 129 SIGHUP), 1 if not as
+        asked, else 0."""
         if self.signal is not None:
             return 128 + self.signal
         return 1 if self.problems else 0
+
+    @property
+    def verdict(self) -> dict:
+        """``{"as_asked": bool, "problems": [...]}``, as ``summary.json`` and
+        ``processes.json`` hold it."""
+        return verdict(self.problems)
+
+
+def verdict(problems: list[str]) -> dict:
+    """The verdict of a run with these ``problems`` (one line each, none if as asked)."""
+    return {"as_asked": not problems, "problems": list(problems)}
+
+
+def verdict_line(verdict: dict) -> str:
+    """The verdict in one line: ``as asked``, or ``not as asked: <problem>; <problem>``."""
+    if verdict["as_asked"]:
+        return "as asked"
+    return "not as asked: " + "; ".join(verdict["problems"])
 
 
 def signal_name(signum: int | None) -> str | None:
@@ -107,10 +126,12 @@ def rate_problems(loops: dict[str, dict], rate: float) -> list[str]:
 
 
 def write_processes(out: Path, exits: dict[str, str | None], events: list[str], security: str,
-                    loops: dict[str, dict], interrupted: str | None) -> None:
-    """``out/processes.json``: how each process ended, what happened, each robot's loop."""
+                    loops: dict[str, dict], interrupted: str | None,
+                    verdict: dict | None = None) -> None:
+    """``out/processes.json``: how each process ended, what happened, each robot's loop, and
+    the run's ``verdict`` (``None`` until it is known)."""
     report = {"processes": exits, "interrupted": interrupted, "loops": loops,
-              "events": events, "security": security}
+              "events": events, "security": security, "verdict": verdict}
     (out / "processes.json").write_text(json.dumps(report, indent=2) + "\n")
 
 
