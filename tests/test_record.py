@@ -554,3 +554,28 @@ def test_cli_bad_usage_exits_2(tmp_path):
     (tmp_path / "plain").write_text("a file, not a directory")
     assert main(["--formation", F, "--out", str(tmp_path / "plain" / "x.mcap")]) == 2
     assert main(["--formation", F, "--out", str(tmp_path / "x.mcap"), "--duration", "0"]) == 2
+
+
+def test_cli_whose_reader_is_gone_still_finishes_its_file_and_exits_0(tmp_path):
+    # Its terminal closed, or the pipe's reader left: its last line cannot be written, and
+    # that must not turn a finished recording into a failure.
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    out = tmp_path / "cli.mcap"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    with open_session(zenoh_config("router", listen=[ep])):
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "swarm", "record", "--formation", F, "--connect", ep,
+             "--out", str(out)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        try:
+            proc.stdout.close()  # nobody reads what it prints
+            _wait(lambda: proc.poll() is not None or (out.exists() and out.stat().st_size),
+                  30, "the recorder")
+            proc.send_signal(signal.SIGHUP)
+            stderr = proc.communicate(timeout=30)[1].decode()
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate(timeout=10)
+    assert proc.returncode == 0, stderr
+    assert "Traceback" not in stderr and "BrokenPipe" not in stderr, stderr
+    assert not read_run(out).truncated
