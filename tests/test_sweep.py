@@ -249,18 +249,72 @@ def test_tasks_hold_one_structure_each_and_the_dearest_start_first():
     assert [len(t) for t in tasks] == [100] * 4
     assert [t[0] % 4 for t in tasks] == [3, 2, 1, 0]
     assert all(len({i % 4 for i in t}) == 1 for t in tasks)
-    # Fewer: each structure split into chunks of about chunk_size, none mixing two.
+    # Fewer: each structure spread evenly over the slots, none mixing two.
     two = [cfg.with_overrides(kinds[i % 2], seed=i) for i in range(200)]
     tasks = plan_tasks(two, slots=2)
     assert all(len({two[i].robot("r2").observer is None for i in t}) == 1 for t in tasks)
     assert sorted(i for t in tasks for i in t) == list(range(200))
-    assert max(len(t) for t in tasks) == chunk_size(200, 2) and len(tasks) == 6
+    assert [len(t) for t in tasks] == [50] * 4
+    # On a cluster, up to per_slot tasks a slot, none much under BATCH_MIN runs.
+    assert chunk_size(300, 2, 4) == 38 and chunk_size(100, 2, 4) == 50  # 100 // 32: 2 tasks
+    assert chunk_size(40, 2, 4) == 20 and chunk_size(300, 2) == 150
+    four = [cfg.with_overrides(kinds[i % 2], seed=i) for i in range(600)]
+    assert sorted(len(t) for t in plan_tasks(four, slots=2, per_slot=4)) == [37] * 8 + [38] * 8
     # A fixed chunk: consecutive runs in structure order.
     assert [len(t) for t in plan_tasks(configs, slots=2, chunk=150)] == [150, 150, 100]
     assert plan_tasks(configs, slots=2, chunk=0) == plan_tasks(configs, slots=2)
     with pytest.raises(ValueError, match="chunk"):
         plan_tasks(configs, slots=2, chunk=-1)
     assert plan_tasks([], slots=2) == []
+
+
+@pytest.mark.parametrize("runs, slots", [(1000, 1), (1000, 2), (999, 2), (1000, 3), (5, 8)])
+def test_one_config_with_many_seeds_is_one_batch_per_slot(runs, slots):
+    exp2 = cfg.load_config(EXP2)
+    tasks = plan_tasks([cfg.with_overrides(exp2, seed=s) for s in range(runs)], slots)
+    assert len(tasks) == min(slots, runs)
+    assert sorted(i for t in tasks for i in t) == list(range(runs))
+    assert max(map(len, tasks)) - min(map(len, tasks)) <= 1 or runs < slots
+    assert all(t == list(range(t[0], t[-1] + 1)) for t in tasks)  # consecutive seeds
+
+
+# ---- progress and imports -------------------------------------------------------------------
+
+LONG = [parse_axis(a) for a in ("robots.r2.controller.kind=iol", "rate=100", "duration=20")]
+
+
+def test_progress_comes_from_inside_the_batches_in_process_and_from_workers():
+    plan = sweep.plan(cfg.load_config(EXP2), LONG, n_seeds=16)
+    one: list[int] = []
+    alone = sweep.run_sweep(plan, workers=1, on_done=one.append)
+    # One batch of 16 runs, reporting each 1 % of its steps: each whole run as it is done.
+    assert len(plan_tasks(plan.configs(), 1)) == 1 and one == [1] * 16
+    two: list[int] = []
+    spread = sweep.run_sweep(plan, workers=2, on_done=two.append)
+    # Two batches of 8 in two processes: more counts than batches, so most came from inside.
+    assert len(plan_tasks(plan.configs(), 2)) == 2 and sum(two) == 16
+    assert len(two) > 2 + 2 and min(two) >= 1
+    assert spread == alone
+
+
+IMPORTS = """
+import sys
+from swarm.cli import main
+code = main(sys.argv[1:])
+heavy = ("matplotlib", "distributed", "dask", "scipy", "filterpy", "zenoh", "mcap")
+print(sorted({m.split(".")[0] for m in sys.modules if m.split(".")[0] in heavy}),
+      any(m == "rich" or m.startswith("rich.") for m in sys.modules))
+sys.exit(code)
+"""
+
+
+@pytest.mark.parametrize("flags, rich", [(["--json", "--quiet"], False), ([], True)])
+def test_a_sweep_imports_no_plotting_cluster_or_network_library(tmp_path, flags, rich):
+    r = subprocess.run([sys.executable, "-c", IMPORTS, "sweep", str(EXP2), "--set", "duration=1",
+                        "--seeds", "4", "--workers", "1", *flags],
+                       capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines()[-1] == f"[] {rich}"  # the table is printed with rich
 
 
 # ---- outputs --------------------------------------------------------------------------------

@@ -7,7 +7,8 @@ grid cell: the swept values, ``runs``, ``kept``, ``keep_fraction`` and the worst
 median and 90th percentile (:mod:`swarm.sim.sweep`). Figures: for one swept axis, curves of
 the keep fraction and tail RMS against it (``curves.png``); for two, heatmaps of the keep
 fraction and the median tail RMS (``heatmap.png``); for more, one heatmap of the first two axes
-per combination of the others (``heatmap-1.png`` ...), up to :data:`MAX_FACETS`.
+per combination of the others (``heatmap-1.png`` ...), up to :data:`MAX_FACETS`. Matplotlib
+is imported only to draw them (:func:`pyplot`): a sweep that prints its cells needs none.
 """
 
 from __future__ import annotations
@@ -18,17 +19,12 @@ import json
 from pathlib import Path
 from typing import Any
 
-import matplotlib
+import numpy as np
+from rich import box
+from rich.console import Console
+from rich.table import Table
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.colors import LogNorm  # noqa: E402
-from rich import box  # noqa: E402
-from rich.console import Console  # noqa: E402
-from rich.table import Table  # noqa: E402
-
-from swarm.sim.sweep import kept  # noqa: E402
+from swarm.sim.sweep import kept
 
 MAX_FACETS = 12  # heatmaps for a grid of three axes or more
 MAX_ANNOTATED = 15  # cells per side up to which heatmaps print their values
@@ -114,6 +110,17 @@ def write_outputs(doc: dict[str, Any], out: Path, title: str,
 # ---- figures --------------------------------------------------------------------------------
 
 
+def pyplot() -> Any:
+    """``matplotlib.pyplot`` on the file-only Agg backend, imported at the first figure (a
+    second and more of start-up that printing a table does not need)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 def plot_sweep(doc: dict[str, Any], out: Path, title: str) -> tuple[list[str], str | None]:
     """The figures the grid's shape calls for; their file names, and why any were left out.
 
@@ -160,6 +167,7 @@ def plot_heatmap(doc: dict[str, Any], axes: list[tuple[str, list[Any]]],
                dict(cmap="RdYlGn", vmin=0.0, vmax=1.0), counts),
               (med[0], "median tail RMS e0 (m)", scales[0], _texts(med[0])),
               (med[1], f"median tail RMS e1 ({unit})", scales[1], _texts(med[1]))]
+    plt = pyplot()
     fig, axs = plt.subplots(1, 3, figsize=(5 + 1.6 * max(3, len(xs)), 1.6 + 0.45 * len(ys)
                                           + 2.2), squeeze=False)
     for ax, (z, label, style, texts) in zip(axs[0], panels, strict=True):
@@ -192,6 +200,7 @@ def plot_curves(doc: dict[str, Any], axis: tuple[str, list[Any]], path: Path,
     x = np.array(values, dtype=float) if numeric else np.arange(len(values))
     ordered = [cells[_key(v)] for v in values]
     keep = [c["kept"] / c["runs"] for c in ordered]
+    plt = pyplot()
     fig, axs = plt.subplots(1, 3, figsize=(14, 4))
     axs[0].plot(x, keep, "o-")
     axs[0].set_ylim(-0.05, 1.05)
@@ -248,6 +257,8 @@ def _rms_scale(z: np.ndarray) -> dict[str, Any]:
     if not len(ok):
         return dict(cmap="viridis_r")
     if ok.min() > 0 and ok.max() > 10 * ok.min():
+        from matplotlib.colors import LogNorm
+
         return dict(cmap="viridis_r", norm=LogNorm(ok.min(), ok.max()))
     return dict(cmap="viridis_r", vmin=float(ok.min()), vmax=float(ok.max()))
 

@@ -92,7 +92,11 @@ def command_line(args: argparse.Namespace) -> str:
 
 @contextmanager
 def progress_bar(label: str, total: int, enabled: bool) -> Iterator[Callable[[int], None]]:
-    """A progress bar on stderr with runs per second and time left; yields ``advance(n)``."""
+    """A progress bar on stderr with runs per second and time left; yields ``advance(n)``
+    (which does nothing, and no part of rich is imported, when not ``enabled``)."""
+    if not enabled:
+        yield lambda n: None
+        return
     from rich.console import Console
     from rich.progress import (
         BarColumn,
@@ -112,6 +116,6 @@ def progress_bar(label: str, total: int, enabled: bool) -> Iterator[Callable[[in
 
     with Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(), RunsPerSecond(),
                   TimeElapsedColumn(), TextColumn("left"), TimeRemainingColumn(),
-                  console=Console(stderr=True), transient=True, disable=not enabled) as bar:
+                  console=Console(stderr=True), transient=True) as bar:
         task = bar.add_task(label, total=total)
         yield lambda n: bar.advance(task, n)

@@ -98,17 +98,23 @@ def worth_batching(config: cfg.Config, n_runs: int) -> bool:
     return n_runs >= (8 if slow else 4)
 
 
-def documents(configs: Sequence[cfg.Config]) -> list[dict]:
+def documents(configs: Sequence[cfg.Config],
+              progress: Callable[[float], None] | None = None) -> list[dict]:
     """Metrics documents of any configs, in input order: each structure's runs in batches
     whose per-tick logs stay within :data:`LOG_BUDGET`, or run by run on the reference engine
     where too few share a structure for arrays to pay (:func:`worth_batching`); either gives
-    the same document to rounding."""
+    the same document to rounding. ``progress``, if given, is called now and then with the
+    number of runs done so far (a fraction of a batch's runs while it runs)."""
     out: list = [None] * len(configs)
+    done = 0
+    tell = progress or _ignore
     for members in runs.group(configs):
         c0 = configs[members[0]]
         if not worth_batching(c0, len(members)):
             for j in members:
                 out[j] = trace_document(simulate(configs[j]))
+                done += 1
+                tell(done)
             continue
         logs = sum(1 + (r.observer is not None and not isinstance(r.observer, cfg.NoObserver))
                    for r in c0.followers())
@@ -116,9 +122,22 @@ def documents(configs: Sequence[cfg.Config]) -> list[dict]:
         size = max(1, LOG_BUDGET // max(1, per_run))
         for i in range(0, len(members), size):
             part = members[i:i + size]
-            for j, doc in zip(part, simulate_batch([configs[j] for j in part]), strict=True):
+            step = None if progress is None else _part(progress, done, len(part))
+            docs = simulate_batch([configs[j] for j in part], progress=step)
+            for j, doc in zip(part, docs, strict=True):
                 out[j] = doc
+            done += len(part)
+            tell(done)
     return out
+
+
+def _part(progress: Callable[[float], None], before: int, n: int) -> Callable[[float], None]:
+    """A batch's fraction done as runs done of the whole, ``before`` runs done before it."""
+    return lambda fraction: progress(before + fraction * n)
+
+
+def _ignore(_: float) -> None:
+    pass
 
 
 class _Batch:

@@ -10,29 +10,27 @@ processes. Sweeps (:func:`swarm.sim.sweep.run_sweep`) and the studies of ``tools
 Workers
 -------
 ``workers=1`` runs in this process. More are spawned processes, kept for the next call
-(:func:`shutdown_pools` stops them, and they stop at exit). With a scheduler's address the
-chunks go to a Dask cluster instead, once every worker has shown it runs this swarm;
+(:func:`shutdown_pools` stops them, and they stop at exit); an engine that takes a
+``progress`` keyword (as :func:`swarm.sim.batch.documents` does) reports the runs it has done
+while a chunk runs, in either, so a chunk need not be cut small to move a progress bar
+(:mod:`swarm.sim.workers`). With a scheduler's address the chunks go to a Dask cluster
+instead, once every worker has shown it runs this swarm, and are counted as they finish;
 :class:`ClusterError` says when the cluster cannot take the work.
 """
 
 from __future__ import annotations
 
-import atexit
 import math
 import os
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from functools import partial
-from multiprocessing import get_context
 from typing import Any
-
-from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from swarm import config as cfg
 from swarm.sim.batch import documents
 from swarm.sim.runs import group
+from swarm.sim.workers import run_local, shutdown_pools  # noqa: F401 (shutdown_pools: re-exported)
 
 Engine = Callable[[Sequence[cfg.Config]], list[Any]]
 CONNECT_TIMEOUT = 10.0  # s to reach a Dask scheduler and see a worker
@@ -57,16 +55,18 @@ def execute(
 
     The runs are chunked by their structure (:func:`plan_tasks`), so that each chunk is a
     batch as large as the balance of the work allows, and the results are put back in the
-    configs' order. ``workers=1`` runs in this process; more, in spawned processes. Raises
-    :class:`ClusterError` when the Dask cluster cannot take the work.
+    configs' order. ``workers=1`` runs in this process; more, in spawned processes.
+    ``on_done(n)`` is called with the runs just done: during a chunk, if the engine reports
+    them (locally), else as each chunk finishes. Raises :class:`ClusterError` when the Dask
+    cluster cannot take the work.
     """
     if scheduler is not None:
         tasks, out = _on_dask(engine, configs, scheduler, chunk, on_done or _ignore)
     else:
         workers = max(1, workers or os.cpu_count() or 1)
         tasks = plan_tasks(configs, workers, chunk)
-        out = _local(engine, [[configs[i] for i in t] for t in tasks],
-                     min(workers, len(tasks)), on_done or _ignore)
+        out = run_local(engine, [[configs[i] for i in t] for t in tasks],
+                        min(workers, len(tasks)), on_done or _ignore)
     results: list[Any] = [None] * len(configs)
     for task, rs in zip(tasks, out, strict=True):
         for i, r in zip(task, rs, strict=True):
@@ -74,12 +74,12 @@ def execute(
     return results
 
 
-TASKS_PER_SLOT = 4
 BATCH_MIN = 32
+DASK_TASKS_PER_SLOT = 4  # on a cluster the bar moves only as chunks finish
 
 
-def plan_tasks(configs: Sequence[cfg.Config], slots: int,
-               chunk: int | None = None) -> list[list[int]]:
+def plan_tasks(configs: Sequence[cfg.Config], slots: int, chunk: int | None = None,
+               per_slot: int = 1) -> list[list[int]]:
     """The tasks for ``slots`` workers: lists of indices into ``configs``, each of one
     structure (:func:`swarm.sim.runs.group`), largest first.
 
@@ -90,7 +90,10 @@ def plan_tasks(configs: Sequence[cfg.Config], slots: int,
     - with at least two structures per slot, each structure is one task (split only beyond
       a slot's share of all the runs), and the tasks start in the order of their estimated
       cost (:func:`cost`), largest first, so that no large one starts last;
-    - with fewer, each structure is split into tasks of about :func:`chunk_size` runs.
+    - with fewer, each structure is spread evenly over the slots: ``per_slot`` tasks of it
+      per slot (:func:`chunk_size`), one by default, so that one config with many seeds on
+      ``N`` workers is ``N`` batches of equal size. The progress bar moves within a batch
+      (:mod:`swarm.sim.workers`), so it needs no smaller ones.
 
     ``chunk`` fixes the runs per task instead (consecutive runs in structure order); ``None``
     or 0 leaves it to the rules above.
@@ -102,15 +105,13 @@ def plan_tasks(configs: Sequence[cfg.Config], slots: int,
         order = [i for g in groups for i in g]
         return [order[i:i + chunk] for i in range(0, len(order), chunk)]
     slots = max(1, slots)
-    n = len(configs)
-    if len(groups) >= 2 * slots:
-        cap = max(BATCH_MIN, math.ceil(n / slots))
-    else:
-        cap = chunk_size(n, slots)
+    cap = max(BATCH_MIN, math.ceil(len(configs) / slots))
     tasks = []
     for g in groups:
-        size = math.ceil(len(g) / math.ceil(len(g) / cap))
-        tasks += [g[i:i + size] for i in range(0, len(g), size)]
+        size = cap if len(groups) >= 2 * slots else chunk_size(len(g), slots, per_slot)
+        pieces = math.ceil(len(g) / size)  # of sizes that differ by one run at most
+        bounds = [len(g) * k // pieces for k in range(pieces + 1)]
+        tasks += [g[a:b] for a, b in zip(bounds, bounds[1:], strict=False)]
     return sorted(tasks, key=lambda t: -len(t) * cost(configs[t[0]]))  # stable
 
 
@@ -127,65 +128,17 @@ def cost(config: cfg.Config) -> float:
     return config.duration * config.rate * max(weight, 1.0)
 
 
-def chunk_size(n: int, slots: int) -> int:
-    """Runs per task when few structures share the work: up to four tasks per worker, enough
-    to balance uneven runs and to move the progress bar, but none much smaller than
+def chunk_size(n: int, slots: int, per_slot: int = 1) -> int:
+    """Runs per task of a structure of ``n`` runs spread over ``slots`` workers: up to
+    ``per_slot`` tasks per worker, but for more than one none much smaller than
     :data:`BATCH_MIN` runs, below which a batch's per-tick cost is mostly numpy's call
     overhead (100 runs of Exp 3 at 1000 Hz for 10 s on two cores: eight chunks of 13 took
     15.5 s, two of 50 took 4.3 s, at load 3). The number of tasks is a multiple of the
     slots, so that none waits on a last small one."""
     slots = max(1, slots)
-    tasks = min(TASKS_PER_SLOT * slots, max(slots, n // BATCH_MIN))
+    tasks = min(max(1, per_slot) * slots, max(slots, n // BATCH_MIN))
     tasks -= tasks % slots
     return max(1, math.ceil(n / tasks))
-
-
-_POOLS: dict[int, ProcessPoolExecutor] = {}
-
-
-def _pool(workers: int) -> ProcessPoolExecutor:
-    """A pool of ``workers`` spawned processes, kept for the next call: spawning imports
-    numpy and swarm afresh, a second or more per call that a study making twenty calls would
-    pay twenty times. Shut down at exit, or at once by a failure."""
-    pool = _POOLS.get(workers)
-    if pool is None:
-        # spawn, not fork: safe even when the parent holds threads (Zenoh, plotting).
-        pool = _POOLS[workers] = ProcessPoolExecutor(workers, mp_context=get_context("spawn"))
-        if len(_POOLS) == 1:
-            atexit.register(shutdown_pools)
-    return pool
-
-
-def shutdown_pools() -> None:
-    """Stop the kept worker processes."""
-    while _POOLS:
-        _POOLS.popitem()[1].shutdown(wait=True, cancel_futures=True)
-
-
-def _local(engine: Engine, chunks: list[list], workers: int,
-           on_done: Callable[[int], None]) -> list[list]:
-    results: list[list] = [[] for _ in chunks]
-    if workers <= 1:
-        for i, c in enumerate(chunks):
-            results[i] = engine(c)
-            on_done(len(c))
-        return results
-    pool = _pool(workers)
-    pending = {pool.submit(engine, c): i for i, c in enumerate(chunks)}
-    try:
-        while pending:
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for fut in done:
-                i = pending.pop(fut)
-                results[i] = fut.result()
-                on_done(len(chunks[i]))
-    except BaseException:  # an error or Ctrl-C: drop what has not started, and the pool
-        for fut in pending:
-            fut.cancel()
-        _POOLS.pop(workers, None)
-        pool.shutdown(wait=True, cancel_futures=True)
-        raise
-    return results
 
 
 def check_scheduler(address: str) -> None:
@@ -214,7 +167,8 @@ def _on_dask(engine: Engine, configs: Sequence[cfg.Config], address: str, chunk:
     except (OSError, TimeoutError) as exc:
         raise ClusterError(f"--scheduler {address}: cannot connect: {exc}") from None
     with client:
-        tasks = plan_tasks(configs, _check_workers(client, address), chunk)
+        tasks = plan_tasks(configs, _check_workers(client, address), chunk,
+                           DASK_TASKS_PER_SLOT)
         chunks = [[configs[i] for i in t] for t in tasks]
         futures = client.map(engine, chunks, pure=False)
         index = {f.key: i for i, f in enumerate(futures)}
@@ -276,6 +230,15 @@ def run_many(
     is called run by run instead. Call from under ``if __name__ == "__main__":`` (spawned
     workers).
     """
+    from rich.console import Console  # not in the workers, nor in a sweep without a bar
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeRemainingColumn,
+    )
+
     with Progress(
         TextColumn(label),
         BarColumn(),
