@@ -1,15 +1,27 @@
-"""Benchmark: ``swarm sweep``'s throughput on Exp 2, in runs and robot-steps per second.
+"""Benchmark: ``swarm sweep`` end to end against the batch engine alone, in robot-steps/s.
 
-The baseline a batch engine is to be compared with: the paper's Exp 2 as configured (1000 Hz,
-30 s, two robots) over four gains of its law times ``--seeds`` seeds, on each worker count of
-``--workers``, through the library the command uses (process start-up included). Printed,
-never asserted. Usage: .venv/bin/python tools/bench_sweep.py [--seeds N] [--workers 1,2]
+One config with many seeds, as a Monte Carlo is made: the paper's Exp 2 with IOL at 100 Hz for
+120 s (``--set robots.r2.controller.kind=iol --set rate=100 --set duration=120``: IOL from its
+own defaults, nothing else of Exp 2 changed), 1,000 seeds. Each round times
+
+- the engine: :func:`swarm.sim.batch.simulate_batch` on one batch of all the sweep's runs, in
+  this process (its configs are the sweep's own, from :func:`swarm.sim.sweep.plan`);
+- ``swarm sweep ... --quiet --json --workers W`` as a user runs it: the installed command in a
+  subprocess, its start-up, imports, worker processes and JSON output included;
+
+and prints each one's rate, its ratio to the engine's (in total, and per worker), and the load
+average beside it. Rounds interleave the three, so that the machine's load falls on all of
+them alike; the spread over rounds is printed. Printed, never asserted.
+Usage: .venv/bin/python tools/bench_sweep.py [--seeds N] [--workers 1,2] [--rounds K]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -19,36 +31,85 @@ from rich.table import Table
 
 from swarm import config as cfg
 from swarm.sim import sweep
+from swarm.sim.batch import simulate_batch
 from swarm.sim.grid import parse_axis
 
 ROOT = Path(__file__).resolve().parents[1]
-AXIS = "robots.r2.controller.a=6,8,10,12"
+CONFIG = "configs/paper/exp2.toml"
+AXES = ("robots.r2.controller.kind=iol", "rate=100", "duration=120")
+SWARM = Path(sys.executable).with_name("swarm")  # the console script of this environment
+
+
+def load() -> str:
+    return ", ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def engine(configs: list[cfg.Config]) -> tuple[float, bool]:
+    """Wall time (s) of one batch of ``configs`` here, and whether every run kept on."""
+    t0 = time.perf_counter()
+    docs = simulate_batch(configs)
+    return time.perf_counter() - t0, not any(d["diverged"] for d in docs)
+
+
+def command(seeds: int, workers: int) -> tuple[float, bool]:
+    """Wall time (s) of the real ``swarm sweep`` in a subprocess, and whether every run kept
+    on (a diverged run stops early, which would overstate the rate)."""
+    args = [str(SWARM), "sweep", CONFIG, *(x for a in AXES for x in ("--set", a)),
+            "--seeds", str(seeds), "--quiet", "--json", "--workers", str(workers)]
+    t0 = time.perf_counter()
+    r = subprocess.run(args, capture_output=True, text=True, cwd=ROOT)
+    wall = time.perf_counter() - t0
+    if r.returncode != 0:
+        sys.exit(f"bench_sweep: {' '.join(args)} failed: {r.stderr.strip()}")
+    doc = json.loads(r.stdout)
+    return wall, len(doc["runs"]) == seeds and not any(x["metrics"]["diverged"]
+                                                       for x in doc["runs"])
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--seeds", type=int, default=2, help="seeds per cell (default 2)")
-    ap.add_argument("--workers", default="1,2", help="worker counts to time (default 1,2)")
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seeds", type=int, default=1000, help="runs (seeds) (default 1000)")
+    ap.add_argument("--workers", default="1,2", help="worker counts of the command (default 1,2)")
+    ap.add_argument("--rounds", type=int, default=2, help="rounds of all three (default 2)")
     args = ap.parse_args()
-    config = cfg.load_config(ROOT / "configs/paper/exp2.toml")
-    plan = sweep.plan(config, [parse_axis(AXIS)], args.seeds)
-    runs = len(plan.runs)
-    steps = runs * (int(round(config.duration * config.rate)) + 1) * len(config.robots)
-    table = Table(title=f"swarm sweep on Exp 2 ({config.rate:g} Hz, {config.duration:g} s): "
-                        f"{AXIS} x {args.seeds} seeds = {runs} runs")
-    for col in ("workers", "wall (s)", "runs/s", "robot-steps/s", "all kept"):
-        table.add_column(col, justify="right")
-    for workers in (int(w) for w in args.workers.split(",")):
-        t0 = time.perf_counter()
-        doc = sweep.run_sweep(plan, workers=workers)
-        wall = time.perf_counter() - t0
-        # A diverged run stops early, which would make robot-steps/s an overestimate.
-        kept = all(sweep.kept(r["metrics"]) for r in doc["runs"])
-        table.add_row(str(workers), f"{wall:.2f}", f"{runs / wall:.2f}", f"{steps / wall:,.0f}",
-                      "yes" if kept else "no")
-    Console(width=None if sys.stdout.isatty() else 120).print(table)
-    load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
-    print(f"{os.cpu_count()} cores, load average {load} (1, 5, 15 min) at the end")
+    workers = [int(w) for w in args.workers.split(",")]
+    plan = sweep.plan(cfg.load_config(ROOT / CONFIG), [parse_axis(a) for a in AXES], args.seeds)
+    configs = plan.configs()
+    c0 = configs[0]
+    steps = len(configs) * (int(round(c0.duration * c0.rate)) + 1) * len(c0.robots)
+    print(f"{os.cpu_count()} cores, load average {load()} (1, 5, 15 min) at the start")
+    cases = [("engine: one batch, here", 1, lambda: engine(configs))]
+    cases += [(f"swarm sweep --workers {w}", w, lambda w=w: command(args.seeds, w))
+              for w in workers]
+    walls: dict[str, list[float]] = {name: [] for name, _, _ in cases}
+    loads: dict[str, list[str]] = {name: [] for name, _, _ in cases}
+    kept = True
+    for _ in range(args.rounds):
+        for name, _, run in cases:
+            wall, ok = run()
+            walls[name].append(wall)
+            loads[name].append(load().split(",")[0])
+            kept &= ok
+    table = Table(title=f"Exp 2, IOL at {c0.rate:g} Hz for {c0.duration:g} s, {len(configs)} "
+                        f"seeds: {steps / 1e6:.1f} M robot-steps; {args.rounds} round(s)")
+    for col in ("case", "wall s, each round", "M steps/s best", "worst", "/ engine",
+                "/ engine / worker", "1-min load, each"):
+        table.add_column(col, justify="right", no_wrap=col == "case")
+    best_engine = steps / min(walls[cases[0][0]])
+    for name, w, _ in cases:
+        best = steps / min(walls[name])
+        table.add_row(name, ", ".join(f"{x:.2f}" for x in walls[name]), f"{best / 1e6:.2f}",
+                      f"{steps / max(walls[name]) / 1e6:.2f}",
+                      f"{best / best_engine:.2f}", f"{best / best_engine / w:.2f}",
+                      ", ".join(loads[name]))
+    Console(width=None if sys.stdout.isatty() else 140).print(table)
+    med = {name: statistics.median(v) for name, v in walls.items()}
+    print("median wall (s): " + "; ".join(f"{k}: {v:.2f}" for k, v in med.items()))
+    print("/ engine: the best rate over the engine's best (in total, and per worker)")
+    if not kept:
+        print("note: some runs diverged (they stop early, so the rates are overstated)")
+    print(f"{os.cpu_count()} cores, load average {load()} (1, 5, 15 min) at the end")
 
 
 if __name__ == "__main__":
