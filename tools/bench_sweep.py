@@ -9,9 +9,10 @@ own defaults, nothing else of Exp 2 changed), 1,000 seeds. Each round times
 - ``swarm sweep ... --quiet --json --workers W`` as a user runs it: the installed command in a
   subprocess, its start-up, imports, worker processes and JSON output included;
 
-and prints each one's rate, its ratio to the engine's (in total, and per worker), and the load
-average beside it. Rounds interleave the three, so that the machine's load falls on all of
-them alike; the spread over rounds is printed. Printed, never asserted.
+and prints each one's rate, its ratio to the engine's (in total, and per worker), its CPU time
+(all the command's processes), and the load average beside it. Rounds interleave the three,
+so that the machine's load falls on all of them alike; the spread over rounds is printed.
+Printed, never asserted.
 Usage: .venv/bin/python tools/bench_sweep.py [--seeds N] [--workers 1,2] [--rounds K]
 """
 
@@ -20,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -44,25 +46,34 @@ def load() -> str:
     return ", ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-def engine(configs: list[cfg.Config]) -> tuple[float, bool]:
-    """Wall time (s) of one batch of ``configs`` here, and whether every run kept on."""
-    t0 = time.perf_counter()
+def engine(configs: list[cfg.Config]) -> tuple[float, float, bool]:
+    """Wall and CPU time (s) of one batch of ``configs`` here, and whether every run kept
+    on."""
+    t0, c0 = time.perf_counter(), time.process_time()
     docs = simulate_batch(configs)
-    return time.perf_counter() - t0, not any(d["diverged"] for d in docs)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return wall, cpu, not any(d["diverged"] for d in docs)
 
 
-def command(seeds: int, workers: int) -> tuple[float, bool]:
-    """Wall time (s) of the real ``swarm sweep`` in a subprocess, and whether every run kept
-    on (a diverged run stops early, which would overstate the rate)."""
+def children_cpu() -> float:
+    """CPU time (s) of the finished child processes and of theirs (the sweep's workers)."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def command(seeds: int, workers: int) -> tuple[float, float, bool]:
+    """Wall and CPU time (s) of the real ``swarm sweep`` in a subprocess, its workers
+    included, and whether every run kept on (a diverged run stops early, which would
+    overstate the rate)."""
     args = [str(SWARM), "sweep", CONFIG, *(x for a in AXES for x in ("--set", a)),
             "--seeds", str(seeds), "--quiet", "--json", "--workers", str(workers)]
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), children_cpu()
     r = subprocess.run(args, capture_output=True, text=True, cwd=ROOT)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, children_cpu() - c0
     if r.returncode != 0:
         sys.exit(f"bench_sweep: {' '.join(args)} failed: {r.stderr.strip()}")
     doc = json.loads(r.stdout)
-    return wall, len(doc["runs"]) == seeds and not any(x["metrics"]["diverged"]
+    return wall, cpu, len(doc["runs"]) == seeds and not any(x["metrics"]["diverged"]
                                                        for x in doc["runs"])
 
 
@@ -83,18 +94,20 @@ def main() -> None:
     cases += [(f"swarm sweep --workers {w}", w, lambda w=w: command(args.seeds, w))
               for w in workers]
     walls: dict[str, list[float]] = {name: [] for name, _, _ in cases}
+    cpus: dict[str, list[float]] = {name: [] for name, _, _ in cases}
     loads: dict[str, list[str]] = {name: [] for name, _, _ in cases}
     kept = True
     for _ in range(args.rounds):
         for name, _, run in cases:
-            wall, ok = run()
+            wall, cpu, ok = run()
             walls[name].append(wall)
+            cpus[name].append(cpu)
             loads[name].append(load().split(",")[0])
             kept &= ok
     table = Table(title=f"Exp 2, IOL at {c0.rate:g} Hz for {c0.duration:g} s, {len(configs)} "
                         f"seeds: {steps / 1e6:.1f} M robot-steps; {args.rounds} round(s)")
     for col in ("case", "wall s, each round", "M steps/s best", "worst", "/ engine",
-                "/ engine / worker", "1-min load, each"):
+                "/ engine / worker", "CPU s, least", "1-min load, each"):
         table.add_column(col, justify="right", no_wrap=col == "case")
     best_engine = steps / min(walls[cases[0][0]])
     for name, w, _ in cases:
@@ -102,11 +115,13 @@ def main() -> None:
         table.add_row(name, ", ".join(f"{x:.2f}" for x in walls[name]), f"{best / 1e6:.2f}",
                       f"{steps / max(walls[name]) / 1e6:.2f}",
                       f"{best / best_engine:.2f}", f"{best / best_engine / w:.2f}",
-                      ", ".join(loads[name]))
+                      f"{min(cpus[name]):.2f}", ", ".join(loads[name]))
     Console(width=None if sys.stdout.isatty() else 140).print(table)
     med = {name: statistics.median(v) for name, v in walls.items()}
     print("median wall (s): " + "; ".join(f"{k}: {v:.2f}" for k, v in med.items()))
-    print("/ engine: the best rate over the engine's best (in total, and per worker)")
+    print("/ engine: the best rate over the engine's best (in total, and per worker); CPU: "
+          "all the command's processes (start-up, imports, workers), which the load does not "
+          "inflate as it does the wall time")
     if not kept:
         print("note: some runs diverged (they stop early, so the rates are overstated)")
     print(f"{os.cpu_count()} cores, load average {load()} (1, 5, 15 min) at the end")
