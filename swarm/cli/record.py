@@ -89,6 +89,10 @@ def run(args: argparse.Namespace) -> int:
             config_text = args.config.read_text()
         except (OSError, UnicodeDecodeError) as exc:
             return _fail(f"--config {args.config}: {exc}")
+    from swarm.net.session import lean_runtime
+
+    lean_runtime()  # before anything starts Zenoh's runtime
+    conf = session_config(args)  # a bad Zenoh config is refused before the file is claimed
     try:
         held = claim.inherited(args.out) or claim.claim(args.out)
     except claim.Claimed as exc:
@@ -97,18 +101,16 @@ def run(args: argparse.Namespace) -> int:
     except OSError as exc:
         return _fail(f"--out {args.out}: cannot open it: {exc.strerror or exc}")
     with held:  # until the file is finished: another recorder would interleave with it
-        return _record(args, config_text)
+        return _record(args, config_text, conf)
 
 
-def _record(args: argparse.Namespace, config_text: str | None) -> int:
+def _record(args: argparse.Namespace, config_text: str | None, conf) -> int:
     """Record into the claimed ``--out`` file until the stop; the exit code."""
-    from swarm.net.session import lean_runtime, open_session
+    from swarm.net.session import open_session
     from swarm.record.recorder import record
 
-    lean_runtime()
     stop = StopFlag()
     watch_parent_if_launched(stop)
-    conf = session_config(args)
     timer = None
     if args.duration is not None:
         timer = threading.Timer(args.duration, stop.set)
