@@ -22,7 +22,12 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import matplotlib
+from _pinned import pin  # tools/, the script's own directory
+
+if __name__ == "__main__":
+    pin()  # before numpy: the same libm, numpy and BLAS code paths on every x86-64 machine
+
+import matplotlib  # noqa: E402
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -799,13 +804,15 @@ def main() -> int:
     w("---\n")
     if loaded:
         w(f"**Results loaded from `{args.raw}`, not run now: development output.**\n")
-    w(f"Regenerate with `tools/chain-study` (`--seeds N`, `--workers N`, `--quick`). This run: "
-      f"{len(configs)} runs in {t_runs:.0f} s with {args.workers} worker(s), {elapsed:.0f} s in "
-      f"all; one {max(CHAINS)}-robot {DURATION:g} s run alone on the reference engine took "
-      f"{t_single:.1f} s.\n")
+    # Times go to stderr, not into the tracked report, which would change with the load.
+    w(f"Regenerate with `tools/chain-study` (`--seeds N`, `--workers N`, `--quick`; it prints "
+      f"how long its {len(configs)} runs took, and one {max(CHAINS)}-robot {DURATION:g} s run "
+      "alone on the reference engine). It runs with the code paths of `tools/_pinned.py`, as "
+      "`tools/reproduce` does (docs/reproduction.md, \"Platforms: what is exact\").\n")
     (DOCS / "chain-study.md").write_text("\n".join(out))
     stage.done(f"{DOCS / 'chain-study.md'} and 5 figures (docs/figures/chain-*.png); "
-               f"{len(configs)} runs in {t_runs:.0f} s")
+               f"{len(configs)} runs in {t_runs:.0f} s with {args.workers} worker(s), "
+               f"{elapsed:.0f} s in all; one {max(CHAINS)}-robot run alone {t_single:.1f} s")
     return 0
 
 
