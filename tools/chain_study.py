@@ -674,7 +674,6 @@ def main() -> int:
     stage = Stages("tools/chain-study", "docs/chain-study.md and docs/figures/chain-*.png",
                    "about 1 min with 2 workers (--quick: 2 seeds a scenario)")
     FIGS.mkdir(parents=True, exist_ok=True)
-    t0 = time.time()
 
     # one run timed alone, to say what a run costs here
     stage("one 10-robot run timed alone", 1)
@@ -800,7 +799,6 @@ def main() -> int:
       "rests on 3 steps, and at the ideal link the floor is the law's tracking error, not an "
       "impairment effect. Only chains up to depth 9 were run; whether a factor above 1 keeps "
       "compounding in longer chains, or the growth levels off, is not tested here.\n")
-    elapsed = time.time() - t0
     w("---\n")
     if loaded:
         w(f"**Results loaded from `{args.raw}`, not run now: development output.**\n")
@@ -811,8 +809,8 @@ def main() -> int:
       "`tools/reproduce` does (docs/reproduction.md, \"Platforms: what is exact\").\n")
     (DOCS / "chain-study.md").write_text("\n".join(out))
     stage.done(f"{DOCS / 'chain-study.md'} and 5 figures (docs/figures/chain-*.png); "
-               f"{len(configs)} runs in {t_runs:.0f} s with {args.workers} worker(s), "
-               f"{elapsed:.0f} s in all; one {max(CHAINS)}-robot run alone {t_single:.1f} s")
+               f"{len(configs)} runs in {t_runs:.0f} s with {args.workers} worker(s); one "
+               f"{max(CHAINS)}-robot run alone {t_single:.1f} s")
     return 0
 
 
