@@ -65,6 +65,7 @@ def test_analyze_of_sim_recording_equals_the_simulator(sim_recording, metrics_sc
 
 
 @pytest.mark.slow
+@pytest.mark.serial  # the age of leader data at use is a real-time figure: alone
 def test_sim_and_launch_agree_on_every_link(sim_recording, tmp_path, metrics_schema):
     """Same verdict per link and settle times within 10 %, sim against a real launch; the
     launch's document carries every robot's loop statistics, and its lossless links lose
