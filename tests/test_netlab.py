@@ -144,8 +144,11 @@ def test_two_second_partition_of_one_follower(chain5):
     assert chain5.ok, failed(chain5)
     r5 = chain5.figures["r5"]
     # Stale once its newest data is stale_after (0.5 s) old: that data is at most a period
-    # older than the cut, and the bound adds what the machine held the robot up, measured.
-    assert r5["stale_status"] == "stale" and 0.48 <= r5["stale_after_s"] <= r5["stale_bound_s"]
+    # older than the cut, and the bound adds what the machine held the robot up, measured. The
+    # cut took effect while nft ran (cut_took_s, from asking to the filter being in).
+    took = chain5.figures["cut_took_s"]
+    assert r5["stale_status"] == "stale" and r5["stale_after_s"] <= r5["stale_bound_s"], r5
+    assert r5["stale_after_s"] + took >= 0.48, (r5, took)
     assert r5["stale_bound_s"] >= 0.52, r5
     assert r5["stopped_after_s"] < 2.0, r5  # braked to a stop within the cut
     assert r5["resumed_after_s"] <= RESUME_WITHIN, r5

@@ -95,6 +95,7 @@ def _cut(lab: SwarmLab, nft: Filter, at: float, length: float, a: str,
     """Cut ``a`` off (from everyone, or from ``b``) at run time ``at`` for ``length`` s;
     marked ``"cut"`` and ``"heal"``."""
     lab.sleep_until(at)
+    lab.mark("cut-asked")
     nft.cut(a, b)
     lab.mark("cut")  # once the filter is in: until then packets flow (nft takes a while)
     lab.sleep_until(at + length)
@@ -112,6 +113,7 @@ def chain5(config: Path, out: Path, duration: float = 20.0, victim: str = "r5",
         t_cut, t_heal = lab.at("cut"), lab.at("heal")
         followers = [r.id for r in lab.config.followers()]
         result.figures.update(secure=secure, cut=[rounded(t_cut), rounded(t_heal)],
+                              cut_took_s=rounded(t_cut - lab.at("cut-asked")),
                               cut_packets=nft.counters()[f"cut_{victim}"].packets)
         settled_before(result, analysis.trace, followers, t_cut)
         result.figures[victim] = recovery(result, run, analysis.trace, victim, t_cut, t_heal,
