@@ -399,7 +399,7 @@ def test_a_forged_pose_the_leader_cannot_reach_is_refused_and_never_followed():
         assert d.status in ("ok", "waiting"), (k, d.status)
         assert box.newest.state.x != 5.0
         pose = kstep(pose, 0.6, 0.0, DT, config.d)
-    assert "pose" in box.last_reject and box.rejected == 8
+    assert "faster than" in box.last_reject and box.rejected == 8
 
 
 def test_one_rule_says_which_statuses_brake():

@@ -36,7 +36,8 @@ from swarm.wire.status import Status
 
 class Decision(NamedTuple):
     """A role's output at one tick: inputs (m/s, rad/s), the brain's command if it ran, status
-    and the leader it concerns (``stale``, ``lost``, ``contested``; else ``None``)."""
+    and the leader it concerns (``stale``, ``lost``, ``contested``, ``probation``; else
+    ``None``)."""
 
     u: tuple[float, float]
     command: Command | None
@@ -110,7 +111,7 @@ class FollowerRole(_Braking):
         self.inboxes = [
             LeaderInbox(config.name, lid, Impairment.from_link(robot.link,
                                                                link_rng(config.seed, index, j)),
-                        clock, bounds)
+                        clock, bounds, config.robot(lid).pose)
             for j, lid in enumerate(config.leaders_of(robot))
         ]
         self.u = (0.0, 0.0)
@@ -125,8 +126,8 @@ class FollowerRole(_Braking):
             if trouble is None:
                 if box.alive is False:
                     trouble = Status.LOST, box.leader
-                elif box.contested(t):
-                    trouble = Status.CONTESTED, box.leader
+                elif (held := box.trouble(t)) is not None:
+                    trouble = held, box.leader
                 elif newest is None:
                     trouble = Status.WAITING, None
                 elif t - newest.state.t > link.stale_after:

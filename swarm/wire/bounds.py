@@ -17,8 +17,11 @@ Bounds, with ``now`` the receiver's run time (s since the run's epoch, its own c
   ``[robots.limits]`` (a follower publishes its saturated inputs), a leader's within its
   profile's, or within :data:`SPEED` m/s and :data:`TURN` rad/s when the robot has none (no
   differential-drive robot goes faster);
-- a state continues the robot's last one by its motion (:meth:`Bounds.continuity`): a forged
-  pose metres away from where the robot can be is refused, however plausible its stamp;
+- a state continues the robot's last one by its motion over the receiver's own measure of the
+  time between them (:meth:`Bounds.continuity`, its freedom capped at :data:`HORIZON`): a
+  forged pose metres away from where the robot can be is refused, however plausible its
+  stamp, and a stamp ahead of its time buys nothing (:mod:`swarm.wire.stream` keeps the
+  stream);
 - a start epoch lies in ``[wall - EPOCH_PAST, wall + EPOCH_FUTURE]`` of the receiver's wall
   clock: a run starts within seconds of its start signal, so a forged epoch can delay a run by
   ``EPOCH_FUTURE`` at most, never freeze it or end it at once.
@@ -35,7 +38,7 @@ import numpy as np
 from swarm.model.angles import wrap
 from swarm.model.unicycle import Pose, step
 from swarm.wire.messages import State, Telemetry
-from swarm.wire.sequence import SLACK
+from swarm.wire.sequence import SLACK, follows
 
 if TYPE_CHECKING:
     from swarm.config import Config
@@ -50,6 +53,8 @@ TURN = 1000.0  # rad/s
 NUMBER = 1e6  # bound of telemetry's errors, estimates and inputs (m, rad, m/s, rad/s)
 LATEST_STAMP = 1e7  # s (115 days): a stamp beyond is implausible even with no clock to compare
 JUMP = 0.01  # m and rad: rounding and clock jitter of one robot's own consecutive states
+HORIZON = 1.0  # s: the longest span whose motion a state may claim (a longer silence, no more)
+LATENESS = 0.25  # s: how much less than its stamps' span a pair's arrivals may be apart
 
 
 def _ceiling(limit: float, default: float) -> float:
@@ -93,29 +98,60 @@ class Bounds:
                 speeds[r.id] = (SPEED, TURN)
         return cls(rate=config.rate, speeds=speeds, d=config.d)
 
-    def continuity(self, prev: State, msg: State) -> str | None:
-        """Why ``msg`` cannot follow ``prev`` of the same robot by its motion, or None.
+    def reach(self, robot: str) -> tuple[float, float]:
+        """The fastest ``robot``'s reference point moves (m/s: ``v + d omega`` at its bounds)
+        and turns (rad/s)."""
+        v_max, w_max = self.speeds.get(robot, (SPEED, TURN))
+        return v_max + self.d * w_max, w_max
 
-        A robot's pose at its next tick is exactly its pose stepped with the inputs it
-        reported (it holds them, :mod:`swarm.node.robot`), so one period later the two agree to
-        rounding; over a gap the unseen inputs can have moved it by at most twice its speed
-        bound (its reference point: ``v + d omega``) times the time beyond one period.
+    def continuity(self, prev: State, msg: State, waited: float) -> str | None:
+        """Why ``msg`` cannot follow ``prev`` of the same robot, or None; ``waited`` (s) is the
+        receiver's own measure of the time between their arrivals.
+
+        The time the pair may span is the sender's (``msg.t - prev.t``) but at most the
+        receiver's ``waited`` plus :data:`LATENESS`: a stamp ahead of its time buys no
+        distance. Over that span:
+
+        - the robot's reference point moves at most its speed bound (``v + d omega``);
+        - it holds the inputs it reported for the first period (:mod:`swarm.node.robot`),
+          so one period later its pose is exactly the last stepped with them; over a longer
+          span it can be away from that prediction by at most its speed bound plus the speed
+          it claimed, times the span beyond one period but within :data:`HORIZON` (and so
+          for its heading): after a long silence a robot is believed where its last state's
+          velocities put it, give or take what a second of motion allows, never "anywhere it
+          could have gone".
         """
-        dt = 1.0 / self.rate if self.rate else 0.0
-        span = msg.t - prev.t
-        if not span > 0:
-            return None  # the sequence guard's question
-        v_max, w_max = self.speeds.get(msg.robot, (SPEED, TURN))
-        extra = max(0.0, span - dt)
-        x, y, th = step(Pose(prev.x, prev.y, prev.theta), prev.v, prev.omega, span, self.d)
+        dt = 1.0 / self.rate if self.rate else None
+        if not follows(prev.seq, prev.t, msg.seq, msg.t, dt):
+            return (f"sequence {msg.seq} at t = {msg.t:.3f} s does not follow {prev.seq} at "
+                    f"t = {prev.t:.3f} s")
+        span = min(msg.t - prev.t, max(waited, 0.0) + LATENESS)
+        speed, w_max = self.reach(msg.robot)
+        moved = math.hypot(msg.x - prev.x, msg.y - prev.y)
+        if moved > JUMP + speed * span:
+            return (f"moved {moved:.3g} m in {span:.3g} s (arrivals {waited:.3g} s apart): "
+                    f"faster than {speed:.3g} m/s")
+        extra = max(0.0, min(span, HORIZON) - (dt or 0.0))
+        x, y, th = step(Pose(prev.x, prev.y, prev.theta), prev.v, prev.omega, msg.t - prev.t,
+                        self.d)
         off = math.hypot(msg.x - x, msg.y - y)
-        allowed = JUMP + 2.0 * (v_max + self.d * w_max) * extra
+        allowed = JUMP + (speed + abs(prev.v) + self.d * abs(prev.omega)) * extra
         if off > allowed:
-            return (f"pose {off:.3g} m from where its last state puts it {span:.3g} s later "
-                    f"(at most {allowed:.3g} m)")
+            return (f"pose {off:.3g} m from where its last state's velocities put it "
+                    f"{msg.t - prev.t:.3g} s later (at most {allowed:.3g} m)")
         turn = abs(wrap(msg.theta - th))
-        if turn > JUMP + 2.0 * w_max * extra:
-            return f"heading {turn:.3g} rad from where its last state puts it"
+        if turn > JUMP + (w_max + abs(prev.omega)) * extra:
+            return f"heading {turn:.3g} rad from where its last state's velocities put it"
+        return None
+
+    def reachable(self, prev: State, msg: State, waited: float) -> str | None:
+        """Why ``msg`` is where ``prev``'s robot cannot have got in ``waited`` s of the
+        receiver's time (at its speed bound, uncapped), or None."""
+        speed, _ = self.reach(msg.robot)
+        moved = math.hypot(msg.x - prev.x, msg.y - prev.y)
+        allowed = JUMP + speed * (max(waited, 0.0) + LATENESS)
+        if moved > allowed:
+            return f"{moved:.3g} m from its last accepted pose, {allowed:.3g} m reachable"
         return None
 
     def stamp(self, t: float, now: float | None) -> str | None:

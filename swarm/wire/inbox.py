@@ -10,9 +10,11 @@ nothing here imports Zenoh: the simulator feeds the same inbox with
 Validation is in three steps, each refusal counted in :attr:`LeaderInbox.rejected` with its
 reason in :attr:`LeaderInbox.last_reject`, never raised: the payload's form
 (:func:`swarm.wire.messages.decode_state`), its plausibility at the receiver's run time
-(:class:`swarm.wire.bounds.Bounds`), and its place in the leader's stream
-(:class:`swarm.wire.sequence.SequenceGuard`, which also recovers a stream that someone else's
-sample locked out).
+(:class:`swarm.wire.bounds.Bounds`), and its place in the leader's stream, judged by its
+motion over the receiver's own arrival times (:class:`swarm.wire.stream.LeaderStream`, which
+puts a stream that comes back away from its prediction on probation, and also recovers a
+stream that someone else's sample locked out). Liveliness news never lifts that judgment: a
+token that goes and comes back is anyone's to declare who holds the robot's credentials.
 """
 
 from __future__ import annotations
@@ -25,6 +27,8 @@ from swarm.wire.bounds import Bounds
 from swarm.wire.impairment import Impairment
 from swarm.wire.messages import LinkStats, State, WireError, decode_state
 from swarm.wire.sequence import SequenceGuard
+from swarm.wire.status import Status
+from swarm.wire.stream import LeaderStream
 
 REASON_MAX = 200  # characters of the last refusal kept for the status display
 
@@ -54,17 +58,26 @@ class LeaderInbox:
         Anything with ``now()`` in run time (s).
     bounds : Bounds, optional
         Plausibility bounds for :meth:`on_payload` (the network path); the formation's rate
-        also bounds the leader's sequence jumps. Without them only the form is checked.
+        also bounds the leader's sequence jumps. Without them only the form and the sequence
+        are checked.
+    origin : (float, float, float), optional
+        The leader's configured pose (m, m, rad), where it is at rest before the run: its
+        first state must continue it (with ``bounds`` only).
     """
 
     def __init__(self, formation: str, leader: str, impairment: Impairment, clock,
-                 bounds: Bounds | None = None) -> None:
+                 bounds: Bounds | None = None,
+                 origin: tuple[float, float, float] | None = None) -> None:
         self.formation, self.leader = formation, leader
         self.impairment, self.clock = impairment, clock
         self.bounds = bounds
         dt = 1.0 / bounds.rate if bounds is not None and bounds.rate else None
-        self._guard = SequenceGuard(dt)
-        self._last_state: State | None = None  # the last accepted (network path)
+        self._guard = SequenceGuard(dt)  # without bounds, and the simulator's trusted path
+        self._stream: LeaderStream | None = None
+        if bounds is not None:
+            rest = None if origin is None else State(formation, leader, -1, -(dt or 0.0),
+                                                      *origin, 0.0, 0.0)
+            self._stream = LeaderStream(bounds, rest)
         self._lock = threading.Lock()
         self.received = 0
         self.rejected = 0
@@ -104,17 +117,16 @@ class LeaderInbox:
             if why is not None:
                 self._refuse(why)
                 return
-            with self._lock:  # a liveliness reset (Zenoh's thread) must not come between
-                last = self._last_state
-                jump = None if self.bounds is None or last is None else \
-                    self.bounds.continuity(last, msg)
-                admitted = self._guard.admit(msg.seq, msg.t, hash(msg), jump is None)
-                if admitted:
+            with self._lock:
+                if self._stream is not None:
+                    why = self._stream.offer(msg, arrived, hash(msg))
+                elif not self._guard.admit(msg.seq, msg.t, hash(msg)):
+                    why = f"sequence {msg.seq} at t = {msg.t:.3f} s does not follow"
+                if why is None:
                     self.received += 1
-                    generation = self._guard.generation
-                    self._last_state = msg
-            if not admitted:
-                self._refuse(jump or f"sequence {msg.seq} at t = {msg.t:.3f} s does not follow")
+                    generation = self.generation
+            if why is not None:
+                self._refuse(why)
                 return
             self.impairment.offer(Received(msg, arrived, generation), arrived)
         except Exception as exc:  # noqa: BLE001 - raising would kill nothing but lose the
@@ -135,15 +147,16 @@ class LeaderInbox:
     def on_liveliness(self, alive: bool) -> None:
         """Liveliness callback: the leader's token appeared (True) or went away (False).
 
-        A leader that comes back after going away is a restarted process: its sequence
-        numbers start again, so the guard and the newest sample are reset.
+        News only: a token proves no more than that someone holds the robot's credentials.
+        A restarted leader (fresh sequence numbers, back at its configured pose) is taken
+        again through probation like any stream that comes back away from its prediction.
         """
-        if alive and self.alive is False:
-            with self._lock:
-                self._guard.reset()
-                self.newest = None
-                self._last_state = None
         self.alive = alive
+
+    @property
+    def generation(self) -> int:
+        """Bumped whenever another stream replaces the one followed."""
+        return self._guard.generation if self._stream is None else self._stream.generation
 
     # -- robot loop ------------------------------------------------------------------------
     def pull(self, now: float) -> Received | None:
@@ -153,7 +166,7 @@ class LeaderInbox:
         stream the guard has since abandoned (a forger's, or a restarted leader's old one)
         never hides the current stream's samples.
         """
-        current = self._guard.generation
+        current = self.generation
         if self.newest is not None and self.newest.generation < current:
             self.newest = None
         for at, item in self.impairment.due_timed(now):
@@ -164,21 +177,29 @@ class LeaderInbox:
                 self.newest = item._replace(released=at)
         return self.newest
 
-    def contested(self, now: float) -> bool:
-        """Whether two streams claim this leader's name (a forger): its data is not trusted."""
-        return self._guard.contested(now)
+    def trouble(self, now: float) -> Status | None:
+        """``contested`` (two streams claim this leader's name) or ``probation`` (its stream
+        came back away from where it was predicted) at run time ``now``, or None: with either,
+        its data is not trusted."""
+        if self._stream is None:
+            return Status.CONTESTED if self._guard.contested(now) else None
+        with self._lock:
+            return self._stream.trouble(now)
 
     def stats(self, now: float) -> LinkStats:
         """Link statistics at run time ``now`` (for telemetry): the age of the newest sample
         and its parts, ``age = latency + queueing + phase`` (see
         :class:`~swarm.wire.messages.LinkStats`)."""
         n = self.newest
+        s = self._stream
+        counts = dict(received=self.received, rejected=self.rejected,
+                      dropped=self.impairment.dropped, delivered=self.delivered,
+                      probations=0 if s is None else s.probations,
+                      resumed=0 if s is None else s.resumed)
         if n is None:
-            return LinkStats(received=self.received, rejected=self.rejected,
-                             dropped=self.impairment.dropped, delivered=self.delivered)
+            return LinkStats(**counts)
         released = n.received if n.released is None else n.released
         return LinkStats(
-            received=self.received, rejected=self.rejected, dropped=self.impairment.dropped,
-            delivered=self.delivered, age=now - n.state.t, latency=n.received - n.state.t,
+            **counts, age=now - n.state.t, latency=n.received - n.state.t,
             seq=n.state.seq, queueing=released - n.received, phase=now - released,
         )

@@ -70,6 +70,9 @@ class LinkStats(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     from the router, the wait for the tick, plus the periods it has been held since);
     ``seq``: that sample's sequence number (a change from one tick to the next marks a
     delivery). ``queueing`` and ``phase`` are ``None`` in telemetry from before they existed.
+    ``probations``: times the leader's stream came back away from where it was predicted (put
+    on probation, :mod:`swarm.wire.stream`); ``resumed``: streams taken after probation (a
+    restarted leader, or one back from a long silence); both 0 in older telemetry.
     """
 
     received: Count = 0
@@ -81,6 +84,8 @@ class LinkStats(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     seq: Count | None = None
     queueing: Num | None = None
     phase: Num | None = None
+    probations: Count = 0
+    resumed: Count = 0
 
 
 class Telemetry(msgspec.Struct, frozen=True, forbid_unknown_fields=True):

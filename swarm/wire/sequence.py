@@ -35,6 +35,16 @@ CONTEST_HOLD = 1.0  # s after the last resync of a contest during which the stre
 ACCEPTED = 64  # accepted samples remembered, so that their copies are known as copies
 
 
+def follows(a_seq: int, a_t: float, seq: int, t: float, dt: float | None) -> bool:
+    """Whether the sample ``(seq, t)`` can come after ``(a_seq, a_t)`` from one sender whose
+    ticks are at least ``dt`` s apart (None: only "newer" is checked)."""
+    if seq <= a_seq:
+        return False
+    if dt is None:
+        return True
+    return t > a_t and seq - a_seq <= (t - a_t) / dt + SLACK
+
+
 @dataclass
 class _Mark:
     seq: int
@@ -63,11 +73,7 @@ class SequenceGuard:
 
     def _follows(self, a: _Mark, seq: int, t: float) -> bool:
         """Whether ``(seq, t)`` can come after ``a`` from the same sender."""
-        if seq <= a.seq:
-            return False
-        if self.dt is None:
-            return True
-        return t > a.t and seq - a.seq <= (t - a.t) / self.dt + SLACK
+        return follows(a.seq, a.t, seq, t, self.dt)
 
     def admit(self, seq: int, t: float = 0.0, digest: object = None,
               continues: bool = True) -> bool:

@@ -3,9 +3,11 @@
 A status is one :class:`Status`; the leader it concerns, for the kinds that name one
 (:data:`LEADER_TROUBLE`), travels beside it (:attr:`swarm.wire.messages.Telemetry.leader`).
 ``ok`` and the control-law statuses (``near-singular``, ``non-finite-command``) mean the law
-ran; ``waiting`` (no leader data yet), ``stale``, ``lost``, ``contested`` (the leader's data
-is too old, its liveliness token went away, or two senders claim its name) and ``fault`` (the
-tick failed) mean the robot brakes (:func:`is_braking`).
+ran; ``waiting`` (no leader data yet), ``stale``, ``lost``, ``contested``, ``probation`` (the
+leader's data is too old, its liveliness token went away, two senders claim its name, or its
+stream came back away from where it was predicted and has not yet shown a robot moving within
+its limits, :mod:`swarm.wire.stream`) and ``fault`` (the tick failed) mean the robot brakes
+(:func:`is_braking`).
 """
 
 from __future__ import annotations
@@ -25,10 +27,12 @@ class Status(StrEnum):
     STALE = "stale"
     LOST = "lost"
     CONTESTED = "contested"
+    PROBATION = "probation"
     FAULT = "fault"
 
 
-LEADER_TROUBLE = frozenset({Status.STALE, Status.LOST, Status.CONTESTED})  # name the leader
+# The statuses that name the leader they concern.
+LEADER_TROUBLE = frozenset({Status.STALE, Status.LOST, Status.CONTESTED, Status.PROBATION})
 BRAKING = LEADER_TROUBLE | {Status.WAITING, Status.FAULT}
 
 

@@ -1,0 +1,164 @@
+"""One leader's stream as its follower sees it: which states under its name are the robot.
+
+No credential tells a true state from a false one, but physics does: a robot cannot move faster
+than its limits, so each state must continue the last accepted one by its motion over the
+receiver's own measure of the time between their arrivals (:meth:`Bounds.continuity`). Nothing
+from outside lifts that check: not a liveliness token going and coming back, not a gap, not a
+restart (:class:`swarm.wire.inbox.LeaderInbox` no longer resets anything on liveliness news).
+
+A state that does not continue the stream is refused. Refused states that continue one another
+(each one the next sequence number after the last, and a consistent successor of it by its
+motion) form a *run*, a rival stream:
+
+- while the accepted stream is still arriving, a run of :data:`RIVAL` states or more means two
+  senders claim the name: the leader is **contested** (followers brake);
+- once the accepted stream has gone quiet (nothing accepted for :data:`QUIET` s), any run means
+  the stream came back away from where it was predicted: the leader is on **probation**
+  (followers brake);
+- a run of :data:`PROBATION_STATES` states over at least :data:`PROBATION_TIME` s of the
+  receiver's time becomes the stream, if it began where the robot could be: within reach of
+  the last accepted state at its speed bound over the silence between them
+  (:meth:`Bounds.reachable`), or at the robot's configured pose with fresh sequence numbers (a
+  restarted robot: it starts again at rest from its configured pose). A run that began where
+  no robot within its limits could be is never taken: a stream that jumps is not a robot. If
+  the old stream was still arriving when the run took over, the leader stays contested for
+  :data:`CONTEST_HOLD` s.
+
+Every refusal is the caller's to count; :attr:`LeaderStream.probations` counts the times the
+stream came back away from its prediction, :attr:`LeaderStream.resumed` the runs taken.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from swarm.wire.bounds import HORIZON, JUMP, Bounds
+from swarm.wire.messages import State
+from swarm.wire.sequence import SLACK
+from swarm.wire.status import Status
+
+RIVAL = 3  # consistent refused states in a row, beside a live stream, that contest it
+QUIET = 0.1  # s without an accepted state after which a run is a stream coming back
+PROBATION_STATES = 10  # consistent states a run needs to become the stream...
+PROBATION_TIME = 1.0  # ...over at least this much of the receiver's time (s)
+RUN_GAP = 0.5  # s: a run whose last state is older than this is over
+CONTEST_HOLD = 1.0  # s of receiver time a takeover beside a live stream keeps it contested
+COPIES = 64  # accepted states remembered, so that their copies are known as copies
+
+
+@dataclass(frozen=True)
+class Arrival:
+    """A state and when it arrived (receiver's run time, s)."""
+
+    state: State
+    at: float
+
+
+@dataclass
+class _Run:
+    base: Arrival  # the accepted state it is a rival of
+    first: Arrival
+    last: Arrival
+    count: int = 1
+
+
+class LeaderStream:
+    """The accepted stream of one leader, its rival run if any, and what they say.
+
+    Parameters
+    ----------
+    bounds : Bounds
+        The formation's bounds (rate, offset, the leader's speed bounds).
+    origin : State, optional
+        The leader's configured pose at rest before the run (sequence number ``-1``): its
+        first state must continue it like any other. Without it the first state is taken.
+    """
+
+    def __init__(self, bounds: Bounds, origin: State | None = None) -> None:
+        self.bounds = bounds
+        self.origin = origin
+        self.head: Arrival | None = None if origin is None else Arrival(origin, origin.t)
+        self.run: _Run | None = None
+        self.generation = 0
+        self.probations = 0
+        self.resumed = 0
+        self.contested_until = -math.inf  # receiver run time (s)
+        self._copies: dict[int, int] = {}
+
+    def offer(self, msg: State, at: float, digest: int) -> str | None:
+        """Offer ``msg``, arrived at ``at`` (s): None if it is now the stream's newest state,
+        else why it was refused."""
+        head = self.head
+        if head is None:
+            self._take(msg, at, digest)
+            return None
+        if self._copies.get(msg.seq) == digest:
+            return f"a copy of accepted state {msg.seq}"
+        why = self.bounds.continuity(head.state, msg, at - head.at)
+        if why is None:
+            self._take(msg, at, digest)
+            return None
+        return self._rival(Arrival(msg, at), digest, why)
+
+    def _take(self, msg: State, at: float, digest: int) -> None:
+        self.head = Arrival(msg, at)
+        self._copies[msg.seq] = digest
+        if len(self._copies) > COPIES:
+            del self._copies[next(iter(self._copies))]
+
+    def _rival(self, new: Arrival, digest: int, why: str) -> str | None:
+        run = self.run
+        if run is not None and (
+                new.state.seq != run.last.state.seq + 1 or new.at - run.last.at > RUN_GAP
+                or self.bounds.continuity(run.last.state, new.state,
+                                          new.at - run.last.at) is not None):
+            run = None
+        if run is None:
+            assert self.head is not None
+            run = self.run = _Run(self.head, new, new)
+            if new.at - self.head.at > QUIET:
+                self.probations += 1
+        else:
+            run.last, run.count = new, run.count + 1
+        if run.count < PROBATION_STATES or new.at - run.first.at < PROBATION_TIME:
+            return why if run.base.at >= run.first.at - QUIET else f"{why} (on probation)"
+        start = self._start_problem(run)
+        if start is not None:
+            return f"{why}; its stream began {start}"
+        assert self.head is not None
+        if self.head.at >= run.first.at:  # the old stream went on beside it: two senders
+            self.contested_until = new.at + CONTEST_HOLD
+        self.run = None
+        self.generation += 1
+        self.resumed += 1
+        self._copies.clear()
+        self._take(new.state, new.at, digest)
+        return None
+
+    def _start_problem(self, run: _Run) -> str | None:
+        """Why the run cannot be the robot (where it began), or None."""
+        first = run.first.state
+        why = self.bounds.reachable(run.base.state, first, run.first.at - run.base.at)
+        if why is None or self.origin is None:
+            return why
+        speed, _ = self.bounds.reach(first.robot)
+        o = self.origin
+        rate = self.bounds.rate or math.inf
+        if (first.seq <= HORIZON * rate + SLACK
+                and math.hypot(first.x - o.x, first.y - o.y) <= JUMP + speed * HORIZON):
+            return None  # a restart: fresh numbers, from its configured pose
+        return why
+
+    def trouble(self, now: float) -> Status | None:
+        """Contested or on probation at receiver time ``now`` (s), or None."""
+        if now < self.contested_until:
+            return Status.CONTESTED
+        run, head = self.run, self.head
+        if run is None or head is None or now - run.last.at > RUN_GAP:
+            return None
+        if head.at >= run.first.at:
+            return Status.CONTESTED if run.count >= RIVAL else None
+        if now - head.at > QUIET:
+            return Status.PROBATION
+        return None
