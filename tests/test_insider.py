@@ -8,7 +8,8 @@ then a replayed stretch of r2's real motion 9 m away. In the honest run r3 notic
 brakes to a stop; under attack it must end up within its braking distance of that, and never
 report ``ok`` on a forged state.
 
-The figures (how far r3 went off the honest run) print with ``-s``.
+The figures (how far r3 went off the honest run) print with ``-s``; a second honest run shows
+how far two runs' stops differ without any attack.
 """
 
 from __future__ import annotations
@@ -207,7 +208,7 @@ def braking_distance(c: cfg.Config) -> float:
     return lim.v_max**2 / (2 * lim.brake_decel)
 
 
-@pytest.mark.parametrize("attack, duration", [("toggle", SHORT), ("gap", SHORT),
+@pytest.mark.parametrize("attack, duration", [(None, SHORT), ("toggle", SHORT), ("gap", SHORT),
                                               ("replay", LONG)])
 def test_an_insider_cannot_steer_the_follower_of_a_robot_that_is_gone(honest, attack,
                                                                       duration):
@@ -216,15 +217,16 @@ def test_an_insider_cannot_steer_the_follower_of_a_robot_that_is_gone(honest, at
     off = off_course(base, states, GONE)
     with open("/proc/loadavg") as f:
         load = f.read().split()[:3]
-    print(f"\n{attack}: r3 {off:.3f} m off the honest run (load {' '.join(load)})")
+    name = attack or "honest again"
+    print(f"\n{name}: r3 {off:.3f} m off the honest run (load {' '.join(load)})")
     assert off < min(1.0, braking_distance(chain(duration))), off
-    # r3 never reports ok on a forged state (the forger's numbers are beyond the real r2's),
-    # and once the real r2's last state is stale it brakes to the end.
+    # r3 never acts on a forged state (the forger's numbers are beyond the real r2's: none is
+    # ever r3's newest), and once the real r2's last state is stale it brakes to the end.
     forged = [m for m in tel if m.links["r2"].seq is not None and m.links["r2"].seq > real]
-    assert not [m for m in forged if not is_braking(m.status)], forged[:3]
+    assert not forged, forged[:3]  # every forged state was refused
     after = [m for m in tel if m.t >= began + chain(duration).robot("r3").link.stale_after]
     assert after and all(is_braking(m.status) for m in after), \
         sorted({(m.status, m.leader) for m in after})
-    assert tel[-1].links["r2"].rejected > 0
+    assert (tel[-1].links["r2"].rejected > 0) is (attack is not None)
     # The honest run braked too, for its own reason: r2 was lost.
     assert {m.status for m in base_tel if m.t >= began} == {Status.LOST}

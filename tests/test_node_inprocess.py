@@ -374,3 +374,35 @@ def test_injected_latency_shows_in_link_age(latency):
     # the injected delay is the queueing part of the age, not the network's
     queueing = [m.links["r1"].queueing for m in tel if m.t > 1.0]
     assert np.median(queueing) == pytest.approx(latency, abs=1e-6)
+
+
+@pytest.mark.slow
+def test_a_restarted_leader_is_followed_again_after_probation():
+    """A leader process that ends and starts again: back at its configured pose, its sequence
+    numbers from 0, its token declared anew. The token proves nothing, so the follower takes
+    the new stream only once it has shown a robot moving within its limits (probation,
+    swarm.wire.stream), then follows it."""
+    from swarm.wire.stream import PROBATION_STATES, PROBATION_TIME
+
+    c = pair(duration=6.0)
+    with Swarm(c) as sw:
+        sw.start("r1")
+        sw.start("r2")
+        sw.clock.sleep_until(2.0)
+        sw.stops["r1"].set()
+        next(th for th in sw.threads if th.name == "r1").join(10)
+        sw.clock.sleep_until(2.5)
+        sw.stops["r1"] = StopFlag(install=False)
+        sw.start("r1")
+        sw.join()
+        tel = sw.telemetry["r2"]
+    after = [m for m in tel if m.t > 2.0]
+    kinds = [m.status for m in after]
+    assert Status.LOST in kinds and Status.PROBATION in kinds, sorted(set(kinds))
+    held = [m.t for m in after if m.status == Status.PROBATION]
+    back = [m for m in after if m.status == Status.OK and m.t > held[0]]
+    # on probation for PROBATION_TIME of the follower's time or a little more, then followed
+    assert back and back[0].t - held[0] >= PROBATION_TIME - 2 * c.dt, (held[0], back[0].t)
+    assert all(m.status == Status.OK for m in after if m.t > back[0].t + 0.5)
+    link = tel[-1].links["r1"]
+    assert link.resumed == 1 and link.probations == 1 and link.rejected >= PROBATION_STATES

@@ -22,6 +22,10 @@ while, so a resync marks the stream *contested* until :data:`CONTEST_HOLD` after
 follower brakes rather than follow either (a forger that keeps outrunning the real robot
 keeps it contested). Without authentication that is the best a receiver can do; with it, a
 second sender cannot exist (docs/security.md).
+
+A follower's inbox judges network data by :class:`swarm.wire.stream.LeaderStream` (the same
+sequence rule, :func:`follows`, with the motion and probation); this guard keeps the streams
+checked by sequence alone (an inbox without bounds, the simulator's trusted path).
 """
 
 from __future__ import annotations
