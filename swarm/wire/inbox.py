@@ -155,8 +155,8 @@ class LeaderInbox:
 
     @property
     def generation(self) -> int:
-        """Bumped whenever another stream replaces the one followed."""
-        return self._guard.generation if self._stream is None else self._stream.generation
+        """Bumped whenever another stream replaces the one followed (on either path)."""
+        return self._guard.generation + (0 if self._stream is None else self._stream.generation)
 
     # -- robot loop ------------------------------------------------------------------------
     def pull(self, now: float) -> Received | None:
@@ -181,8 +181,10 @@ class LeaderInbox:
         """``contested`` (two streams claim this leader's name) or ``probation`` (its stream
         came back away from where it was predicted) at run time ``now``, or None: with either,
         its data is not trusted."""
+        if self._guard.contested(now):  # the sequence-only paths
+            return Status.CONTESTED
         if self._stream is None:
-            return Status.CONTESTED if self._guard.contested(now) else None
+            return None
         with self._lock:
             return self._stream.trouble(now)
 
