@@ -227,6 +227,11 @@ def test_an_insider_cannot_steer_the_follower_of_a_robot_that_is_gone(honest, at
     after = [m for m in tel if m.t >= began + chain(duration).robot("r3").link.stale_after]
     assert after and all(is_braking(m.status) for m in after), \
         sorted({(m.status, m.leader) for m in after})
-    assert (tel[-1].links["r2"].rejected > 0) is (attack is not None)
+    # Every refusal is counted and the forged stream's return is a probation, in telemetry
+    # and in the status of the ticks it held (the honest run never saw one).
+    link = tel[-1].links["r2"]
+    assert (link.rejected > 0) is (link.probations > 0) is (attack is not None), link
+    assert (Status.PROBATION in {m.status for m in tel}) is (attack is not None)
+    assert link.resumed == 0
     # The honest run braked too, for its own reason: r2 was lost.
     assert {m.status for m in base_tel if m.t >= began} == {Status.LOST}
