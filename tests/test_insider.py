@@ -221,10 +221,11 @@ def test_an_insider_cannot_steer_the_follower_of_a_robot_that_is_gone(honest, at
     print(f"\n{name}: r3 {off:.3f} m off the honest run (load {' '.join(load)})")
     assert off < min(1.0, braking_distance(chain(duration))), off
     # r3 never acts on a forged state (the forger's numbers are beyond the real r2's: none is
-    # ever r3's newest), and once the real r2's last state is stale it brakes to the end.
+    # ever r3's newest), nor again on the real r2's last ones (they arrived before its token
+    # went): from the loss on it brakes to the end.
     forged = [m for m in tel if m.links["r2"].seq is not None and m.links["r2"].seq > real]
     assert not forged, forged[:3]  # every forged state was refused
-    after = [m for m in tel if m.t >= began + chain(duration).robot("r3").link.stale_after]
+    after = [m for m in tel if m.t >= began]
     assert after and all(is_braking(m.status) for m in after), \
         sorted({(m.status, m.leader) for m in after})
     # Every refusal is counted and the forged stream's return is a probation, in telemetry

@@ -83,6 +83,24 @@ def test_liveliness_news_lifts_no_check():
     assert box.rejected == 2 and box.stats(clock.t).probations == 2
 
 
+def test_data_from_before_the_token_went_is_stale_whatever_token_comes_back():
+    # A token re-declared at once (the insider's) must not make the follower act again on the
+    # data of the robot that went away, however fresh its stamps still are.
+    role, box, clock = _rig()
+    lead = Leader()
+    for k in range(50):
+        _send(box, clock, k * DT, lead.state(k * DT))
+        role.tick(clock.t, role_pose(k))
+    box.on_liveliness(False)
+    assert role.tick(clock.t, role_pose(49)).status == Status.LOST
+    box.on_liveliness(True)
+    clock.t += DT
+    d = role.tick(clock.t, role_pose(50))
+    assert (d.status, d.leader) == (Status.STALE, "r1")
+    _send(box, clock, clock.t, lead.state(clock.t))  # the next real state, after the news
+    assert role.tick(clock.t, role_pose(50)).status == Status.OK
+
+
 def test_stamps_ahead_of_their_time_buy_no_distance():
     # The gap jump: one state every 0.5 s stamped 0.45 s ahead, each 2 m sideways claiming
     # 0.5 m/s, with a leader bound of 2.3 m/s at its reference point (2 m/s, 3 rad/s).

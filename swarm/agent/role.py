@@ -130,7 +130,7 @@ class FollowerRole(_Braking):
                     trouble = held, box.leader
                 elif newest is None:
                     trouble = Status.WAITING, None
-                elif t - newest.state.t > link.stale_after:
+                elif t - newest.state.t > link.stale_after or box.from_before_loss(newest):
                     trouble = Status.STALE, box.leader
             if newest is not None:
                 s = newest.state

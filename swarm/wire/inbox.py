@@ -85,6 +85,7 @@ class LeaderInbox:
         self.newest: Received | None = None
         self.delivered = 0
         self.alive: bool | None = None  # None: no liveliness news yet
+        self.lost_at = -math.inf  # run time (s) the leader's token last went away
 
     # -- arrivals: payloads from the loop's drain, liveliness from Zenoh's thread ----------
     def _refuse(self, why: str) -> None:
@@ -150,8 +151,18 @@ class LeaderInbox:
         News only: a token proves no more than that someone holds the robot's credentials.
         A restarted leader (fresh sequence numbers, back at its configured pose) is taken
         again through probation like any stream that comes back away from its prediction.
+        Its going away is remembered (:attr:`lost_at`): what arrived before it is the data of
+        a robot that went, however soon a token comes back.
         """
+        if not alive:
+            now = self.clock.now()
+            if math.isfinite(now):
+                self.lost_at = now
         self.alive = alive
+
+    def from_before_loss(self, item: Received) -> bool:
+        """Whether ``item`` arrived before (or as) the leader's token last went away."""
+        return item.received <= self.lost_at
 
     @property
     def generation(self) -> int:

@@ -4,10 +4,10 @@ A status is one :class:`Status`; the leader it concerns, for the kinds that name
 (:data:`LEADER_TROUBLE`), travels beside it (:attr:`swarm.wire.messages.Telemetry.leader`).
 ``ok`` and the control-law statuses (``near-singular``, ``non-finite-command``) mean the law
 ran; ``waiting`` (no leader data yet), ``stale``, ``lost``, ``contested``, ``probation`` (the
-leader's data is too old, its liveliness token went away, two senders claim its name, or its
-stream came back away from where it was predicted and has not yet shown a robot moving within
-its limits, :mod:`swarm.wire.stream`) and ``fault`` (the tick failed) mean the robot brakes
-(:func:`is_braking`).
+leader's data is too old or arrived before its token last went away, its token went away,
+two senders claim its name, or its stream came back away from where it was predicted and has
+not yet shown a robot moving within its limits, :mod:`swarm.wire.stream`) and ``fault`` (the
+tick failed) mean the robot brakes (:func:`is_braking`).
 """
 
 from __future__ import annotations
