@@ -117,10 +117,3 @@ class SequenceGuard:
         """Whether two streams under this sender's name fought within the last
         :data:`CONTEST_HOLD` s (``now`` in the sender's run time, s)."""
         return now < self.contested_until
-
-    def reset(self) -> None:
-        """Forget the stream (its sender restarted: a new liveliness token)."""
-        self.last = None
-        self._run.clear()
-        self._accepted.clear()
-        self.generation += 1
