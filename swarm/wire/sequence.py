@@ -22,6 +22,10 @@ while, so a resync marks the stream *contested* until :data:`CONTEST_HOLD` after
 follower brakes rather than follow either (a forger that keeps outrunning the real robot
 keeps it contested). Without authentication that is the best a receiver can do; with it, a
 second sender cannot exist (docs/security.md).
+
+A follower's inbox judges network data by :class:`swarm.wire.stream.LeaderStream` (the same
+sequence rule, :func:`follows`, with the motion and probation); this guard keeps the streams
+checked by sequence alone (an inbox without bounds, the simulator's trusted path).
 """
 
 from __future__ import annotations
@@ -33,6 +37,16 @@ SLACK = 2  # sequence numbers: rounding of tick times to slots, a tick exactly o
 RESYNC = 3  # consistent refused samples in a row that replace the stream being followed
 CONTEST_HOLD = 1.0  # s after the last resync of a contest during which the stream is distrusted
 ACCEPTED = 64  # accepted samples remembered, so that their copies are known as copies
+
+
+def follows(a_seq: int, a_t: float, seq: int, t: float, dt: float | None) -> bool:
+    """Whether the sample ``(seq, t)`` can come after ``(a_seq, a_t)`` from one sender whose
+    ticks are at least ``dt`` s apart (None: only "newer" is checked)."""
+    if seq <= a_seq:
+        return False
+    if dt is None:
+        return True
+    return t > a_t and seq - a_seq <= (t - a_t) / dt + SLACK
 
 
 @dataclass
@@ -63,11 +77,7 @@ class SequenceGuard:
 
     def _follows(self, a: _Mark, seq: int, t: float) -> bool:
         """Whether ``(seq, t)`` can come after ``a`` from the same sender."""
-        if seq <= a.seq:
-            return False
-        if self.dt is None:
-            return True
-        return t > a.t and seq - a.seq <= (t - a.t) / self.dt + SLACK
+        return follows(a.seq, a.t, seq, t, self.dt)
 
     def admit(self, seq: int, t: float = 0.0, digest: object = None,
               continues: bool = True) -> bool:
@@ -107,10 +117,3 @@ class SequenceGuard:
         """Whether two streams under this sender's name fought within the last
         :data:`CONTEST_HOLD` s (``now`` in the sender's run time, s)."""
         return now < self.contested_until
-
-    def reset(self) -> None:
-        """Forget the stream (its sender restarted: a new liveliness token)."""
-        self.last = None
-        self._run.clear()
-        self._accepted.clear()
-        self.generation += 1
