@@ -54,7 +54,7 @@ NUMBER = 1e6  # bound of telemetry's errors, estimates and inputs (m, rad, m/s, 
 LATEST_STAMP = 1e7  # s (115 days): a stamp beyond is implausible even with no clock to compare
 JUMP = 0.01  # m and rad: rounding and clock jitter of one robot's own consecutive states
 HORIZON = 1.0  # s: the longest span whose motion a state may claim (a longer silence, no more)
-LATENESS = 0.25  # s: how much less than its stamps' span a pair's arrivals may be apart
+LATENESS = 0.25  # s: how much more than the receiver has seen go by a pair of stamps may span
 
 
 def _ceiling(limit: float, default: float) -> float:
@@ -106,11 +106,13 @@ class Bounds:
 
     def continuity(self, prev: State, msg: State, waited: float) -> str | None:
         """Why ``msg`` cannot follow ``prev`` of the same robot, or None; ``waited`` (s) is the
-        receiver's own measure of the time between their arrivals.
+        receiver's own measure of the time from ``prev`` to ``msg``'s arrival (from ``prev``'s
+        arrival, or its stamp if earlier: :meth:`swarm.wire.stream.Arrival.since`).
 
         The time the pair may span is the sender's (``msg.t - prev.t``) but at most the
         receiver's ``waited`` plus :data:`LATENESS`: a stamp ahead of its time buys no
-        distance. Over that span:
+        distance, while a late state (a backlog after a partition) spans what it claims as
+        long as the receiver's clock has seen that much time go by. Over that span:
 
         - the robot's reference point moves at most its speed bound (``v + d omega``);
         - it holds the inputs it reported for the first period (:mod:`swarm.node.robot`),
@@ -129,7 +131,7 @@ class Bounds:
         speed, w_max = self.reach(msg.robot)
         moved = math.hypot(msg.x - prev.x, msg.y - prev.y)
         if moved > JUMP + speed * span:
-            return (f"moved {moved:.3g} m in {span:.3g} s (arrivals {waited:.3g} s apart): "
+            return (f"moved {moved:.3g} m in {span:.3g} s ({waited:.3g} s since the last): "
                     f"faster than {speed:.3g} m/s")
         extra = max(0.0, min(span, HORIZON) - (dt or 0.0))
         x, y, th = step(Pose(prev.x, prev.y, prev.theta), prev.v, prev.omega, msg.t - prev.t,
@@ -146,7 +148,7 @@ class Bounds:
 
     def reachable(self, prev: State, msg: State, waited: float) -> str | None:
         """Why ``msg`` is where ``prev``'s robot cannot have got in ``waited`` s of the
-        receiver's time (at its speed bound, uncapped), or None."""
+        receiver's time since ``prev`` came (at its speed bound, uncapped), or None."""
         speed, _ = self.reach(msg.robot)
         moved = math.hypot(msg.x - prev.x, msg.y - prev.y)
         allowed = JUMP + speed * (max(waited, 0.0) + LATENESS)

@@ -2,7 +2,10 @@
 
 No credential tells a true state from a false one, but physics does: a robot cannot move faster
 than its limits, so each state must continue the last accepted one by its motion over the
-receiver's own measure of the time between their arrivals (:meth:`Bounds.continuity`). Nothing
+receiver's own measure of the time since that one came (:meth:`Arrival.since`: since it
+arrived, or since its stamp if that is earlier; :meth:`Bounds.continuity`). A stamp ahead of
+its time buys no distance, and a state that arrives late, as a partition's backlog does, is
+judged over the time it really spans. Nothing
 from outside lifts that check: not a liveliness token going and coming back, not a gap, not a
 restart (:class:`swarm.wire.inbox.LeaderInbox` no longer resets anything on liveliness news).
 
@@ -54,6 +57,12 @@ class Arrival:
     state: State
     at: float
 
+    def since(self, now: float) -> float:
+        """The receiver's time (s) from this state to ``now``: from its arrival, or from its
+        stamp if that is earlier (it was sent before it arrived: a backlog). Never from a
+        stamp ahead of its arrival, which would shrink the time a robot had to move."""
+        return now - min(self.at, self.state.t)
+
 
 @dataclass
 class _Run:
@@ -95,7 +104,7 @@ class LeaderStream:
             return None
         if self._copies.get(msg.seq) == digest:
             return f"a copy of accepted state {msg.seq}"
-        why = self.bounds.continuity(head.state, msg, at - head.at)
+        why = self.bounds.continuity(head.state, msg, head.since(at))
         if why is None:
             self._take(msg, at, digest)
             return None
@@ -112,7 +121,7 @@ class LeaderStream:
         if run is not None and (
                 new.state.seq != run.last.state.seq + 1 or new.at - run.last.at > RUN_GAP
                 or self.bounds.continuity(run.last.state, new.state,
-                                          new.at - run.last.at) is not None):
+                                          run.last.since(new.at)) is not None):
             run = None
         if run is None:
             assert self.head is not None
@@ -139,7 +148,7 @@ class LeaderStream:
     def _start_problem(self, run: _Run) -> str | None:
         """Why the run cannot be the robot (where it began), or None."""
         first = run.first.state
-        why = self.bounds.reachable(run.base.state, first, run.first.at - run.base.at)
+        why = self.bounds.reachable(run.base.state, first, run.base.since(run.first.at))
         if why is None or self.origin is None:
             return why
         speed, _ = self.bounds.reach(first.robot)
