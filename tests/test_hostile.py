@@ -15,7 +15,7 @@ from mcap.reader import make_reader
 
 from swarm import config as cfg
 from swarm.agent.role import FollowerRole, LeaderRole
-from swarm.record.admission import Names, Seen, Throttle
+from swarm.record.admission import Budget, Names, Seen, Throttle
 from swarm.record.recorder import RecordStats, _Sink
 from swarm.record.writer import RunWriter
 from swarm.wire.bounds import EPOCH_FUTURE, Bounds, epoch_problem
@@ -227,10 +227,26 @@ def test_throttle_writes_one_event_per_second_per_source():
     assert events[1][2].startswith("9999 more refused") and "reason 1" in events[1][2]
 
 
-def test_names_bound_made_up_robots():
-    assert Names({"r1"}).source("evil") == ""
+def test_names_bound_made_up_robots_and_come_only_from_admitted_data():
+    assert Names({"r1"}).source("evil") == "" and not Names({"r1"}).may_admit("evil")
     n = Names(None, cap=3)
-    assert [n.source(x) for x in "abcda"] == ["a", "b", "c", "", "a"]
+    assert n.source("a") == "" and n.may_admit("a")  # looked up: not a robot until admitted
+    assert [n.admit(x) for x in "abcda"] == ["a", "b", "c", "", "a"]
+    assert not n.may_admit("d") and n.source("a") == "a"
+
+
+def test_seen_keeps_a_few_claims_of_one_number_and_refuses_more():
+    s = Seen(capacity=100, claims=3)
+    assert [s.admit(5, d) for d in (1, 2, 1, 3, 4, 2)] == [
+        "new", "conflict", "copy", "conflict", "crowded", "copy"]
+
+
+def test_budget_holds_a_flooding_source_to_its_rate_and_leaves_the_others_theirs():
+    b = Budget(200.0, burst_s=1.0)
+    # 1 s of a 50 kHz flood from r2 and 100 Hz from r1, interleaved in time.
+    flood = sum(b.take("r2", "state", k * 20_000) for k in range(50_000))
+    honest = sum(b.take("r1", "state", k * 10_000_000) for k in range(100))
+    assert 200 <= flood <= 401 and honest == 100
 
 
 def test_recorder_admits_each_real_message_once_and_survives_10000_hostile_ones(tmp_path):
@@ -275,12 +291,14 @@ def test_recorder_admits_each_real_message_once_and_survives_10000_hostile_ones(
             topics.setdefault(channel.topic, []).append(json.loads(message.data))
     seqs = [m["seq"] for m in topics["swarm/pair/r1/state"]]
     assert seqs == list(range(200))  # each real state once, nothing forged
-    assert stats.duplicates >= 2 * 200
+    # 23 payloads a tick on r1's key is a flood beyond its budget: copies are dropped as such
+    # or, past the budget, before they are even decoded.
+    assert stats.duplicates + stats.limited >= 2 * 200 and stats.limited > 0
     assert {t for t in topics if t.startswith("swarm/pair/")} <= {
         "swarm/pair/r1/state", "swarm/pair/r2/telemetry", "swarm/pair/events"}
-    # 2 s of recording: about one event per second per source plus its count, not one per
-    # payload.
-    assert stats.events == len(topics["swarm/pair/events"]) <= 20, stats.events
+    # 2 s of recording: about one event per second per source and kind (refused, limited,
+    # conflict) plus its count, not one per payload.
+    assert stats.events == len(topics["swarm/pair/events"]) <= 30, stats.events
 
 
 def msgspec_replace(msg, **kw):
@@ -357,9 +375,10 @@ def test_no_message_locks_the_recorder_out_of_the_real_ones(tmp_path, with_confi
     with open(out, "rb") as f:
         seqs = [json.loads(m.data)["seq"] for _, c, m in
                 make_reader(f, validate_crcs=True).iter_messages() if c.topic == key]
-    assert sorted(s for s in seqs if s < 100) == list(range(100))  # nothing real lost...
-    # ...but seq 30 was claimed first by the forger: kept (first wins), the real one reported
-    assert stats.conflicts == 1
+    assert sorted(set(s for s in seqs if s < 100)) == list(range(100))  # nothing real lost...
+    # ...and seq 30, claimed first by the forger, is kept twice: the forger's and the real one,
+    # reported as a conflict (the analysis judges which is the robot)
+    assert seqs.count(30) == 2 and stats.conflicts == 1
     assert 10**9 not in seqs  # refused: before the run's start
     # Without a config the rate is unknown, so an absurd number at a plausible stamp is
     # recorded (once); with it, it is refused as impossible for its stamp.

@@ -15,6 +15,12 @@ What is analysed
   recording that ends before the configured duration (cut short) or runs past it (robots
   given a longer ``--duration``) is analysed as recorded, with a note. ``duration_hint`` is the
   duration the run was asked for, when it is not the config's (``launch --duration``).
+- Contested data (:mod:`swarm.analysis.contest`): where a robot's recorded states are not
+  one robot's (two senders under its name), its poses are unknown, the metrics of its links
+  exclude the interval and a note says so; nothing on such data is declared diverged.
+- The recorder's own account (:mod:`swarm.analysis.evidence`): every hole in a robot's
+  recorded ticks, every refused, rate-limited or conflicting message it reported, as notes
+  with counts and times.
 - The document carries ``loops`` (each robot's ticks, missed deadlines and mean rate, from its
   telemetry: :mod:`swarm.analysis.loops`) when the recording has telemetry, and ``notes``
   (the same as :attr:`Analysis.notes`) always.
@@ -32,7 +38,9 @@ from rich.progress import BarColumn, Progress, TextColumn
 from swarm import config as cfg
 from swarm.analysis.configmatch import difference_note, identity_problem
 from swarm.analysis.consistency import filter_consistency
+from swarm.analysis.contest import Contest, contests, top_speed
 from swarm.analysis.errors import AnalysisError
+from swarm.analysis.evidence import event_notes, hole_notes
 from swarm.analysis.links import FollowerReport, follower_report
 from swarm.analysis.loops import loop_notes, loop_stats
 from swarm.analysis.outdir import prepare_out, undo_out
@@ -221,7 +229,10 @@ def _analyze(path, config, out, progress, console, config_name, duration_hint) -
         missing = sorted({r.id for r in config.robots} - set(run.states))
         if missing:
             notes.append(f"no states recorded for {', '.join(missing)}")
-        trace = run_trace(run, config)
+        found = _contests(run, config)
+        trace = run_trace(run, config, contested={
+            rid: [(c.start, c.end) for c in cs] for rid, cs in found.items()})
+        notes += _contest_notes(found, config) + hole_notes(run) + event_notes(run.events)
         doc = trace_document(trace)
         notes += _gaps(trace)
         reports = [follower_report(run, r.id, config.leaders_of(r), config.dt)
@@ -241,6 +252,29 @@ def _analyze(path, config, out, progress, console, config_name, duration_hint) -
             bar.update(task, description="writing plots and report")
             write_outputs(out, doc, trace, reports, notes, path)
     return Analysis(doc, trace, reports, notes, run.messages, loops)
+
+
+def _contests(run, config: cfg.Config) -> dict[str, list[Contest]]:
+    """Each robot's contested intervals, judged against its configured limits."""
+    from swarm.wire.bounds import Bounds
+
+    bounds = Bounds.from_config(config)
+    found = {}
+    for r in config.robots:
+        states = run.states.get(r.id)
+        if states is not None and (cs := contests(r.id, states,
+                                                   top_speed(bounds, r.id, config.d))):
+            found[r.id] = cs
+    return found
+
+
+def _contest_notes(found: dict[str, list[Contest]], config: cfg.Config) -> list[str]:
+    notes = []
+    for rid, cs in found.items():
+        links = [f"{r.id} <- {', '.join(config.leaders_of(r))}" for r in config.followers()
+                 if rid == r.id or rid in config.leaders_of(r)]
+        notes += [c.note(links) for c in cs]
+    return notes
 
 
 def _gaps(trace) -> list[str]:

@@ -161,7 +161,8 @@ def follower_report(run, follower: str, leaders: list[str], dt: float,
                      if link.rows[k] == last_row else (0, 0, 0))
         lt = run.states[lid].t if lid in run.states else np.empty(0)
         in_window = (lt >= t[0]) & (lt <= t[-1])
-        sent = int(np.count_nonzero(in_window))
+        # States sent: one per sequence number (a second sender's claims are not the robot's).
+        sent = int(len(np.unique(run.states[lid].seq[in_window]))) if len(lt) else 0
         delivered = final[0]
         rate = np.full(max(len(edges) - 1, 0), np.nan)
         if len(edges) > 1 and link is not None and len(link.rows):

@@ -6,8 +6,10 @@ by the exact kinematics: between its ticks a robot holds its inputs (zero-order 
 stepping its latest state at or before ``t_k`` forward by ``t_k - t_s`` with
 :func:`swarm.model.unicycle.step` gives its true pose at ``t_k``. A robot's data counts as
 missing (NaN) before its first state and once it has sent nothing for ``gap`` seconds (a
-robot that died or froze). The result is the simulator's :class:`~swarm.sim.engine.Trace`,
-so the metrics document and the plots come from the same code as for ``swarm sim``.
+robot that died or froze), and over the intervals where its data is contested (more than
+one sender under its name: :mod:`swarm.analysis.contest`), where its true pose is unknown. The
+result is the simulator's :class:`~swarm.sim.engine.Trace`, so the metrics document and the
+plots come from the same code as for ``swarm sim``.
 """
 
 from __future__ import annotations
@@ -76,8 +78,20 @@ def _estimate_errors(robot: cfg.Robot, run, d: float, gap: float, grid: np.ndarr
     return out
 
 
-def run_trace(run, config: cfg.Config, gap: float | None = None) -> Trace:
-    """The :class:`Trace` of a recorded run on the grid ``k / rate`` (see module docstring)."""
+def _unknown(grid: np.ndarray, spans, dt: float, gap: float) -> np.ndarray:
+    """Mask of grid times whose held state may come from a contested interval ``(a, b)``."""
+    out = np.zeros(len(grid), dtype=bool)
+    for a, b in spans:
+        out |= (grid >= a - dt) & (grid <= b + gap)  # a state of the interval is held <= gap
+    return out
+
+
+def run_trace(run, config: cfg.Config, gap: float | None = None,
+              contested: dict[str, list[tuple[float, float]]] | None = None) -> Trace:
+    """The :class:`Trace` of a recorded run on the grid ``k / rate`` (see module docstring).
+
+    ``contested``: per robot, the intervals ``(start, end)`` (s) where its data is contested.
+    """
     d, dt = config.d, config.dt
     gap = max(3 * dt, 0.25) if gap is None else gap
     ends = [s.t[-1] for s in run.states.values() if len(s.t)]
@@ -91,6 +105,11 @@ def run_trace(run, config: cfg.Config, gap: float | None = None) -> Trace:
             inputs[r.id] = np.full((len(grid), 2), np.nan)
         else:
             poses[r.id], inputs[r.id] = resample_states(states, grid, d, gap)
+    unknown = {rid: _unknown(grid, spans, dt, gap) for rid, spans in (contested or {}).items()
+               if rid in poses}
+    for rid, mask in unknown.items():
+        poses[rid][mask] = np.nan
+        inputs[rid][mask] = np.nan
     links, targets, diverged = [], {}, False
     for r in config.followers():
         rel = r.relation
@@ -109,6 +128,11 @@ def run_trace(run, config: cfg.Config, gap: float | None = None) -> Trace:
             sat[ok] = tel.saturated[idx[ok]]
             names = np.array([*tel.statuses, "none"], dtype=object)
             status = names[np.where(ok, tel.status[idx], len(tel.statuses))].tolist()
-        links.append(LinkTrace(r.id, config.leaders_of(r), rel.scheme, errors,
-                               _estimate_errors(r, run, d, gap, grid), sat, status))
+        est = _estimate_errors(r, run, d, gap, grid)
+        if est is not None:
+            for rid in (r.id, *rel.leaders):
+                if rid in unknown:
+                    est[unknown[rid]] = np.nan
+        links.append(LinkTrace(r.id, config.leaders_of(r), rel.scheme, errors, est, sat,
+                               status))
     return Trace(config.name, config.duration, d, grid, poses, inputs, links, targets, diverged)

@@ -36,12 +36,16 @@ class Event(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
 
     ``t``: seconds since the run epoch at receipt; ``robot``: the robot concerned (``""`` if the
     key names none); ``event``: ``"alive"`` (liveliness token appeared), ``"gone"`` (token
-    vanished) or ``"rejected"`` (a payload that did not decode; ``detail`` says why).
+    vanished), ``"rejected"`` (a payload refused; ``detail`` says why), ``"limited"``
+    (payloads beyond their source's budget, not recorded) or ``"conflict"`` (different
+    messages under one sequence number, all recorded). ``rejected``, ``limited`` and
+    ``conflict`` are throttled: the first of a second with its reason, then
+    ``"<n> more <refused|limited|kept> in <s> s: ..."`` counting the rest.
     """
 
     t: float
     robot: str
-    event: Literal["alive", "gone", "rejected"]
+    event: Literal["alive", "gone", "rejected", "limited", "conflict"]
     detail: str
 
 

@@ -2,8 +2,8 @@
 
 :class:`Sink` takes the items of :class:`swarm.record.drain.Inbox` (a data sample or a
 liveliness change with its receive time), decodes them with the strict wire decoders, admits
-them (:mod:`swarm.record.admission`: the run's epoch, plausibility, one copy per sequence
-number, robots of the formation) and writes what passes through
+them (:mod:`swarm.record.admission`: the run's epoch, each source's budget, plausibility,
+one copy per message, robots of the formation) and writes what passes through
 :class:`~swarm.record.writer.RunWriter`, with the Foxglove channels of each state
 (:class:`~swarm.record.foxglove.FoxgloveTap`); what does not pass becomes throttled events,
 counted in :class:`RecordStats`. It knows nothing of Zenoh or of the process loop of
@@ -22,7 +22,7 @@ from typing import Any
 from swarm import config as cfg
 from swarm.net import keys
 from swarm.record import schemas
-from swarm.record.admission import PERIOD_NS, Names, Seen, Throttle
+from swarm.record.admission import BUDGET, DEFAULT_RATE, PERIOD_NS, Budget, Names, Seen, Throttle
 from swarm.record.drain import ALIVE, DATA
 from swarm.record.foxglove import FoxgloveTap
 from swarm.record.writer import RunWriter
@@ -48,8 +48,11 @@ class RecordStats:
 
     ``counts``: messages written per topic (the events topic included); ``rejected``: payloads
     refused (undecodable, implausible, or for a robot not in the formation; reported as
-    throttled ``"rejected"`` events); ``duplicates``: copies of a ``(robot, kind, seq)`` already
-    recorded (not written, no event); ``events``: events written; ``ignored``: samples on
+    throttled ``"rejected"`` events); ``limited``: payloads beyond their source's budget (not
+    decoded; throttled ``"limited"`` events); ``duplicates``: copies of a message already
+    recorded (not written, no event); ``conflicts``: different messages under a sequence number
+    already recorded (written too; throttled ``"conflict"`` events); ``events``: events
+    written; ``ignored``: samples on
     formation keys that are neither state nor telemetry (not recorded; at most
     :data:`MAX_IGNORED` keys are told apart); ``overflow``: samples lost because the receive
     queue was full.
@@ -58,6 +61,7 @@ class RecordStats:
     path: str
     counts: dict[str, int] = field(default_factory=dict)
     rejected: int = 0
+    limited: int = 0
     duplicates: int = 0
     conflicts: int = 0
     events: int = 0
@@ -79,12 +83,15 @@ class RecordStats:
 class Sink:
     """Decodes queued samples, admits them (:mod:`swarm.record.admission`) and writes them.
 
-    Admission: the run's epoch is known (from the start signal or ``epoch_ns``; nothing is
-    recorded before it), the payload's form (:mod:`swarm.wire.messages`), its plausibility at
-    its receive time (:class:`swarm.wire.bounds.Bounds` of the recorded config, or the default
-    bounds without one), one copy per ``(robot, kind, seq)`` (a different message under a kept
-    one is a conflict, refused and reported), and robots of the formation only (when the config
-    is known).
+    Admission: robots of the formation only (the config's; without one, names whose data
+    passed the rest of these checks: :class:`~swarm.record.admission.Names`), each source
+    within its budget (:class:`~swarm.record.admission.Budget`: :data:`BUDGET` times the
+    control rate per kind, checked before decoding, so a flood costs little), the run's epoch
+    is known (from the start signal or ``epoch_ns``; nothing is recorded before it), the
+    payload's form (:mod:`swarm.wire.messages`), its plausibility at its receive time
+    (:class:`swarm.wire.bounds.Bounds` of the recorded config, or the default bounds without
+    one), one copy per message (a different message under a kept sequence number is a
+    conflict: kept too, and reported).
     """
 
     def __init__(
@@ -98,8 +105,13 @@ class Sink:
                                lambda topic, name, obj, ns: writer.write(topic, name, obj, ns, ns))
         self.bounds = Bounds.from_config(config) if config is not None else Bounds()
         self.names = Names({r.id for r in config.robots} if config is not None else None)
+        self.budget = Budget(BUDGET * (config.rate if config is not None else DEFAULT_RATE))
         self.throttle = Throttle(lambda ns, robot, detail: self._event(ns, robot, "rejected",
                                                                         detail))
+        self.limits = Throttle(lambda ns, robot, detail: self._event(ns, robot, "limited",
+                                                                      detail), more="limited")
+        self.conflicts = Throttle(lambda ns, robot, detail: self._event(ns, robot, "conflict",
+                                                                         detail), more="kept")
         self.lively = Throttle(self._flapping, period_ns=PERIOD_NS // LIVELINESS_PER_S,
                                keep_last=True)
         self.seen: dict[tuple[str, str], Seen] = {}
@@ -152,7 +164,7 @@ class Sink:
         if key == keys.recorder_alive_key(self.formation):  # our own token
             return
         parsed = keys.parse(key)
-        robot = self.names.source(parsed[1]) if parsed is not None else ""
+        robot = self.names.token(parsed[1]) if parsed is not None else ""
         if not robot:
             self.stats.ignore(key)
             return
@@ -173,10 +185,16 @@ class Sink:
             self.stats.ignore(key)
             return
         _, robot, what = parsed
-        source = self.names.source(robot)
-        if not source:
+        if not self.names.may_admit(robot):
             self._refuse(log_ns, "", key, f"{what} of {robot[:DETAIL_MAX]!r}, not a robot of "
                          "the formation")
+            return
+        # A name not admitted yet (no config) is reported under "" until its data passes.
+        source = self.names.source(robot)
+        if not self.budget.take(robot, what, log_ns):
+            self.stats.limited += 1
+            self.limits.refuse(log_ns, source, f"{what}: over its budget of "
+                               f"{self.budget.rate:g} a second")
             return
         if not self.epoch_ns:
             # Robots publish only once started: data before the run's epoch is known is not
@@ -209,15 +227,24 @@ class Sink:
         if why is not None:
             self._refuse(log_ns, source, key, f"{what}: {why}")
             return
+        source = self.names.admit(robot)  # its data passed: a robot of the formation from now
+        if not source:
+            self._refuse(log_ns, "", key, f"{what} of {robot[:DETAIL_MAX]!r}: no room for "
+                         "another robot name")
+            return
         verdict = self.seen.setdefault((source, what), Seen()).admit(msg.seq, digest)
         if verdict == Seen.COPY:
             self.stats.duplicates += 1
             return
-        if verdict == Seen.CONFLICT:
-            self.stats.conflicts += 1
-            self._refuse(log_ns, source, key, f"{what}: a different message already claimed "
-                         f"seq {msg.seq} (two senders under one name?)")
+        if verdict == Seen.CROWDED:
+            self._refuse(log_ns, source, key, f"{what}: seq {msg.seq} already has "
+                         "the most claims kept")
             return
+        if verdict == Seen.CONFLICT:
+            # Kept beside the first claim: the analysis judges which is the robot.
+            self.stats.conflicts += 1
+            self.conflicts.refuse(log_ns, source, f"{what}: seq {msg.seq} claimed by two "
+                                  "different messages (two senders under one name?); both kept")
         publish_ns = max(0, self.epoch_ns + round(msg.t * 1e9))
         self.writer.write(key, name, msg, log_ns, publish_ns)  # Structs encode as dicts
         if what == "state":
@@ -234,8 +261,8 @@ class Sink:
         ``now_ns``: the receive clock (ns since the Unix epoch; the wall clock by default).
         """
         now = self._last_log = max(time.time_ns() if now_ns is None else now_ns, self._last_log)
-        self.throttle.flush(now, final)
-        self.lively.flush(now, final)
+        for throttle in (self.throttle, self.limits, self.conflicts, self.lively):
+            throttle.flush(now, final)
 
 
 def _config_or_none(text: str | None):

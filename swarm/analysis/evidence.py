@@ -1,0 +1,87 @@
+"""What the recording itself says it lacks: holes in the robots' ticks and the recorder's
+refusals, as notes with counts and times.
+
+- **Holes**: a robot numbers its states and its telemetry by tick (``seq``, from 0, one per
+  tick it ran), so a sequence number missing between two recorded ones is a tick the
+  recording lacks (lost in the network, at the router or by the recorder); each robot's holes
+  are one note per kind, with their count, the ticks lost and when.
+- **The recorder's events** (:mod:`swarm.record.sink`): ``rejected`` (refused payloads),
+  ``limited`` (payloads beyond their source's budget: a flood) and ``conflict`` (different
+  messages under one sequence number, all kept) are throttled to one event a second per
+  robot plus a count of the rest (``"<n> more ..."``); their totals per robot and kind, with
+  the span of time they cover, are one note each.
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+
+SHOWN = 8  # holes listed by time in a note; the rest are counted
+_MORE = re.compile(r"^(\d+) more ")
+
+WHAT = {
+    "rejected": "refused {n:,} messages{of} (payloads that failed the recorder's checks)",
+    "limited": "rate-limited {of_}: {n:,} messages over its budget were not recorded (a flood "
+               "on its key)",
+    "conflict": "recorded {n:,} conflicting messages{of}: different messages under one "
+                "sequence number (more than one sender under its name), all kept",
+}
+
+
+def hole_notes(run) -> list[str]:
+    """One note per robot and kind (states, telemetry) whose recorded ticks have holes."""
+    notes = []
+    for kind, table in (("states", run.states), ("telemetry", run.telemetry)):
+        for rid in sorted(table):
+            note = _holes(rid, kind, table[rid].seq, table[rid].t)
+            if note:
+                notes.append(note)
+    return notes
+
+
+def _holes(rid: str, kind: str, seq: np.ndarray, t: np.ndarray) -> str | None:
+    if len(seq) < 2:
+        return None
+    order = np.argsort(seq, kind="stable")
+    s, ts = seq[order], t[order]
+    keep = np.r_[True, s[1:] != s[:-1]]  # one per sequence number (conflicts are another note)
+    s, ts = s[keep], ts[keep]
+    step = np.diff(s)
+    at = np.flatnonzero(step > 1)
+    if not len(at):
+        return None
+    lost = int(np.sum(step[at] - 1))
+    ticks = int(s[-1] - s[0] + 1)
+    spans = [(float(ts[i]), float(ts[i + 1])) for i in at]
+    widths = [b - a for a, b in spans]
+    shown = ", ".join(f"{a:.2f}-{b:.2f} s" for a, b in spans[:SHOWN])
+    if len(spans) > SHOWN:
+        shown += f" and {len(spans) - SHOWN} more"
+    return (f"{rid}'s recorded {kind} have {len(spans)} hole{'s' * (len(spans) > 1)}: "
+            f"{lost:,} of {ticks:,} ticks missing ({100 * lost / ticks:.2g} %), "
+            f"{min(widths):.2f}-{max(widths):.2f} s each, at {shown}")
+
+
+def event_notes(events: list[dict]) -> list[str]:
+    """One note per robot and kind of the recorder's refusals, rate limits and conflicts."""
+    totals: dict[tuple[str, str], list] = {}
+    for e in events:
+        kind = e.get("event")
+        if kind not in WHAT:
+            continue
+        m = _MORE.match(str(e.get("detail", "")))
+        n = int(m.group(1)) if m else 1
+        entry = totals.setdefault((str(e.get("robot", "")), kind), [0, e["t"], e["t"], set()])
+        entry[0] += n
+        entry[1], entry[2] = min(entry[1], e["t"]), max(entry[2], e["t"])
+        entry[3].add(int(e["t"] // 1))
+    notes = []
+    for (robot, kind), (n, first, last, seconds) in sorted(totals.items()):
+        of = f" of {robot}" if robot else " under no robot of the formation"
+        of_ = robot or "senders under no robot of the formation"
+        text = WHAT[kind].format(n=n, of=of, of_=of_)
+        notes.append(f"the recorder {text}, at {first:.2f}-{last:.2f} s "
+                     f"({len(seconds)} s with some)")
+    return notes
