@@ -1,6 +1,7 @@
 """A 10 kHz flood of copies and garbage on a leader's key for 20 s, through a live router to
 real robot processes and the recorder: the follower keeps its loop and its formation, and the
-recording holds the real traffic plus a bounded event stream.
+recording holds every key's real traffic (the flooded one's within its budget) plus a bounded
+event stream.
 """
 
 from __future__ import annotations
@@ -79,16 +80,27 @@ def test_a_10_khz_flood_neither_slows_the_follower_nor_fills_the_recording(tmp_p
             topics.setdefault(channel.topic, []).append(json.loads(message.data))
     leader = topics["swarm/pair/r1/state"]
     seqs = [m["seq"] for m in leader]
-    # Every real state once, no copy: as many as the leader ran ticks, which with the slots it
-    # missed (a busy machine's share) make the whole run.
-    assert sorted(seqs) == list(range(len(seqs)))
+    # No copy recorded; the flooded key is held to its budget (a few times the control rate),
+    # so the leader's states are recorded whole once the flood is over (it ends some 1.5 s
+    # into the run, plus the 2 s of budget its queue holds), not during it.
+    assert len(set(seqs)) == len(seqs)
+    after = [m["seq"] for m in leader if m["t"] > FLOOD_S + 4.0]
+    assert len(after) > 100 and sorted(after) == list(range(min(after), max(after) + 1))
     leader_tel = topics["swarm/pair/r1/telemetry"]
-    assert len(seqs) + leader_tel[-1]["missed"] >= DURATION * 100 - 1, leader_tel[-1]
+    # Every other key is recorded whole: as many as the robot ran ticks, which with the slots
+    # it missed (a busy machine's share) make the whole run.
+    for topic in ("swarm/pair/r1/telemetry", "swarm/pair/r2/state", "swarm/pair/r2/telemetry"):
+        got = sorted(m["seq"] for m in topics[topic])
+        assert got == list(range(len(got))), topic
+    assert len(leader_tel) + leader_tel[-1]["missed"] >= DURATION * 100 - 1, leader_tel[-1]
     events = topics.get("swarm/pair/events", [])
     refused = [e for e in events if e["event"] == "rejected"]
+    limited = [e for e in events if e["event"] == "limited"]
     print(f"recording: {len(leader)} leader states, {len(events)} events "
-          f"({len(refused)} of refusals)")
-    assert len(refused) <= 2 * (FLOOD_S + 2) * 2  # two sources at most, first + count per s
+          f"({len(refused)} of refusals, {len(limited)} of rate limits)")
+    assert limited and {e["robot"] for e in limited} == {"r1"}
+    # Two sources at most, the first and a count per second, per kind of event.
+    assert len(refused) + len(limited) <= 2 * (FLOOD_S + 2) * 2 * 2
     # Not slowed: the flooded follower keeps its slots as well as the leader beside it, on the
     # same machine at the same time and never flooded, keeps its own (whatever else the
     # machine runs), to within 1 % of the slots.

@@ -7,20 +7,30 @@ for a liveliness token appearing or vanishing. It is kept apart from the admissi
 of what it hands out (:mod:`swarm.record.sink`) because it owns the recording's clock: which
 stamp a sample's log time starts from (the router's, unless it is not credible), and how much
 one drain takes, so that a backlog cannot keep the loop of :func:`swarm.record.recorder.record`
-from its writer's flush deadline.
+from its writer's flush deadline, and how the intake is shared between the robots.
+
+Fair intake: given the formation's robots (its config), the inbox subscribes to each robot's
+state and telemetry key apart, each into its own Zenoh ring buffer, and takes from each at
+most its budget (:class:`~swarm.record.admission.Budget`) a drain: a flood on one robot's key
+fills that robot's ring (Zenoh drops its oldest samples there, in Rust, without the recorder
+spending anything on them) while every other robot's samples wait in their own. Without the
+robots' names, one queue takes everything, and a flood delays every robot alike.
 """
 
 from __future__ import annotations
 
 import threading
 import time
+from typing import Any
 
 import zenoh
 
 from swarm.net import keys
 from swarm.net.stamps import STAMP_WINDOW_NS, router_ns
+from swarm.record.admission import Budget
 
 DRAIN_MAX = 20_000  # samples per drain: the writer's flush deadline is checked between drains
+OTHER = 1_000  # ring of the samples on the formation's other keys (start signal, strangers)
 DATA, ALIVE, GONE = 0, 1, 2
 
 
@@ -35,22 +45,66 @@ class Inbox:
     changes are rare and come through a callback that stamps and appends them.
     """
 
-    def __init__(self, session: zenoh.Session, formation: str, capacity: int) -> None:
+    def __init__(self, session: zenoh.Session, formation: str, capacity: int,
+                 robots: list[str] | None = None, budget: Budget | None = None) -> None:
         self.capacity = capacity
         self._items: list[tuple[int, int, str, bytes]] = []
         self._lock = threading.Lock()
         self.overflow = 0
+        self.budget = budget
+        self._own: dict[str, tuple[str, str]] = {}  # robot key -> (robot, kind)
+        self.routes: list[tuple[Any, tuple[str, str] | None]] = []  # (subscriber, its source)
+        # A robot's ring holds its budget's burst (BURST_S s of it): an honest robot's backlog
+        # fits, and what a flood leaves there is taken within that time once it stops.
+        ring = max(1, min(capacity, int(budget.capacity))) if budget is not None else capacity
+        if robots is None:
+            self.data = session.declare_subscriber(keys.formation_glob(formation),
+                                                   zenoh.handlers.FifoChannel(capacity))
+            self.routes.append((self.data, None))
+            return
+        for rid in robots:
+            for kind, key in (("state", keys.state_key(formation, rid)),
+                              ("telemetry", keys.telemetry_key(formation, rid))):
+                self._own[key] = (rid, kind)
+                self.routes.append((session.declare_subscriber(
+                    key, zenoh.handlers.RingChannel(ring)), (rid, kind)))
+        # The rest of the formation's keys (its robots' come through their own rings too,
+        # and are skipped here): the start signal, and what strangers send.
         self.data = session.declare_subscriber(keys.formation_glob(formation),
-                                               zenoh.handlers.FifoChannel(capacity))
+                                               zenoh.handlers.RingChannel(OTHER))
+        self.routes.append((self.data, None))
 
     def take(self) -> list[tuple[int, int, str, bytes]]:
-        """Everything queued so far, in receive-time order (and empty queues)."""
-        now, data = time.time_ns(), self.data
+        """What is queued so far, in receive-time order: everything, or with the robots'
+        names, at most each robot's budget of its rings."""
+        now = time.time_ns()
         items: list[tuple[int, int, str, bytes]] = []
-        while data is not None and len(items) < DRAIN_MAX and \
-                (sample := data.try_recv()) is not None:
+        for sub, source in self.routes:
+            now = self._drain(sub, source, now, items)
+        with self._lock:
+            lively, self._items = self._items, []
+        if lively or len(self.routes) > 1:
+            # sorted is stable: samples keep their arrival order among equal stamps
+            items = sorted(items + lively, key=lambda item: item[0])
+        return items
+
+    def _drain(self, sub: Any, source: tuple[str, str] | None, now: int,
+               items: list[tuple[int, int, str, bytes]]) -> int:
+        """Move ``sub``'s samples into ``items`` (what ``source``'s budget allows)."""
+        budget, own = self.budget, self._own
+        spent = False
+        while not spent and sub is not None and len(items) < DRAIN_MAX:
+            sample = sub.try_recv()
+            if sample is None:
+                break
+            # Over its budget, this sample goes on (the sink counts and reports it) and the
+            # rest waits in its ring, which drops its oldest when full.
+            spent = source is not None and budget is not None and not budget.take(*source, now)
             if sample.kind != zenoh.SampleKind.PUT:
                 continue
+            key = str(sample.key_expr)
+            if source is None and key in own:
+                continue  # this robot's own ring has it
             ns = router_ns(sample)
             if ns is None:
                 ns = now
@@ -60,12 +114,8 @@ class Inbox:
             # so it would drag every later one with it) or from long ago is not believed.
             if not now - STAMP_WINDOW_NS <= ns <= now:
                 ns = now
-            items.append((ns, DATA, str(sample.key_expr), sample.payload.to_bytes()))
-        with self._lock:
-            lively, self._items = self._items, []
-        if lively:  # sorted is stable: samples keep their arrival order among equal stamps
-            items = sorted(items + lively, key=lambda item: item[0])
-        return items
+            items.append((ns, DATA, key, sample.payload.to_bytes()))
+        return now
 
     def rest(self) -> list[tuple[int, int, str, bytes]]:
         """Everything still queued, however many drains that takes (the recording's end)."""
@@ -75,10 +125,10 @@ class Inbox:
         return items + batch
 
     def undeclare(self) -> None:
-        """Undeclare the data subscriber (what it still held is dropped: take it first)."""
-        if self.data is not None:
-            data, self.data = self.data, None
-            data.undeclare()
+        """Undeclare the data subscribers (what they still held is dropped: take it first)."""
+        routes, self.routes, self.data = self.routes, [], None
+        for sub, _ in routes:
+            sub.undeclare()
 
     def on_liveliness(self, sample: zenoh.Sample) -> None:
         kind = ALIVE if sample.kind == zenoh.SampleKind.PUT else GONE

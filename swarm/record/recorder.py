@@ -1,7 +1,8 @@
 """The recorder: everything a formation publishes over Zenoh, into one MCAP file.
 
-Data samples wait in Zenoh's own queue and liveliness changes are stamped by a callback
-(:mod:`swarm.record.drain`); the calling thread drains them every
+Data samples wait in Zenoh's own queues (one per robot and kind when the config names the
+robots, so that a flood on one robot's key cannot crowd out the others) and liveliness
+changes are stamped by a callback (:mod:`swarm.record.drain`); the calling thread drains them every
 ``min(0.05, flush_every / 10)`` s (and before each :data:`SLICE` items while it is behind) and
 hands them to :class:`~swarm.record.sink.Sink`, which
 decodes them with the strict wire decoders, admits them and writes JSON messages through
@@ -29,6 +30,7 @@ import zenoh
 
 from swarm.net import keys, teardown
 from swarm.net.session import StopFlag
+from swarm.record.admission import Budget
 from swarm.record.drain import Inbox
 from swarm.record.sink import RecordStats
 from swarm.record.sink import Sink as _Sink  # the name tests import from here
@@ -71,7 +73,10 @@ def record(
         start came: a run's duration plus a margin for the last messages in flight.
     capacity : int
         Receive queue size (samples, and liveliness changes apart); liveliness changes
-        beyond it are counted in ``overflow`` and dropped, samples beyond it wait in Zenoh.
+        beyond it are counted in ``overflow`` and dropped, samples beyond it wait in Zenoh
+        (with the config's robots, per robot and kind, beyond which its oldest are dropped:
+        an honest robot sends far less than its budget, which is taken from its queue at
+        each drain).
         A recorder behind its input keeps up to this many drained items (their payloads
         copied out of Zenoh), and one drain more, waiting for the sink.
     """
@@ -83,7 +88,9 @@ def record(
         with RunWriter(path, flush_every=flush_every) as writer:
             writer.write_meta(formation, config_text, epoch_ns)
             sink = _Sink(writer, formation, epoch_ns, stats, config_text)
-            inbox = Inbox(session, formation, capacity)
+            known = sink.names.known  # the config's robots: each gets its own intake
+            inbox = Inbox(session, formation, capacity,
+                          sorted(known) if known is not None else None, Budget(sink.budget.rate))
             declared.append(("data subscriber", inbox))
             declared.append(("liveliness subscriber", session.liveliness().declare_subscriber(
                 keys.alive_glob(formation), inbox.on_liveliness, history=True,
