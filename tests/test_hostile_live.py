@@ -164,13 +164,13 @@ def test_10000_hostile_payloads_kill_nothing_and_the_formation_holds(tmp_path):
                 leader_tel.append(obj)
     leader = states["swarm/pair/r1/state"]
     seqs = [m["seq"] for m in leader]
-    # Every state the leader published, once, but where a plausible forgery came first (the
-    # recording keeps the first claimer of a number: at most the six each burst's two
-    # forgeries span). The leader ran its ticks, which with the slots it missed on a busy
-    # machine make the whole run.
+    # Every state the leader published, once (but what its key's budget left out while the
+    # bursts ran), and beside it the plausible forgeries that claimed one of its numbers: the
+    # recording keeps both claims, for the analysis to judge. The leader ran its ticks, which
+    # with the slots it missed on a busy machine make the whole run.
     ran = leader_tel[-1]["seq"] + 1
-    assert len(set(seqs)) == len(seqs) and max(seqs) < ran
-    assert len(seqs) >= ran - 6 * 25, (len(seqs), ran)
+    assert len(seqs) - len(set(seqs)) <= 2 * 25 and max(seqs) < ran
+    assert len(set(seqs)) >= ran - 6 * 25, (len(set(seqs)), ran)
     assert ran + leader_tel[-1]["missed"] >= DURATION * 100 - 1, leader_tel[-1]
     # The forgeries (at 5 m, 5 m) that passed the bounds: at most one per burst
     forged = [m for m in leader if m["x"] == 5.0 and m["y"] == 5.0]
