@@ -46,7 +46,10 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
                         "--duration, whichever comes first")
     p.add_argument(
         "--config", type=Path, metavar="FILE",
-        help="the run's config file, stored in the recording's metadata",
+        help="the run's config file, stored in the recording's metadata; with it only the "
+             "config's robots are recorded, each from a queue of its own held to its budget "
+             "(a flood on one robot's key crowds out no other); without it, a name is "
+             "recorded as a robot once its data passes the bounds",
     )
     p.add_argument(
         "--flush-every", type=float, default=0.5, metavar="S",
