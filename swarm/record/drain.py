@@ -53,7 +53,9 @@ class Inbox:
         self.overflow = 0
         self.budget = budget
         self._own: dict[str, tuple[str, str]] = {}  # robot key -> (robot, kind)
-        self.routes: list[tuple[Any, tuple[str, str] | None]] = []  # (subscriber, its source)
+        # (subscriber, its source): a robot's key, None (everything, or the start signal's
+        # ring), or ("", "") for the rest of the formation's keys
+        self.routes: list[tuple[Any, tuple[str, str] | None]] = []
         # A robot's ring holds its budget's burst (BURST_S s of it): an honest robot's backlog
         # fits, and what a flood leaves there is taken within that time once it stops.
         ring = max(1, min(capacity, int(budget.capacity))) if budget is not None else capacity
@@ -68,11 +70,16 @@ class Inbox:
                 self._own[key] = (rid, kind)
                 self.routes.append((session.declare_subscriber(
                     key, zenoh.handlers.RingChannel(ring)), (rid, kind)))
-        # The rest of the formation's keys (its robots' come through their own rings too,
-        # and are skipped here): the start signal, and what strangers send.
+        # The start signal in a ring of its own (a flood elsewhere cannot push it out), and
+        # the rest of the formation's keys: what strangers send (the robots' keys and the
+        # start's come through their own rings too, and are skipped there).
+        start = keys.start_key(formation)
+        self.routes.append((session.declare_subscriber(
+            start, zenoh.handlers.RingChannel(OTHER)), None))
+        self._own[start] = ("", "start")
         self.data = session.declare_subscriber(keys.formation_glob(formation),
                                                zenoh.handlers.RingChannel(OTHER))
-        self.routes.append((self.data, None))
+        self.routes.append((self.data, ("", "")))
 
     def take(self) -> list[tuple[int, int, str, bytes]]:
         """What is queued so far, in receive-time order: everything, or with the robots'
@@ -99,12 +106,13 @@ class Inbox:
                 break
             # Over its budget, this sample goes on (the sink counts and reports it) and the
             # rest waits in its ring, which drops its oldest when full.
-            spent = source is not None and budget is not None and not budget.take(*source, now)
+            spent = bool(source and source[0]) and budget is not None and \
+                not budget.take(*source, now)
             if sample.kind != zenoh.SampleKind.PUT:
                 continue
             key = str(sample.key_expr)
-            if source is None and key in own:
-                continue  # this robot's own ring has it
+            if source == ("", "") and key in own:
+                continue  # its own ring has it
             ns = router_ns(sample)
             if ns is None:
                 ns = now
