@@ -91,6 +91,7 @@ def test_holes_and_the_recorders_events_are_notes_with_counts_and_times(tmp_path
         "the recorder recorded 4 conflicting messages of r1: different messages under one "
         "sequence number (more than one sender under its name), all kept, at 3.00-3.00 s "
         "(1 s with some)",
-        "the recorder rate-limited r2: 1,000 messages over its budget were not recorded (a "
-        "flood on its key), at 1.20-2.20 s (2 s with some)",
+        "the recorder rate-limited r2: it sent more than its budget (a flood on its key; "
+        "1,000 messages over it seen and not recorded, more dropped before the recorder saw "
+        "them), at 1.20-2.20 s (2 s with some)",
     ]

@@ -19,7 +19,7 @@ from tests.flooding import run_flood, shares
 pytestmark = [pytest.mark.serial, pytest.mark.slow]
 
 FLOOD_S = 4.0
-# The other robots' recorded share: all of it without the flood; under it 99.2-99.7 % on a
+# The other robots' recorded share: all of it without the flood; under it 99.2-99.8 % on a
 # two-core machine at load 5-8 (the router and the recorder's Zenoh threads starved by the
 # flooder), 44-46 % before each robot had its own queue.
 SHARE = 0.98

@@ -23,8 +23,9 @@ _MORE = re.compile(r"^(\d+) more ")
 
 WHAT = {
     "rejected": "refused {n:,} messages{of} (payloads that failed the recorder's checks)",
-    "limited": "rate-limited {of_}: {n:,} messages over its budget were not recorded (a flood "
-               "on its key)",
+    "limited": "rate-limited {of_}: it sent more than its budget (a flood on its key; {n:,} "
+               "messages over it seen and not recorded, more dropped before the recorder saw "
+               "them)",
     "conflict": "recorded {n:,} conflicting messages{of}: different messages under one "
                 "sequence number (more than one sender under its name), all kept",
 }
