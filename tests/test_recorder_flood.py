@@ -20,9 +20,11 @@ pytestmark = [pytest.mark.serial, pytest.mark.slow]
 
 FLOOD_S = 4.0
 # The other robots' recorded share: all of it without the flood; under it 99.2-99.8 % on a
-# two-core machine at load 5-8 (the router and the recorder's Zenoh threads starved by the
-# flooder), 44-46 % before each robot had its own queue.
-SHARE = 0.98
+# two-core machine at load 5-8 and 97-98.5 % with two CPU-bound processes beside it as well
+# (the router and the recorder's Zenoh threads starved by the flooder: single-tick holes
+# shared by every robot), 44-46 % before each robot had its own queue. The bound tells the
+# design from the shared queue with room for a busy machine.
+SHARE = 0.9
 
 
 def _holes(seq: np.ndarray) -> int:

@@ -17,6 +17,7 @@ from mcap.reader import make_reader
 
 from swarm.net import keys
 from swarm.net.session import StopFlag, free_port, open_session, zenoh_config
+from swarm.record.admission import BUDGET, BURST_S, DEFAULT_RATE
 from swarm.record.recorder import record
 from swarm.wire.messages import State, encode
 
@@ -95,7 +96,9 @@ class _Gate(StopFlag):
         return super().wait(timeout)
 
 
-BURST = 20_000
+# A backlog one source may send at once and have recorded whole: what its budget holds
+# (swarm.record.admission; more would be a flood, rate-limited by design).
+BURST = int(0.9 * BUDGET * DEFAULT_RATE * BURST_S)
 
 
 def test_the_recording_is_finished_before_the_recorders_token_goes(tmp_path):
