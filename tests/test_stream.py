@@ -187,6 +187,24 @@ def test_a_stream_back_from_a_long_silence_within_reach_is_taken_after_probation
     assert box.stats(clock.t).probations == 1 and box.stats(clock.t).resumed == 1
 
 
+def test_a_fake_restart_beside_the_live_stream_never_takes_it_over():
+    # An insider replays a restart (fresh numbers from the configured pose, at rest) while the
+    # real leader goes on 1.8 m away: a contest, never the stream; the real one is followed
+    # again once it stops, and never locked out.
+    role, box, clock = _rig()
+    lead, fake = Leader(), Leader(v=0.0)
+    statuses = []
+    for k in range(600):
+        t = k * DT
+        _send(box, clock, t, lead.state(t))
+        if 300 <= k < 450:
+            box.on_payload(encode(fake.state(t)))
+        statuses.append(role.tick(t, role_pose(k)).status)
+    assert set(statuses[310:450]) == {Status.CONTESTED}
+    assert box.stats(clock.t).resumed == 0 and box.newest.state.x > 1.0
+    assert statuses[-1] == Status.OK
+
+
 @pytest.mark.parametrize("hold", [0.0, 0.3])
 def test_a_rival_beside_the_live_stream_is_a_contest_it_never_wins(hold):
     # An insider beside the real leader, 3 m away, consistent in itself: the follower brakes

@@ -116,7 +116,8 @@ class Bounds:
 
         - the robot's reference point moves at most its speed bound (``v + d omega``);
         - it holds the inputs it reported for the first period (:mod:`swarm.node.robot`),
-          so one period later its pose is exactly the last stepped with them; over a longer
+          but for the time its next tick took before its stamp (up to half a period), so one
+          period later its pose is nearly the last stepped with them; over a longer
           span it can be away from that prediction by at most its speed bound plus the speed
           it claimed, times the span beyond one period but within :data:`HORIZON` (and so
           for its heading): after a long silence a robot is believed where its last state's
@@ -133,7 +134,10 @@ class Bounds:
         if moved > JUMP + speed * span:
             return (f"moved {moved:.3g} m in {span:.3g} s ({waited:.3g} s since the last): "
                     f"faster than {speed:.3g} m/s")
-        extra = max(0.0, min(span, HORIZON) - (dt or 0.0))
+        # Half a period less than the span, not a whole one: the robot applies its new inputs
+        # at its tick and stamps its state once the tick is done, so the last inputs held for
+        # the tick's own time (a busy machine makes it milliseconds) before they changed.
+        extra = max(0.0, min(span, HORIZON) - (dt or 0.0) / 2)
         x, y, th = step(Pose(prev.x, prev.y, prev.theta), prev.v, prev.omega, msg.t - prev.t,
                         self.d)
         off = math.hypot(msg.x - x, msg.y - y)

@@ -134,6 +134,10 @@ class LeaderStream:
             return why if run.base.at >= run.first.at - QUIET else f"{why} (on probation)"
         start = self._start_problem(run)
         if start is not None:
+            # Judged again from where it is now, a probation later: the time since the last
+            # accepted state grows, and a robot silent long enough may have got there after
+            # all (its count stands, so a rival beside the stream stays a contest).
+            run.first = run.last
             return f"{why}; its stream began {start}"
         assert self.head is not None
         if self.head.at >= run.first.at:  # the old stream went on beside it: two senders
@@ -151,6 +155,8 @@ class LeaderStream:
         why = self.bounds.reachable(run.base.state, first, run.base.since(run.first.at))
         if why is None or self.origin is None:
             return why
+        if self.head is not None and self.head.at >= run.first.at - QUIET:
+            return why  # the stream went on beside it: no restart, whatever it claims
         speed, _ = self.bounds.reach(first.robot)
         o = self.origin
         rate = self.bounds.rate or math.inf
