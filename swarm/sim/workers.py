@@ -148,6 +148,9 @@ def _drain(queue: Any, tag: int, counts: list[_Count], running: Any) -> None:
 def _init_worker(queue: Any) -> None:
     global _QUEUE
     _QUEUE = queue
+    # A worker must be able to exit with reports still unread (the parent stops draining
+    # when a chunk fails): progress may be lost then, never the shutdown.
+    queue.cancel_join_thread()
 
 
 def _run_chunk(engine: Engine, configs: list, tag: int, index: int) -> list[Any]:
