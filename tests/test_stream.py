@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 
+import msgspec
 import pytest
 
 from swarm.agent.role import FollowerRole
@@ -185,6 +186,25 @@ def test_a_stream_back_from_a_long_silence_within_reach_is_taken_after_probation
         statuses.append(role.tick(clock.t, role_pose(k)).status)
     assert statuses[0] == Status.PROBATION and statuses[-1] == Status.OK
     assert box.stats(clock.t).probations == 1 and box.stats(clock.t).resumed == 1
+
+
+def test_a_forger_under_the_real_numbers_is_a_contest_whichever_comes_first():
+    # An insider sends each state just before the real one, with its pose but its own
+    # velocities: one number, two states. The follower brakes while it goes on and follows
+    # the real leader again after it stops.
+    role, box, clock = _rig()
+    lead = Leader()
+    statuses = []
+    for k in range(400):
+        t = k * DT
+        real = lead.state(t)
+        if 100 <= k < 200 and k % 2 == 0:
+            clock.t = t
+            box.on_payload(encode(msgspec.structs.replace(real, v=0.7, omega=0.1)))
+        _send(box, clock, t, real)
+        statuses.append(role.tick(t, role_pose(k)).status)
+    assert set(statuses[101:200]) == {Status.CONTESTED}
+    assert statuses[-1] == Status.OK
 
 
 def test_a_fake_restart_beside_the_live_stream_never_takes_it_over():

@@ -27,6 +27,10 @@ motion) form a *run*, a rival stream:
   the old stream was still arriving when the run took over, the leader stays contested for
   :data:`CONTEST_HOLD` s.
 
+A second, different state under a sequence number already accepted is proof of two senders
+(a robot never sends two): the leader is contested for :data:`CONTEST_HOLD` s, whichever came
+first, so a forger that slips its own velocities in under the real poses is braked on.
+
 Every refusal is the caller's to count; :attr:`LeaderStream.probations` counts the times the
 stream came back away from its prediction, :attr:`LeaderStream.resumed` the runs taken.
 """
@@ -102,8 +106,12 @@ class LeaderStream:
         if head is None:
             self._take(msg, at, digest)
             return None
-        if self._copies.get(msg.seq) == digest:
+        prior = self._copies.get(msg.seq)
+        if prior == digest:
             return f"a copy of accepted state {msg.seq}"
+        if prior is not None:  # one number, two states: two senders, whichever was first
+            self.contested_until = max(self.contested_until, at + CONTEST_HOLD)
+            return f"a second state under accepted sequence number {msg.seq}: two senders"
         why = self.bounds.continuity(head.state, msg, head.since(at))
         if why is None:
             self._take(msg, at, digest)
