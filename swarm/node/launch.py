@@ -280,8 +280,9 @@ def _launch(config, config_path, out, console, live, ready_timeout, foxglove_por
         result = Outcome(None, [f"interrupted by {signal_name} during start-up; nothing ran"],
                          stop.signal)
     else:
-        result = _summarize(config, config_path, out, board, loops, exits, console,
-                            signum=stop.signal, faults=[c.fault for c in children if c.fault])
+        result = outcome.summarize(config, config_path, out, board.stopped_at, loops, exits,
+                                   console, signum=stop.signal,
+                                   faults=[c.fault for c in children if c.fault])
     processes(result.verdict)
     return result
 
@@ -414,46 +415,3 @@ def _stop_all(children: list[Child], board: Board) -> None:
                 c.fault = c.fault or f"{c.name} did not stop on SIGINT and was killed"
             if c.exit_note is None:
                 c.exit_note = outcome.describe_exit(c.proc.returncode)
-
-
-def _summarize(config, config_path: Path, out: Path, board: Board, loops: dict, exits: dict,
-               console, signum: int | None, faults: list[str] | None = None) -> Outcome:
-    """Analyse the recording like ``swarm analyze --out``, add what only the launcher knows
-    (an interruption, processes that died or ended early: ``faults``), print the final table
-    and return the verdict."""
-    from swarm.analysis.analyze import AnalysisError, analyze, write_outputs
-    from swarm.analysis.summary import print_summary
-
-    mcap = out / "run.mcap"
-    try:
-        # Against the file the processes read, for the duration they were given: a --duration
-        # override is a note of its own, not a config that differs from the recorded one.
-        result = analyze(mcap, cfg.load_config(config_path), console=console,
-                         config_name=str(config_path), duration_hint=config.duration)
-    except AnalysisError as exc:
-        return Outcome(None, [f"cannot analyse the recording: {exc}"], signum)
-    problems, notes = [], list(result.notes)
-    if signum is not None:
-        problems.append(f"interrupted by {outcome.signal_name(signum)} at t = "
-                        f"{board.stopped_at or 0:.2f} s of {config.duration:g} s; the metrics "
-                        "cover what ran")
-        notes.append(problems[-1])
-    problems += faults or []  # the rest of the swarm went on, but not the run asked for
-    notes += faults or []
-    if result.doc["diverged"]:
-        problems.append("the formation diverged")
-    loops = outcome.merged_loops(result.doc, loops)
-    rates = outcome.rate_problems(loops, config.rate)
-    problems += rates
-    if "loops" not in result.doc:  # the analysis did not look at the loops: say it here
-        notes += rates
-    doc = {**result.doc, "notes": notes} if notes else dict(result.doc)
-    doc["verdict"] = outcome.verdict(problems)
-    write_outputs(out, doc, result.trace, result.reports, notes, mcap)
-    stdout = Console()
-    print_summary(doc, stdout)
-    outcome.print_loops(loops, exits, config.rate, stdout)
-    for note in notes:
-        if note not in problems:  # those end the output, as the verdict
-            console.print(f"[yellow]note:[/] {note}", soft_wrap=True)
-    return Outcome(doc, problems, signum)

@@ -153,3 +153,47 @@ def print_loops(loops: dict[str, dict], exits: dict[str, str | None], rate: floa
                       f"{loop.get('rate_hz', 0):.1f}", str(loop.get("faults", "-")),
                       exit_note or "")
     console.print(table)
+
+
+def summarize(config: cfg.Config, config_path: Path, out: Path, stopped_at: float | None,
+              loops: dict, exits: dict, console: Console, signum: int | None,
+              faults: list[str] | None = None) -> Outcome:
+    """Analyse a launch's recording like ``swarm analyze --out``, add what only the launcher
+    knows (an interruption at run time ``stopped_at`` s, processes that died or ended early:
+    ``faults``), write the outputs with the verdict, print the final table and return it."""
+    from swarm.analysis.analyze import AnalysisError, analyze, write_outputs
+    from swarm.analysis.summary import print_summary
+
+    mcap = out / "run.mcap"
+    try:
+        # Against the file the processes read, for the duration they were given: a --duration
+        # override is a note of its own, not a config that differs from the recorded one.
+        result = analyze(mcap, cfg.load_config(config_path), console=console,
+                         config_name=str(config_path), duration_hint=config.duration)
+    except AnalysisError as exc:
+        return Outcome(None, [f"cannot analyse the recording: {exc}"], signum)
+    problems, notes = [], list(result.notes)
+    if signum is not None:
+        problems.append(f"interrupted by {signal_name(signum)} at t = "
+                        f"{stopped_at or 0:.2f} s of {config.duration:g} s; the metrics "
+                        "cover what ran")
+        notes.append(problems[-1])
+    problems += faults or []  # the rest of the swarm went on, but not the run asked for
+    notes += faults or []
+    if result.doc["diverged"]:
+        problems.append("the formation diverged")
+    loops = merged_loops(result.doc, loops)
+    rates = rate_problems(loops, config.rate)
+    problems += rates
+    if "loops" not in result.doc:  # the analysis did not look at the loops: say it here
+        notes += rates
+    doc = {**result.doc, "notes": notes} if notes else dict(result.doc)
+    doc["verdict"] = verdict(problems)
+    write_outputs(out, doc, result.trace, result.reports, notes, mcap)
+    stdout = Console()
+    print_summary(doc, stdout)
+    print_loops(loops, exits, config.rate, stdout)
+    for note in notes:
+        if note not in problems:  # those end the output, as the verdict
+            console.print(f"[yellow]note:[/] {note}", soft_wrap=True)
+    return Outcome(doc, problems, signum)
