@@ -228,11 +228,15 @@ def test_an_insider_cannot_steer_the_follower_of_a_robot_that_is_gone(honest, at
     after = [m for m in tel if m.t >= began]
     assert after and all(is_braking(m.status) for m in after), \
         sorted({(m.status, m.leader) for m in after})
-    # Every refusal is counted and the forged stream's return is a probation, in telemetry
-    # and in the status of the ticks it held (the honest run never saw one).
+    # Every refusal is counted. A forged stream's return (the replay, a run of states) is a
+    # probation, in telemetry and in the status of the ticks it held; lone forged states (the
+    # toggle and the gap: none continues another) are refused and no more. The honest run saw
+    # neither.
     link = tel[-1].links["r2"]
-    assert (link.rejected > 0) is (link.probations > 0) is (attack is not None), link
-    assert (Status.PROBATION in {m.status for m in tel}) is (attack is not None)
+    assert (link.rejected > 0) is (attack is not None), link
+    ran = attack == "replay"
+    assert (link.probations > 0) is ran, link
+    assert (Status.PROBATION in {m.status for m in tel}) is ran
     assert link.resumed == 0
     # The honest run braked too, for its own reason: r2 was lost.
     assert {m.status for m in base_tel if m.t >= began} == {Status.LOST}

@@ -242,7 +242,9 @@ def test_hostile_publisher_is_counted_and_ignored():
     assert link.rejected == sent["bad"]
     e = tail_errors(tel, 5.0)
     assert np.max(np.abs(e)) < 0.02  # kept its formation throughout the attack's aftermath
-    assert all(m.status in (Status.OK, Status.WAITING) for m in tel)
+    odd = [(round(m.t, 3), str(m.status), round(m.links["r1"].age, 3)) for m in tel
+           if m.status not in (Status.OK, Status.WAITING) and "r1" in m.links]
+    assert not odd, odd
 
 
 @pytest.mark.slow

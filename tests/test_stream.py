@@ -79,9 +79,11 @@ def test_liveliness_news_lifts_no_check():
         box.on_liveliness(True)
         _send(box, clock, k * DT, msgspec_replace(last, seq=k, t=k * DT, y=off, v=0.5))
         d = role.tick(clock.t, role_pose(k))
-        assert d.status == Status.PROBATION and d.leader == "r1", d
+        # A lone refused state is no stream coming back: no probation, but r1's own data is
+        # stale by now, and the follower brakes on that.
+        assert d.status == Status.STALE and d.leader == "r1", d
         assert box.newest.state.y == 0.0
-    assert box.rejected == 2 and box.stats(clock.t).probations == 2
+    assert box.rejected == 2 and box.stats(clock.t).probations == 0
 
 
 def test_data_from_before_the_token_went_is_stale_whatever_token_comes_back():
@@ -153,7 +155,9 @@ def test_a_restarted_leader_is_followed_again_after_probation():
     statuses = _restart_run(box, clock, role, 3.0)
     n = int(math.ceil(PROBATION_TIME / DT))
     assert PROBATION_STATES <= n
-    assert set(statuses[:n]) == {Status.PROBATION}, set(statuses[:n])
+    # The first state of the run is a lone refused state yet (the old data is stale); from
+    # the second on, the run is a stream on probation.
+    assert statuses[0] == Status.STALE and set(statuses[1:n]) == {Status.PROBATION}, statuses
     assert set(statuses[n + 1:]) == {Status.OK}, set(statuses[n + 1:])
     assert box.newest.state.seq == int(2.0 / DT) - 1 and box.stats(clock.t).resumed == 1
 
@@ -184,7 +188,7 @@ def test_a_stream_back_from_a_long_silence_within_reach_is_taken_after_probation
     for k in range(500, 500 + int(1.5 / DT)):
         _send(box, clock, k * DT, back.state(k * DT))
         statuses.append(role.tick(clock.t, role_pose(k)).status)
-    assert statuses[0] == Status.PROBATION and statuses[-1] == Status.OK
+    assert statuses[:2] == [Status.STALE, Status.PROBATION] and statuses[-1] == Status.OK
     assert box.stats(clock.t).probations == 1 and box.stats(clock.t).resumed == 1
 
 

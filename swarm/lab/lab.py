@@ -76,15 +76,20 @@ class Proc:
         return False
 
     def wait_listening(self, port: int, timeout: float = 30.0) -> float:
-        """Until it listens on ``port`` (polled every 10 ms); returns the Unix time it was
-        seen. ``RuntimeError`` if the process ends first or ``timeout`` s pass."""
+        """Until it listens on ``port`` (polled every 10 ms); returns the Unix time of the last
+        look that found it not listening yet: it began to listen after that. (The look that
+        finds it listening can come a busy machine's sleep later, and clients that retry on
+        their own may be connected by then.) ``RuntimeError`` if the process ends first or
+        ``timeout`` s pass."""
         deadline = time.monotonic() + timeout
+        before = time.time()
         while not self.listens(port):
             if not self.running() or time.monotonic() > deadline:
                 raise RuntimeError(f"{self.name}: not listening on port {port}: "
                                    + " | ".join(self.text().strip().splitlines()[-3:]))
+            before = time.time()
             time.sleep(0.01)
-        return time.time()
+        return before
 
     def wait_for(self, needle: str, timeout: float = 30.0) -> float:
         """Until its log holds ``needle``; returns the Unix time it was seen (polled every
@@ -199,7 +204,8 @@ class SwarmLab:
                        how: int = signal.SIGKILL) -> Proc:
         """Kill router ``name`` with ``how`` (marked ``"<name> down"``), wait ``down`` s, and
         start it again with the same command (marked ``"<name> started"``, then ``"<name>
-        up"`` once its port listens: a Python router takes a second or so to import)."""
+        up"`` at the last look before its port listened: a Python router takes a second or so to
+        import)."""
         old = self.procs[name]
         os.killpg(old.popen.pid, how)
         old.popen.wait(10)

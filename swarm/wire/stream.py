@@ -11,7 +11,8 @@ restart (:class:`swarm.wire.inbox.LeaderInbox` no longer resets anything on live
 
 A state that does not continue the stream is refused. Refused states that continue one another
 (each one the next sequence number after the last, and a consistent successor of it by its
-motion) form a *run*, a rival stream:
+motion) form a *run*, a rival stream, once there are :data:`RUN` of them (a lone refused state, the
+commonest forgery, is only counted):
 
 - while the accepted stream is still arriving, a run of :data:`RIVAL` states or more means two
   senders claim the name: the leader is **contested** (followers brake);
@@ -45,7 +46,8 @@ from swarm.wire.messages import State
 from swarm.wire.sequence import SLACK
 from swarm.wire.status import Status
 
-RIVAL = 3  # consistent refused states in a row, beside a live stream, that contest it
+RUN = 2  # refused states in a row, each continuing the last, that make a run
+RIVAL = 3  # ...and a run's length, beside a live stream, that contests it
 QUIET = 0.1  # s without an accepted state after which a run is a stream coming back
 PROBATION_STATES = 10  # consistent states a run needs to become the stream...
 PROBATION_TIME = 1.0  # ...over at least this much of the receiver's time (s)
@@ -134,12 +136,13 @@ class LeaderStream:
         if run is None:
             assert self.head is not None
             run = self.run = _Run(self.head, new, new)
-            if new.at - self.head.at > QUIET:
-                self.probations += 1
         else:
             run.last, run.count = new, run.count + 1
+            if run.count == RUN and run.first.at - run.base.at > QUIET:
+                self.probations += 1
         if run.count < PROBATION_STATES or new.at - run.first.at < PROBATION_TIME:
-            return why if run.base.at >= run.first.at - QUIET else f"{why} (on probation)"
+            on_probation = run.count >= RUN and run.base.at < run.first.at - QUIET
+            return f"{why} (on probation)" if on_probation else why
         start = self._start_problem(run)
         if start is not None:
             # Judged again from where it is now, a probation later: the time since the last
@@ -182,6 +185,6 @@ class LeaderStream:
             return None
         if head.at >= run.first.at:
             return Status.CONTESTED if run.count >= RIVAL else None
-        if now - head.at > QUIET:
+        if now - head.at > QUIET and run.count >= RUN:
             return Status.PROBATION
         return None
