@@ -220,14 +220,21 @@ def test_a_router_restart_and_every_client_comes_back(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_mesh_of_two_routers_and_a_partition_between_them(tmp_path):
-    result = run_scenario("mesh", tmp_path / "mesh")
+@pytest.mark.parametrize("scenario", ["mesh", "mesh-tls"])
+def test_a_mesh_of_two_routers_and_a_partition_between_them(tmp_path, scenario):
+    """The same verdicts with user/password and with mutual TLS between the routers, and a
+    third router holding credentials of its own hears nothing of the formation."""
+    result = run_scenario(scenario, tmp_path / "mesh")
     assert result.ok, failed(result)
     fig = result.figures
     assert fig["secure"], "the mesh runs with credentials and access control"
-    assert "--connect tcp/10.77.0.1:7447" in fig["commands"]["router-b"]  # B joins A
+    proto = "tls" if scenario == "mesh-tls" else "tcp"
+    assert fig["tls"] is (proto == "tls")
+    assert f"--connect {proto}/10.77.0.1:7447" in fig["commands"]["router-b"]  # B joins A
+    assert f"--connect {proto}/10.77.0.1:7447" in fig["commands"]["router-c"]  # so would C
+    assert fig["outsider_heard"] == {}, fig["outsider_heard"]
     for rid, router in (("r1", "10.77.0.1"), ("r2", "10.77.0.1"), ("r3", "10.77.0.2")):
-        assert f"--connect tcp/{router}:7447" in fig["commands"][rid], fig["commands"][rid]
+        assert f"--connect {proto}/{router}:7447" in fig["commands"][rid], fig["commands"][rid]
     settled = fig["settled_before_fault"]
     assert all(t is not None and t < 3.0 for t in settled.values()), settled
     assert fig["across"] == ["r3", "r4"]  # their leaders r1, r2 are on router A

@@ -124,9 +124,10 @@ def _session(conf: zenoh.Config):
         session.close()
 
 
-def _as(secrets: Path, who: str):
-    """A session holding ``who``'s credentials (its file from ``swarm secrets``)."""
-    return _session(zenoh_config(None, config_file=secrets / f"{who}.json5"))
+def _as(secrets: Path, who: str, connect: tuple[str, ...] | list[str] = ()):
+    """A session holding ``who``'s credentials (its file from ``swarm secrets``), connecting
+    where its file says or to ``connect``."""
+    return _session(zenoh_config(None, connect, config_file=secrets / f"{who}.json5"))
 
 
 class Counter:

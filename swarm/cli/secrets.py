@@ -27,16 +27,26 @@ def add_parser(sub) -> None:
     se.add_argument("--files-at", metavar="PATH",
                     help="absolute path at which the processes see DIR (a container mount, "
                          "e.g. /secrets); default DIR itself")
+    se.add_argument("--mesh", action="append", default=[], metavar="NAME=HOST[:PORT]",
+                    help="a router of a mesh instead of one router (repeat for each, at "
+                         "least two; PORT default --port): router-NAME.json5 each, every "
+                         "router connecting to those listed before it; with --tls they "
+                         "authenticate each other by certificate")
     se.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Execute ``swarm secrets`` from parsed arguments; returns the exit code."""
+    from swarm.net.mesh import parse_router
     from swarm.net.secrets import write_secrets
 
     config = load(args.config)
     if not 0 < args.port < 65536:
         return fail(f"--port {args.port}: not a TCP port (1-65535)")
+    try:
+        mesh = [parse_router(text, args.port) for text in args.mesh]
+    except ValueError as exc:
+        return fail(str(exc))
     if args.files_at is not None and not args.files_at.startswith("/"):
         return fail(f"--files-at {args.files_at}: must be an absolute path")
     if args.out.exists() and not args.out.is_dir():
@@ -45,14 +55,22 @@ def run(args: argparse.Namespace) -> int:
         files = write_secrets(args.out, config.name,
                               {r.id: config.leaders_of(r) for r in config.robots},
                               tls=args.tls, router_host=args.router_host, port=args.port,
-                              listen_host=args.listen_host, files_at=args.files_at)
+                              listen_host=args.listen_host, files_at=args.files_at,
+                              mesh=mesh)
     except ValueError as exc:
         return fail(f"{args.config}: {exc}")
     except OSError as exc:
         return fail(f"--out {args.out}: {exc.strerror}")
     how = "mutual TLS" if args.tls else "user/password"
+    routers = "".join(f"  router: swarm router --zenoh-config {args.out / (r.file + '.json5')}"
+                      f"   (at {r.host}:{r.port})\n" for r in mesh) or \
+        f"  router: swarm router --zenoh-config {args.out / 'router.json5'}\n"
     sys.stderr.write(
-        f"swarm secrets: {len(files)} files for {config.name} ({how}, access control) in "
-        f"{args.out}\n  router: swarm router --zenoh-config {args.out / 'router.json5'}\n"
+        f"swarm secrets: {len(files)} files for {config.name} ({how}, access control"
+        f"{f', a mesh of {len(mesh)} routers' if mesh else ''}) in {args.out}\n{routers}"
         f"  robot:  swarm robot {args.config} --id ID --zenoh-config {args.out}/ID.json5\n")
+    if mesh and not args.tls:
+        sys.stderr.write("swarm secrets: note: without --tls a router that connects knows "
+                         "the router it reached by its claimed Zenoh id only; use --tls "
+                         "between routers on a network you do not control\n")
     return 0

@@ -5,7 +5,6 @@
 - :mod:`~swarm.lab.filter`: nftables loss and partitions on the bridge, with counters;
 - :mod:`~swarm.lab.lab`: a formation's ``swarm`` processes (routers, robots, recorder,
   starter) in their namespaces, marks of what was done when, the analysis at the end;
-- :mod:`~swarm.lab.mesh`: credentials and access control for a mesh of routers;
 - :mod:`~swarm.lab.formations`, :mod:`~swarm.lab.measure`: formations built for scenarios,
   figures from recordings;
 - :mod:`~swarm.lab.scenarios`: the named scenarios of ``tools/netlab`` and the tests.

@@ -122,6 +122,9 @@ class SwarmLab:
     secure : bool
         Per-process credentials and the router's ACL from ``swarm secrets`` (the default),
         or none.
+    tls : bool
+        With ``secure``: mutual TLS (``swarm secrets --tls``, ``tls/`` endpoints) instead of
+        user/password over TCP.
     """
 
     net: NetLab
@@ -129,6 +132,7 @@ class SwarmLab:
     out: Path
     duration: float | None = None
     secure: bool = True
+    tls: bool = False
     procs: dict[str, Proc] = field(default_factory=dict)
     marks: list[tuple[str, float]] = field(default_factory=list)
     epoch: float | None = None
@@ -142,15 +146,22 @@ class SwarmLab:
         self.secrets_dir: Path | None = None
         self.routers: dict[str, str] = {}  # router name -> its node
         self.robot_router: dict[str, str] = {}  # robot id -> the router it connects to
+        self.mesh: list[str] = []  # routers of a mesh, each with its own file
 
     # -- nodes and files --------------------------------------------------------------------
     def node(self, name: str):
         """Node ``name`` of the lab, added on first use."""
         return self.net.nodes.get(name) or self.net.add(name)
 
-    def endpoint(self, router: str, proto: str = "tcp") -> str:
+    @property
+    def proto(self) -> str:
+        """The link protocol of the lab's clients and routers by default."""
+        return "tls" if self.tls else "tcp"
+
+    def endpoint(self, router: str, proto: str | None = None) -> str:
         """Where clients reach router ``router``: its address on the bridge."""
-        return f"{proto}/{self.net.node(self.routers[router]).addr}:{PORT}"
+        return f"{proto or self.proto}/{self.net.node(self.routers.get(router, router)).addr}" \
+               f":{PORT}"
 
     def write_secrets(self, router: str = "router") -> Path:
         """``swarm secrets CONFIG --out out/secrets --router-host ADDR`` for ``router``'s
@@ -158,8 +169,23 @@ class SwarmLab:
         addr = self.node(router).addr
         self.secrets_dir = self.out / "secrets"
         self._swarm_here("secrets", str(self.config_path), "--out", str(self.secrets_dir),
-                         "--router-host", addr, "--port", str(PORT))
+                         "--router-host", addr, "--port", str(PORT), *self._tls_flag())
         return self.secrets_dir
+
+    def write_mesh_secrets(self, routers: Sequence[str], out: str = "secrets") -> Path:
+        """``swarm secrets CONFIG --out out/<out> --mesh NAME=ADDR:PORT ...`` for ``routers``
+        (nodes added if need be), each connecting to those before it; returns the directory.
+        Another ``out`` writes credentials of their own for the same names: an outsider's."""
+        where = [a for r in routers for a in ("--mesh", f"{r}={self.node(r).addr}:{PORT}")]
+        path = self.out / out
+        self._swarm_here("secrets", str(self.config_path), "--out", str(path), *where,
+                         *self._tls_flag())
+        if out == "secrets":
+            self.secrets_dir, self.mesh = path, list(routers)
+        return path
+
+    def _tls_flag(self) -> list[str]:
+        return ["--tls"] if self.tls else []
 
     def _swarm_here(self, *args: str) -> str:
         proc = subprocess.run([sys.executable, "-m", "swarm", *args], capture_output=True,
@@ -168,12 +194,12 @@ class SwarmLab:
             raise RuntimeError(f"swarm {args[0]}: exit {proc.returncode}: {proc.stderr.strip()}")
         return proc.stderr
 
-    def _zenoh_file(self, who: str) -> list[str]:
+    def _zenoh_file(self, who: str, secrets: Path | None = None) -> list[str]:
         if not self.secure:
             return []
-        if self.secrets_dir is None:
+        if secrets is None and self.secrets_dir is None:
             self.write_secrets(next(iter(self.routers), "router"))
-        return ["--zenoh-config", str(self.secrets_dir / f"{who}.json5")]
+        return ["--zenoh-config", str((secrets or self.secrets_dir) / f"{who}.json5")]
 
     def _spawn(self, name: str, node: str, args: Sequence[str]) -> Proc:
         self.node(node)
@@ -187,14 +213,15 @@ class SwarmLab:
     def router(self, name: str = "router", connect: Sequence[str] = (),
                listen: Sequence[str] = (), zenoh_file: Path | None = None) -> Proc:
         """``swarm router`` in node ``name``, listening on every address of its namespace
-        (``tcp/0.0.0.0:7447`` unless ``listen`` says otherwise) and connecting to the routers
-        named in ``connect`` (a mesh). Secure: ``router.json5`` of ``swarm secrets``, or
-        ``zenoh_file``."""
+        (``tcp/`` or ``tls/0.0.0.0:7447`` unless ``listen`` says otherwise) and connecting to
+        the routers named in ``connect`` (a mesh). Secure: ``router.json5`` of ``swarm
+        secrets``, ``router-<name>.json5`` of a mesh's, or ``zenoh_file``."""
         self.routers[name] = name
         self.node(name)
+        own = f"router-{name}" if name in self.mesh else "router"
         args = ["router", *(["--zenoh-config", str(zenoh_file)] if zenoh_file else
-                            self._zenoh_file("router"))]
-        for e in listen or [f"tcp/0.0.0.0:{PORT}"]:
+                            self._zenoh_file(own))]
+        for e in listen or [f"{self.proto}/0.0.0.0:{PORT}"]:
             args += ["--listen", e]
         for other in connect:
             args += ["--connect", self.endpoint(other)]
@@ -218,7 +245,7 @@ class SwarmLab:
         self.mark(f"{name} up", proc.wait_listening(PORT))
         return proc
 
-    def robot(self, rid: str, router: str = "router", proto: str = "tcp") -> Proc:
+    def robot(self, rid: str, router: str = "router", proto: str | None = None) -> Proc:
         """``swarm robot CONFIG --id rid`` in node ``rid``, a client of ``router``."""
         self.robot_router[rid] = router
         return self._spawn(rid, rid, [
@@ -228,18 +255,19 @@ class SwarmLab:
     def robots(self, where: dict[str, str] | None = None,
                proto: dict[str, str] | None = None) -> list[Proc]:
         """Every robot of the config, each a client of ``where[id]`` (default ``"router"``),
-        over ``proto[id]`` (default ``tcp``)."""
+        over ``proto[id]`` (default the lab's: ``tcp``, or ``tls``)."""
         where, proto = where or {}, proto or {}
-        return [self.robot(r.id, where.get(r.id, "router"), proto.get(r.id, "tcp"))
+        return [self.robot(r.id, where.get(r.id, "router"), proto.get(r.id))
                 for r in self.config.robots]
 
     def recorder(self, router: str = "router", name: str = "recorder", node: str = OPS,
-                 file: str = "run.mcap") -> Proc:
+                 file: str = "run.mcap", secrets: Path | None = None) -> Proc:
         """``swarm record`` in ``node`` (the operator's), a client of ``router``, into
         ``out/<file>``. A second one (another ``name``, node and file) records what another
-        router sees: across a partition each side has its own view."""
+        router sees: across a partition each side has its own view. ``secrets``: a directory
+        of credentials other than the lab's (an outsider's)."""
         return self._spawn(name, node, [
-            "record", "--formation", self.config.name, *self._zenoh_file("recorder"),
+            "record", "--formation", self.config.name, *self._zenoh_file("recorder", secrets),
             "--connect", self.endpoint(router), "--out", str(self.out / file),
             "--config", str(self.config_path)])
 

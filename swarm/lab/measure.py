@@ -163,3 +163,14 @@ def gaps(run, robot: str, longer: float = 0.05) -> list[tuple[float, float]]:
     t = run.states[robot].t
     d = np.diff(t)
     return [(float(t[i]), float(t[i + 1])) for i in np.flatnonzero(d > longer)]
+
+
+def states_in(path) -> dict[str, int]:
+    """States and telemetry messages per robot in the recording at ``path``
+    (``"<robot>/state"``, ``"<robot>/telemetry"``): what a recorder heard at all."""
+    from swarm.record.reader import read_run
+
+    run = read_run(path)
+    heard = {f"{r}/state": len(s.t) for r, s in run.states.items()}
+    heard |= {f"{r}/telemetry": len(t) for r, t in run.telemetry.items()}
+    return heard

@@ -24,12 +24,15 @@ and the verdicts (:class:`Check`) that ``tools/netlab`` prints and the tests ass
 ``mesh``           two routers (B connects to A), robots split between them, a recorder on
                    each: the formation settles across the mesh, then a 2 s partition between
                    the routers: the followers of robots across it go stale, brake, resume
-                   and reconverge, the others are unaffected
+                   and reconverge, the others are unaffected; a third router with
+                   credentials of its own hears nothing of the formation
+``mesh-tls``       the same with mutual TLS between every router and client
 =================  ===========================================================================
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -43,7 +46,6 @@ from swarm.lab import measure
 from swarm.lab.filter import Filter
 from swarm.lab.formations import twins
 from swarm.lab.lab import SwarmLab
-from swarm.lab.mesh import mesh_files
 from swarm.lab.netns import NetLab
 from swarm.lab.verdicts import (
     RECONVERGE_WITHIN,
@@ -306,34 +308,42 @@ def router_restart(config: Path, out: Path, duration: float = 15.0, at: float = 
 
 
 def mesh(config: Path, out: Path, duration: float = 20.0, cut_at: float = 10.0,
-         cut_for: float = 2.0, secure: bool = True,
+         cut_for: float = 2.0, secure: bool = True, tls: bool = False,
          on_b: tuple[str, ...] = ("r3", "r4", "r5")) -> Result:
-    """Two routers, robots split between them, then a partition between the routers."""
+    """Two routers, robots split between them, then a partition between the routers; when
+    secure, a third router with credentials of its own (``swarm secrets`` for the same
+    names, another CA or other passwords) tries to join router A, with a recorder of its own."""
     def body(net: NetLab, result: Result) -> None:
-        lab = SwarmLab(net, config, out, duration=duration, secure=secure)
-        lab.node("router")
-        lab.node("router-b")
-        files = {"router": None, "router-b": None}
+        lab = SwarmLab(net, config, out, duration=duration, secure=secure, tls=tls)
         if secure:
-            files = mesh_files(lab.write_secrets("router"), lab.config.name,
-                               ["router", "router-b"], [("router-b", "router")])
-        lab.router(zenoh_file=files["router"])
-        lab.router("router-b", connect=["router"], zenoh_file=files["router-b"])
+            lab.write_mesh_secrets(["router", "router-b"])
+        lab.router()
+        lab.router("router-b", connect=["router"])
         lab.recorder()
         # B's own view: across the cut, the recorder on A hears nothing of B's robots.
         lab.recorder("router-b", "recorder-b", "ops-b", "run-b.mcap")
+        if secure:
+            outsider = lab.write_mesh_secrets(["router", "router-c"], out="outsider")
+            lab.router("router-c", connect=["router"],
+                       zenoh_file=outsider / "router-router-c.json5")
+            lab.recorder("router-c", "recorder-c", "ops-c", "run-c.mcap", secrets=outsider)
         lab.robots(where={rid: "router-b" for rid in on_b})
         nft = Filter(net)
         lab.start()
         _cut(lab, nft, cut_at, cut_for, "router", "router-b")
         analysis, run = finish(lab, result)
         run_b = read_run(lab.out / "run-b.mcap")
+        if secure:
+            heard = measure.states_in(lab.out / "run-c.mcap")
+            result.figures["outsider_heard"] = heard
+            result.check("a router without the mesh's credentials heard nothing of the "
+                         "formation", sum(heard.values()) == 0, json.dumps(heard))
         t_cut, t_heal = lab.at("cut"), lab.at("heal")
         followers = [r.id for r in lab.config.followers()]
         # Followers on B with a leader on A lose their data; the rest keep theirs.
         across = [f for f in followers if f in on_b
                   and any(lead not in on_b for lead in lab.config.leaders_of(f))]
-        result.figures.update(secure=secure, on_b=list(on_b), across=across,
+        result.figures.update(secure=secure, tls=tls, on_b=list(on_b), across=across,
                               cut=[rounded(t_cut), rounded(t_heal)],
                               cut_packets=nft.counters()["cut_router_router_b"].packets)
         settled_before(result, analysis.trace, followers, t_cut)
@@ -394,4 +404,5 @@ def loopback(config: Path, out: Path, duration: float = 20.0, secure: bool = Tru
 SCENARIOS: dict[str, Callable[..., Result]] = {
     "chain5": chain5, "loss": loss, "long-partition": long_partition,
     "router-restart": router_restart, "mesh": mesh, "loopback": loopback,
+    "mesh-tls": functools.partial(mesh, tls=True),
 }

@@ -1,7 +1,8 @@
 """A private certificate authority for one formation's mutual TLS (``swarm secrets --tls``).
 
 ECDSA P-256 keys, PEM files. The CA signs one server certificate for the router (its host
-names and addresses as subject alternative names, ``serverAuth``) and one certificate per client
+names and addresses as subject alternative names, ``serverAuth``; a mesh router's also
+``clientAuth``, as it connects to the others) and one certificate per client
 (the client's name as common name, which the router's access control matches, ``clientAuth``:
 Zenoh refuses client certificates without it). The CA's private key is never written: to add
 a client or rotate, generate the whole set again.
@@ -54,22 +55,24 @@ class Authority:
                 .not_valid_before(now - dt.timedelta(minutes=5))  # tolerate clock skew
                 .not_valid_after(now + dt.timedelta(days=self.days)))
 
-    def issue(self, common_name: str, server_names: Sequence[str] = ()
-              ) -> tuple[bytes, bytes]:
+    def issue(self, common_name: str, server_names: Sequence[str] = (),
+              connects: bool = False) -> tuple[bytes, bytes]:
         """A new key and certificate signed by this CA, as PEM ``(key, cert)``.
 
         With ``server_names`` (host names or IP addresses), a server certificate valid for
-        them; without, a client certificate.
+        them (and with ``connects`` a client certificate too: a router of a mesh serves its
+        clients and connects to other routers); without, a client certificate.
         """
         key = ec.generate_private_key(ec.SECP256R1())
         subject = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, common_name)])
-        usage = ExtendedKeyUsageOID.SERVER_AUTH if server_names else \
-            ExtendedKeyUsageOID.CLIENT_AUTH
+        usage = [ExtendedKeyUsageOID.SERVER_AUTH] if server_names else []
+        if connects or not server_names:
+            usage.append(ExtendedKeyUsageOID.CLIENT_AUTH)
         builder = (
             self._builder(subject, key.public_key())
             .issuer_name(self.cert.subject)
             .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
-            .add_extension(x509.ExtendedKeyUsage([usage]), critical=False)
+            .add_extension(x509.ExtendedKeyUsage(usage), critical=False)
         )
         if server_names:
             builder = builder.add_extension(

@@ -164,10 +164,21 @@ def zenoh_config(
     # decide how much memory a process holds.
     conf.insert_json5("transport/shared_memory/transport_optimization/enabled", "false")
     if json.loads(conf.get_json("mode") or "null") == "peer":
+        if _has_credentials(conf):
+            raise ZenohConfigError(
+                f"{origin}: peer mode under swarm secrets: peers exchange data directly, past "
+                "the router's access control; run as a client (the file's mode)")
         # Peers learn of each other only through the router they are given, not by gossip
         # to arbitrary addresses.
         conf.insert_json5("scouting/gossip/enabled", "true")
     return conf
+
+
+def _has_credentials(conf: zenoh.Config) -> bool:
+    """Whether ``conf`` authenticates (a user, or a client certificate): a swarm secrets file."""
+    user = json.loads(conf.get_json("transport/auth/usrpwd/user") or "null")
+    cert = json.loads(conf.get_json("transport/link/tls/connect_certificate") or "null")
+    return bool(user) or bool(cert)
 
 
 def listens_by_default(conf: zenoh.Config) -> bool:
