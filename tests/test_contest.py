@@ -10,7 +10,7 @@ import numpy as np
 
 from swarm import config as cfg
 from swarm.analysis.contest import contests
-from swarm.analysis.evidence import event_notes, hole_notes
+from swarm.analysis.evidence import event_notes, hole_notes, restart_notes
 from swarm.analysis.recording import run_trace
 from swarm.record.columns import RobotStates
 from swarm.record.reader import read_run
@@ -66,6 +66,55 @@ def test_a_second_stream_is_contested_by_its_jumps_or_its_conflicts(tmp_path):
         window = (trace.t >= 1.99 - 1e-9) & (trace.t <= c.end + 0.25 + 1e-9)
         assert np.array_equal(gone, window | ~np.isfinite(clean.links[0].errors[:, 0]))
         np.testing.assert_array_equal(trace.links[0].errors[~gone], clean.links[0].errors[~gone])
+
+
+def _restarted(s: RobotStates, down: float, up: float, beside: bool = False) -> RobotStates:
+    """``s`` as if its robot stopped at ``down`` s and started again at ``up`` s: from its
+    configured pose, its numbers from 0 (the first states of the run again, stamped later).
+    ``beside``: the stopped robot went on all the same (a second sender, not a restart)."""
+    keep = {f.name: getattr(s, f.name)[np.ones(len(s), bool) if beside else s.t < down]
+            for f in dataclasses.fields(s)}
+    k = s.t < s.t[-1] - up
+    again = {f.name: getattr(s, f.name)[k].copy() for f in dataclasses.fields(s)}
+    again["t"] = again["t"] + up
+    for f in ("log_time", "publish_time"):
+        again[f] = again[f] + int(up * 1e9) + 1
+    return _with(RobotStates(**keep), again)
+
+
+def test_a_restarted_robot_is_not_contested_a_second_sender_beside_it_is(tmp_path):
+    text = duo(duration=6.0)
+    config = cfg.parse_config(text, "duo")
+    r1 = read_run(record(tmp_path, text)).states["r1"]
+    origin = config.robot("r1").pose[:2]
+    back = _restarted(r1, 2.0, 2.5)
+    assert back.seq[np.argmax(back.t >= 2.5)] == 0
+    assert contests("r1", back, 0.8, rate=config.rate, origin=origin) == []
+    # Judged as one stream, the numbers it reused would be conflicts over the whole run.
+    found = contests("r1", back, 0.8)
+    assert sum(c.conflicts for c in found) == 400 and found[-1].end > 4.0, found
+    # The same restart far from the robot's configured pose is no restart of this robot.
+    assert contests("r1", back, 0.8, rate=config.rate, origin=(origin[0] + 5.0, origin[1]))
+    # Beside the robot that went on, the fresh numbers interleave with its own: contested.
+    beside = _restarted(r1, 2.0, 2.5, beside=True)
+    (c,) = contests("r1", beside, 0.8, rate=config.rate, origin=origin)
+    assert c.end > 5.9 and c.conflicts > 300 and c.jumps > 300, c
+
+
+def test_a_restart_is_a_note_and_its_ticks_are_counted_run_by_run(tmp_path):
+    text = duo(duration=6.0)
+    run = read_run(record(tmp_path, text))
+    r1 = run.states["r1"]
+    back = _restarted(r1, 2.0, 2.5)
+    hole = (back.t >= 3.0) & (back.t < 3.2)  # 20 ticks of the second run lost
+    back = RobotStates(**{f.name: getattr(back, f.name)[~hole] for f in dataclasses.fields(back)})
+    run = dataclasses.replace(run, states={**run.states, "r1": back}, telemetry={})
+    # As one run the reused numbers fill the hole: nothing would be said.
+    assert hole_notes(run) == []
+    (note,) = hole_notes(run, {"r1": [2.5]})
+    assert note.startswith("r1's recorded states have 1 hole: 20 of ") and "at 2.99-3.20 s" in note
+    (note,) = restart_notes(run, {"r1": [2.5]})
+    assert note.startswith("r1 restarted at 2.50 s after 0.51 s of silence") and "from 0" in note
 
 
 def test_holes_and_the_recorders_events_are_notes_with_counts_and_times(tmp_path):

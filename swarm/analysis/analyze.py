@@ -32,15 +32,16 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn
 
 from swarm import config as cfg
 from swarm.analysis.configmatch import difference_note, identity_problem
 from swarm.analysis.consistency import filter_consistency
-from swarm.analysis.contest import Contest, contests, top_speed
+from swarm.analysis.contest import FRESH, Contest, contests, restarts, top_speed
 from swarm.analysis.errors import AnalysisError
-from swarm.analysis.evidence import event_notes, hole_notes
+from swarm.analysis.evidence import event_notes, hole_notes, restart_notes
 from swarm.analysis.links import FollowerReport, follower_report
 from swarm.analysis.loops import loop_notes, loop_stats
 from swarm.analysis.outdir import prepare_out, undo_out
@@ -232,15 +233,19 @@ def _analyze(path, config, out, progress, console, config_name, duration_hint) -
         found = _contests(run, config)
         trace = run_trace(run, config, contested={
             rid: [(c.start, c.end) for c in cs] for rid, cs in found.items()})
-        notes += _contest_notes(found, config) + hole_notes(run) + event_notes(run.events)
+        again = _restarts(run, config)
+        notes += (restart_notes(run, again) + _contest_notes(found, config)
+                  + hole_notes(run, again) + event_notes(run.events, again))
         doc = trace_document(trace)
         notes += _gaps(trace)
-        reports = [follower_report(run, r.id, config.leaders_of(r), config.dt)
+        reports = [follower_report(run, r.id, config.leaders_of(r), config.dt,
+                                   restarts=again)
                    for r in config.followers() if r.id in run.states]
         for rep in reports:
             rep.consistency = filter_consistency(run.telemetry.get(rep.follower),
                                                  rep.follower, config.duration)
-        loops = loop_stats(run.telemetry, [r.id for r in config.robots], clock_offset(run))
+        loops = loop_stats(run.telemetry, [r.id for r in config.robots], clock_offset(run),
+                           again)
         notes += loop_notes(loops, run.telemetry, config.rate)
         notes += [f"{r.follower}'s filter is {r.consistency.verdict} (NIS)" for r in reports
                   if r.consistency is not None
@@ -263,8 +268,25 @@ def _contests(run, config: cfg.Config) -> dict[str, list[Contest]]:
     for r in config.robots:
         states = run.states.get(r.id)
         if states is not None and (cs := contests(r.id, states,
-                                                   top_speed(bounds, r.id, config.d))):
+                                                   top_speed(bounds, r.id, config.d),
+                                                   rate=config.rate, origin=r.pose[:2])):
             found[r.id] = cs
+    return found
+
+
+def _restarts(run, config: cfg.Config) -> dict[str, list[float]]:
+    """The run times (s) each robot started again at (:func:`swarm.analysis.contest.restarts`)."""
+    from swarm.wire.bounds import Bounds
+
+    bounds = Bounds.from_config(config)
+    found = {}
+    for r in config.robots:
+        s = run.states.get(r.id)
+        if s is None or len(s) < 2:
+            continue
+        at = restarts(s, config.rate, r.pose[:2], FRESH * top_speed(bounds, r.id, config.d))
+        if len(at):
+            found[r.id] = [float(np.sort(s.t)[i]) for i in at]
     return found
 
 

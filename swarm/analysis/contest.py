@@ -11,6 +11,12 @@ apart from a robot: a robot's data is **contested** where
   the top speed of its reference point ``v_max + d * omega_max``; two different poses at one
   stamp jump at any speed).
 
+A robot that restarted is not two senders: its numbers begin again near 0 after a silence of
+at least :data:`QUIET` s, from its configured pose if that is known, and rise with the stamps
+from there as one robot's do (:func:`restarts`). Each such run of its data is judged on its
+own; a second sender beside a live robot interleaves its numbers with the robot's and is no
+restart.
+
 Flags closer than :data:`JOIN` s make one interval, from the first flagged state's stamp to
 the last one's. Errors over an interval are unknown: the alignment leaves the robot's poses
 NaN there (:func:`swarm.analysis.recording.run_trace`), so the metrics of every link it is
@@ -25,6 +31,9 @@ import numpy as np
 
 JUMP = 0.01  # m: rounding and clock jitter between one robot's consecutive states
 JOIN = 0.5  # s: flags this close are one contested interval
+QUIET = 0.1  # s: the silence before a restart (a follower's, swarm.wire.stream.QUIET)
+FRESH = 1.0  # s: a restart's first number is within this much of the rate from 0...
+SLACK = 2  # ...plus this many (a tick on a slot's boundary)
 
 
 @dataclass
@@ -82,11 +91,52 @@ def _jumps(states, limit: float) -> tuple[np.ndarray, np.ndarray]:
     return order[1:][bad], speed[bad]
 
 
-def contests(robot: str, states, limit: float, join: float = JOIN) -> list[Contest]:
+def restarts(states, rate: float, origin: tuple[float, float] | None = None,
+             reach: float = 0.0) -> np.ndarray:
+    """Stamp-order positions where ``states`` begin again as a restarted robot's.
+
+    A position ``i`` (in stamp order) is a restart when its sequence number is below the last
+    one's and at most ``FRESH * rate + SLACK``, it comes at least :data:`QUIET` s of stamps
+    after the last state, it lies within ``JUMP + reach`` m of ``origin`` (when given: the
+    robot's configured position; ``reach`` how far it can go in ``FRESH`` s), and the numbers
+    rise strictly from it to the next restart or the end.
+    """
+    order = np.lexsort((states.log_time, states.t))
+    t, seq = states.t[order], states.seq[order]
+    cand = np.flatnonzero((np.diff(seq) < 0) & (np.diff(t) >= QUIET)) + 1
+    cand = cand[seq[cand] <= FRESH * rate + SLACK]
+    if origin is not None and len(cand):
+        x, y = states.x[order][cand], states.y[order][cand]
+        cand = cand[np.hypot(x - origin[0], y - origin[1]) <= JUMP + reach]
+    kept: list[int] = []
+    for k in range(len(cand) - 1, -1, -1):  # from the last: each run ends at the next kept
+        end = kept[-1] if kept else len(seq)
+        if np.all(np.diff(seq[cand[k]:end]) > 0):
+            kept.append(int(cand[k]))
+    return np.array(sorted(kept), dtype=np.int64)
+
+
+def _part(states, rows: np.ndarray):
+    """The states at ``rows`` (indices), as an object with the same columns."""
+    return type(states)(**{f: getattr(states, f)[rows] for f in (
+        "t", "x", "y", "theta", "v", "omega", "seq", "log_time", "publish_time")})
+
+
+def contests(robot: str, states, limit: float, join: float = JOIN, rate: float = 0.0,
+             origin: tuple[float, float] | None = None) -> list[Contest]:
     """The contested intervals of one robot's :class:`~swarm.record.columns.RobotStates`,
-    judged against its top speed ``limit`` (m/s); see the module docstring."""
+    judged against its top speed ``limit`` (m/s), each run between its restarts on its own
+    (:func:`restarts`, with the control ``rate`` in Hz and the configured ``origin``; no
+    restart is looked for with ``rate`` 0); see the module docstring."""
     if len(states.t) < 2:
         return []
+    cuts = restarts(states, rate, origin, limit * FRESH) if rate > 0 else np.array([], int)
+    if len(cuts):
+        order = np.lexsort((states.log_time, states.t))
+        parts = [_part(states, order[a:b]) for a, b in
+                 zip(np.r_[0, cuts], np.r_[cuts, len(order)], strict=True)]
+        found = [c for part in parts for c in contests(robot, part, limit, join)]
+        return sorted(found, key=lambda c: c.start)
     conflict = _conflicts(states)
     jump, speeds = _jumps(states, limit)
     if not len(conflict) and not len(jump):

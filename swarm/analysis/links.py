@@ -30,6 +30,7 @@ states:
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -128,9 +129,19 @@ def _empty_link(follower: str, leader: str) -> LeaderLinkReport:
                             np.empty(0), np.empty(0))
 
 
+def _sent(states, window: np.ndarray, restarts: Sequence[float]) -> int:
+    """Distinct sequence numbers in ``window``, counted apart in each run between restarts."""
+    run_of = np.searchsorted(np.sort(np.asarray(restarts, dtype=float)), states.t, side="right")
+    pairs = np.column_stack([run_of[window], states.seq[window]])
+    return int(len(np.unique(pairs, axis=0))) if len(pairs) else 0
+
+
 def follower_report(run, follower: str, leaders: list[str], dt: float,
-                    bin_s: float = 1.0) -> FollowerReport:
-    """Link statistics of ``follower`` from the recording ``run`` (``dt``, ``bin_s`` in s)."""
+                    bin_s: float = 1.0,
+                    restarts: Mapping[str, Sequence[float]] | None = None) -> FollowerReport:
+    """Link statistics of ``follower`` from the recording ``run`` (``dt``, ``bin_s`` in s;
+    ``restarts[leader]``: the run times a leader started again at, numbering from 0)."""
+    restarts = restarts or {}
     tel = run.telemetry.get(follower)
     report = FollowerReport(follower, [])
     if tel is None or not len(tel):
@@ -161,8 +172,9 @@ def follower_report(run, follower: str, leaders: list[str], dt: float,
                      if link.rows[k] == last_row else (0, 0, 0))
         lt = run.states[lid].t if lid in run.states else np.empty(0)
         in_window = (lt >= t[0]) & (lt <= t[-1])
-        # States sent: one per sequence number (a second sender's claims are not the robot's).
-        sent = int(len(np.unique(run.states[lid].seq[in_window]))) if len(lt) else 0
+        # States sent: one per sequence number of each run between restarts (a second
+        # sender's claims are not the robot's).
+        sent = _sent(run.states[lid], in_window, restarts.get(lid, ())) if len(lt) else 0
         delivered = final[0]
         rate = np.full(max(len(edges) - 1, 0), np.nan)
         if len(edges) > 1 and link is not None and len(link.rows):

@@ -9,6 +9,10 @@ late) and ``faults`` (cumulative failed ticks, each one braked the robot). Per r
 - ``rate_hz``: the mean rate over the recording, ``(seq_last - seq_first) / (t_last -
   t_first)`` (= ``(ticks - 1) / (t_last - t_first)`` when the first tick is recorded).
 
+A robot that restarted (:func:`swarm.analysis.contest.restarts`) is judged on its last
+process: from its first tick after the last restart, with the deadlines it missed since (the
+slots of the run before that process began are no loop's lateness); ``restarts`` counts them.
+
 A robot **did not keep its rate** (:func:`kept_rate`) when the ticks it lost (its missed
 deadlines, or the shortfall of its mean rate, whichever is more) are more than
 :data:`MISSED_SHARE` of its slots *and* at least :data:`MISSED_FLOOR_S` worth of ticks: a
@@ -37,8 +41,10 @@ def kept_rate(loop: dict, rate: float) -> bool:
     return lost <= max(MISSED_SHARE * slots, MISSED_FLOOR_S * rate)
 
 
-def loop_stats(telemetry: dict, robots: list[str], offset: float = 0.0) -> dict[str, dict]:
-    """``{robot: {"ticks", "missed", "late", "rate_hz"}}`` for each of ``robots`` with telemetry.
+def loop_stats(telemetry: dict, robots: list[str], offset: float = 0.0,
+               restarts: dict[str, list[float]] | None = None) -> dict[str, dict]:
+    """``{robot: {"ticks", "missed", "late", "rate_hz"}}`` for each of ``robots`` with telemetry
+    (and ``"restarts"`` for a robot in ``restarts``: the run times it started again at).
 
     ``late``: ticks that ran but started more than half a period after their slot
     (:class:`swarm.node.clock.Deadlines`), as the robot counted them.
@@ -53,6 +59,9 @@ def loop_stats(telemetry: dict, robots: list[str], offset: float = 0.0) -> dict[
         if tel is None or not len(tel):
             continue
         rows = np.flatnonzero(credible(tel.t, tel.log_time, offset))
+        again = (restarts or {}).get(rid, [])
+        if again:
+            rows = rows[tel.t[rows] >= again[-1]]
         if not len(rows):
             continue
         first, last = rows[0], rows[-1]
@@ -61,8 +70,11 @@ def loop_stats(telemetry: dict, robots: list[str], offset: float = 0.0) -> dict[
         steps = int(tel.seq[last]) - int(tel.seq[first])
         # A restarted process counts again from 0 (steps < 0): no mean rate to give.
         rate = steps / span if span > 0 and steps > 0 else 0.0
-        out[rid] = {"ticks": ticks, "missed": int(tel.missed[last]), "late": int(tel.late[last]),
+        missed = int(tel.missed[last]) - (int(tel.missed[first]) if again else 0)
+        out[rid] = {"ticks": ticks, "missed": missed, "late": int(tel.late[last]),
                     "rate_hz": round(float(rate), 3)}
+        if again:
+            out[rid]["restarts"] = len(again)
     return out
 
 
