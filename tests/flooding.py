@@ -22,7 +22,7 @@ import numpy as np
 from swarm.net import keys
 from swarm.net.session import free_port, open_session, zenoh_config
 from swarm.wire.messages import Start, encode
-from tests.test_hostile_live import Procs
+from tests.processes import Procs, wait_alive
 from tests.test_launch import TRIO
 
 FLOODER = """
@@ -86,13 +86,9 @@ def run_flood(tmp: Path, seconds: float, start: float = 2.0, tail: float = 2.0,
         if limit is not None:
             (tmp / "router.json5").write_text(json.dumps(router_limits(limit)))
             extra = ["--zenoh-config", str(tmp / "router.json5")]
-        procs.start("router", "router", "--listen", ep, *extra)
-        procs.start("recorder", "record", "--formation", "trio", "--connect", ep,
-                    "--out", str(tmp / "run.mcap"), "--config", str(config_file))
-        for rid in names:
-            procs.start(rid, "robot", str(config_file), "--id", rid, "--connect", ep)
+        procs.formation(config_file, "trio", names, ep, extra)
         with open_session(zenoh_config("client", connect=[ep])) as s:
-            _wait_alive(s, "trio", [*names, ".recorder"])
+            wait_alive(s, [*names, ".recorder"], "trio")
             epoch = time.time() + 0.5
             flooder = subprocess.Popen(
                 [sys.executable, "-c", FLOODER, ep, keys.state_key("trio", "r2"),
@@ -112,18 +108,6 @@ def run_flood(tmp: Path, seconds: float, start: float = 2.0, tail: float = 2.0,
     logs = {n: procs.log(n) for n in (*names, "recorder")}
     return Flood(tmp / "run.mcap", int(out.split()[-1]) if out.strip() else 0, seconds, codes,
                  logs)
-
-
-def _wait_alive(session, formation: str, who: list[str], timeout: float = 30.0) -> None:
-    t0 = time.monotonic()
-    alive: set[str] = set()
-    while time.monotonic() - t0 < timeout:
-        alive = {str(r.ok.key_expr).split("/")[2] for r in session.liveliness().get(
-            f"swarm/{formation}/*/alive", timeout=1.0) if r.ok}
-        if set(who) <= alive:
-            return
-        time.sleep(0.1)
-    raise AssertionError(f"not alive: {set(who) - alive}")
 
 
 def shares(run) -> dict[str, dict[str, float]]:

@@ -16,7 +16,7 @@ from mcap.reader import make_reader
 from swarm.net import keys
 from swarm.net.session import free_port, open_session, zenoh_config
 from swarm.wire.messages import Start, encode
-from tests.test_hostile_live import Procs, _wait_alive
+from tests.processes import Procs, wait_alive
 from tests.test_node_inprocess import PAIR
 
 # Alone on the machine (tools/test runs it after the others): a 10 kHz flood, and a
@@ -39,13 +39,9 @@ def test_a_10_khz_flood_neither_slows_the_follower_nor_fills_the_recording(tmp_p
     latest: list[bytes] = []
     flood = 0
     try:
-        procs.start("router", "router", "--listen", ep)
-        procs.start("recorder", "record", "--formation", "pair", "--connect", ep,
-                    "--out", str(tmp_path / "run.mcap"), "--config", str(config_file))
-        for rid in ("r1", "r2"):
-            procs.start(rid, "robot", str(config_file), "--id", rid, "--connect", ep)
+        procs.formation(config_file, "pair", ["r1", "r2"], ep)
         with open_session(zenoh_config("client", connect=[ep])) as evil:
-            _wait_alive(evil, ["r1", "r2", ".recorder"])
+            wait_alive(evil, ["r1", "r2", ".recorder"])
             sub = evil.declare_subscriber(keys.state_key("pair", "r1"),
                                           lambda s: latest.append(s.payload.to_bytes()))
             epoch = time.time() + 0.5

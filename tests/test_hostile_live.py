@@ -7,21 +7,17 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
-import zenoh
 
 from swarm.net import keys
 from swarm.net.session import free_port, open_session, zenoh_config
 from swarm.wire.messages import Start, State, encode
-from tests.conftest import ROOT, run_swarm
+from tests.conftest import run_swarm
 from tests.hostile import start_payloads, state_payloads, telemetry_payloads
+from tests.processes import Procs, wait_alive
 from tests.test_hostile import _pair, role_pose
 from tests.test_node_inprocess import PAIR
 
@@ -30,53 +26,6 @@ from tests.test_node_inprocess import PAIR
 pytestmark = pytest.mark.serial
 
 DURATION = 14.0
-
-
-class Procs:
-    """Processes started as a user would, each with its output in a file."""
-
-    def __init__(self, tmp: Path) -> None:
-        self.tmp, self.procs = tmp, {}
-
-    def start(self, name: str, *args: str) -> None:
-        log = (self.tmp / f"{name}.log").open("w")
-        env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONUNBUFFERED="1")
-        self.procs[name] = subprocess.Popen(
-            [sys.executable, "-m", "swarm", *args], stdout=log, stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL, cwd=ROOT, env=env)
-
-    def log(self, name: str) -> str:
-        return (self.tmp / f"{name}.log").read_text()
-
-    def wait(self, name: str, timeout: float) -> int:
-        """``name``'s exit code; one that has not exited in ``timeout`` s fails the test with
-        the end of its output (where it stuck: a wedged teardown prints its stacks)."""
-        try:
-            return self.procs[name].wait(timeout)
-        except subprocess.TimeoutExpired:
-            raise AssertionError(f"{name} still running {timeout:g} s later; its output ends:\n"
-                                 + self.log(name)[-4000:]) from None
-
-    def stop(self) -> None:
-        for p in self.procs.values():
-            if p.poll() is None:
-                p.terminate()
-        for p in self.procs.values():
-            try:
-                p.wait(10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-
-
-def _wait_alive(session: zenoh.Session, who: list[str], timeout: float = 30.0) -> None:
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        alive = {str(r.ok.key_expr).split("/")[2] for r in
-                 session.liveliness().get("swarm/pair/*/alive", timeout=1.0) if r.ok}
-        if set(who) <= alive:
-            return
-        time.sleep(0.1)
-    raise AssertionError(f"not alive: {set(who) - alive}")
 
 
 @pytest.mark.slow
@@ -88,14 +37,9 @@ def test_10000_hostile_payloads_kill_nothing_and_the_formation_holds(tmp_path):
     rng = np.random.default_rng(2026)
     sent = {"start": 0, "state": 0, "telemetry": 0}
     try:
-        procs.start("router", "router", "--listen", ep)
-        common = ["--connect", ep]
-        procs.start("recorder", "record", "--formation", "pair", *common,
-                    "--out", str(tmp_path / "run.mcap"), "--config", str(config_file))
-        for rid in ("r1", "r2"):
-            procs.start(rid, "robot", str(config_file), "--id", rid, *common)
+        procs.formation(config_file, "pair", ["r1", "r2"], ep)
         with open_session(zenoh_config("client", connect=[ep])) as evil:
-            _wait_alive(evil, ["r1", "r2", ".recorder"])
+            wait_alive(evil, ["r1", "r2", ".recorder"])
             # -- while everyone waits for the start: 2,500 forged start signals --------------
             for p in start_payloads(rng, "pair", time.time(), 2500):
                 evil.put(keys.start_key("pair"), p)

@@ -22,7 +22,7 @@ from swarm.net.session import free_port, open_session, zenoh_config
 from swarm.record.columns import RobotStates
 from swarm.record.reader import read_run
 from swarm.wire.messages import Start, decode_state, encode
-from tests.test_hostile_live import Procs, _wait_alive
+from tests.processes import Procs, wait_alive
 from tests.test_node_inprocess import PAIR
 
 DURATION = 8.0
@@ -48,15 +48,11 @@ def test_an_insider_beside_the_real_robot_is_a_contested_interval_not_a_divergen
     procs = Procs(tmp_path)
     forged = 0
     try:
-        procs.start("router", "router", "--listen", ep)
-        procs.start("recorder", "record", "--formation", "pair", "--connect", ep,
-                    "--out", str(tmp_path / "run.mcap"), "--config", str(config_file))
-        for rid in ("r1", "r2"):
-            procs.start(rid, "robot", str(config_file), "--id", rid, "--connect", ep)
+        procs.formation(config_file, "pair", ["r1", "r2"], ep)
         # r2's credentials: the follower's key, which no robot follows, so the real robots
         # run as they would without the insider and only the recording is attacked.
         with open_session(zenoh_config("client", connect=[ep])) as evil:
-            _wait_alive(evil, ["r1", "r2", ".recorder"])
+            wait_alive(evil, ["r1", "r2", ".recorder"])
             real: queue.Queue[bytes] = queue.Queue()
             mine: set[bytes] = set()
             sub = evil.declare_subscriber(keys.state_key("pair", "r2"),

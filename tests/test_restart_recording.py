@@ -14,7 +14,7 @@ from swarm.net import keys
 from swarm.net.session import free_port, open_session, zenoh_config
 from swarm.record.reader import read_run
 from swarm.wire.messages import Start, encode
-from tests.test_hostile_live import Procs, _wait_alive
+from tests.processes import Procs, wait_alive
 from tests.test_node_inprocess import PAIR
 
 DURATION = 10.0
@@ -35,20 +35,16 @@ def test_a_restarted_leader_is_a_restart_in_the_analysis_not_a_contest(tmp_path)
     ep = f"tcp/127.0.0.1:{free_port()}"
     procs = Procs(tmp_path)
     try:
-        procs.start("router", "router", "--listen", ep)
-        procs.start("recorder", "record", "--formation", "pair", "--connect", ep,
-                    "--out", str(tmp_path / "run.mcap"), "--config", str(config_file))
-        for rid in ("r1", "r2"):
-            procs.start(rid, "robot", str(config_file), "--id", rid, "--connect", ep)
+        procs.formation(config_file, "pair", ["r1", "r2"], ep)
         with open_session(zenoh_config("client", connect=[ep])) as starter:
-            _wait_alive(starter, ["r1", "r2", ".recorder"])
+            wait_alive(starter, ["r1", "r2", ".recorder"])
             epoch = time.time() + 0.5
             _announce(starter, epoch, epoch + 1.0)
             time.sleep(max(0.0, epoch + KILL_AT - time.time()))
             procs.procs["r1"].terminate()
             first_exit = procs.wait("r1", 15)
             procs.start("r1-again", "robot", str(config_file), "--id", "r1", "--connect", ep)
-            _wait_alive(starter, ["r1"])
+            wait_alive(starter, ["r1"])
             _announce(starter, epoch, time.time() + 1.0)  # it hears the run's epoch, late
         codes = {n: procs.wait(n, DURATION + 30) for n in ("r1-again", "r2")}
         time.sleep(0.5)
