@@ -60,7 +60,8 @@ def test_analyze_of_sim_recording_equals_the_simulator(sim_recording, metrics_sc
             for i, part in enumerate(("delay", "latency", "queueing", "phase")):
                 want = " / ".join("-" if k[f"{part}_p{q}"] is None else
                                   f"{1000 * k[f'{part}_p{q}']:.1f}" for q in (50, 99))
-                assert cells[6 + i] == want, (k["leader"], f["follower"], part)
+                assert cells[7 + i] == want, (k["leader"], f["follower"], part)
+            assert cells[6] == f"{k['probations']} / {k['resumed']}" == "0 / 0"
     assert any(k["phase_p50"] for f in links for k in f["links"])  # 2 ms phase steps
 
 

@@ -65,6 +65,9 @@ def test_a_restarted_leader_is_a_restart_in_the_analysis_not_a_contest(tmp_path)
     assert not any("more than one sender" in n for n in result.notes), result.notes
     assert not any(n.startswith("r1 ran at") for n in result.notes), result.notes  # its wait
     assert result.loops["r1"]["restarts"] == 1, result.loops
+    # What the follower did about it, from its telemetry: the probation and the stream taken.
+    assert any(n.startswith("r2 refused ") and "on probation 1 time " in n
+               and "again 1 time" in n for n in result.notes), result.notes
     at = float(restarted[0].split(" at ")[1].split(" s")[0])
     assert KILL_AT < at < DURATION, restarted
     # States counted run by run: r1's second run is not taken for its first run's numbers

@@ -41,7 +41,7 @@ from swarm.analysis.configmatch import difference_note, identity_problem
 from swarm.analysis.consistency import filter_consistency
 from swarm.analysis.contest import FRESH, Contest, contests, restarts, top_speed
 from swarm.analysis.errors import AnalysisError
-from swarm.analysis.evidence import event_notes, hole_notes, restart_notes
+from swarm.analysis.evidence import event_notes, hole_notes, refusal_notes, restart_notes
 from swarm.analysis.links import FollowerReport, follower_report
 from swarm.analysis.loops import loop_notes, loop_stats
 from swarm.analysis.outdir import prepare_out, undo_out
@@ -241,6 +241,7 @@ def _analyze(path, config, out, progress, console, config_name, duration_hint) -
         reports = [follower_report(run, r.id, config.leaders_of(r), config.dt,
                                    restarts=again)
                    for r in config.followers() if r.id in run.states]
+        notes += refusal_notes(reports)
         for rep in reports:
             rep.consistency = filter_consistency(run.telemetry.get(rep.follower),
                                                  rep.follower, config.duration)

@@ -12,6 +12,10 @@ refusals, as notes with counts and times.
   messages under one sequence number, all kept) are throttled to one event a second per
   robot plus a count of the rest (``"<n> more ..."``); their totals per robot and kind, with
   the span of time they cover, are one note each.
+- **The followers' own refusals** (:func:`refusal_notes`): the leader states each follower
+  refused (implausible, or not continuing the leader's stream) and the times a leader's
+  stream came back away from its prediction (probation: the follower braked) or was taken
+  again, from their telemetry.
 """
 
 from __future__ import annotations
@@ -131,4 +135,23 @@ def event_notes(events: list[dict],
             text = WHAT[kind].format(n=n, of=of, of_=of_)
         notes.append(f"the recorder {text}, at {first:.2f}-{last:.2f} s "
                      f"({len(seconds)} s with some)")
+    return notes
+
+
+def refusal_notes(reports) -> list[str]:
+    """One note per link whose follower refused leader states or put its leader on probation
+    (``reports``: :class:`swarm.analysis.links.FollowerReport`)."""
+    notes = []
+    for r in reports:
+        for k in r.links:
+            if not (k.rejected or k.probations):
+                continue
+            said = [f"refused {k.rejected:,} of {k.leader}'s states (implausible, or not "
+                    "continuing its stream)"] if k.rejected else []
+            if k.probations:
+                said.append(f"put {k.leader} on probation {k.probations:,} "
+                            f"time{'s' * (k.probations > 1)} (its stream came back away from "
+                            f"where it was predicted; {k.follower} braked), and took its "
+                            f"stream again {k.resumed:,} time{'s' * (k.resumed != 1)}")
+            notes.append(f"{k.follower} {' and '.join(said)}")
     return notes

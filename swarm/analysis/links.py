@@ -57,6 +57,8 @@ class LeaderLinkReport:
     loss_rate: np.ndarray  # share lost per bin
     queueing: np.ndarray = field(default_factory=lambda: np.empty(0))  # s, injected delay part
     phase: np.ndarray = field(default_factory=lambda: np.empty(0))  # s, tick phase part
+    probations: int = 0  # the leader's stream came back away from its prediction (braked)
+    resumed: int = 0  # streams taken after probation
 
     @property
     def loss(self) -> float:
@@ -70,7 +72,7 @@ class LeaderLinkReport:
         return {
             "follower": self.follower, "leader": self.leader, "sent": self.sent,
             "delivered": self.delivered, "loss": self.loss, "dropped": self.dropped,
-            "rejected": self.rejected,
+            "rejected": self.rejected, "probations": self.probations, "resumed": self.resumed,
             "delay_p50": q(self.delays, 50), "delay_p99": q(self.delays, 99),
             "latency_p50": q(self.latencies, 50), "latency_p99": q(self.latencies, 99),
             "queueing_p50": q(self.queueing, 50), "queueing_p99": q(self.queueing, 99),
@@ -159,6 +161,7 @@ def follower_report(run, follower: str, leaders: list[str], dt: float,
         if link is None or not len(link.rows):
             delays = lats = queueing = phase = np.empty(0)
             final = (0, 0, 0)
+            trust = (0, 0)
         else:
             # A delivery is a tick whose newest sample (its sequence number) changed.
             has = link.seq >= 0
@@ -170,6 +173,7 @@ def follower_report(run, follower: str, leaders: list[str], dt: float,
             k = len(link.rows) - 1
             final = ((int(link.delivered[k]), int(link.dropped[k]), int(link.rejected[k]))
                      if link.rows[k] == last_row else (0, 0, 0))
+            trust = (int(link.probations[k]), int(link.resumed[k]))
         lt = run.states[lid].t if lid in run.states else np.empty(0)
         in_window = (lt >= t[0]) & (lt <= t[-1])
         # States sent: one per sequence number of each run between restarts (a second
@@ -183,7 +187,7 @@ def follower_report(run, follower: str, leaders: list[str], dt: float,
         report.links.append(LeaderLinkReport(
             follower, lid, sent, min(delivered, sent) if sent else delivered,
             final[1], final[2], np.array(delays, dtype=float), np.array(lats, dtype=float),
-            edges[:-1], rate, queueing, phase,
+            edges[:-1], rate, queueing, phase, *trust,
         ))
     return report
 

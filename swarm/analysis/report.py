@@ -54,15 +54,17 @@ def write_report(path: Path, doc: dict, reports, notes: list[str], figures: list
               "parts: network (the publication and the hop to the router), queueing (the "
               "injected impairment delay) and phase (the hop from the router and the wait for "
               "the follower's tick); each part's percentiles are its own.", "",
-              "| link | sent | used | loss | injected drops | rejected | delay p50 / p99 (ms) "
-              "| network p50 / p99 (ms) | queueing p50 / p99 (ms) | phase p50 / p99 (ms) |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+              "| link | sent | used | loss | injected drops | rejected | probations / resumed "
+              "| delay p50 / p99 (ms) | network p50 / p99 (ms) | queueing p50 / p99 (ms) "
+              "| phase p50 / p99 (ms) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in reports:
         for k in r.links:
             s = k.summary()
             lines.append(
                 f"| {k.leader} -> {k.follower} | {s['sent']} | {s['delivered']} | "
                 f"{100 * s['loss']:.1f} % | {s['dropped']} | {s['rejected']} | "
+                f"{s['probations']} / {s['resumed']} | "
                 f"{_ms(s['delay_p50'])} / {_ms(s['delay_p99'])} | "
                 + " | ".join(f"{_ms(s[part + '_p50'])} / {_ms(s[part + '_p99'])}"
                              for part in ("latency", "queueing", "phase")) + " |")

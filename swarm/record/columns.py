@@ -51,7 +51,9 @@ class LinkLog:
     ``rows``: indices into the follower's :class:`TelemetryLog` of the messages that carried
     this link (ascending); the other arrays are aligned with ``rows``. ``age`` and its parts
     ``latency``, ``queueing``, ``phase`` (s) are NaN and ``seq`` is -1 where the message had
-    ``None`` (``queueing`` and ``phase`` in telemetry from before they existed).
+    ``None`` (``queueing`` and ``phase`` in telemetry from before they existed);
+    ``probations`` and ``resumed`` are the follower's counts (0 where older telemetry had
+    none).
     """
 
     rows: np.ndarray
@@ -64,6 +66,8 @@ class LinkLog:
     seq: np.ndarray
     queueing: np.ndarray
     phase: np.ndarray
+    probations: np.ndarray
+    resumed: np.ndarray
 
     def entry(self, k: int) -> dict[str, Any]:
         """The ``k``-th entry as the LinkStats dict it was recorded as."""
@@ -74,7 +78,8 @@ class LinkLog:
                 "dropped": int(self.dropped[k]), "delivered": int(self.delivered[k]),
                 "age": opt(self.age[k]), "latency": opt(self.latency[k]),
                 "seq": None if self.seq[k] < 0 else int(self.seq[k]),
-                "queueing": opt(self.queueing[k]), "phase": opt(self.phase[k])}
+                "queueing": opt(self.queueing[k]), "phase": opt(self.phase[k]),
+                "probations": int(self.probations[k]), "resumed": int(self.resumed[k])}
 
 
 @dataclass
@@ -171,7 +176,8 @@ def _columns(table: np.ndarray, order: np.ndarray) -> list[np.ndarray]:
 
 class _LinkBuffer:
     def __init__(self) -> None:
-        self.ints = array("q")  # row, received, rejected, dropped, delivered, seq
+        # row, received, rejected, dropped, delivered, seq, probations, resumed
+        self.ints = array("q")
         self.floats = array("d")  # age, latency, queueing, phase
 
 
@@ -207,7 +213,7 @@ class TelemetryBuffer:
             if buf is None:
                 buf = self.links[lid] = _LinkBuffer()
             buf.ints.extend((row, s.received, s.rejected, s.dropped, s.delivered,
-                             -1 if s.seq is None else s.seq))
+                             -1 if s.seq is None else s.seq, s.probations, s.resumed))
             buf.floats.extend(math.nan if x is None else x
                               for x in (s.age, s.latency, s.queueing, s.phase))
         return True
@@ -221,14 +227,14 @@ class TelemetryBuffer:
         where[order] = np.arange(len(order))  # old row -> new row
         links = {}
         for lid, buf in self.links.items():
-            li = np.frombuffer(buf.ints, dtype=np.int64).reshape(-1, 6)
+            li = np.frombuffer(buf.ints, dtype=np.int64).reshape(-1, 8)
             lf = np.frombuffer(buf.floats, dtype=np.float64).reshape(-1, 4)
             rows = where[li[:, 0]]
             o = np.argsort(rows, kind="stable")
             li_cols = _columns(li, o)
             age, latency, queueing, phase = _columns(lf, o)
             links[lid] = LinkLog(rows[o], *li_cols[1:5], age, latency, li_cols[5], queueing,
-                                 phase)
+                                 phase, li_cols[6], li_cols[7])
         t, *pairs, loop_hz, innovation, nis = _columns(fl, order)
         seq, log_time, status, leader, saturated, missed, faults, late = _columns(ints, order)
         return TelemetryLog(

@@ -52,7 +52,8 @@ class RState(msgspec.Struct, frozen=True):
 
 class RLinkStats(msgspec.Struct, frozen=True):
     """A recorded :class:`swarm.wire.messages.LinkStats` (counts; ``age`` and its parts
-    ``latency``, ``queueing``, ``phase`` in s; the last two absent from older recordings)."""
+    ``latency``, ``queueing``, ``phase`` in s; the last two, and the counts ``probations`` and
+    ``resumed``, absent from older recordings)."""
 
     received: Seq = 0
     rejected: Seq = 0
@@ -63,6 +64,8 @@ class RLinkStats(msgspec.Struct, frozen=True):
     seq: Seq | None = None
     queueing: Real | None = None
     phase: Real | None = None
+    probations: Seq = 0
+    resumed: Seq = 0
 
 
 class RTelemetry(msgspec.Struct, frozen=True):
