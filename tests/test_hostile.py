@@ -385,6 +385,38 @@ def test_no_message_locks_the_recorder_out_of_the_real_ones(tmp_path, with_confi
     assert (2**63 - 1 in seqs) is (not with_config)
 
 
+def test_garbage_under_made_up_names_uses_up_no_budget_a_later_robot_needs(tmp_path):
+    # Without a config: thousands of made-up names, each sending a payload that fails the
+    # bounds, before and while a real robot starts. Budgets used to be taken before decoding,
+    # one per name, until the last made-up names and the real robot shared one bucket the
+    # garbage emptied. Only admitted names have budgets now: every real state is recorded.
+    from swarm.record.admission import BUDGET, BURST_S, DEFAULT_RATE
+    from swarm.wire.messages import Start
+
+    out = tmp_path / "run.mcap"
+    stats = RecordStats(str(out))
+    wall = 1_700_000_000.0
+    junk = int(3 * BUDGET * DEFAULT_RATE * BURST_S)  # far beyond any one budget's burst
+    with RunWriter(out, fsync=False) as w:
+        sink = _Sink(w, "pair", 0, stats, None)
+        sink.handle(int(wall * 1e9), 0, "swarm/pair/start", encode(Start("pair", wall + 0.1)))
+        epoch_ns = int((wall + 0.1) * 1e9)
+        bad = encode(_state(0, 0.0, x=math.nan))
+        for i in range(junk):
+            ns = epoch_ns + i * 1000  # all within a few ms: a burst
+            sink.handle(ns, 0, f"swarm/pair/fake{i}/state", bad)
+            if i % (junk // 100) == 0:
+                k = i // (junk // 100)
+                sink.handle(ns, 0, "swarm/pair/r1/state", encode(_state(k, ns / 1e9 - wall - 0.1)))
+        sink.tick(epoch_ns + 2 * 10**9, final=True)
+    with open(out, "rb") as f:
+        seqs = [json.loads(m.data)["seq"] for _, c, m in
+                make_reader(f, validate_crcs=True).iter_messages()
+                if c.topic == "swarm/pair/r1/state"]
+    assert sorted(seqs) == list(range(100)) and stats.limited == 0, (len(seqs), stats.limited)
+    assert stats.rejected >= junk
+
+
 def test_copies_of_real_samples_are_replays_not_a_rival_stream():
     # A flood of copies of the leader's newest real states (one copy each, the worst case for
     # the resync rule) must neither resynchronise nor contest the stream.

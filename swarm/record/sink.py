@@ -189,9 +189,11 @@ class Sink:
             self._refuse(log_ns, "", key, f"{what} of {robot[:DETAIL_MAX]!r}, not a robot of "
                          "the formation")
             return
-        # A name not admitted yet (no config) is reported under "" until its data passes.
+        # A name not admitted yet (no config) is reported under "" until its data passes,
+        # and has no budget of its own until then: made-up names cannot use up the budgets
+        # a robot that starts later needs (its first plausible message admits it).
         source = self.names.source(robot)
-        if not self.budget.take(robot, what, log_ns):
+        if source and not self.budget.take(source, what, log_ns):
             self.stats.limited += 1
             self.limits.refuse(log_ns, source, f"{what}: over its budget of "
                                f"{self.budget.rate:g} a second")
