@@ -15,25 +15,11 @@ import numpy as np
 
 from swarm.sim.engine import LinkTrace, Trace
 from swarm.sim.metrics import document, link_metrics
-from swarm.wire.status import Status
+from swarm.wire.status import CODE, STATUSES, Status
 
-# Status codes of the per-tick log (int8), in the order of STATUSES.
-STATUSES = (Status.OK, Status.NEAR_SINGULAR, Status.NON_FINITE_COMMAND, Status.WAITING,
-            Status.STALE, Status.FAULT)
-OK, NEAR, NONFINITE, WAITING, STALE = range(5)
-
-
-_CODE = {Status.OK: OK, Status.NEAR_SINGULAR: NEAR}
+# The per-tick log's status codes (int8) are swarm.wire.status's.
+OK, WAITING, STALE = CODE[Status.OK], CODE[Status.WAITING], CODE[Status.STALE]
 BLOCK = 16  # runs made contiguous at a time for their metrics (8 MB at 30 s and 1 kHz)
-
-
-def codes(status) -> np.ndarray | int:
-    """A brain's status (one for all runs, or strings over runs) as the log's int8 codes."""
-    if isinstance(status, Status):  # the common case: one status for every run
-        return _CODE.get(status, NONFINITE)
-    return np.where(np.asarray(status) == Status.OK, OK,
-                    np.where(np.asarray(status) == Status.NEAR_SINGULAR, NEAR, NONFINITE)
-                    ).astype(np.int8)
 
 
 class Logs:
@@ -127,12 +113,12 @@ class Logs:
                 if self.full:
                     errors = self.err[fid][:n, r]
                     est = self.est[fid][:n, r] if fid in self.est else None
-                    codes = self.status[fid][:n, r].tolist()
+                    coded = self.status[fid][:n, r].tolist()
                     lost = [feed.lost[:n, r].mean() if feed.lost is not None else 0.0
                             for feed in f.feeds]
                     links.append(LinkTrace(fid, f.leader_ids, f.scheme, errors, est,
                                            self.sat[fid][:n, r],
-                                           [STATUSES[c] for c in codes], self.age[fid][:n, r],
+                                           [STATUSES[c] for c in coded], self.age[fid][:n, r],
                                            float(np.mean(lost))))
                 else:
                     err_b, est_b = block[fid]

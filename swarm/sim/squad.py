@@ -30,8 +30,9 @@ from swarm.model.formation import Relation
 from swarm.model.unicycle import Pose, advance
 from swarm.model.xp import ARRAY
 from swarm.sim import runs
-from swarm.sim.batchlogs import OK, STALE, WAITING, codes
+from swarm.sim.batchlogs import OK, STALE, WAITING
 from swarm.sim.links import Feed, Ring
+from swarm.wire.status import codes
 
 
 class Member:

@@ -31,6 +31,27 @@ class Status(StrEnum):
     FAULT = "fault"
 
 
+# Each status as a small integer (the batch simulator's per-tick logs hold int8 codes): its
+# place in the enumeration, so that one definition numbers them all.
+STATUSES: tuple[Status, ...] = tuple(Status)
+CODE: dict[Status, int] = {s: i for i, s in enumerate(STATUSES)}
+
+
+def codes(status):
+    """``status`` as codes of :data:`STATUSES`: one code for a :class:`Status`, an int8 array
+    for an array of statuses (a batch brain's, over runs)."""
+    if isinstance(status, Status):
+        return CODE[status]
+    import numpy as np  # only the batch simulator passes arrays
+
+    table = np.array(STATUSES, dtype=object)
+    flat = np.asarray(status).reshape(-1)
+    out = np.empty(flat.shape, dtype=np.int8)
+    for i, st in enumerate(table):
+        out[flat == st] = i
+    return out.reshape(np.shape(status))
+
+
 # The statuses that name the leader they concern.
 LEADER_TROUBLE = frozenset({Status.STALE, Status.LOST, Status.CONTESTED, Status.PROBATION})
 BRAKING = LEADER_TROUBLE | {Status.WAITING, Status.FAULT}
