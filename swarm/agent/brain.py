@@ -1,66 +1,159 @@
-"""Build a follower's brain from its config table (the one place config meets the laws)."""
+"""Build a follower's brain from its config: the one place config meets the laws.
+
+One factory for one robot and for a batch of runs alike. A brain is built over *columns*:
+``(run's config, robot id)`` pairs. With ``xp = SCALAR`` there is one column and every number
+is a float (the robot process and the reference simulator); with ``xp = numpy`` every number
+is an array over the columns (the batch simulator stacks the followers of one
+:func:`brain_kind`, each of its runs a column). A new controller or observer kind is added
+here, in :func:`law` or :func:`estimator`, and nowhere else.
+"""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from swarm import config as cfg
-from swarm.agent.follower import Limits, LLFollower, LPhiFollower
+from swarm.agent.follower import Limits, LLFollower, LPhiFollower, Noise
 from swarm.control.iol import IOL
 from swarm.control.linearized import Linearized
 from swarm.control.ll import LL
 from swarm.control.lqr import LQR
 from swarm.estimation.luenberger import Luenberger
 from swarm.model.pair import Target
+from swarm.model.xp import SCALAR, Namespace
+
+Columns = Sequence[tuple[cfg.Config, str]]
+"""What a brain is over: ``(run's config, robot id)`` per column (one, for a robot alone)."""
 
 
-def _law(c: cfg.Controller, d: float, dt: float):
-    if isinstance(c, cfg.IOL):
-        return IOL(c.k[0], c.k[1], d)
-    if isinstance(c, cfg.Linearized):
-        return Linearized(c.a, d)
-    if isinstance(c, cfg.LQR):
-        return LQR(c.q, c.r, d, dt if c.discrete else None)
-    raise TypeError(f"unknown controller {c!r}")
+def controller(robot: cfg.Robot) -> cfg.Controller:
+    """The robot's controller (the default where a Robot built in code has none)."""
+    return robot.controller or cfg.DEFAULT_CONTROLLER
 
 
-def _estimator(o: cfg.Observer | None, target: Target, noise_var: float, d: float, dt: float):
-    if o is None or isinstance(o, cfg.NoObserver):
+def limits(robot: cfg.Robot) -> cfg.Limits:
+    return robot.limits or cfg.DEFAULT_LIMITS
+
+
+def link(robot: cfg.Robot) -> cfg.Link:
+    return robot.link or cfg.DEFAULT_LINK
+
+
+def noise_var(robot: cfg.Robot) -> float:
+    """Variance of the robot's range measurement, m^2."""
+    return (robot.sensor or cfg.DEFAULT_SENSOR).range_noise_var
+
+
+def column(cols: Columns, get: Callable[[cfg.Robot], float], xp: Namespace = np):
+    """``get(robot)`` of each column's robot: a float array over the columns, or with
+    ``xp = SCALAR`` the one column's float."""
+    if xp is SCALAR:
+        c, rid = cols[0]
+        return float(get(c.robot(rid)))
+    return np.array([float(get(c.robot(rid))) for c, rid in cols])
+
+
+def _first(cols: Columns) -> tuple[cfg.Config, cfg.Robot]:
+    c, rid = cols[0]
+    return c, c.robot(rid)
+
+
+def law(cols: Columns, xp: Namespace = SCALAR):
+    """The l-phi law of the columns (:mod:`swarm.control`)."""
+    c, r0 = _first(cols)
+    c0, d, dt = controller(r0), c.d, c.dt
+
+    def col(get):
+        return column(cols, lambda r: get(controller(r)), xp)
+
+    if isinstance(c0, cfg.IOL):
+        return IOL(col(lambda c: c.k[0]), col(lambda c: c.k[1]), d, xp)
+    if isinstance(c0, cfg.Linearized):
+        return Linearized(col(lambda c: c.a), d, xp)
+    if isinstance(c0, cfg.LQR):
+        return LQR((col(lambda c: c.q[0]), col(lambda c: c.q[1])),
+                   (col(lambda c: c.r[0]), col(lambda c: c.r[1])), d,
+                   dt if c0.discrete else None, xp)
+    raise TypeError(f"unknown controller {c0!r}")
+
+
+def ll_law(cols: Columns, xp: Namespace = SCALAR) -> LL:
+    """The l-l law of the columns (config validation admits only ``iol`` gains for l-l)."""
+    def col(i):
+        return column(cols, lambda r: controller(r).k[i], xp)
+
+    return LL(col(0), col(1), cols[0][0].d, xp=xp)
+
+
+def estimator(cols: Columns, target: Target, xp: Namespace = SCALAR):
+    """The bearing estimator of the columns, or ``None`` when the bearing is measured."""
+    c, r0 = _first(cols)
+    o0, d, dt = r0.observer, c.d, c.dt
+    if o0 is None or isinstance(o0, cfg.NoObserver):
         return None
-    if isinstance(o, cfg.Luenberger):
-        return Luenberger(o.h1, target, d, dt)
-    if isinstance(o, cfg.EKF):
-        from swarm.estimation.ekf import EKF  # deferred: filterpy is slow to import
 
-        return EKF(o.q, o.p0, noise_var, target.phi, d, dt)
-    raise TypeError(f"unknown observer {o!r}")
+    def col(get):
+        return column(cols, lambda r: get(r.observer), xp)
+
+    if isinstance(o0, cfg.Luenberger):
+        return Luenberger(col(lambda o: o.h1), target, d, dt, xp)
+    if isinstance(o0, cfg.EKF):
+        q = (col(lambda o: o.q[0]), col(lambda o: o.q[1]))
+        p0 = (col(lambda o: o.p0[0]), col(lambda o: o.p0[1]))
+        var = column(cols, noise_var, xp)
+        if xp is SCALAR:
+            from swarm.estimation.ekf import EKF  # deferred: filterpy is slow to import
+
+            return EKF(q, p0, var, target.phi, d, dt)
+        from swarm.estimation.ekf_batch import BatchEKF
+
+        return BatchEKF(q, p0, var, target.phi, d, dt, xp)
+    raise TypeError(f"unknown observer {o0!r}")
 
 
-def build_follower(
-    robot: cfg.Robot, d: float, dt: float, rng: np.random.Generator
-) -> LPhiFollower | LLFollower:
-    """The follower brain configured by ``robot`` (offset ``d`` m, control period ``dt`` s)."""
-    follow = robot.follow
-    if follow is None:
+def targets(cols: Columns, xp: Namespace = SCALAR) -> tuple:
+    """The followers' targets: ``(l_d, phi_d)`` for l-phi, ``(l13_d, l23_d)`` for l-l."""
+    _, r0 = _first(cols)
+    if isinstance(r0.follow, cfg.LPhi):
+        return (column(cols, lambda r: r.follow.l, xp), column(cols, lambda r: r.follow.phi, xp))
+    return (column(cols, lambda r: r.follow.l[0], xp), column(cols, lambda r: r.follow.l[1], xp))
+
+
+def brain(cols: Columns, xp: Namespace = SCALAR, noise=None) -> LPhiFollower | LLFollower:
+    """The followers' brain over the columns.
+
+    ``noise`` draws the range noise (anything with ``draw(take)``); by default, for one
+    robot, a generator seeded ``[seed, robot index]``: the stream the same robot draws from
+    in a batch (:class:`swarm.sim.streams.NormalStreams`).
+    """
+    c0, robot = _first(cols)
+    if robot.follow is None:
         raise ValueError(f"robot {robot.id!r} is a leader")
-    # A loaded config has its defaults filled in; a Robot built in code may not.
-    controller = robot.controller or cfg.DEFAULT_CONTROLLER
-    noise_var = (robot.sensor or cfg.DEFAULT_SENSOR).range_noise_var
-    lim = robot.limits or cfg.DEFAULT_LIMITS
-    limits = Limits(lim.v_max, lim.omega_max, lim.saturation)
-    if isinstance(follow, cfg.LPhi):
-        target = Target(follow.l, follow.phi)
-        return LPhiFollower(
-            _law(controller, d, dt),
-            target,
-            _estimator(robot.observer, target, noise_var, d, dt),
-            math.sqrt(noise_var),
-            limits,
-            rng,
-        )
-    assert isinstance(controller, cfg.IOL), "config validation admits only iol for l-l"
-    return LLFollower(
-        LL(controller.k[0], controller.k[1], d), follow.l, math.sqrt(noise_var), limits, rng
-    )
+    if noise is None:
+        index = [r.id for r in c0.robots].index(robot.id)
+        noise = Noise(np.random.default_rng([c0.seed, index]))
+    std = column(cols, lambda r: math.sqrt(noise_var(r)), xp)
+    lim = Limits(column(cols, lambda r: limits(r).v_max, xp),
+                 column(cols, lambda r: limits(r).omega_max, xp), limits(robot).saturation)
+    goal = targets(cols, xp)
+    if isinstance(robot.follow, cfg.LPhi):
+        target = Target(*goal)
+        return LPhiFollower(law(cols, xp), target, estimator(cols, target, xp), std, lim,
+                            xp=xp, noise=noise)
+    return LLFollower(ll_law(cols, xp), goal, std, lim, xp=xp, noise=noise)
+
+
+def build_follower(config: cfg.Config, robot: cfg.Robot) -> LPhiFollower | LLFollower:
+    """The brain of one follower ``robot`` of ``config``, on floats."""
+    return brain([(config, robot.id)])
+
+
+def brain_kind(robot: cfg.Robot) -> tuple:
+    """What followers must share to run as one stacked brain: scheme, law, observer kind and
+    saturation mode (their numbers may differ)."""
+    c, o = controller(robot), robot.observer
+    return (robot.relation.scheme, type(c).__name__, getattr(c, "discrete", None),
+            type(o).__name__, limits(robot).saturation)

@@ -19,8 +19,6 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-import numpy as np
-
 from swarm import config as cfg
 from swarm.agent.brain import build_follower
 from swarm.agent.follower import Command, LeaderView, LLFollower
@@ -105,8 +103,7 @@ class FollowerRole(_Braking):
     def __init__(self, config: cfg.Config, robot: cfg.Robot, clock) -> None:
         index = [r.id for r in config.robots].index(robot.id)
         self.robot, self.dt, self.d = robot, config.dt, config.d
-        self.brain = build_follower(robot, config.d, config.dt,
-                                    np.random.default_rng([config.seed, index]))
+        self.brain = build_follower(config, robot)
         bounds = Bounds.from_config(config)
         self.inboxes = [
             LeaderInbox(config.name, lid, Impairment.from_link(robot.link,
