@@ -15,8 +15,9 @@ from swarm.agent.brain import brain, brain_kind
 from swarm.agent.follower import LeaderView
 from swarm.agent.role import FollowerRole
 from swarm.model.unicycle import Pose
-from swarm.model.xp import ARRAY
+from swarm.model.xp import ARRAY, SCALAR
 from swarm.sim import runs
+from swarm.wire.status import Status
 
 BASE = """
 name = "kinds"
@@ -83,3 +84,33 @@ def test_a_leader_has_no_brain():
         brain([(config, "r1")])
     with pytest.raises(ValueError, match="'r1' is a leader"):
         brain([(config, "r1")], ARRAY)
+
+
+@pytest.mark.parametrize("stale_after", [0.05, 5.0])
+def test_the_decision_rule_is_the_one_both_engines_run(monkeypatch, stale_after):
+    """A change of swarm.agent.rule changes the reference engine and the batch engine alike:
+    made to call every sample older than a tick stale, both brake from the first tick on
+    wherever the follower's leader data is older than that, and agree tick for tick."""
+    from swarm.agent import rule
+    from swarm.sim.batch import simulate_batch
+    from swarm.sim.engine import simulate
+
+    text = BASE.format(controller=CONTROLLERS[0], observer=OBSERVERS[0])
+    text = text.replace("phi = 2.5\n", f"phi = 2.5\n[robots.link]\nlatency = 0.03\n"
+                                       f"stale_after = {stale_after}\n")
+    config = cfg.parse_config(text, "kinds")
+    honest = [simulate(config).links[0].status, simulate_batch([config], trace=True)[0]
+              .links[0].status]
+    real = rule.trouble
+
+    def strict(age, waiting, stale_after, held=rule.OK, xp=SCALAR):
+        return real(age, waiting, stale_after * 0 + 0.005, held, xp)
+
+    monkeypatch.setattr(rule, "trouble", strict)
+    changed = [simulate(config).links[0].status, simulate_batch([config], trace=True)[0]
+               .links[0].status]
+    assert changed[0] == changed[1]  # the two engines, tick for tick
+    assert honest[0] == honest[1]
+    # 30 ms of latency: under the strict rule every tick with data is stale, in both.
+    assert set(changed[0][10:]) == {Status.STALE}
+    assert (Status.OK in honest[0]) is (stale_after > 0.03)

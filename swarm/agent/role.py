@@ -20,16 +20,18 @@ import math
 from typing import NamedTuple
 
 from swarm import config as cfg
+from swarm.agent import rule
 from swarm.agent.brain import build_follower
-from swarm.agent.follower import Command, LeaderView, LLFollower
+from swarm.agent.follower import Command, LeaderView
 from swarm.control.saturation import brake as brake_inputs
-from swarm.estimation.prediction import predict_pose
 from swarm.model.unicycle import Pose
 from swarm.wire.bounds import Bounds
 from swarm.wire.impairment import Impairment, link_rng
 from swarm.wire.inbox import LeaderInbox
 from swarm.wire.messages import Telemetry
-from swarm.wire.status import Status
+from swarm.wire.status import CODE, STATUSES, Status
+
+LOST = CODE[Status.LOST]
 
 
 class Decision(NamedTuple):
@@ -114,41 +116,44 @@ class FollowerRole(_Braking):
         self.u = (0.0, 0.0)
         self.faults, self.last_fault = 0, ""
 
-    def _views(self, t: float) -> tuple[list[LeaderView], tuple[Status, str | None] | None]:
-        """The leaders as seen now, and the first trouble with them (status, leader)."""
-        views, trouble = [], None
+    def _views(self, t: float) -> tuple[list[LeaderView], int, str | None]:
+        """The leaders as seen now, the status code of the first trouble with them
+        (:func:`swarm.agent.rule.trouble`) and the leader it concerns."""
+        views, code, leader = [], rule.OK, None
         link = self.robot.link
         for box in self.inboxes:
             newest = box.pull(t)
-            if trouble is None:
+            if code == rule.OK:
                 if box.alive is False:
-                    trouble = Status.LOST, box.leader
-                elif (held := box.trouble(t)) is not None:
-                    trouble = held, box.leader
-                elif newest is None:
-                    trouble = Status.WAITING, None
-                elif t - newest.state.t > link.stale_after or box.from_before_loss(newest):
-                    trouble = Status.STALE, box.leader
+                    held = LOST
+                elif (verdict := box.trouble(t)) is not None:
+                    held = CODE[verdict]
+                elif newest is not None and box.from_before_loss(newest):
+                    held = rule.STALE
+                else:
+                    held = rule.OK
+                age = t - newest.state.t if newest is not None else 0.0
+                code = rule.trouble(age, newest is None, link.stale_after, held)
+                leader = None if code in (rule.OK, rule.WAITING) else box.leader
             if newest is not None:
                 s = newest.state
-                pose = Pose(s.x, s.y, s.theta)
-                if link.predict:
-                    pose = predict_pose(pose, s.v, s.omega, t - s.t, self.d)
-                views.append(LeaderView(pose, s.v, s.omega))
-        return views, trouble
+                views.append(rule.view(Pose(s.x, s.y, s.theta), s.v, s.omega, t - s.t,
+                                       link.predict, self.d))
+        return views, code, leader
 
     def tick(self, t: float, pose: Pose) -> Decision:
-        """This tick's inputs from the follower's true ``pose`` and its leaders' data."""
+        """This tick's inputs from the follower's true ``pose`` and its leaders' data
+        (:mod:`swarm.agent.rule`)."""
+        lim = self.robot.limits or cfg.DEFAULT_LIMITS
         try:
-            views, trouble = self._views(t)
-            if trouble is not None:
-                return self._hold(self.braked(*trouble))
-            brain = self.brain
-            cmd = brain.tick(pose, (views[0], views[1]) if isinstance(brain, LLFollower)
-                             else views[0])
+            views, code, leader = self._views(t)
+            v, w, cmd = rule.act(self.brain, pose, views, code == rule.OK, lambda: self.u,
+                                 lim.brake_decel, lim.brake_alpha, self.dt)
         except Exception as exc:  # noqa: BLE001 - see the module docstring
             return self._hold(self.fault(f"tick at t = {t:.3f} s: {type(exc).__name__}: {exc}"))
-        self.u = (cmd.v, cmd.w)
+        self.u = (v, w)
+        if cmd is None:
+            return Decision(self.u, None, STATUSES[code], leader)
         return Decision(self.u, cmd, cmd.status)
 
     def _hold(self, decision: Decision) -> Decision:

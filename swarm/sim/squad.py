@@ -22,15 +22,12 @@ from typing import Any
 import numpy as np
 
 from swarm import config as cfg
-from swarm.agent.follower import LeaderView
-from swarm.control.saturation import brake
-from swarm.estimation.prediction import predict_pose
+from swarm.agent import rule
 from swarm.model import formation
 from swarm.model.formation import Relation
 from swarm.model.unicycle import Pose, advance
 from swarm.model.xp import ARRAY
 from swarm.sim import runs
-from swarm.sim.batchlogs import OK, STALE, WAITING
 from swarm.sim.links import Feed, Ring
 from swarm.wire.status import codes
 
@@ -178,7 +175,7 @@ class Squad:
         # True: every column is within its ticks and before its run's end (the common case).
         alive = True if every and k.max() <= end.min() else \
             ((k[:, None] <= end[None, :]) & live_m[:, None]).reshape(-1)
-        views, status, trouble, oldest = [], OK, False, -np.inf
+        views, code, trouble, oldest = [], rule.OK, False, -np.inf
         ring = batch.ring
         steady = every and not logs.full and int(k.min()) >= self._lag_max
         for slot in self.slots:
@@ -197,32 +194,24 @@ class Squad:
                     age, waiting = age.reshape(-1), waiting.reshape(-1)
                 if logs.full:
                     oldest = np.maximum(oldest, np.where(waiting, np.nan, age))
+                # Where nothing can be waiting or stale, the rule's answer is known: ok.
                 if not slot.ideal or waiting.any() or age.max() > self.stale_min:
-                    stale = ~waiting & (age > self.stale_after)
-                    if logs.full:
-                        status = np.where(~trouble & waiting, WAITING, status)
-                        status = np.where(~trouble & stale, STALE, status)
-                    trouble = trouble | waiting | stale
+                    code = rule.first(code, rule.trouble(age, waiting, self.stale_after,
+                                                         xp=ARRAY), ARRAY)
+                    trouble = code != rule.OK
                 to_predict = not slot.ideal or age.max() > 0  # else a sample of this instant
             pose = Pose(*sample[:3])
-            sv, sw = sample[3], sample[4]
-            if to_predict:
-                ahead = predict_pose(pose, sv, sw, age, self.d, ARRAY)
-                pose = ahead if self.predict_all else Pose(
-                    *(np.where(self.predict, a, b) for a, b in zip(ahead, pose, strict=True)))
-            views.append(LeaderView(pose, sv, sw))
+            views.append(rule.view(pose, sample[3], sample[4], age,
+                                   (self.predict_all or self.predict) if to_predict else False,
+                                   self.d, ARRAY))
         own = Pose(*(a[self.take].reshape(-1) for a in at))
         ran = alive if trouble is False else ~trouble & alive
-        cmd = self.brain.tick(own, views[0] if self.scheme == "l-phi" else tuple(views), ran)
-        v, w = cmd.v, cmd.w
-        if trouble is not False or alive is not True:
-            bv, bw = brake(batch.v[self.take].reshape(-1), batch.w[self.take].reshape(-1),
-                           self.decel, self.alpha, self.dt, ARRAY)
-            v, w = np.where(ran, v, bv), np.where(ran, w, bw)
-            if self.estimator is not None:  # what was applied, braking or not
-                self.estimator.applied(v, w, self._spread(live_m))
+        v, w, cmd = rule.act(
+            self.brain, own, views, ran,
+            lambda: (batch.v[self.take].reshape(-1), batch.w[self.take].reshape(-1)),
+            self.decel, self.alpha, self.dt, ARRAY, live=lambda: self._spread(live_m))
         if logs.full:
-            status = np.where(ran, codes(cmd.status), np.broadcast_to(status, (n_members * n,)))
+            status = np.where(ran, codes(cmd.status), np.broadcast_to(code, (n_members * n,)))
             logs.follower_trace(self, s, cmd.saturated & ran, status, oldest)
         if cmd.estimate is not None:
             logs.estimate(self, s, self._estimate_errors(kc, own, cmd.estimate, ring), ran)
