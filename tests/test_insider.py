@@ -23,7 +23,7 @@ import pytest
 
 from swarm import config as cfg
 from swarm.net import keys
-from swarm.net.session import StopFlag
+from swarm.net.stop import StopFlag
 from swarm.wire.messages import State, decode_state, encode
 from swarm.wire.status import Status, is_braking
 from tests.test_node_inprocess import Swarm

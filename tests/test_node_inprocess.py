@@ -15,7 +15,8 @@ import zenoh
 
 from swarm import config as cfg
 from swarm.net import keys, teardown
-from swarm.net.session import StopFlag, free_port, open_session, zenoh_config
+from swarm.net.session import free_port, open_session, zenoh_config
+from swarm.net.stop import StopFlag
 from swarm.node.clock import LATE_SHARE, Deadlines, RunClock
 from swarm.node.robot import LoopStats, RobotNode
 from swarm.wire.messages import State, Telemetry, decode_telemetry_batch, encode

@@ -24,7 +24,8 @@ from mcap.writer import Writer
 
 from swarm.net import keys
 from swarm.net.keys import events_topic
-from swarm.net.session import StopFlag, free_port, open_session, zenoh_config
+from swarm.net.session import free_port, open_session, zenoh_config
+from swarm.net.stop import StopFlag
 from swarm.record import schemas
 from swarm.record.reader import read_run
 from swarm.record.recorder import record

@@ -13,7 +13,8 @@ import pytest
 import zenoh
 
 from swarm.net import keys
-from swarm.net.session import StopFlag, free_port, open_session, zenoh_config
+from swarm.net.session import free_port, open_session, zenoh_config
+from swarm.net.stop import StopFlag
 from swarm.record.admission import MAX_NAMES
 from swarm.record.reader import read_run
 from swarm.record.recorder import record

@@ -19,7 +19,8 @@ import pytest
 
 from swarm import config as cfg
 from swarm.net import keys
-from swarm.net.session import StopFlag, free_port, open_session, zenoh_config
+from swarm.net.session import free_port, open_session, zenoh_config
+from swarm.net.stop import StopFlag
 from swarm.node.launch import launch
 from swarm.node.start import (
     ALIVE_TIMEOUT,

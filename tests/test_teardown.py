@@ -16,7 +16,8 @@ import zenoh
 from mcap.reader import make_reader
 
 from swarm.net import keys
-from swarm.net.session import StopFlag, free_port, open_session, zenoh_config
+from swarm.net.session import free_port, open_session, zenoh_config
+from swarm.net.stop import StopFlag
 from swarm.record.admission import BUDGET, BURST_S, DEFAULT_RATE
 from swarm.record.recorder import record
 from swarm.wire.messages import State, encode

@@ -15,7 +15,8 @@ import zenoh
 from swarm import config as cfg
 from swarm.config.schema import TELEMETRY_BATCH_MAX
 from swarm.net import keys
-from swarm.net.session import StopFlag, free_port, open_session, zenoh_config
+from swarm.net.session import free_port, open_session, zenoh_config
+from swarm.net.stop import StopFlag
 from swarm.record.reader import read_run
 from swarm.record.recorder import record
 from swarm.wire.messages import MAX_BATCH, WireError, decode_telemetry_batch, encode

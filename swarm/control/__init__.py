@@ -1,10 +1,6 @@
-"""Formation control laws and input limits. Pure mathematics: no I/O."""
+"""Formation control laws and input limits. Pure mathematics: no I/O.
 
-from swarm.control.iol import IOL
-from swarm.control.linearized import Linearized
-from swarm.control.ll import LL
-from swarm.control.lqr import LQR
-from swarm.control.saturation import saturate
-from swarm.model.pair import Relative, Target
-
-__all__ = ["IOL", "LL", "LQR", "Linearized", "Relative", "Target", "saturate"]
+One law a module (:mod:`~swarm.control.iol`, :mod:`~swarm.control.linearized`,
+:mod:`~swarm.control.lqr`, :mod:`~swarm.control.ll`) and :mod:`~swarm.control.saturation`;
+import from them: the package re-exports nothing.
+"""

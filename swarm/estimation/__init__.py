@@ -1,21 +1,9 @@
 """Estimators of the ``l-phi`` state from range, and prediction of delayed leader data.
 
-Pure mathematics: no I/O. :class:`EKF` is imported on first use: filterpy pulls in
-``scipy.stats``, which costs about two seconds at process start-up.
+Pure mathematics: no I/O. One estimator a module (:mod:`~swarm.estimation.luenberger`,
+:mod:`~swarm.estimation.ekf`, :mod:`~swarm.estimation.ekf_batch`), their interface
+(:mod:`~swarm.estimation.base`), the shared motion model (:mod:`~swarm.estimation.pairmotion`)
+and :mod:`~swarm.estimation.prediction`; import from them: the package re-exports nothing,
+so that importing it does not load filterpy (whose ``scipy.stats`` costs about two seconds
+at process start-up).
 """
-
-from typing import Any
-
-from swarm.estimation.base import BearingEstimator
-from swarm.estimation.luenberger import Luenberger
-from swarm.estimation.prediction import predict_pose
-
-__all__ = ["EKF", "BearingEstimator", "Luenberger", "predict_pose"]
-
-
-def __getattr__(name: str) -> Any:
-    if name == "EKF":
-        from swarm.estimation.ekf import EKF
-
-        return EKF
-    raise AttributeError(name)

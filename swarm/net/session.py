@@ -21,7 +21,6 @@ from pathlib import Path
 import zenoh
 
 from swarm.net import teardown
-from swarm.net.stop import StopFlag  # noqa: F401 - re-exported: callers import it here
 
 # Zenoh's runtimes (app, acc, tx, rx, net) all on one worker thread. By default a client has
 # five or more threads, and each sample crossed two or three of them (its socket's reader,

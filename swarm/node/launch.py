@@ -46,7 +46,8 @@ from rich.progress import BarColumn, Progress, TextColumn
 from swarm import config as cfg
 from swarm.net import claim, keys
 from swarm.net.secrets import write_secrets
-from swarm.net.session import StopFlag, free_port, lean_runtime, open_session, zenoh_config
+from swarm.net.session import free_port, lean_runtime, open_session, zenoh_config
+from swarm.net.stop import StopFlag
 from swarm.node import outcome, secretsdir
 from swarm.node.board import Board, render, take_telemetry, telemetry_feeds
 from swarm.node.outcome import Outcome

@@ -47,7 +47,7 @@ from swarm.agent.phase import tick_offsets
 from swarm.agent.role import FollowerRole, LeaderRole, telemetry
 from swarm.model.unicycle import Pose, step
 from swarm.net import keys, teardown
-from swarm.net.session import StopFlag
+from swarm.net.stop import StopFlag
 from swarm.node.clock import Deadlines, RunClock
 from swarm.node.intake import Intake
 from swarm.wire.bounds import epoch_problem

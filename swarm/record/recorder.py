@@ -29,7 +29,7 @@ from typing import Any
 import zenoh
 
 from swarm.net import keys, teardown
-from swarm.net.session import StopFlag
+from swarm.net.stop import StopFlag
 from swarm.record.admission import Budget
 from swarm.record.drain import Inbox
 from swarm.record.sink import RecordStats

@@ -10,7 +10,7 @@ processes. Sweeps (:func:`swarm.sim.sweep.run_sweep`) and the studies of ``tools
 Workers
 -------
 ``workers=1`` runs in this process. More are spawned processes, kept for the next call
-(:func:`shutdown_pools` stops them, and they stop at exit); an engine that takes a
+(:func:`swarm.sim.workers.shutdown_pools` stops them, and they stop at exit); an engine that takes a
 ``progress`` keyword (as :func:`swarm.sim.batch.documents` does) reports the runs it has done
 while a chunk runs, in either, so a chunk need not be cut small to move a progress bar
 (:mod:`swarm.sim.workers`). With a scheduler's address the chunks go to a Dask cluster
@@ -30,7 +30,7 @@ from typing import Any
 from swarm import config as cfg
 from swarm.sim.batch import documents
 from swarm.sim.runs import group
-from swarm.sim.workers import run_local, shutdown_pools  # noqa: F401 (shutdown_pools: re-exported)
+from swarm.sim.workers import run_local
 
 Engine = Callable[[Sequence[cfg.Config]], list[Any]]
 CONNECT_TIMEOUT = 10.0  # s to reach a Dask scheduler and see a worker

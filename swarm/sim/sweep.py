@@ -38,9 +38,8 @@ from swarm import config as cfg
 from swarm.sim.batch import documents
 from swarm.sim.engine import simulate
 
-# run_sweep looks execute up here (so a test may replace it here); the other three are
-# re-exported for callers that import them from here, as they did before swarm.sim.execute.
-from swarm.sim.execute import ClusterError, check_scheduler, execute, run_many  # noqa: F401
+# run_sweep looks execute up here, so a test may replace it here.
+from swarm.sim.execute import execute
 from swarm.sim.grid import Axis, Grid, make_grid
 from swarm.sim.metrics import trace_document
 
