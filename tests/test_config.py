@@ -81,7 +81,7 @@ def test_minimal_config_and_defaults(tmp_path: Path) -> None:
     assert (cfg.name, cfg.duration, cfg.rate, cfg.d, cfg.seed) == ("t", 10.0, 100.0, 0.1, 0)
     assert cfg.description == "" and cfg.dt == pytest.approx(0.01)
     r1, r2 = cfg.robots
-    assert r1.is_leader and not r2.is_leader
+    assert r1.leader is not None and r2.leader is None
     assert r1.controller is r1.observer is r1.sensor is r1.limits is r1.link is None
     assert r2.controller == DEFAULT_CONTROLLER == IOL(k=(2.0, 2.0))
     assert r2.observer == DEFAULT_OBSERVER

@@ -14,13 +14,13 @@ import numpy as np
 import pytest
 from hypothesis import Phase, assume, given, settings
 from hypothesis import strategies as st
-from scipy.linalg import expm
+from scipy.linalg import expm, solve_discrete_are
 
 from swarm.agent.follower import LeaderView, Limits, LLFollower, LPhiFollower
 from swarm.control.iol import IOL, invert_l_phi
 from swarm.control.linearized import Linearized
 from swarm.control.ll import LL, NEAR_SINGULAR, OK, LeaderLink
-from swarm.control.lqr import LQR, clqr, dlqr, doubling, hewer, zoh
+from swarm.control.lqr import LQR, clqr, doubling, hewer, zoh
 from swarm.control.saturation import saturate
 from swarm.model.angles import wrap
 from swarm.model.geometry import l_phi, l_phi_rates, place_follower, theta12
@@ -36,6 +36,13 @@ ranges = st.floats(0.3, 5.0, allow_nan=False)
 offsets = st.floats(0.05, 0.5, allow_nan=False)
 coords = st.floats(-20.0, 20.0, allow_nan=False)
 targets = st.builds(Target, ranges, angles)
+
+
+def dlqr(ad: np.ndarray, bd: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Discrete LQR gain from scipy's Riccati solver (the oracle of Hewer's iteration and
+    of the doubling algorithm)."""
+    p = solve_discrete_are(ad, bd, q, r)
+    return np.linalg.solve(r + bd.T @ p @ bd, bd.T @ p @ ad)
 
 
 def spectral_radius(m: np.ndarray) -> float:

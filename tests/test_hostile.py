@@ -484,7 +484,11 @@ def test_telemetry_carries_the_leader_beside_its_status_and_refuses_other_status
 
     from swarm.agent.role import Decision
     from swarm.agent.role import telemetry as make_telemetry
-    from swarm.wire.messages import decode_telemetry
+    from swarm.wire.messages import decode_telemetry_batch
+
+    def decode_telemetry(payload: bytes, formation: str, robot: str):
+        [tel] = decode_telemetry_batch(payload, formation, robot)  # one message
+        return tel
 
     decision = Decision((0.1, 0.0), None, Status.STALE, "r1")
     tel = make_telemetry("pair", "r2", 5, 0.05, decision, [], 100.0, 2, late=3)

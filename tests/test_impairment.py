@@ -252,7 +252,7 @@ def test_due_timed_never_returns_future_items():
         if i % 7 == 0:
             now = i * 1e-3
             assert all(a <= now for a, _ in imp.due_timed(now))
-    nd = imp.next_due()
+    nd = imp._heap[0][0] if imp._heap else None  # the earliest pending delivery time
     assert nd is not None and imp.due(math.nextafter(nd, 0)) == [] and imp.due(nd)
 
 

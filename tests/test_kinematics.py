@@ -13,7 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from swarm.model.angles import TWO_PI, wrap, wrap_array
+from swarm.model.angles import TWO_PI, wrap
 from swarm.model.unicycle import Pose, step, velocity
 
 SETTINGS = settings(max_examples=100, deadline=None)
@@ -194,8 +194,8 @@ def test_wrap_known_answers(a, expected):
 
 @settings(max_examples=50, deadline=None)
 @given(st.lists(angles, min_size=1, max_size=20))
-def test_wrap_array_matches_wrap(values):
-    out = wrap_array(np.array(values))
+def test_wrap_of_an_array_matches_wrap_of_each_float(values):
+    out = wrap(np.array(values), np)
     assert np.all(out > -math.pi) and np.all(out <= math.pi)
     for a, w in zip(values, out, strict=True):
         # Both are in (-pi, pi] and congruent to a; they may differ only by rounding,
@@ -204,6 +204,6 @@ def test_wrap_array_matches_wrap(values):
         assert min(diff, abs(diff - TWO_PI)) <= 8 * math.ulp(max(abs(a), math.pi))
 
 
-def test_wrap_array_seam():
-    out = wrap_array(np.array([-math.pi, math.pi, 3 * math.pi, -3 * math.pi]))
+def test_wrap_of_an_array_at_the_seam():
+    out = wrap(np.array([-math.pi, math.pi, 3 * math.pi, -3 * math.pi]), np)
     assert np.allclose(out, math.pi)

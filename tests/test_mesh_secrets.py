@@ -17,12 +17,17 @@ import pytest
 
 from swarm.net import keys
 from swarm.net.mesh import MeshRouter, check_mesh, parse_router
-from swarm.net.secrets import read_json5
 from swarm.net.session import free_port
 from tests.conftest import ROOT
 from tests.test_security import ENV, TRIO, _as, _stop, _swarm, _wait_port
 
 F = "sec"
+
+
+def read_json5(path: Path) -> dict:
+    """A file ``swarm secrets`` wrote (JSON behind ``//`` comment lines) as a dict."""
+    return json.loads("".join(line for line in path.read_text().splitlines(True)
+                              if not line.lstrip().startswith("//")))
 
 
 def _secrets(tmp: Path, out: str, mesh: list[str], tls: bool) -> subprocess.CompletedProcess:

@@ -33,10 +33,17 @@ SERVER = ("import socket, sys\n"
           "    c, _ = s.accept(); c.sendall(b'hello'); c.close()\n")
 
 
+def _run_in(net: NetLab, node: str, argv: list[str],
+            check: bool = True) -> subprocess.CompletedProcess:
+    """Run a short command inside ``node``'s namespace and wait for it (at most 30 s)."""
+    return subprocess.run(["ip", "netns", "exec", net.nodes[node].ns, *argv], check=check,
+                          capture_output=True, text=True, timeout=30)
+
+
 def _connect(net: NetLab, node: str, addr: str, timeout: float = 1.0) -> bool:
     probe = (f"import socket; s = socket.create_connection(('{addr}', 9000), timeout={timeout});"
              "assert s.recv(5) == b'hello'")
-    return net.run_in(node, [sys.executable, "-c", probe], check=False).returncode == 0
+    return _run_in(net, node, [sys.executable, "-c", probe], check=False).returncode == 0
 
 
 def _namespaces() -> set[str]:
@@ -90,7 +97,7 @@ def test_cuts_heal_and_loss_is_counted(tmp_path):
         nft.loss("router", 1.0)  # every packet towards the router
         send = ("import socket; u = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)\n"
                 "for _ in range(50): u.sendto(b'x', ('10.77.0.1', 9001))")
-        net.run_in("r1", [sys.executable, "-c", send])
+        _run_in(net, "r1", [sys.executable, "-c", send])
         counts = nft.counters()
         assert counts["to_router_lost"].packets >= 50
         assert counts["to_router_lost"].packets == counts["to_router_seen"].packets

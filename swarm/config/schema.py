@@ -232,10 +232,6 @@ class Robot(Table):
                     raise ValueError(f"{key} is a follower setting; a leader takes none")
 
     @property
-    def is_leader(self) -> bool:
-        return self.leader is not None
-
-    @property
     def leader_ids(self) -> tuple[str, ...]:
         """Ids this robot follows: none for a leader, 1 for l-phi, 2 for l-l (file order)."""
         return () if self.follow is None else self.follow.leader_ids

@@ -227,14 +227,6 @@ def doubling(ad: tuple, bd: tuple, q: tuple, r: tuple, iters: int = 60,
     return k, xp.logical_and(ok, finite)
 
 
-def dlqr(ad: np.ndarray, bd: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """Discrete LQR gain from scipy's Riccati solver."""
-    from scipy.linalg import solve_discrete_are  # only when Hewer's iteration cannot start
-
-    p = solve_discrete_are(ad, bd, q, r)
-    return np.linalg.solve(r + bd.T @ p @ bd, bd.T @ p @ ad)
-
-
 def clqr(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Continuous LQR gain from scipy's Riccati solver."""
     from scipy.linalg import solve_continuous_are

@@ -220,12 +220,6 @@ class NetLab:
         self.procs.append(proc)
         return proc
 
-    def run_in(self, name: str, argv: Sequence[str], timeout: float = 30.0,
-               check: bool = True) -> subprocess.CompletedProcess:
-        """Run a short command inside node ``name`` (or ``"hub"``) and wait for it."""
-        ns = self.hub if name == "hub" else self.nodes[name].ns
-        return _run(["ip", "netns", "exec", ns, *argv], check=check, timeout=timeout)
-
     # -- ending -----------------------------------------------------------------------------
     def close(self) -> None:
         """Kill every process started in the lab and delete its namespaces (idempotent)."""

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from swarm.model.xp import SCALAR, Namespace
 
 TWO_PI = 2.0 * math.pi
@@ -37,8 +35,3 @@ def wrap(angle, xp: Namespace = SCALAR):
     if xp is SCALAR and -math.pi < angle <= math.pi:  # a robot's tick: no arithmetic
         return angle
     return angle + TWO_PI * xp.floor((math.pi - angle) * INV_TWO_PI)
-
-
-def wrap_array(angle) -> np.ndarray:
-    """:func:`wrap` of every element of an array (or anything numpy takes as one)."""
-    return wrap(np.asarray(angle, dtype=float), np)

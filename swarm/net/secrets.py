@@ -51,12 +51,6 @@ def _json5(comment: str, doc: dict[str, Any]) -> str:
     return lines + text + "\n"
 
 
-def read_json5(path: Path) -> dict[str, Any]:
-    """A file this module wrote (JSON behind ``//`` comment lines) as a dict."""
-    return json.loads("".join(line for line in path.read_text().splitlines(True)
-                              if not line.lstrip().startswith("//")))
-
-
 def credential_name(conf_json: str) -> str | None:
     """The user name a client config authenticates with (``None`` if none or TLS).
 

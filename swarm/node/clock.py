@@ -89,10 +89,6 @@ class RunClock:
             else:
                 time.sleep(min(delay, 1.0))
 
-    def to_unix_ns(self, t: float) -> int:
-        """Run time ``t`` as Unix nanoseconds (for MCAP publish times)."""
-        return int(round(((self.epoch or 0.0) + t) * 1e9))
-
 
 LATE_SHARE = 0.5  # of a period: a tick that starts later than this after its slot is late
 

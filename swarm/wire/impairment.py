@@ -325,11 +325,6 @@ class Impairment:
             self.delivered += len(out)
         return out
 
-    def next_due(self) -> float | None:
-        """Delivery time (s) of the earliest pending sample, or ``None`` if none is pending."""
-        with self._lock:
-            return self._heap[0][0] if self._heap else None
-
     def __repr__(self) -> str:
         return (
             f"Impairment(latency={self.latency!r}, jitter={self.jitter!r}, "

@@ -127,7 +127,6 @@ class WireError(ValueError):
 
 _encoder = msgspec.msgpack.Encoder()
 _state_decoder = msgspec.msgpack.Decoder(State)
-_telemetry_decoder = msgspec.msgpack.Decoder(Telemetry)
 # A telemetry payload is one message (a map) or a batch of them (an array, oldest first).
 _batch_decoder = msgspec.msgpack.Decoder(
     Telemetry | Annotated[list[Telemetry], msgspec.Meta(min_length=1, max_length=MAX_BATCH)])
@@ -169,11 +168,6 @@ def _decode(decoder: msgspec.msgpack.Decoder, what: str, payload: bytes, formati
 def decode_state(payload: bytes, formation: str, robot: str) -> State:
     """Decode and validate a :class:`State` published on ``robot``'s state key."""
     return _decode(_state_decoder, "state", payload, formation, robot)
-
-
-def decode_telemetry(payload: bytes, formation: str, robot: str) -> Telemetry:
-    """Decode and validate a :class:`Telemetry` published on ``robot``'s telemetry key."""
-    return _decode(_telemetry_decoder, "telemetry", payload, formation, robot)
 
 
 def decode_telemetry_batch(payload: bytes, formation: str, robot: str) -> list[Telemetry]:
