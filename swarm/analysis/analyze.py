@@ -49,6 +49,8 @@ from swarm.analysis.recording import run_trace
 from swarm.analysis.span import clock_offset, recorded_end
 from swarm.sim.metrics import trace_document
 
+__all__ = ["Analysis", "analyze", "write_outputs"]
+
 
 @dataclass
 class Analysis:

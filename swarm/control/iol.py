@@ -21,6 +21,8 @@ from swarm.model.angles import wrap
 from swarm.model.pair import Relative, Target
 from swarm.model.xp import SCALAR, Namespace
 
+__all__ = ["invert_l_phi", "IOL"]
+
 
 def invert_l_phi(rel: Relative, ldot, phidot, d: float,
                  xp: Namespace = SCALAR) -> tuple[float, float]:

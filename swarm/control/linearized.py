@@ -12,6 +12,8 @@ from __future__ import annotations
 from swarm.model.pair import Relative, Target, errors, feedforward
 from swarm.model.xp import SCALAR, Namespace
 
+__all__ = ["Linearized"]
+
 
 class Linearized:
     """The paper's gain-scheduled linearization-based controller.

@@ -21,6 +21,8 @@ from typing import NamedTuple
 
 from swarm.model.xp import SCALAR, Namespace
 
+__all__ = ["OK", "NEAR_SINGULAR", "LeaderLink", "LL"]
+
 OK = "ok"
 NEAR_SINGULAR = "near-singular"
 

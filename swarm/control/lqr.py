@@ -36,6 +36,8 @@ import numpy as np
 from swarm.model.pair import Relative, Target, errors, feedforward, linear_terms
 from swarm.model.xp import SCALAR, Namespace
 
+__all__ = ["zoh_terms", "zoh", "hewer", "doubling", "clqr", "LQR"]
+
 
 def zoh_terms(w1, ld, b: tuple, dt: float, xp: Namespace = SCALAR) -> tuple[tuple, tuple]:
     """Exact ZOH sampling of ``e' = A e + B u`` with ``A = [[0, ld w1], [-w1/ld, 0]]``, as

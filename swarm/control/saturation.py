@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from swarm.model.xp import SCALAR, Namespace
 
+__all__ = ["saturate", "brake"]
+
 
 def saturate(v, w, v_max, w_max, mode: str = "curvature",
              xp: Namespace = SCALAR) -> tuple[float, float, bool]:

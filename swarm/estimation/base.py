@@ -22,6 +22,8 @@ from __future__ import annotations
 
 from typing import Protocol
 
+__all__ = ["BearingEstimator"]
+
 
 class BearingEstimator(Protocol):
     """Estimator of ``(l, phi)`` from range measurements; see the module docstring."""

@@ -21,6 +21,8 @@ from swarm.estimation.pairmotion import MIN_RANGE, propagate, transition
 from swarm.model.angles import wrap
 from swarm.model.xp import SCALAR, Namespace
 
+__all__ = ["BatchEKF"]
+
 
 class BatchEKF:
     """Range-only EKF of the ``l-phi`` state, each quantity a float or an array over runs.

@@ -25,6 +25,8 @@ import numpy as np
 from swarm.model.pair import Relative, Target, feedforward, linear_terms
 from swarm.model.xp import SCALAR, Namespace
 
+__all__ = ["Luenberger", "zoh_pair"]
+
 SERIES_LIMIT = 0.5  # largest row sum of |[F, G] dt| for which the power series is used
 
 

@@ -20,6 +20,8 @@ from swarm.model.geometry import l_phi, l_phi_rates, relative_step_inputs
 from swarm.model.unicycle import Pose, advance
 from swarm.model.xp import SCALAR, Namespace
 
+__all__ = ["MIN_RANGE", "propagate", "transition"]
+
 MIN_RANGE = 0.05  # m: a range estimate never goes below this, however noisy the range
 
 

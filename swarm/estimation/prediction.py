@@ -10,6 +10,8 @@ from __future__ import annotations
 from swarm.model.unicycle import Pose, advance
 from swarm.model.xp import SCALAR, Namespace
 
+__all__ = ["predict_pose"]
+
 
 def predict_pose(pose: Pose, v, w, age, d: float, xp: Namespace = SCALAR) -> Pose:
     """Leader pose ``age`` s after ``pose``, its inputs held (exact ZOH). ``age <= 0`` keeps it.

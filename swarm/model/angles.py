@@ -6,6 +6,8 @@ import math
 
 from swarm.model.xp import SCALAR, Namespace
 
+__all__ = ["TWO_PI", "wrap"]
+
 TWO_PI = 2.0 * math.pi
 INV_TWO_PI = 1.0 / TWO_PI
 

@@ -30,6 +30,19 @@ from swarm.model.geometry import l_phi, place_follower
 from swarm.model.unicycle import Pose
 from swarm.model.xp import SCALAR, Namespace
 
+__all__ = [
+    "DIVERGENCE_FACTOR",
+    "Relation",
+    "measure",
+    "difference",
+    "errors",
+    "true_errors",
+    "error_series",
+    "slot",
+    "divergence_bounds",
+    "is_diverged",
+]
+
 Scheme = Literal["l-phi", "l-l"]
 DIVERGENCE_FACTOR = 10.0
 

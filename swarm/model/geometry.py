@@ -19,6 +19,15 @@ from swarm.model.angles import wrap
 from swarm.model.unicycle import Pose
 from swarm.model.xp import SCALAR, Namespace
 
+__all__ = [
+    "l_phi",
+    "range_and_direction",
+    "theta12",
+    "l_phi_rates",
+    "place_follower",
+    "relative_step_inputs",
+]
+
 
 def l_phi(leader: Pose, follower: Pose, xp: Namespace = SCALAR) -> tuple[float, float]:
     """Distance ``l`` (m) and bearing ``phi`` (rad, in (-pi, pi]) of ``follower`` from ``leader``.

@@ -25,6 +25,8 @@ import numpy as np
 from swarm.model.angles import wrap
 from swarm.model.xp import SCALAR, Namespace
 
+__all__ = ["Relative", "Target", "feedforward", "linear_terms", "linearization", "errors"]
+
 
 class Relative(NamedTuple):
     """The ``l-phi`` state of a leader-follower pair and the leader's inputs.

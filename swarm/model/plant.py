@@ -12,6 +12,8 @@ estimator and its followers know only ``(v, omega)``.
 
 from __future__ import annotations
 
+__all__ = ["actual_inputs"]
+
 
 def actual_inputs(v, w, scale: tuple, noise: tuple, z_v, z_w) -> tuple:
     """The inputs the body really applies, m/s and rad/s (floats or arrays over runs)."""

@@ -19,6 +19,8 @@ from typing import NamedTuple
 from swarm.model.angles import wrap
 from swarm.model.xp import SCALAR, Namespace
 
+__all__ = ["Pose", "velocity", "advance", "step"]
+
 
 class Pose(NamedTuple):
     """Pose of a robot's offset point in the world frame: ``x``, ``y`` in m, ``theta`` in rad."""

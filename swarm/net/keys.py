@@ -3,6 +3,22 @@ key, glob and recording name of the system is built here."""
 
 from __future__ import annotations
 
+__all__ = [
+    "PREFIX",
+    "state_key",
+    "telemetry_key",
+    "alive_key",
+    "formation_glob",
+    "parse",
+    "start_key",
+    "recorder_alive_key",
+    "states_glob",
+    "telemetry_glob",
+    "alive_glob",
+    "events_topic",
+    "meta_name",
+]
+
 PREFIX = "swarm"
 
 

@@ -50,6 +50,8 @@ from swarm.sim.metrics import trace_document
 from swarm.sim.squad import Member, Squad
 from swarm.sim.streams import NormalStreams, plant_seed
 
+__all__ = ["simulate_batch", "worth_batching", "documents"]
+
 
 def simulate_batch(configs: Sequence[cfg.Config], trace: bool = False,
                    progress: Callable[[float], None] | None = None) -> list:

@@ -17,6 +17,8 @@ from swarm.sim.engine import LinkTrace, Trace
 from swarm.sim.metrics import document, link_metrics
 from swarm.wire.status import Status
 
+__all__ = ["codes", "Logs"]
+
 # Status codes of the per-tick log (int8), in the order of STATUSES.
 STATUSES = (Status.OK, Status.NEAR_SINGULAR, Status.NON_FINITE_COMMAND, Status.WAITING,
             Status.STALE, Status.FAULT)

@@ -43,6 +43,8 @@ from swarm.model.unicycle import Pose, step
 from swarm.sim.streams import plant_seed
 from swarm.wire.messages import State, Telemetry
 
+__all__ = ["LinkTrace", "Trace", "simulate"]
+
 
 @dataclass
 class LinkTrace:

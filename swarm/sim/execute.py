@@ -32,6 +32,19 @@ from swarm.sim.batch import documents
 from swarm.sim.runs import group
 from swarm.sim.workers import run_local
 
+__all__ = [
+    "Engine",
+    "CONNECT_TIMEOUT",
+    "ClusterError",
+    "execute",
+    "BATCH_MIN",
+    "plan_tasks",
+    "cost",
+    "chunk_size",
+    "check_scheduler",
+    "run_many",
+]
+
 Engine = Callable[[Sequence[cfg.Config]], list[Any]]
 CONNECT_TIMEOUT = 10.0  # s to reach a Dask scheduler and see a worker
 

@@ -12,6 +12,8 @@ from typing import Any
 
 from swarm import config as cfg
 
+__all__ = ["strip_slots", "triangle_strip"]
+
 
 def strip_slots(n: int, side: float) -> list[tuple[float, float]]:
     """Slot positions (m) in the leader's frame (leader at the origin heading +x)."""

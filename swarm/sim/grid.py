@@ -26,6 +26,8 @@ import msgspec
 
 from swarm import config as cfg
 
+__all__ = ["GridError", "Axis", "Grid", "parse_axis", "parse_values", "with_values", "make_grid"]
+
 Value = bool | int | float | str | list | dict
 TAGS = ("kind", "scheme")  # the tag fields of the schema's tagged tables
 RESERVED = {"seed": "seeds are set with --seeds (the config's seed onward)",

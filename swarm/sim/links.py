@@ -27,6 +27,8 @@ from swarm import config as cfg
 from swarm.sim.runs import link as link_of
 from swarm.wire.impairment import link_rng, schedule
 
+__all__ = ["Feed", "Ring"]
+
 
 def _ideal(link: cfg.Link) -> bool:
     return link.latency == 0 and link.jitter == 0 and link.loss == 0 and link.burst is None

@@ -19,6 +19,17 @@ from typing import Any
 
 import numpy as np
 
+__all__ = [
+    "DIST_TOL",
+    "ANGLE_TOL",
+    "tolerances",
+    "tail_mask",
+    "settle_time",
+    "link_metrics",
+    "document",
+    "trace_document",
+]
+
 DIST_TOL = 0.05  # m
 ANGLE_TOL = 0.05  # rad
 

@@ -30,6 +30,23 @@ from swarm.model.pair import Target
 from swarm.model.xp import ARRAY
 from swarm.sim.streams import NormalStreams
 
+__all__ = [
+    "structure",
+    "group",
+    "of",
+    "column",
+    "controller",
+    "limits",
+    "link",
+    "noise_std",
+    "law",
+    "ll_law",
+    "estimator",
+    "relation",
+    "brain",
+    "brain_kind",
+]
+
 # Numbers that fix a batch's time grid: they are structure, not per-run parameters.
 _STRUCTURAL_NUMBERS = frozenset({"duration", "rate", "d", "phase_step"})
 

@@ -33,6 +33,8 @@ from swarm.sim import runs
 from swarm.sim.batchlogs import OK, STALE, WAITING, codes
 from swarm.sim.links import Feed, Ring
 
+__all__ = ["Member", "Squad"]
+
 
 class Member:
     """One follower of a squad: where it sits, what it reads, and its own view of the logs."""

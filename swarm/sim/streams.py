@@ -13,6 +13,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+__all__ = ["plant_seed", "NormalStreams"]
+
 BLOCK = 512  # draws per run fetched at once
 PLANT_TAG = 0x9A47
 """Last word of a robot's plant-noise seed, ``[seed, robot_index, PLANT_TAG]``: apart from

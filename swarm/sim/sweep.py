@@ -43,6 +43,21 @@ from swarm.sim.execute import execute
 from swarm.sim.grid import Axis, Grid, make_grid
 from swarm.sim.metrics import trace_document
 
+__all__ = [
+    "Engine",
+    "run_one",
+    "one_by_one",
+    "Plan",
+    "plan",
+    "run_sweep",
+    "document",
+    "kept",
+    "worst_rms_tail",
+    "cell",
+    "seeds",
+    "Distribution",
+]
+
 Document = dict[str, Any]
 Engine = Callable[[Sequence[cfg.Config]], list[Document]]
 

@@ -22,6 +22,8 @@ from multiprocessing import get_context
 from queue import Empty
 from typing import Any
 
+__all__ = ["run_local", "takes_progress", "call", "shutdown_pools"]
+
 Engine = Callable[..., list[Any]]
 POLL = 0.1  # s between the parent's looks at the progress queue
 

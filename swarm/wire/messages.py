@@ -28,6 +28,23 @@ import msgspec
 
 from swarm.wire.status import Status
 
+__all__ = [
+    "MAX_PAYLOAD",
+    "MAX_NAME",
+    "MAX_LINKS",
+    "MAX_BATCH",
+    "MAX_MAGNITUDE",
+    "State",
+    "LinkStats",
+    "Telemetry",
+    "WireError",
+    "encode",
+    "decode_state",
+    "decode_telemetry_batch",
+    "Start",
+    "decode_start",
+]
+
 MAX_PAYLOAD = 64 * 1024  # bytes; a telemetry message with two links is about 300
 MAX_NAME = 64  # characters of a formation or robot id, a link's key
 MAX_LINKS = 8  # leaders of one follower (l-l has two)
