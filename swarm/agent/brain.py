@@ -25,6 +25,9 @@ from swarm.estimation.luenberger import Luenberger
 from swarm.model.pair import Target
 from swarm.model.xp import SCALAR, Namespace
 
+__all__ = ["Columns", "brain", "brain_kind", "build_follower", "column", "controller", "estimator",
+           "law", "limits", "link", "ll_law", "noise_var", "targets"]
+
 Columns = Sequence[tuple[cfg.Config, str]]
 """What a brain is over: ``(run's config, robot id)`` per column (one, for a robot alone)."""
 

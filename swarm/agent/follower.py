@@ -24,6 +24,9 @@ from swarm.model.unicycle import Pose
 from swarm.model.xp import SCALAR, Namespace
 from swarm.wire.status import Status
 
+__all__ = ["EXACT_FLOOR", "MIN_RANGE", "NO_LIMITS", "Command", "LLFollower", "LPhiFollower",
+           "LeaderView", "Limits", "Noise"]
+
 MIN_RANGE = 0.05  # m: smallest noisy range a follower acts on (see swarm.estimation.ekf)
 EXACT_FLOOR = 1e-6  # m: a noise-free range is the truth down to this
 

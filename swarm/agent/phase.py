@@ -43,6 +43,8 @@ from __future__ import annotations
 
 from swarm import config as cfg
 
+__all__ = ["PHASE_STEP", "phase_step", "tick_offsets"]
+
 PHASE_STEP = cfg.PHASE_STEP  # s: the config's default phase_step (why 2 ms: see above)
 
 

@@ -31,6 +31,8 @@ from swarm.wire.inbox import LeaderInbox
 from swarm.wire.messages import Telemetry
 from swarm.wire.status import CODE, STATUSES, Status
 
+__all__ = ["Decision", "FollowerRole", "LeaderRole", "brake", "telemetry"]
+
 LOST = CODE[Status.LOST]
 
 

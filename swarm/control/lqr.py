@@ -36,6 +36,8 @@ import numpy as np
 from swarm.model.pair import Relative, Target, errors, feedforward, linear_terms
 from swarm.model.xp import SCALAR, Namespace
 
+__all__ = ["zoh_terms", "zoh", "hewer", "doubling", "clqr", "LQR"]
+
 
 def zoh_terms(w1, ld, b: tuple, dt: float, xp: Namespace = SCALAR) -> tuple[tuple, tuple]:
     """Exact ZOH sampling of ``e' = A e + B u`` with ``A = [[0, ld w1], [-w1/ld, 0]]``, as
@@ -225,14 +227,6 @@ def doubling(ad: tuple, bd: tuple, q: tuple, r: tuple, iters: int = 60,
     k = _gain(h11, h12, h22, ad, bd, r)
     finite = xp.isfinite(k[0] + k[1] + k[2] + k[3])
     return k, xp.logical_and(ok, finite)
-
-
-def dlqr(ad: np.ndarray, bd: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """Discrete LQR gain from scipy's Riccati solver."""
-    from scipy.linalg import solve_discrete_are  # only when Hewer's iteration cannot start
-
-    p = solve_discrete_are(ad, bd, q, r)
-    return np.linalg.solve(r + bd.T @ p @ bd, bd.T @ p @ ad)
 
 
 def clqr(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:

@@ -15,10 +15,11 @@ import numpy as np
 
 from swarm.sim.engine import LinkTrace, Trace
 from swarm.sim.metrics import document, link_metrics
-from swarm.wire.status import CODE, STATUSES, Status
+from swarm.wire.status import STATUSES
 
-# The per-tick log's status codes (int8) are swarm.wire.status's.
-OK, WAITING, STALE = CODE[Status.OK], CODE[Status.WAITING], CODE[Status.STALE]
+__all__ = ["Logs"]
+
+# The per-tick log's status codes (int8) are swarm.wire.status's (STATUSES, CODE).
 BLOCK = 16  # runs made contiguous at a time for their metrics (8 MB at 30 s and 1 kHz)
 
 

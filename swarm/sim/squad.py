@@ -31,6 +31,8 @@ from swarm.sim import runs
 from swarm.sim.links import Feed, Ring
 from swarm.wire.status import codes
 
+__all__ = ["Member", "Squad"]
+
 
 class Member:
     """One follower of a squad: where it sits, what it reads, and its own view of the logs."""

@@ -28,6 +28,23 @@ import msgspec
 
 from swarm.wire.status import Status
 
+__all__ = [
+    "MAX_PAYLOAD",
+    "MAX_NAME",
+    "MAX_LINKS",
+    "MAX_BATCH",
+    "MAX_MAGNITUDE",
+    "State",
+    "LinkStats",
+    "Telemetry",
+    "WireError",
+    "encode",
+    "decode_state",
+    "decode_telemetry_batch",
+    "Start",
+    "decode_start",
+]
+
 MAX_PAYLOAD = 64 * 1024  # bytes; a telemetry message with two links is about 300
 MAX_NAME = 64  # characters of a formation or robot id, a link's key
 MAX_LINKS = 8  # leaders of one follower (l-l has two)
@@ -127,7 +144,6 @@ class WireError(ValueError):
 
 _encoder = msgspec.msgpack.Encoder()
 _state_decoder = msgspec.msgpack.Decoder(State)
-_telemetry_decoder = msgspec.msgpack.Decoder(Telemetry)
 # A telemetry payload is one message (a map) or a batch of them (an array, oldest first).
 _batch_decoder = msgspec.msgpack.Decoder(
     Telemetry | Annotated[list[Telemetry], msgspec.Meta(min_length=1, max_length=MAX_BATCH)])
@@ -169,11 +185,6 @@ def _decode(decoder: msgspec.msgpack.Decoder, what: str, payload: bytes, formati
 def decode_state(payload: bytes, formation: str, robot: str) -> State:
     """Decode and validate a :class:`State` published on ``robot``'s state key."""
     return _decode(_state_decoder, "state", payload, formation, robot)
-
-
-def decode_telemetry(payload: bytes, formation: str, robot: str) -> Telemetry:
-    """Decode and validate a :class:`Telemetry` published on ``robot``'s telemetry key."""
-    return _decode(_telemetry_decoder, "telemetry", payload, formation, robot)
 
 
 def decode_telemetry_batch(payload: bytes, formation: str, robot: str) -> list[Telemetry]:

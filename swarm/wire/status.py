@@ -14,6 +14,9 @@ from __future__ import annotations
 
 from enum import StrEnum
 
+__all__ = ["BRAKING", "CODE", "LEADER_TROUBLE", "STATUSES", "Status", "codes", "from_recorded",
+           "is_braking", "is_episode", "label"]
+
 
 class Status(StrEnum):
     """Every status a robot's tick can have."""
