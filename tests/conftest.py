@@ -11,8 +11,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SCHEMA = ROOT.parent / "shared" / "contracts" / "metrics.schema.json"
-LOCAL_SCHEMA = ROOT / "docs" / "metrics.schema.json"
+SCHEMA = ROOT / "docs" / "metrics.schema.json"
 IN_CI = os.environ.get("CI", "").strip().lower() in {"true", "1", "yes"}
 # tools/test --system: the tests that install packages or change the machine's network may run.
 SYSTEM = os.environ.get("SWARM_TEST_SYSTEM") == "1"
@@ -58,6 +57,5 @@ def pytest_collection_modifyitems(config, items) -> None:
 
 @pytest.fixture(scope="session")
 def metrics_schema() -> dict:
-    """The metrics document's JSON schema (the shared contract, or the repository's copy)."""
-    path = SCHEMA if SCHEMA.exists() else LOCAL_SCHEMA
-    return json.loads(path.read_text())
+    """The metrics document's JSON schema (docs/metrics.schema.json)."""
+    return json.loads(SCHEMA.read_text())

@@ -1,4 +1,4 @@
-"""What ``swarm analyze`` says about the data path and the robots themselves (issue 8): loss
+"""What ``swarm analyze`` says about the data path and the robots themselves: loss
 per second that counts only real losses, the robots' loop statistics and the notes on them,
 and the EKF's consistency from its NIS."""
 
@@ -189,7 +189,7 @@ def test_no_nis_without_an_ekf(tmp_path):
     ({"ticks": 600, "missed": 8, "rate_hz": 98.7}, 100.0, True),  # a short run's start-up
     ({"ticks": 6000, "missed": 55, "rate_hz": 99.1}, 100.0, True),  # under 1 % of a minute
     ({"ticks": 6000, "missed": 70, "rate_hz": 98.8}, 100.0, False),  # beyond 1 % and 0.5 s
-    ({"ticks": 4830, "missed": 1170, "rate_hz": 766.0}, 1000.0, False),  # the issue's case
+    ({"ticks": 4830, "missed": 1170, "rate_hz": 766.0}, 1000.0, False),  # a 1 kHz run far behind
     ({"ticks": 6000, "missed": 0, "rate_hz": 90.0}, 100.0, False),  # slow without missing
 ])
 def test_kept_rate_forgives_a_few_ticks_not_a_share(loop, rate, kept):

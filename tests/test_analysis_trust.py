@@ -1,4 +1,4 @@
-"""``swarm analyze`` results you can trust and errors you can read (issue 8, analysis half):
+"""``swarm analyze`` results you can trust and errors you can read:
 the config must be the recording's formation, the analysed span is what was recorded, every
 failure is one line with the documented exit code."""
 
@@ -13,7 +13,7 @@ import pytest
 from swarm import config as cfg
 from swarm.cli import main
 from swarm.record.simrun import record_simulation
-from tests.conftest import LOCAL_SCHEMA, ROOT, SCHEMA
+from tests.conftest import ROOT
 
 DUO = """
 name = "duo"
@@ -75,12 +75,6 @@ def one_line_error(err: str) -> str:
 @pytest.fixture(scope="module")
 def short(tmp_path_factory) -> Path:
     return record(tmp_path_factory.mktemp("duo"), duo())
-
-
-def test_repository_schema_is_the_shared_contract():
-    if not SCHEMA.exists():
-        pytest.skip("no shared contract here")
-    assert json.loads(LOCAL_SCHEMA.read_text()) == json.loads(SCHEMA.read_text())
 
 
 def test_config_of_another_formation_is_an_error_naming_both(capsys, tmp_path):

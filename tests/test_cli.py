@@ -200,8 +200,8 @@ def test_the_table_fits_80_columns_through_a_pipe():
 
 
 def test_sim_and_analyze_load_neither_zenoh_nor_scipy(tmp_path):
-    # Issue 9: an IOL/linearized run needs neither; every robot process used to pay ~0.2 s
-    # for scipy, and `swarm sim` loaded Zenoh to build its parser.
+    # An IOL/linearized run needs neither: importing scipy costs a process about 0.2 s, and
+    # `swarm sim` has no use for Zenoh, not even to build its parser.
     import subprocess
     import sys
 

@@ -42,7 +42,7 @@ from swarm.model.expr import ExprError
 from swarm.model.profile import LeaderProfile
 from tests.conftest import ROOT
 
-EXAMPLE = Path(__file__).parents[1] / "../shared/contracts/exp1.example.toml"
+EXAMPLE = ROOT / "tests" / "data" / "exp1.example.toml"  # the config contract, as shown
 
 HEAD = 'name = "t"\nduration = 10.0\nrate = 100.0\nd = 0.1\n'
 LEADER = '[[robots]]\nid = "r1"\npose = [0.0, 0.0, 0.0]\n[robots.leader]\nv = "1"\n'
@@ -95,8 +95,6 @@ def test_minimal_config_and_defaults(tmp_path: Path) -> None:
 
 
 def test_example_contract_loads() -> None:
-    if not EXAMPLE.exists():
-        pytest.skip(f"{EXAMPLE} not present")
     cfg = load_config(EXAMPLE)
     assert (cfg.name, cfg.duration, cfg.rate, cfg.d, cfg.seed) == ("paper-exp1", 30.0, 1000.0,
                                                                    0.1, 0)
@@ -236,7 +234,7 @@ def test_topological_order_is_stable(tmp_path: Path) -> None:
          "set either loss (0.1) or burst, not both"),
         (HEAD + LEADER + follower(extra="[robots.link.burst]\np_gb = 0.1\n"),
          "robots[1].link.burst.p_bg", "missing required key"),
-        # what cannot be run, said before running (issue 8)
+        # what cannot be run, said before running
         (HEAD.replace("rate = 100.0", "rate = 1e9") + LEADER, ": rate: ", "beyond 10000 Hz"),
         (HEAD.replace("10.0", "1e12") + LEADER, ": duration: ", "more than 1e+07"),
         (HEAD + LEADER + follower().replace("l = 1.0", "l = 0.03"), "robots[1].follow: ",

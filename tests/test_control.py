@@ -1,7 +1,7 @@
 """Control laws (swarm.control) against analytic oracles and known answers.
 
 Oracles: Eq. 3 itself (``l_phi_rates``) for the feed-forward and the inverses, numerical
-Jacobians for the linearization (DESIGN.md section 2, with its ERRATUM on ``B``), closed-form
+Jacobians for the linearization (docs/design.md section 2, with its ERRATUM on ``B``), closed-form
 eigen-structure for the paper's gain schedule, ``scipy.linalg.expm`` and scipy's Riccati
 solvers for the LQR, a damped-least-squares formula for ``l-l``, and rigid-motion invariance.
 """
@@ -104,7 +104,7 @@ def test_linearization_matches_numerical_jacobians(th12, v1, w1, target, d):
 
 
 def test_linearization_erratum_b_carries_one_over_ld():
-    # DESIGN.md ERRATUM: B's second row is [-sin g0 / l_d, d cos g0 / l_d] (paper omits 1/l_d).
+    # docs/design.md ERRATUM: B's second row is [-sin g0 / l_d, d cos g0 / l_d] (paper omits 1/l_d).
     target, d = Target(2.0, 0.3), 0.1
     rel = Relative(2.0, 0.3, 0.5, 1.0, 0.4)
     _, b = linearization(rel, target, d)
@@ -155,7 +155,7 @@ def test_linearized_law_holds_the_formation_and_has_the_designed_closed_loop(a_g
     # Oracles from Eq. 3 alone (l_phi_rates), not from the law's own parts: at the target
     # the law's input keeps (l, phi) still; and the closed loop's Jacobian at the target
     # (central differences of Eq. 3 with the law plugged in) has the trace -2 a cos^2(g0)
-    # and the positive determinant that DESIGN.md derives.
+    # and the positive determinant that docs/design.md derives.
     law = Linearized(a_gain, d)
     g0 = th12 + target.phi
     assume(abs(math.cos(g0)) > 0.2)
@@ -189,7 +189,7 @@ def test_invert_l_phi_reproduces_the_target_rates(l, phi, th12, v1, w1, ldot, ph
 @SETTINGS
 @given(ranges, angles, speeds, rates, st.floats(0.1, 5), st.floats(0.1, 5), targets, offsets)
 def test_iol_gives_the_designed_error_rates(l, phi, v1, w1, k1, k2, target, d):
-    # gamma is free: cos(gamma) = 0 is not a singularity of the law (DESIGN.md section 2).
+    # gamma is free: cos(gamma) = 0 is not a singularity of the law (docs/design.md section 2).
     th12 = wrap(math.pi / 2 - phi)
     rel = Relative(l, phi, th12, v1, w1)
     v2, w2 = IOL(k1, k2, d)(rel, target)
@@ -254,8 +254,8 @@ def test_zoh_equals_expm_of_the_augmented_matrix(w1, ld, dt, g0, d):
 @pytest.mark.parametrize("w1, dt", [(1.1e-6, 1e-3), (1e-6, 0.5), (3e-6, 0.01), (2e-10, 1.0),
                                     (0.0, 0.01), (0.7, 0.01)])
 def test_zoh_small_coupling_entries_keep_relative_precision(w1, dt):
-    # Regression: (1 - cos(w1 dt)) / w1 cancelled for 1e-9 < w1 dt < 1e-6 (entry 0 instead of
-    # 5.5e-13 at w1 = 1.1e-6, dt = 1e-3); 2 sin(w1 dt / 2)^2 / w1 does not.
+    # (1 - cos(w1 dt)) / w1 cancels for 1e-9 < w1 dt < 1e-6 (entry 0 instead of 5.5e-13 at
+    # w1 = 1.1e-6, dt = 1e-3); 2 sin(w1 dt / 2)^2 / w1 does not.
     ld, b = 1.0, np.eye(2)
     _, bd = zoh(w1, ld, b, dt)
     # Integral of sin(w1 t) over [0, dt] (0.5 w1 dt^2 in the limit).
@@ -609,7 +609,7 @@ def test_ll_follower_is_frame_and_permutation_invariant(pa, pb, pf, va, wa, vb, 
 
 
 def test_a_noise_free_range_is_the_truth_below_the_noisy_floor():
-    """Issue 8: the 5 cm floor of noisy ranges once also bent exact ones (wrong error)."""
+    """The 5 cm floor is for noisy ranges: an exact range below it is kept (its error true)."""
     from swarm.agent.follower import MIN_RANGE
 
     leader = LeaderView(Pose(0.0, 0.0, 0.0), 0.0, 0.0)

@@ -220,7 +220,7 @@ def test_luenberger_starts_at_measured_range_and_desired_bearing():
 
 
 def test_luenberger_slow_pole_for_small_turn_rate():
-    # DESIGN.md: with w1 small the bearing pole is ~ 2 w1^2 / h1 (Eq. 24).
+    # docs/design.md: with w1 small the bearing pole is ~ 2 w1^2 / h1 (Eq. 24).
     h1, w1 = 10.0, 0.05
     slow = max(np.roots([1.0, h1, 2 * w1**2]).real)
     assert slow == pytest.approx(-2 * w1**2 / h1, rel=1e-3)
@@ -232,12 +232,12 @@ def test_luenberger_slow_pole_for_small_turn_rate():
 # =========================================================================== EKF
 
 
-EXP2_FOLLOWER = Pose(-0.6, 0.85, math.pi / 3)  # DESIGN.md section 3 (ERRATUM: y2 = +0.85)
+EXP2_FOLLOWER = Pose(-0.6, 0.85, math.pi / 3)  # docs/design.md section 3 (ERRATUM: y2 = +0.85)
 
 
 def run_exp3_ekf(seed: int, T: float = 30.0, dt: float = 0.01, phi_d: float = math.pi / 4,
                  follower: Pose = EXP2_FOLLOWER):
-    """Paper Exp 3 setting (DESIGN.md section 3) with the EKF and the IOL law.
+    """Paper Exp 3 setting (docs/design.md section 3) with the EKF and the IOL law.
 
     Returns the per-tick estimation errors (estimate - truth of l, wrapped phi), the initial and
     final covariances, the first estimate, the target and the bearing estimates.

@@ -2,7 +2,7 @@
 
 Oracles: a follower placed in its slot has zero error; errors, slots and the divergence
 verdict are invariant under rigid motions of the world frame; the l-l slot lies on both
-distance circles; the divergence rule's bounds are those of DESIGN.md section 5.
+distance circles; the divergence rule's bounds are those of docs/design.md section 5.
 """
 
 from __future__ import annotations

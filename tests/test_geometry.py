@@ -59,7 +59,7 @@ def test_follower_on_leaders_left_has_phi_half_pi():
 
 
 def test_paper_exp2_initial_geometry():
-    # DESIGN.md section 3 (ERRATUM: y2(0) = +0.85): (l, phi)(0) = (1.04, 1.4) as printed.
+    # docs/design.md section 3 (ERRATUM: y2(0) = +0.85): (l, phi)(0) = (1.04, 1.4) as printed.
     l, phi = l_phi(Pose(0.0, 0.0, math.pi / 4), Pose(-0.6, 0.85, math.pi / 3))
     assert l == pytest.approx(1.04, abs=0.005)
     assert phi == pytest.approx(1.4, abs=0.02)

@@ -210,7 +210,7 @@ def test_seen_keeps_one_copy_per_sequence_number_and_flags_conflicts():
     s = Seen(capacity=100)
     assert [s.admit(q, 7) for q in (1, 2, 2, 1, 3)] == ["new", "new", "copy", "copy", "new"]
     assert s.admit(2, 8) == "conflict"  # another message under a kept number
-    # No number, however large, makes the real ones that follow refused (the review's attack).
+    # No number, however large, makes the real ones that follow refused.
     assert s.admit(2**63 - 1, 9) == "new" and s.admit(4, 7) == "new"
     assert all(s.admit(q, 7) == "new" for q in range(1000, 1500))
     assert len(s._seen) == 100 and s.admit(1, 7) == "new"  # forgotten first in, first out
@@ -308,9 +308,9 @@ def msgspec_replace(msg, **kw):
 
 
 def test_a_forger_that_outruns_every_real_sample_is_a_contest_not_a_leader():
-    # The review's attack: each real state republished with seq + 40, t + 0.4 s and a pose
-    # shifted 3 m. Before: followed on 799 of 800 ticks. Now: the stream is contested and
-    # the follower brakes instead of following either.
+    # Each real state republished with seq + 40, t + 0.4 s and a pose shifted 3 m: believed,
+    # it would be followed on nearly every tick. The stream is contested and the follower
+    # brakes instead of following either.
     config = _pair()
     clock = Clock()
     role = FollowerRole(config, config.robot("r2"), clock)
@@ -350,7 +350,7 @@ def test_samples_before_the_run_starts_are_refused():
 
 @pytest.mark.parametrize("with_config", [True, False])
 def test_no_message_locks_the_recorder_out_of_the_real_ones(tmp_path, with_config):
-    # The review's attacks on the recorder's one-copy rule: a forged state before the start
+    # Attacks on the recorder's one-copy rule: a forged state before the start
     # (t = 1e7, seq = 1e9), then one with seq = 2^63 - 1 at a plausible stamp, then another
     # message under a real sequence number. Every real state must still be recorded.
     from swarm.wire.messages import Start
@@ -387,9 +387,9 @@ def test_no_message_locks_the_recorder_out_of_the_real_ones(tmp_path, with_confi
 
 def test_garbage_under_made_up_names_uses_up_no_budget_a_later_robot_needs(tmp_path):
     # Without a config: thousands of made-up names, each sending a payload that fails the
-    # bounds, before and while a real robot starts. Budgets used to be taken before decoding,
-    # one per name, until the last made-up names and the real robot shared one bucket the
-    # garbage emptied. Only admitted names have budgets now: every real state is recorded.
+    # bounds, before and while a real robot starts. Budgets taken before decoding, one per
+    # name, would leave the last made-up names and the real robot sharing one bucket the
+    # garbage emptied. Only admitted names have budgets: every real state is recorded.
     from swarm.record.admission import BUDGET, BURST_S, DEFAULT_RATE
     from swarm.wire.messages import Start
 

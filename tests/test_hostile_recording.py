@@ -194,8 +194,8 @@ phi = 3.14
 
 
 def test_a_tiny_recording_cannot_make_the_analysis_fill_gigabytes(tmp_path):
-    # The review's attack: 25 KB of states 200 s apart under a config of 1e5 s at 100 Hz
-    # (1e7 ticks) took 97 s and 4.4 GB. Now refused at once, in one line.
+    # 25 KB of states 200 s apart under a config of 1e5 s at 100 Hz (1e7 ticks): analysed
+    # tick by tick it would take minutes and gigabytes. Refused at once, in one line.
     path = tmp_path / "sparse.mcap"
     _sparse(path, PAIR_TEXT, "duo")
     res = run_swarm("analyze", str(path), "--json", timeout=60)

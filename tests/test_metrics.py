@@ -1,4 +1,4 @@
-"""The metrics of one link (DESIGN.md section 5) against answers worked out by hand."""
+"""The metrics of one link (docs/design.md section 5) against answers worked out by hand."""
 
 from __future__ import annotations
 

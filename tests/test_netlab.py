@@ -1,4 +1,4 @@
-"""The swarm in separate network stacks (issue 12 item 2): the router, each robot and the
+"""The swarm in separate network stacks: the router, each robot and the
 operator (recorder, starter) in network namespaces of their own on one bridge, robots
 reaching the router by its address, faults injected with nftables on the bridge or with
 signals; outcomes read from the recording and its analysis.

@@ -225,7 +225,7 @@ def test_hostile_publisher_is_counted_and_ignored():
                 msgspec.msgpack.encode({"formation": c.name, "robot": "r1"}),  # wrong schema
                 msgspec.msgpack.encode([1, 2, 3]),
                 encode(msgspec.structs.replace(good, seq=0)),  # goes back in sequence
-                # The attacks of issue 7: each used to kill the follower or lock it out.
+                # Extreme values that would kill a follower or lock it out if they were believed.
                 encode(State(c.name, "r1", 10**6, -1e308, 0.0, 0.0, 0.0, 0.0, 2.5)),
                 encode(State(c.name, "r1", 10**6, 1e12, 0.0, 0.0, 0.0, 0.0, 0.0)),
                 msgspec.msgpack.encode(msgspec.to_builtins(good) | {"seq": 2**64 - 1}),

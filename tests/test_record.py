@@ -317,7 +317,7 @@ def test_a_recorder_behind_its_input_drains_zenoh_between_slices_and_loses_nothi
     np.testing.assert_array_equal(run_.states["A"].seq, np.arange(n))
     assert np.all(np.diff(run_.states["A"].log_time) >= 0)
     # Each drain got what arrived during one slice (50 ms of the slow sink: ~100), with room
-    # for a slow machine; draining everything queued at once had taken most of the 1500.
+    # for a slow machine; draining everything queued at once would take most of the 1500.
     assert max(taken) <= 400, taken
 
 

@@ -1,7 +1,7 @@
 """Which names a recorder records as robots, through real Zenoh sessions into a real MCAP
 file: without ``--config``, only names whose data passed the bounds (made-up liveliness tokens
-and garbage under made-up names, sent before the robots start, used to take every slot and
-leave 0 of the real messages recorded); with it, only the config's robots."""
+and garbage under made-up names, sent before the robots start, take no slot and leave every
+real message recorded); with it, only the config's robots."""
 
 from __future__ import annotations
 

@@ -22,9 +22,9 @@ ROUNDS = 1000
 
 
 def test_a_signal_at_any_moment_of_a_tight_wait_loop_stops_it():
-    """Regression: a handler that called threading.Event.set deadlocked when the signal came
-    as Event.wait returned holding its lock; over these 1,000 rounds that flag hung in 3 runs
-    of 4 (at rounds 17, 186 and 364). The signals come from this process,
+    """A handler that calls threading.Event.set can deadlock when the signal comes as
+    Event.wait returns holding its lock; over these 1,000 rounds such a flag hangs in most
+    runs. The signals come from this process,
     at random moments, to a child that waits 0.5 ms at a time beside four idle threads (as
     Zenoh's are)."""
     code = textwrap.dedent("""

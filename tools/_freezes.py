@@ -3,7 +3,7 @@
 On this VM every process stops now and then for tens of milliseconds at once (the hypervisor
 holding the virtual CPUs): a 60 ms stop in two minutes of an idle machine, seen by this probe
 alone. One such stop makes every robot of a 40-robot run miss its next slots, 0.3 % of a 20 s
-run's slots, three times the target of issue 11. :class:`FreezeProbe` runs beside a benchmark
+run's slots, three times the 0.1 % target. :class:`FreezeProbe` runs beside a benchmark
 so that missed slots can be told apart: those at a moment the probe was stopped too, and the
 rest, which are the swarm's own (a robot waiting for a core behind the others).
 
@@ -11,16 +11,16 @@ The probe asks for real-time scheduling (``SCHED_FIFO``), so that on a machine b
 swarm it still runs when it wants to: a late wake-up is then a stop of the machine, not a
 queue for a core. Without the privilege it runs at normal priority and says so (its stops
 then include waits for a core). There is one probe per CPU, each pinned to its own: a stop
-of one virtual CPU holds the robots queued on it while the others run on (in session 11 a
-single probe, free to move, saw none of the moments when half the robots missed a slot
-together). Each costs about 0.5 % of a core (500 wake-ups a second).
+of one virtual CPU holds the robots queued on it while the others run on (a single probe, free
+to move, can miss the moments when half the robots miss a slot together). Each costs about
+0.5 % of a core (500 wake-ups a second).
 
 A stop is a wake-up over :data:`GAP` (3 ms) late. A real-time process alone on its CPU that
 waits 3 ms could not have run: the CPU was not the guest's. Stops shorter than a period
 matter: a robot already a few milliseconds behind its slot on a busy machine misses it when
-the CPU then stops for 7 (session 12: the idle VM stopped 25 times a minute for 3-31 ms, 15 of
-them both CPUs at once; with a 10 ms threshold the probe saw only 3 of them, and moments when
-half the robots missed together looked like the swarm's own).
+the CPU then stops for 7 (the idle VM here stops about 25 times a minute for 3-31 ms, most of
+them both CPUs at once; a 10 ms threshold sees only a few of them, and moments when half the
+robots miss together then look like the swarm's own: docs/benchmarks.md).
 """
 
 from __future__ import annotations

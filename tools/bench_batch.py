@@ -56,9 +56,9 @@ def load() -> str:
     return ", ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-# Issue 10's baseline for Exp 2 with IOL: the simulator as it was when the issue was filed
-# (robot-steps/s, one interleaved run, low load). The reference engine has been made faster
-# since, so the ratio to it, measured in the same run, is the smaller one.
+# A fixed yardstick for Exp 2 with IOL: a run-by-run simulator's robot-steps/s on this machine
+# (one interleaved run, low load). The reference engine measured in the same run is faster
+# than it, so the ratio to the reference engine is the smaller one.
 FILED_EXP2 = (22e3, 28e3)
 
 

@@ -16,9 +16,9 @@ latency
     stamp ``t`` (taken when the state is published, after the leader's tick: its profile
     evaluation and integration are not in the figure, its encoding is). The follower drains
     its leaders' samples at its tick, and their arrival is the router's Zenoh timestamp
-    (``swarm/node/intake.py``): since session 10 this is leader -> router, one hop, the same
-    path as the recorder's view below (before, it was the follower's own receive, stamped in
-    a callback on Zenoh's thread: two hops, like the ping). The follower publishes
+    (``swarm/node/intake.py``): this is leader -> router, one hop, the same path as the
+    recorder's view below (a follower does not stamp its own receive: no Python runs on
+    Zenoh's thread per sample). The follower publishes
     ``links[leader].latency`` of its newest sample in every telemetry message; consecutive
     ticks that still hold the same sample repeat the same value (and sample ``seq``, where
     telemetry carries it), so repeats are dropped to get one value per sample (a sample
@@ -28,7 +28,7 @@ latency
     to a follower's receive, comes from a *leader tap*: a fresh Python process, a Zenoh client
     of the swarm's router subscribed to the leader's states with a callback that notes
     ``time.time_ns()`` as the ping's subscriber does (the same client -> router -> client path
-    as a follower's; issue 11's target, p50 <= 1.5x the ping). In the same run, at the same
+    as a follower's; the target is p50 <= 1.5x the ping). In the same run, at the same
     moment, a bare zenoh-python ping: two fresh Python processes (subprocess, not fork), both
     Zenoh *clients* of a router on loopback (a second embedded router in this process: the
     same client -> router -> client topology; both routers run on Zenoh's default runtime,
@@ -364,7 +364,7 @@ def part_latency(out: Path, cfgdir: Path) -> None:
         procs.append(pub)
         _wait_ready(pub, "ping publisher")
         # A subscriber to the leader's states on the swarm's router, in its own process: the
-        # follower drains its samples at its tick and no longer knows when each came in.
+        # follower drains its samples at its tick and does not know when each came in.
         swarm_port = free_port()
         tap = subprocess.Popen([sys.executable, "-c", LEADER_TAP, f"tcp/127.0.0.1:{swarm_port}",
                                 keys.state_key(config.name, "r1"), str(tap_file)],

@@ -10,7 +10,7 @@ scale
     rate of the slowest robot, CPU (% of a core, steady window) and RSS (MiB, at the end) per
     robot process, of the recorder and of the launcher (the embedded router), and the
     recording's completeness (the last recorded state of every robot against the duration).
-    Targets of issue 11: < 0.1 % missed and slowest robot >= 99 Hz at 40 robots, recording
+    Targets: < 0.1 % missed and slowest robot >= 99 Hz at 40 robots, recording
     complete to the end. A real-time probe process per CPU outside the swarm
     (``tools/_freezes.py``) notes when a CPU stopped (a wake-up over 3 ms late), so that the
     slots missed then are told apart; the same probes run alone for as long just before each

@@ -359,8 +359,8 @@ def link_table(scs: list[Scenario]) -> list[str]:
                "(latency plus the longest loss burst), over all followers and seeds. Start-up "
                "ticks before the first sample arrives ('waiting') are not counted as braking. "
                "'Unsettled' counts follower links (seeds included) that do not stay within 0.05 "
-               "m / 0.05 rad to the end (DESIGN.md tolerances; mostly a matter of the impairment "
-               "noise floor, see the tail RMS).\n")
+               "m / 0.05 rad to the end (docs/design.md tolerances; mostly a matter of the "
+               "impairment noise floor, see the tail RMS).\n")
     return out
 
 

@@ -7,7 +7,7 @@ states:
 - **delivery delay** of leader samples: the age of the leader's data at use, i.e. the age
   (tick time minus stamp) of each sample at the first follower tick whose newest sample it
   is (samples overtaken by newer ones before a tick are not in it); ``delay_p50`` and
-  ``delay_p99`` in ``links.json`` (DESIGN.md section 5). Its three parts, per sample:
+  ``delay_p99`` in ``links.json`` (docs/design.md section 5). Its three parts, per sample:
   **network latency** (arrival minus stamp, the arrival being the router's stamp of the
   sample: the publication and the hop to the router), **queueing** (the injected impairment
   delay: release from the impairment queue minus arrival) and **phase** (the follower's tick

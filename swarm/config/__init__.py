@@ -1,4 +1,4 @@
-"""Formation configs: TOML decoded into frozen msgspec Structs (DESIGN.md section 5).
+"""Formation configs: TOML decoded into frozen msgspec Structs (docs/design.md section 5).
 
 Units: seconds, metres, radians, Hz. Entry points: :func:`load_config` (a file),
 :func:`parse_config` (TOML text) and :func:`from_builtins` (the same data as plain dicts and

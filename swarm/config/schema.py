@@ -265,8 +265,8 @@ class Config(Table):
     robot on one grid: in the simulator, a follower then acts on its leaders' state of the
     same instant (the paper's setting), in a distributed run on their previous tick.
     ``telemetry_batch`` (1 to 50 ticks): a robot process publishes its telemetry every this
-    many ticks, each message a list of those ticks' telemetry (1: every tick, one message,
-    as before); every tick is still recorded, fewer, larger messages cross the network."""
+    many ticks, each message a list of those ticks' telemetry (1: every tick, one message);
+    every tick is still recorded, fewer, larger messages cross the network."""
 
     name: Name
     duration: Pos

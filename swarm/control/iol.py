@@ -1,6 +1,6 @@
 """Input-output linearization for ``l-phi`` (Desai and Kumar; paper Eqs. 6-7, sign corrected).
 
-The outputs are driven along the target dynamics (DESIGN.md, ERRATUM on the paper's signs)
+The outputs are driven along the target dynamics (docs/design.md, ERRATUM on the paper's signs)
 
     l'   = k1 (l_d - l)
     phi' = k2 (phi_d - phi)

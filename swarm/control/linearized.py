@@ -1,4 +1,4 @@
-"""The paper's linearization-based ``l-phi`` law (Sec. 3.2, with the errata of DESIGN.md).
+"""The paper's linearization-based ``l-phi`` law (Sec. 3.2, with the errata of docs/design.md).
 
 On the error dynamics of :mod:`swarm.model.pair` (feed-forward ``u_ss``, matrices ``A, B``
 at ``g0 = theta12 + phi_d``), the feedback is ``u = u_ss - diag(k1, k4) e`` with the schedule

@@ -1,6 +1,6 @@
 """Input-output linearization for ``l-l``: follower 3 keeps its distances to leaders 1 and 2.
 
-Each distance ``l_i3`` obeys the ``l'`` equation of its own pair (DESIGN.md section 2),
+Each distance ``l_i3`` obeys the ``l'`` equation of its own pair (docs/design.md section 2),
 
     l_i3' = -v_i cos(phi_i3) - w_i d sin(phi_i3) + v3 cos(g_i3) + w3 d sin(g_i3),
     g_i3 = theta_i - theta3 + phi_i3,

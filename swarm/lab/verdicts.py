@@ -1,4 +1,4 @@
-"""Verdicts of the lab's scenarios: the issue's bounds, a scenario's :class:`Result`, and the
+"""Verdicts of the lab's scenarios: the bounds each must meet, a scenario's :class:`Result`, and the
 checks shared by the scenarios (settled before the fault, unaffected followers, stale, stop,
 resume and reconvergence around a fault, braking while unseen).
 """

@@ -1,7 +1,7 @@
 """A follower's relation to its leaders: its scheme, its target, its true errors, its slot.
 
 The one definition of each formation quantity, used by the simulator, the analysis of
-recordings and the live view alike (DESIGN.md sections 2 and 5). Poses are ``(x, y, theta)``
+recordings and the live view alike (docs/design.md sections 2 and 5). Poses are ``(x, y, theta)``
 of the robots' offset points in one world frame (m, m, rad).
 
 ``l-phi`` (follower of one leader): the measured pair is ``q = (l, phi)`` of

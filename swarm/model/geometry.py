@@ -1,4 +1,4 @@
-"""Relative geometry of leader-follower pairs (paper Eqs. 2-3, DESIGN.md section 2).
+"""Relative geometry of leader-follower pairs (paper Eqs. 2-3, docs/design.md section 2).
 
 ``l-phi``: leader 1, follower 2. ``l`` is the distance between their offset points (m) and
 ``phi`` the bearing of the follower seen from the leader, measured from the leader's heading

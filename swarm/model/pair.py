@@ -1,7 +1,7 @@
 """An ``l-phi`` leader-follower pair: its state, its target, and its error dynamics.
 
 The quantities every ``l-phi`` law and observer share (paper Sec. 3, with the errata of
-DESIGN.md). Feed-forward ``u_ss`` holds the pair at the desired formation ``(l_d, phi_d)``:
+docs/design.md). Feed-forward ``u_ss`` holds the pair at the desired formation ``(l_d, phi_d)``:
 
     v_ss = v1 cos(theta12) - d w1 sin(theta12) - l_d w1 sin(theta12 + phi_d)
     w_ss = (v1 sin(theta12) + d w1 cos(theta12) + l_d w1 cos(theta12 + phi_d)) / d

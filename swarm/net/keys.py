@@ -1,4 +1,4 @@
-"""Zenoh key expressions of a formation (DESIGN.md section 5), and the globs over them: every
+"""Zenoh key expressions of a formation (docs/design.md section 5), and the globs over them: every
 key, glob and recording name of the system is built here."""
 
 from __future__ import annotations

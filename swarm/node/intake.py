@@ -5,7 +5,7 @@ samples, the oldest dropped first); the robot's loop drains every ring at the to
 and hands each payload to its :class:`~swarm.wire.inbox.LeaderInbox` with the sample's
 arrival time. No Python runs on Zenoh's thread per sample: a callback per sample had cost an
 ``l-l`` follower half of its Zenoh thread's CPU (a switch into the interpreter, cold, for each
-of its 200 samples a second; docs/benchmarks.md, session 10). A drain takes at most
+of its 200 samples a second; docs/benchmarks.md). A drain takes at most
 :data:`RING` samples per leader, so a flood on a leader's key costs a bounded share of each
 tick (the rest of the flood is dropped by the ring, uncounted) and never holds the tick up.
 

@@ -200,7 +200,7 @@ class RobotNode:
                 t_prev = t
                 if t + self.dt > end:
                     # The last tick: its batch goes now, a period before the session closes
-                    # (a batch put just before the close was lost now and then).
+                    # (a batch put just before the close can be lost).
                     self._publish_pending()
                 self.clock.sleep_until(slots.next(), self.stop)
         finally:

@@ -40,8 +40,8 @@ RECORDER = ".recorder"  # the recorder's chunk in keys.recorder_alive_key; no ro
 
 # Long enough for a formation's processes to import and connect on a small, busy machine (a
 # dozen interpreters on two cores) or for containers to come up; a process that dies on the
-# way is the caller's to notice sooner (launch watches its children). launch used to give up
-# after 60 s, swarm start after 120 s; a machine slow enough for the one is as slow for both.
+# way is the caller's to notice sooner (launch watches its children). launch and swarm start
+# share it: a machine slow enough for the one is as slow for both.
 ALIVE_TIMEOUT = 120.0  # s
 POLL = 0.05  # s between looks at who is alive
 
@@ -49,9 +49,8 @@ LEAD = 0.5  # s from the first Start to the epoch: far more than a hop through a
 # A subscriber that appears mid-window waits at most this for the next copy: 10 ticks at
 # 100 Hz, well below the half second of missed ticks that marks a robot's rate as not kept.
 RESEND_EVERY = 0.1  # s
-# The window closes 2 s after the epoch. Before this module, both starters stopped 1 s after
-# it (swarm start every 0.1 s, launch every 0.05 s), enough when the processes share the
-# starter's machine. A container network or a loaded host can deliver a subscriber's
+# The window closes 2 s after the epoch. 1 s would be enough when the processes share the
+# starter's machine; a container network or a loaded host can deliver a subscriber's
 # declaration later than the tokens that made the starter start: with 2 s, a robot that the
 # first copies missed still runs on the run's epoch (late, and the analysis says so) instead
 # of waiting out its start timeout, and a late recorder still records the run. It must close

@@ -25,7 +25,7 @@ step instead of nine; no run's numbers change, only the order they are computed 
 The formation errors of the metrics are taken from the true poses at ``k dt``, an estimate is
 compared with the truth at its follower's tick, and a run stops counting (``diverged``) after
 the first tick where an error is not finite or a distance error exceeds ten times its target
-(DESIGN.md section 5). :func:`swarm.sim.engine.simulate` runs the robots' own role objects on
+(docs/design.md section 5). :func:`swarm.sim.engine.simulate` runs the robots' own role objects on
 simulated time instead, one run at a time: the reference this engine is held equal to, what
 ``swarm sim`` runs (a lone run is faster there) and the engine that feeds recordings.
 """
@@ -69,7 +69,7 @@ def simulate_batch(configs: Sequence[cfg.Config], trace: bool = False,
     Returns
     -------
     list
-        One metrics document (DESIGN.md section 5) or Trace per config, in order.
+        One metrics document (docs/design.md section 5) or Trace per config, in order.
     """
     if not configs:
         return []

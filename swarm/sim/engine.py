@@ -81,7 +81,7 @@ def simulate(
     """Run ``config`` for its duration and return the trace.
 
     The run stops early, with ``diverged`` set, at the first tick where an error is not finite
-    or a distance error exceeds ten times its target (DESIGN.md section 5).
+    or a distance error exceeds ten times its target (docs/design.md section 5).
 
     Parameters
     ----------

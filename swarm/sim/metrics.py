@@ -1,4 +1,4 @@
-"""The metrics document of DESIGN.md section 5, from per-tick true errors.
+"""The metrics document of docs/design.md section 5, from per-tick true errors.
 
 Pure numpy over arrays, shared by the simulator and by the analysis of recordings.
 

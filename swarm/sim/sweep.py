@@ -7,7 +7,7 @@ workers nor on where or in which order runs finish: results are put back in grid
 
 The engine
 ----------
-An engine turns a batch of configs into their metrics documents (DESIGN.md section 5), one per
+An engine turns a batch of configs into their metrics documents (docs/design.md section 5), one per
 config, in order: ``engine(configs) -> [document, ...]``. The default,
 :func:`swarm.sim.batch.documents`, steps the runs of each structure in a chunk together as
 arrays; :func:`one_by_one` runs the reference engine on each config instead. An engine must
@@ -119,7 +119,7 @@ def run_sweep(
     Returns
     -------
     dict
-        ``{"runs": [...], "cells": [...]}`` as DESIGN.md section 5 pins it.
+        ``{"runs": [...], "cells": [...]}`` as docs/design.md section 5 pins it.
     """
     docs = execute(engine, sweep.configs(), workers, scheduler, chunk, on_done)
     return document(sweep, docs)
@@ -167,7 +167,7 @@ def seeds(config: cfg.Config, n: int, **overrides: Any) -> list[cfg.Config]:
 class Distribution:
     """Outcome of a sweep for one link: how many runs kept the formation, and tail RMS spread.
 
-    ``kept`` counts runs that did not diverge and whose link settled (DESIGN.md tolerances).
+    ``kept`` counts runs that did not diverge and whose link settled (docs/design.md tolerances).
     RMS statistics are over all runs (m, and rad or m by scheme).
     """
 

@@ -1,8 +1,8 @@
 """Plausibility of a well-formed message: what a receiver accepts as physically meaningful.
 
 :mod:`swarm.wire.messages` checks a payload's form (schema, finite numbers, sizes). A message
-can have the right form and still be impossible, and one impossible message used to be
-enough to kill a process or lock a robot out (a stamp of ``-1e308`` s, an epoch a year away).
+can have the right form and still be impossible, and one impossible message, if believed, would
+be enough to kill a process or lock a robot out (a stamp of ``-1e308`` s, an epoch a year away).
 This module states the bounds every receiver applies (robots, the recorder, robots waiting for
 the start); a message outside them is refused and counted, never raised.
 

@@ -7,7 +7,7 @@ arrived, or since its stamp if that is earlier; :meth:`Bounds.continuity`). A st
 its time buys no distance, and a state that arrives late, as a partition's backlog does, is
 judged over the time it really spans. Nothing
 from outside lifts that check: not a liveliness token going and coming back, not a gap, not a
-restart (:class:`swarm.wire.inbox.LeaderInbox` no longer resets anything on liveliness news).
+restart (:class:`swarm.wire.inbox.LeaderInbox` resets nothing on liveliness news).
 
 A state that does not continue the stream is refused. Refused states that continue one another
 (each one the next sequence number after the last, and a consistent successor of it by its
