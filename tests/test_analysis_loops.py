@@ -29,7 +29,7 @@ FAST = duo(duration=2.0).replace("rate = 100.0", "rate = 1000.0")  # a 1 kHz pai
 @pytest.mark.parametrize("latency", [0.0, 0.0155, 0.047])
 def test_lossless_link_loses_nothing_in_any_second(tmp_path, latency):
     # With latency, a sample sent at the end of a second is used in the next one: it is late,
-    # not lost (the old per-bin count called it 1 % loss in one bin and none in the other).
+    # not lost (a count per bin of sending time would call it 1 % loss in one bin, none next).
     run = read_run(record(tmp_path, duo(duration=6.0, latency=latency)))
     k = follower_report(run, "r2", ["r1"], 0.01).links[0]
     assert k.dropped == 0 and len(k.loss_rate) == 6

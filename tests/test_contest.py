@@ -57,7 +57,7 @@ def test_a_second_stream_is_contested_by_its_jumps_or_its_conflicts(tmp_path):
         assert c.jumps >= 100 and c.top_speed > 100
         assert "r1's data is contested over 2.00-3.01 s" in c.note(["r2 <- r1"])
         # Trusted, the forged poses say the link diverged; contested, nothing is declared,
-        # and the errors over the interval are unknown (NaN), the rest measured as before.
+        # and the errors over the interval are unknown (NaN), the rest measured as usual.
         assert run_trace(forged, config).diverged
         trace = run_trace(forged, config, contested={"r1": [(c.start, c.end)]})
         clean = run_trace(run, config)

@@ -3,7 +3,7 @@
 Each leader's state subscriber keeps what arrives in a Zenoh ring channel (:data:`RING`
 samples, the oldest dropped first); the robot's loop drains every ring at the top of its tick
 and hands each payload to its :class:`~swarm.wire.inbox.LeaderInbox` with the sample's
-arrival time. No Python runs on Zenoh's thread per sample: a callback per sample had cost an
+arrival time. No Python runs on Zenoh's thread per sample: a callback per sample costs an
 ``l-l`` follower half of its Zenoh thread's CPU (a switch into the interpreter, cold, for each
 of its 200 samples a second; docs/benchmarks.md). A drain takes at most
 :data:`RING` samples per leader, so a flood on a leader's key costs a bounded share of each

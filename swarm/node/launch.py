@@ -24,7 +24,7 @@ TLS) into a private temporary directory (0700, files 0600, :mod:`swarm.node.secr
 gives each child its own ``--zenoh-config`` file, and removes the directory when the run ends
 (and those left by launchers killed with SIGKILL when the next run starts). The router's own session
 (this process: telemetry, liveliness, start) is local to the router and not subject to its
-access control. ``security="insecure"`` runs without authentication, as before.
+access control. ``security="insecure"`` runs without authentication.
 """
 
 from __future__ import annotations
