@@ -1,4 +1,4 @@
-"""What ``swarm analyze`` says about the data path and the robots themselves (issue 8): loss
+"""What ``swarm analyze`` says about the data path and the robots themselves: loss
 per second that counts only real losses, the robots' loop statistics and the notes on them,
 and the EKF's consistency from its NIS."""
 
@@ -29,7 +29,7 @@ FAST = duo(duration=2.0).replace("rate = 100.0", "rate = 1000.0")  # a 1 kHz pai
 @pytest.mark.parametrize("latency", [0.0, 0.0155, 0.047])
 def test_lossless_link_loses_nothing_in_any_second(tmp_path, latency):
     # With latency, a sample sent at the end of a second is used in the next one: it is late,
-    # not lost (the old per-bin count called it 1 % loss in one bin and none in the other).
+    # not lost (a count per bin of sending time would call it 1 % loss in one bin, none next).
     run = read_run(record(tmp_path, duo(duration=6.0, latency=latency)))
     k = follower_report(run, "r2", ["r1"], 0.01).links[0]
     assert k.dropped == 0 and len(k.loss_rate) == 6
@@ -189,7 +189,7 @@ def test_no_nis_without_an_ekf(tmp_path):
     ({"ticks": 600, "missed": 8, "rate_hz": 98.7}, 100.0, True),  # a short run's start-up
     ({"ticks": 6000, "missed": 55, "rate_hz": 99.1}, 100.0, True),  # under 1 % of a minute
     ({"ticks": 6000, "missed": 70, "rate_hz": 98.8}, 100.0, False),  # beyond 1 % and 0.5 s
-    ({"ticks": 4830, "missed": 1170, "rate_hz": 766.0}, 1000.0, False),  # the issue's case
+    ({"ticks": 4830, "missed": 1170, "rate_hz": 766.0}, 1000.0, False),  # a 1 kHz run far behind
     ({"ticks": 6000, "missed": 0, "rate_hz": 90.0}, 100.0, False),  # slow without missing
 ])
 def test_kept_rate_forgives_a_few_ticks_not_a_share(loop, rate, kept):
