@@ -31,6 +31,17 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def parse(argv: list[str] | None = None) -> argparse.Namespace:
+    """``argv`` parsed; arguments no parser knows are the subcommand's usage error (argparse
+    leaves them to the top-level parser, whose message would not name the command)."""
+    p = parser()
+    args, extra = p.parse_known_args(argv)
+    if extra:
+        sub = next(a for a in p._actions if isinstance(a, argparse._SubParsersAction))
+        sub.choices[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
+    return args
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``swarm`` console script; returns the exit code.
 
@@ -40,14 +51,14 @@ def main(argv: list[str] | None = None) -> int:
     ``os._exit``: the interpreter's orderly exit would wait for the wedged runtime.
     """
     forgive_lost_output()  # a terminal closed or a reader gone must not stop the work
-    args = parser().parse_args(argv)
+    args = parse(argv)
     try:
         code = args.func(args)
         code = code if isinstance(code, int) else 0
     except CommandError as exc:
-        code = fail(str(exc), exc.code, exc.who)
+        code = fail(str(exc), exc.code, exc.who or f"swarm {args.command}")
     except KeyboardInterrupt:
-        sys.stderr.write("swarm: interrupted\n")
+        sys.stderr.write(f"swarm {args.command}: interrupted\n")
         code = 130
     if teardown.wedged():
         sys.stdout.flush()

@@ -1,7 +1,8 @@
 """The command-line options and process plumbing every Zenoh process of a run shares.
 
-``swarm robot``, ``swarm record`` and ``swarm start`` take the same Zenoh options; a process
-started by ``swarm launch`` watches its parent so that none outlives its launch.
+``swarm robot``, ``swarm record``, ``swarm start`` and ``swarm router`` take the same Zenoh
+options (the router has no mode to choose); a process started by ``swarm launch`` watches its
+parent so that none outlives its launch.
 """
 
 from __future__ import annotations
@@ -25,26 +26,40 @@ def seconds(text: str) -> float:
     return value
 
 
-def add_zenoh_args(p: argparse.ArgumentParser) -> None:
-    """The Zenoh options shared by ``swarm robot``, ``swarm record`` and ``swarm start``.
+# Loopback unless told otherwise: a router on every interface is a decision, not a default.
+ROUTER_LISTEN = "tcp/127.0.0.1:7447"
+
+
+def add_zenoh_args(p: argparse.ArgumentParser, router: bool = False) -> None:
+    """The Zenoh options shared by ``swarm robot``, ``swarm record``, ``swarm start`` and,
+    with ``router``, ``swarm router``.
 
     ``--zenoh-config FILE`` is loaded first; ``--connect``, ``--listen`` and ``--mode``, when
-    given, override it (:func:`swarm.net.session.zenoh_config`).
+    given, override it (:func:`swarm.net.session.zenoh_config`). A router has no ``--mode``
+    (it is one) and no ``--connect-timeout`` (it keeps serving whoever it reaches).
     """
     p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
-                   help="router or peer endpoint, e.g. tcp/127.0.0.1:7447 (repeatable; "
+                   help="another router to connect to, e.g. tcp/10.0.0.2:7447 (router "
+                        "meshes; repeatable; replaces the --zenoh-config file's)" if router
+                   else "router or peer endpoint, e.g. tcp/127.0.0.1:7447 (repeatable; "
                         "replaces the --zenoh-config file's)")
     p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
-                   help="endpoint to listen on (peer mode)")
-    p.add_argument("--mode", choices=("client", "peer"), default=None,
-                   help="Zenoh session mode (default: the --zenoh-config file's, else client: "
-                        "all traffic through the router)")
+                   help=f"endpoint to listen on (repeatable); default the --zenoh-config "
+                        f"file's, else {ROUTER_LISTEN}; tcp/0.0.0.0:7447 for every interface"
+                   if router else "endpoint to listen on (peer mode)")
+    if not router:
+        p.add_argument("--mode", choices=("client", "peer"), default=None,
+                       help="Zenoh session mode (default: the --zenoh-config file's, else "
+                            "client: all traffic through the router)")
     p.add_argument("--zenoh-config", metavar="FILE",
-                   help="Zenoh JSON5 config loaded first, e.g. this client's file from "
+                   help="Zenoh JSON5 router config loaded first, e.g. router.json5 from swarm "
+                        "secrets (authentication, access control, TLS)" if router
+                   else "Zenoh JSON5 config loaded first, e.g. this client's file from "
                         "swarm secrets (credentials, TLS)")
-    p.add_argument("--connect-timeout", type=seconds, default=30.0, metavar="S",
-                   help="how long a client keeps trying its router before it fails "
-                        "(default 30 s)")
+    if not router:
+        p.add_argument("--connect-timeout", type=seconds, default=30.0, metavar="S",
+                       help="how long a client keeps trying its router before it fails "
+                            "(default 30 s)")
 
 
 def waiting_notice(who: str) -> Callable[[str], None]:
