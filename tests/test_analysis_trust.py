@@ -67,7 +67,7 @@ def swarm(capsys, *args: str) -> tuple[int, str, str]:
 
 
 def one_line_error(err: str) -> str:
-    assert err.startswith("swarm: error: "), repr(err)  # no blank line before it
+    assert err.startswith("swarm analyze: error: "), repr(err)  # no blank line before it
     assert err.count("\n") == 1 and "Traceback" not in err, err
     return err
 

@@ -180,9 +180,9 @@ def test_out_that_cannot_be_a_directory_is_one_line_and_exit_2(tmp_path, where):
 
 def test_sim_out_says_where_it_wrote(tmp_path):
     out = tmp_path / "run"
-    r = run_swarm("sim", str(write(tmp_path, GOOD)), "--quiet", "--out", str(out))
+    r = run_swarm("sim", str(write(tmp_path, GOOD)), "--out", str(out))
     assert r.returncode == 0, r.stderr
-    assert f"wrote {out}/: run.mcap, metrics.json, plots" in r.stderr
+    assert f"swarm sim: wrote {out}/: run.mcap, metrics.json, plots" in r.stderr
 
 
 def test_the_table_fits_80_columns_through_a_pipe():

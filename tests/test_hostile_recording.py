@@ -156,7 +156,7 @@ def test_only_hostile_messages_fail_with_one_line(tmp_path):
     assert "Traceback" not in r.stderr, r.stderr
     if r.returncode != 0:  # states that survive the bounds can still be analysed
         assert r.returncode == 1 and r.stdout == ""
-        assert r.stderr.startswith("swarm: error: ") and r.stderr.count("\n") <= 5, r.stderr
+        assert r.stderr.startswith("swarm analyze: error: ") and r.stderr.count("\n") <= 5, r.stderr
 
 
 def _sparse(path: Path, config_text: str, formation: str) -> None:

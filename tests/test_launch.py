@@ -309,7 +309,7 @@ def test_an_unservable_foxglove_port_fails_before_any_robot(tmp_path):
         stdout, stderr = p.communicate(timeout=60)
     assert p.returncode == 2, stderr
     assert stderr.strip().splitlines()[-1] == (
-        f"swarm: error: --foxglove-port {port}: cannot serve the live view on "
+        f"swarm launch: error: --foxglove-port {port}: cannot serve the live view on "
         f"127.0.0.1:{port}: Failed to bind port: Address already in use")
     assert "Traceback" not in stderr and "FoxgloveError" not in stderr
     assert list((out / "logs").iterdir()) == []  # no process was started

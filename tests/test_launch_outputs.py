@@ -157,8 +157,8 @@ def test_a_second_launch_into_one_directory_is_refused_and_the_first_goes_as_ask
                 os.killpg(p.pid, signal.SIGKILL)
     assert second.returncode == 2
     assert stderr.decode().splitlines() == [
-        f"swarm: error: --out {out}: in use by another run (pid {first.pid}); wait for it to "
-        "end or choose another --out"]
+        f"swarm launch: error: --out {out}: in use by another run (pid {first.pid}); wait for "
+        "it to end or choose another --out"]
     assert stdout == b""
     # The first ran untouched: its recording whole, its verdict as asked, said in a pipe.
     assert first.returncode == 0, "".join(line for _, line in lines)

@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from swarm.cli.common import fail, load
+from swarm.cli.common import CommandError, add_quiet, load, status
 
 EPILOG = """\
 exit status:
@@ -29,10 +29,11 @@ def add_parser(sub) -> None:
                        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("recording", type=Path, help="run.mcap")
     p.add_argument("--json", action="store_true", help="print the metrics document on stdout")
-    p.add_argument("--out", type=Path, help="write summary.json, links.json, plots, report.md")
+    p.add_argument("--out", type=Path, metavar="DIR",
+                   help="write summary.json, links.json, plots, report.md")
     p.add_argument("--config", type=Path,
                    help="formation config (default: the one recorded in the file)")
-    p.add_argument("--quiet", action="store_true", help="no progress display")
+    add_quiet(p)
     p.set_defaults(func=run)
 
 
@@ -49,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
                          progress=not (args.quiet or args.json), console=console,
                          config_name=None if args.config is None else str(args.config))
     except AnalysisError as exc:
-        return fail(str(exc), exc.code)
+        raise CommandError(str(exc), exc.code) from None
     for note in result.notes:
         console.print(f"[yellow]note:[/] {note}", soft_wrap=True, highlight=False)
     if args.json:
@@ -58,8 +59,8 @@ def run(args: argparse.Namespace) -> int:
         from swarm.analysis.summary import print_summary
 
         print_summary(result.doc, Console())
-        if args.out is not None:
-            console.print(f"wrote {args.out / 'report.md'}", highlight=False)
+    if args.out is not None:
+        status(args, f"wrote {args.out}/: summary.json, links.json, report.md, plots")
     if result.doc["diverged"]:
         sys.stderr.write(f"swarm analyze: {result.doc['name']} diverged\n")
         return 1

@@ -33,6 +33,21 @@ def fail(message: str, code: int = 2, who: str = "swarm") -> int:
     return code
 
 
+QUIET = ("no progress display and no status lines (what was written where) on stderr; the "
+         "result on stdout, notes, a diverged run's verdict and errors are still printed")
+
+
+def add_quiet(p: argparse.ArgumentParser) -> None:
+    """``--quiet``, one meaning for every command that has it (:data:`QUIET`)."""
+    p.add_argument("--quiet", action="store_true", help=QUIET)
+
+
+def status(args: argparse.Namespace, line: str) -> None:
+    """Say ``line`` on stderr, prefixed ``swarm <command>:``, unless ``--quiet``."""
+    if not getattr(args, "quiet", False):
+        sys.stderr.write(f"swarm {args.command}: {line}\n")
+
+
 def out_problem(out: Path) -> str | None:
     """Why ``out`` cannot be an output directory (created here if it can), or ``None``."""
     try:
@@ -51,11 +66,14 @@ def port(text: str) -> int:
     return int(text)
 
 
-
 class CommandError(Exception):
-    """Raised by a command to end with a one-line error; :func:`swarm.cli.main` reports it."""
+    """Raised by a command to end with a one-line error; :func:`swarm.cli.main` reports it.
 
-    def __init__(self, message: str, code: int = 2, who: str = "swarm") -> None:
+    ``who`` is the line's prefix, by default ``swarm <command>`` (as argparse's own usage
+    errors say it); a process among many of one command names itself (``swarm robot r2``).
+    """
+
+    def __init__(self, message: str, code: int = 2, who: str | None = None) -> None:
         super().__init__(message)
         self.code, self.who = code, who
 

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from swarm.cli.common import fail, load, out_problem, port
+from swarm.cli.common import CommandError, load, out_problem, port
 
 
 def add_parser(sub) -> None:
@@ -16,14 +16,15 @@ def add_parser(sub) -> None:
                     "router; write run.mcap, summary.json, links.json, report.md, plots, "
                     "processes.json and logs/ into --out. Exit code 0 if the run is as asked; "
                     "1 if it diverged or a robot did not keep its control rate (more than "
-                    "1 %% of its ticks missed); 128 + the signal if interrupted (130 Ctrl-C, "
+                    "1 % of its ticks missed); 128 + the signal if interrupted (130 Ctrl-C, "
                     "143 SIGTERM, 129 hang-up); 2 on bad usage, a bad config or an --out "
                     "directory another run is using. The outputs are written in every case. "
                     "Off a terminal (or with --no-live) a progress line every few seconds "
                     "replaces the live board; the last line is the verdict.")
     la.add_argument("config", type=Path, help="formation config (TOML)")
     la.add_argument("--duration", type=float, help="override the config's duration, s")
-    la.add_argument("--out", type=Path, help="output directory (default out/<name>)")
+    la.add_argument("--out", type=Path, metavar="DIR",
+                    help="output directory (default out/<name>)")
     la.add_argument("--no-live", action="store_true",
                     help="plain progress lines instead of the live board (the default off a "
                          "terminal)")
@@ -48,11 +49,11 @@ def run(args: argparse.Namespace) -> int:
     config = load(args.config, duration=args.duration)
     out = args.out or Path("out") / config.name
     if problem := out_problem(out):
-        return fail(problem)
+        raise CommandError(problem)
     try:  # before anything is said or started: a second run into one directory is refused
         held = claim_out(out)
     except ValueError as exc:
-        return fail(str(exc))
+        raise CommandError(str(exc)) from None
     with held:
         sys.stderr.write(f"swarm launch: {config.name}, {len(config.robots)} robots at "
                          f"{config.rate:g} Hz for {config.duration:g} s; writing {out}/\n")
@@ -62,10 +63,9 @@ def run(args: argparse.Namespace) -> int:
                             security="insecure" if args.insecure else "tls" if args.tls else
                             "auth", claimed=held)
         except ValueError as exc:
-            return fail(str(exc))
+            raise CommandError(str(exc)) from None
         except RuntimeError as exc:  # the processes did not come up
-            sys.stderr.write(f"swarm launch: {exc}; logs in {out / 'logs'}\n")
-            return 1
+            raise CommandError(f"{exc}; logs in {out / 'logs'}", 1) from None
     wrote = ("run.mcap, summary.json, links.json, report.md, plots, " if result.doc else
              "run.mcap, ")
     sys.stderr.write(f"swarm launch: wrote {out}/: {wrote}processes.json, logs/\n")

@@ -17,22 +17,20 @@ import argparse
 import re
 import sys
 import threading
-from functools import partial
 from pathlib import Path
 
-from swarm.cli.common import fail, session_config, zenoh_failures
+from swarm.cli.common import CommandError, session_config, zenoh_failures
 from swarm.net import claim
 from swarm.net.options import add_zenoh_args, waiting_notice, watch_parent_if_launched
 from swarm.net.stop import StopFlag
 
 _NAME = re.compile(r"^[A-Za-z0-9_.\-]+$")
-_fail = partial(fail, who="swarm record")
 
 
 def _add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--formation", required=True, help="formation name (swarm/<NAME>/**)")
     add_zenoh_args(p)
-    p.add_argument("--out", type=Path, required=True, help="output MCAP file")
+    p.add_argument("--out", type=Path, required=True, metavar="FILE", help="output MCAP file")
     p.add_argument(
         "--epoch-ns", type=int, default=0, metavar="N",
         help="run epoch, ns since the Unix epoch (message stamps count from it); by default "
@@ -71,27 +69,28 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 def run(args: argparse.Namespace) -> int:
     """Execute ``swarm record`` from parsed arguments; returns the exit code."""
     if not _NAME.match(args.formation):
-        return _fail(f"--formation {args.formation!r}: use letters, digits, '_', '-', '.'")
+        raise CommandError(f"--formation {args.formation!r}: use letters, digits, '_', '-', '.'")
     if args.duration is not None and not args.duration > 0:
-        return _fail(f"--duration must be > 0, got {args.duration}")
+        raise CommandError(f"--duration must be > 0, got {args.duration}")
     if args.until is not None and not 0 < args.until < float("inf"):
-        return _fail(f"--until must be a number of seconds > 0, got {args.until}")
+        raise CommandError(f"--until must be a number of seconds > 0, got {args.until}")
     if not args.flush_every > 0:
-        return _fail(f"--flush-every must be > 0, got {args.flush_every}")
+        raise CommandError(f"--flush-every must be > 0, got {args.flush_every}")
     if args.zenoh_config is not None and not Path(args.zenoh_config).is_file():
-        return _fail(f"--zenoh-config {args.zenoh_config}: no such file")
+        raise CommandError(f"--zenoh-config {args.zenoh_config}: no such file")
     if args.out.is_dir():
-        return _fail(f"--out {args.out}: is a directory")
+        raise CommandError(f"--out {args.out}: is a directory")
     try:
         args.out.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        return _fail(f"--out {args.out}: cannot create {args.out.parent}: {exc.strerror}")
+        raise CommandError(f"--out {args.out}: cannot create {args.out.parent}: "
+                           f"{exc.strerror}") from None
     config_text = None
     if args.config is not None:
         try:
             config_text = args.config.read_text()
         except (OSError, UnicodeDecodeError) as exc:
-            return _fail(f"--config {args.config}: {exc}")
+            raise CommandError(f"--config {args.config}: {exc}") from None
     from swarm.net.session import lean_runtime
 
     lean_runtime()  # before anything starts Zenoh's runtime
@@ -99,10 +98,10 @@ def run(args: argparse.Namespace) -> int:
     try:
         held = claim.inherited(args.out) or claim.claim(args.out)
     except claim.Claimed as exc:
-        return _fail(f"--out {args.out}: being written by another recorder or launch"
-                     + (f" (pid {exc.pid})" if exc.pid else ""))
+        raise CommandError(f"--out {args.out}: being written by another recorder or launch"
+                           + (f" (pid {exc.pid})" if exc.pid else "")) from None
     except OSError as exc:
-        return _fail(f"--out {args.out}: cannot open it: {exc.strerror or exc}")
+        raise CommandError(f"--out {args.out}: cannot open it: {exc.strerror or exc}") from None
     with held:  # until the file is finished: another recorder would interleave with it
         return _record(args, config_text, conf)
 
@@ -128,7 +127,7 @@ def _record(args: argparse.Namespace, config_text: str | None, conf) -> int:
                 flush_every=args.flush_every, epoch_ns=args.epoch_ns, until=args.until,
             )
     except OSError as exc:
-        return _fail(f"--out {args.out}: {exc}", 1)
+        raise CommandError(f"--out {args.out}: {exc}", 1) from None
     finally:
         if timer is not None:
             timer.cancel()

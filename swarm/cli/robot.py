@@ -6,7 +6,7 @@ import argparse
 import sys
 import time
 
-from swarm.cli.common import fail, load, session_config, zenoh_failures
+from swarm.cli.common import CommandError, load, session_config, zenoh_failures
 from swarm.net.options import add_zenoh_args, waiting_notice, watch_parent_if_launched
 from swarm.net.stop import StopFlag
 from swarm.node.start import ALIVE_TIMEOUT
@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
 
     config = load(args.config, duration=args.duration)
     if args.id not in {r.id for r in config.robots}:
-        return fail(f"{args.config}: no robot with id {args.id!r}")
+        raise CommandError(f"{args.config}: no robot with id {args.id!r}")
     stop = StopFlag()
     watch_parent_if_launched(stop)
     epoch = args.epoch if args.epoch is not None else (
@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     user = credential_name(conf.get_json("transport/auth/usrpwd/user"))
     if user is not None and user.startswith("robot-") and user != robot_user(args.id):
         # Another robot's file: the router would silently drop everything this robot says.
-        return fail(f"--zenoh-config {args.zenoh_config}: holds the credentials of {user}, "
+        raise CommandError(f"--zenoh-config {args.zenoh_config}: holds the credentials of {user}, "
                     f"not of robot {args.id}")
     who = f"swarm robot {args.id}"
     lean_runtime()
@@ -60,6 +60,6 @@ def run(args: argparse.Namespace) -> int:
                 node = RobotNode(config, args.id, session, RunClock(epoch), stop)
                 loop = node.run(start_timeout=args.start_timeout)
         except TimeoutError as exc:
-            return fail(str(exc), 1, who)
+            raise CommandError(str(exc), 1, who) from None
     sys.stderr.write(f"{who}: {loop.ticks} ticks, {loop.missed} missed, {loop.rate:.1f} Hz\n")
     return 0

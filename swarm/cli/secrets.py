@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from swarm.cli.common import fail, load
+from swarm.cli.common import CommandError, load
 
 
 def add_parser(sub) -> None:
@@ -42,15 +42,15 @@ def run(args: argparse.Namespace) -> int:
 
     config = load(args.config)
     if not 0 < args.port < 65536:
-        return fail(f"--port {args.port}: not a TCP port (1-65535)")
+        raise CommandError(f"--port {args.port}: not a TCP port (1-65535)")
     try:
         mesh = [parse_router(text, args.port) for text in args.mesh]
     except ValueError as exc:
-        return fail(str(exc))
+        raise CommandError(str(exc)) from None
     if args.files_at is not None and not args.files_at.startswith("/"):
-        return fail(f"--files-at {args.files_at}: must be an absolute path")
+        raise CommandError(f"--files-at {args.files_at}: must be an absolute path")
     if args.out.exists() and not args.out.is_dir():
-        return fail(f"--out {args.out}: exists and is not a directory")
+        raise CommandError(f"--out {args.out}: exists and is not a directory")
     try:
         files = write_secrets(args.out, config.name,
                               {r.id: config.leaders_of(r) for r in config.robots},
@@ -58,9 +58,9 @@ def run(args: argparse.Namespace) -> int:
                               listen_host=args.listen_host, files_at=args.files_at,
                               mesh=mesh)
     except ValueError as exc:
-        return fail(f"{args.config}: {exc}")
+        raise CommandError(f"{args.config}: {exc}") from None
     except OSError as exc:
-        return fail(f"--out {args.out}: {exc.strerror}")
+        raise CommandError(f"--out {args.out}: {exc.strerror}") from None
     how = "mutual TLS" if args.tls else "user/password"
     routers = "".join(f"  router: swarm router --zenoh-config {args.out / (r.file + '.json5')}"
                       f"   (at {r.host}:{r.port})\n" for r in mesh) or \

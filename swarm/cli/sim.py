@@ -9,7 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from swarm.cli.common import fail, load, out_problem
+from swarm.cli.common import CommandError, add_quiet, load, out_problem, status
 
 if TYPE_CHECKING:
     from swarm import config as cfg
@@ -23,12 +23,12 @@ def add_parser(sub) -> None:
                                    "and written), 2 on bad usage or a bad config.")
     s.add_argument("config", type=Path, help="formation config (TOML)")
     s.add_argument("--json", action="store_true", help="print the metrics document on stdout")
-    s.add_argument("--out", type=Path,
+    s.add_argument("--out", type=Path, metavar="DIR",
                    help="write run.mcap (as a distributed run records), metrics.json and plots")
     s.add_argument("--duration", type=float, help="override the config's duration, s")
     s.add_argument("--rate", type=float, help="override the config's control rate, Hz")
     s.add_argument("--seed", type=int, help="override the config's seed")
-    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_quiet(s)
     s.set_defaults(func=run)
 
 
@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
 
     config = load(args.config, duration=args.duration, rate=args.rate, seed=args.seed)
     if args.out is not None and (problem := out_problem(args.out)):
-        return fail(problem)
+        raise CommandError(problem)
     runner = simulate
     if args.out is not None:
         from swarm.record.simrun import record_simulation
@@ -56,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         print_summary(doc)
     if args.out is not None:
-        sys.stderr.write(f"swarm sim: wrote {args.out}/: run.mcap, metrics.json, plots\n")
+        status(args, f"wrote {args.out}/: run.mcap, metrics.json, plots")
     if doc["diverged"]:  # the run cannot give what was asked; its document stands
         sys.stderr.write(f"swarm sim: {config.name} diverged\n")
         return 1

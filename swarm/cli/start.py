@@ -5,13 +5,19 @@ from __future__ import annotations
 import argparse
 import sys
 
-from swarm.cli.common import fail, load, session_config, zenoh_failures
+from swarm.cli.common import CommandError, load, session_config, zenoh_failures
 from swarm.net.options import add_zenoh_args, waiting_notice
 from swarm.net.stop import StopFlag
 
 
 def add_parser(sub) -> None:
-    s = sub.add_parser("start", help="wait for every robot and the recorder, then start the run")
+    s = sub.add_parser(
+        "start", help="wait for every robot and the recorder, then start the run",
+        description="Wait until every robot of the formation (and its recorder) holds its "
+                    "liveliness token, then send the run's epoch, repeated over the resend "
+                    "window. Exit code 0 once the run started; 1 if someone was not alive in "
+                    "time or the router cannot be reached; 128 + the signal if interrupted "
+                    "(the run was not started); 2 on bad usage or a bad config.")
     s.add_argument("config", help="formation config (TOML)")
     add_zenoh_args(s)
     s.add_argument("--no-recorder", action="store_true", help="do not wait for a recorder")
@@ -36,10 +42,10 @@ def run(args: argparse.Namespace) -> int:
         missing = wait_alive(session, config.name,
                              expected(config, recorder=not args.no_recorder), timeout, stop)
         if stop.is_set():
-            return fail(f"interrupted by {signal_name(stop.signal)}; the run was not "
-                        "started", 128 + (stop.signal or 0), who)
+            raise CommandError(f"interrupted by {signal_name(stop.signal)}; the run was not "
+                               "started", 128 + (stop.signal or 0))
         if missing:
-            return fail(not_alive(missing, timeout), 1, who)
+            raise CommandError(not_alive(missing, timeout), 1)
         epoch = send_start(session, config.name, stop)
     sys.stderr.write(f"{who}: {config.name} started at epoch {epoch:.3f}\n")
     return 0

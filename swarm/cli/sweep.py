@@ -10,7 +10,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from swarm.cli.common import CommandError, load, out_problem
+from swarm.cli.common import CommandError, add_quiet, load, out_problem, status
 
 DESCRIPTION = (
     "Run CONFIG once per cell of the grid of --set values and per seed (the config's seed "
@@ -35,10 +35,11 @@ def add_parser(sub) -> None:
     s.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on the Dask cluster of this scheduler (tcp://HOST:PORT); its "
                         "workers must have this swarm installed")
-    s.add_argument("--out", type=Path, help="write sweep.json, runs.csv, cells.csv, figures "
-                                            "and report.md into this directory")
+    s.add_argument("--out", type=Path, metavar="DIR",
+                   help="write sweep.json, runs.csv, cells.csv, figures and report.md into "
+                        "this directory")
     s.add_argument("--json", action="store_true", help="print the sweep document on stdout")
-    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_quiet(s)
     s.set_defaults(func=run)
 
 
@@ -78,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
         from swarm.analysis.sweepreport import write_outputs
 
         names = write_outputs(doc, args.out, config.name, command_line(args))
-        sys.stderr.write(f"swarm sweep: wrote {args.out}/: {', '.join(names)}\n")
+        status(args, f"wrote {args.out}/: {', '.join(names)}")
     return 0
 
 
