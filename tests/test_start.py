@@ -1,6 +1,7 @@
 """The start protocol of every run (:mod:`swarm.node.start`) on real Zenoh sessions: a router
 in this process on a free loopback port, client sessions for the robots, the recorder and the
-starter; then ``swarm start`` as a user runs it, against that router.
+starter; then ``swarm start`` as a user runs it, against that router, and as a program reads
+it (``--json``: the start on stdout, what :meth:`swarm.lab.lab.SwarmLab.start` reads).
 
 ``swarm launch`` runs the same functions for every launch in tests/test_launch.py (its
 start-up interrupted by a signal in ``test_sigterm_during_start_up_is_recorded_too``), and
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import inspect
+import json
 import threading
 import time
 from collections.abc import Iterator
@@ -202,6 +204,35 @@ def test_swarm_start_as_a_user_runs_it(net):
     epoch = float(line.rsplit(" ", 1)[1])
     assert heard.got and all(abs(e - epoch) < 1e-3 for _, e in heard.got)
     assert len(heard.got) >= 0.7 * (LEAD + RESEND_UNTIL) / RESEND_EVERY
+
+
+@pytest.mark.parametrize("recorder", [True, False])
+def test_swarm_start_json_is_the_start_on_stdout(net, recorder):
+    heard = Heard()
+    net.client().declare_subscriber(keys.start_key(F), heard)
+    net.tokens("r1", "r2", *([RECORDER] if recorder else []))
+    t0 = time.time()
+    r = run_swarm("start", str(EXP1), "--connect", net.endpoint, "--json", "--timeout", "30",
+                  *([] if recorder else ["--no-recorder"]), timeout=60)
+    assert r.returncode == 0, r.stderr
+    (line,) = r.stdout.splitlines()  # one object, nothing else on stdout
+    doc = json.loads(line)
+    assert set(doc) == {"formation", "epoch", "robots", "recorder", "waited"}
+    assert doc["formation"] == F and doc["robots"] == ["r1", "r2"]
+    assert doc["recorder"] is recorder
+    assert isinstance(doc["epoch"], float) and t0 < doc["epoch"] < time.time()
+    assert 0 <= doc["waited"] < 30
+    assert heard.got and {e for _, e in heard.got} == {doc["epoch"]}  # the epoch it sent
+    human = r.stderr.strip().splitlines()[-1]  # still said for a person, on stderr
+    assert human == f"swarm start: {F} started at epoch {doc['epoch']:.3f}"
+
+
+def test_swarm_start_json_prints_nothing_when_the_run_is_not_started(net):
+    net.tokens("r1")
+    r = run_swarm("start", str(EXP1), "--connect", net.endpoint, "--json", "--timeout", "1",
+                  "--no-recorder", timeout=60)
+    assert r.returncode == 1 and r.stdout == "", (r.stdout, r.stderr)
+    assert r.stderr.strip().splitlines()[-1] == "swarm start: error: not alive after 1 s: r2"
 
 
 def test_swarm_start_waits_as_long_as_launch_by_default():

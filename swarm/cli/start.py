@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
+import time
 
 from swarm.cli.common import CommandError, load, session_config, zenoh_failures
 from swarm.net.options import add_zenoh_args, waiting_notice
@@ -24,6 +26,10 @@ def add_parser(sub) -> None:
     s.add_argument("--timeout", type=float, default=None,
                    help="give up after this many s (default 120 s, as long as swarm launch "
                         "waits)")
+    s.add_argument("--json", action="store_true",
+                   help="once started, print the start on stdout as one JSON object: "
+                        "formation, epoch (Unix s), robots (ids), recorder (whether it was "
+                        "waited for), waited (s until all were alive)")
     s.set_defaults(func=run)
 
 
@@ -39,8 +45,10 @@ def run(args: argparse.Namespace) -> int:
     stop = StopFlag()
     who = "swarm start"
     with zenoh_failures(who), open_session(conf, waiting_notice(who)) as session:
+        t0 = time.monotonic()
         missing = wait_alive(session, config.name,
                              expected(config, recorder=not args.no_recorder), timeout, stop)
+        waited = time.monotonic() - t0
         if stop.is_set():
             raise CommandError(f"interrupted by {signal_name(stop.signal)}; the run was not "
                                "started", 128 + (stop.signal or 0))
@@ -48,4 +56,8 @@ def run(args: argparse.Namespace) -> int:
             raise CommandError(not_alive(missing, timeout), 1)
         epoch = send_start(session, config.name, stop)
     sys.stderr.write(f"{who}: {config.name} started at epoch {epoch:.3f}\n")
+    if args.json:
+        sys.stdout.write(json.dumps({
+            "formation": config.name, "epoch": epoch, "robots": [r.id for r in config.robots],
+            "recorder": not args.no_recorder, "waited": round(waited, 3)}) + "\n")
     return 0

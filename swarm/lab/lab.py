@@ -27,8 +27,8 @@ recording's epoch is known (:meth:`SwarmLab.at`).
 
 from __future__ import annotations
 
+import json
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -201,11 +201,12 @@ class SwarmLab:
             self.write_secrets(next(iter(self.routers), "router"))
         return ["--zenoh-config", str((secrets or self.secrets_dir) / f"{who}.json5")]
 
-    def _spawn(self, name: str, node: str, args: Sequence[str]) -> Proc:
+    def _spawn(self, name: str, node: str, args: Sequence[str],
+               stdout: Path | None = None) -> Proc:
         self.node(node)
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         log = self.out / "logs" / f"{name}.log"
-        popen = self.net.spawn(node, [sys.executable, "-m", "swarm", *args], log, env)
+        popen = self.net.spawn(node, [sys.executable, "-m", "swarm", *args], log, env, stdout)
         self.procs[name] = proc = Proc(name, node, popen, log, tuple(args))
         return proc
 
@@ -275,9 +276,11 @@ class SwarmLab:
         """``swarm start`` in the operator's node: waits until every robot and the recorder
         are alive, sends the epoch; returns it (Unix s). ``RuntimeError`` with the logs'
         last lines if it fails or a process died first."""
+        started = self.out / "logs" / "start.json"  # what swarm start --json prints
         proc = self._spawn("start", OPS, [
             "start", str(self.config_path), *self._zenoh_file("start"),
-            "--connect", self.endpoint(router), "--timeout", repr(timeout)])
+            "--connect", self.endpoint(router), "--timeout", repr(timeout), "--json"],
+            stdout=started)
         deadline = time.monotonic() + timeout + 30.0
         while proc.running() and time.monotonic() < deadline:
             dead = [p for p in self.procs.values() if p is not proc and not p.running()]
@@ -285,12 +288,10 @@ class SwarmLab:
                 raise RuntimeError(f"{dead[0].name} exited before the start: "
                                    + " | ".join(dead[0].text().strip().splitlines()[-3:]))
             time.sleep(0.05)
-        text = proc.text()
-        found = re.search(r"started at epoch (\d+\.\d+)", text)
-        if proc.running() or proc.popen.returncode != 0 or not found:
+        if proc.running() or proc.popen.returncode != 0:
             raise RuntimeError("swarm start failed: "
-                               + " | ".join(text.strip().splitlines()[-3:]))
-        self.epoch = float(found[1])
+                               + " | ".join(proc.text().strip().splitlines()[-3:]))
+        self.epoch = float(json.loads(started.read_text())["epoch"])
         return self.epoch
 
     def _duration(self) -> list[str]:

@@ -204,16 +204,20 @@ class NetLab:
 
     # -- running ----------------------------------------------------------------------------
     def spawn(self, name: str, argv: Sequence[str], log: Path,
-              env: Mapping[str, str] | None = None) -> subprocess.Popen:
-        """Start ``argv`` inside node ``name``'s namespace, stdout and stderr to ``log``.
+              env: Mapping[str, str] | None = None,
+              stdout: Path | None = None) -> subprocess.Popen:
+        """Start ``argv`` inside node ``name``'s namespace, stdout and stderr to ``log``
+        (stdout to ``stdout`` instead, if given: a result to read apart from the log).
 
         The process gets its own session (a Ctrl-C at the terminal reaches the lab, which
         stops its processes in order) and is killed by :meth:`close` if still running.
         """
         ns = self.nodes[name].ns
-        with log.open("wb") as handle:
+        with log.open("wb") as handle, contextlib.ExitStack() as stack:
+            out = handle if stdout is None else stack.enter_context(stdout.open("wb"))
             proc = subprocess.Popen(
-                ["ip", "netns", "exec", ns, *argv], stdout=handle, stderr=subprocess.STDOUT,
+                ["ip", "netns", "exec", ns, *argv], stdout=out,
+                stderr=subprocess.STDOUT if stdout is None else handle,
                 stdin=subprocess.DEVNULL, env=dict(env) if env is not None else None,
                 start_new_session=True,
             )
