@@ -78,22 +78,6 @@ def test_set_from_another_thread_wakes_a_waiter_at_once():
     assert time.monotonic() - t0 < 5.0 and stop.is_set() and stop.signal is None
 
 
-def test_sigterm_to_a_process_waiting_without_limit_ends_it():
-    code = textwrap.dedent("""
-        from swarm.net.stop import StopFlag
-        stop = StopFlag()
-        print("ready", flush=True)
-        print(stop.wait(None), stop.signal, flush=True)
-    """)
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    p = subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE,
-                         text=True)
-    assert p.stdout.readline().strip() == "ready"
-    p.send_signal(signal.SIGTERM)
-    assert p.communicate(timeout=10)[0].split() == ["True", str(int(signal.SIGTERM))]
-    assert p.returncode == 0
-
-
 def _waiter(**popen) -> subprocess.Popen:
     code = textwrap.dedent("""
         from swarm.net.stop import StopFlag
@@ -106,6 +90,13 @@ def _waiter(**popen) -> subprocess.Popen:
                          text=True, **popen)
     assert p.stdout.readline().strip() == "ready"
     return p
+
+
+def test_sigterm_to_a_process_waiting_without_limit_ends_it():
+    p = _waiter()
+    p.send_signal(signal.SIGTERM)
+    assert p.communicate(timeout=10)[0].split() == ["True", str(int(signal.SIGTERM))]
+    assert p.returncode == 0
 
 
 def test_sighup_stops_a_process_as_sigterm_does():

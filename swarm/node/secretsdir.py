@@ -6,7 +6,7 @@ with SIGKILL cannot. Its name carries the launcher's pid
 (:mod:`swarm.net.claim`, released by the kernel when the launcher dies): the next launch
 removes the directories of launchers that are gone (:func:`remove_stale`). Both must say so
 before one is removed: a pid alone may belong to another pid namespace sharing this ``/tmp``,
-and a lock alone is free for an instant while its directory is being made.
+and a directory being made has no lock file yet (it is locked before it takes its name).
 """
 
 from __future__ import annotations
@@ -24,9 +24,15 @@ _NAME = re.compile(r"swarm-.+-secrets-(\d+)-[a-z0-9_]+")
 
 
 def make(formation: str) -> tuple[Path, Claim]:
-    """A new private directory (mode 0700) for ``formation``'s secrets, and its held lock."""
+    """A new private directory (mode 0700) for ``formation``'s secrets, and its held lock.
+
+    The lock file is locked under another name first and then renamed into place (the lock
+    stays with the file): there is no instant at which :data:`HELD` exists unlocked for
+    :func:`remove_stale` of a launcher in another pid namespace to take."""
     path = Path(tempfile.mkdtemp(prefix=f"swarm-{formation}-secrets-{os.getpid()}-"))
-    return path, claim(path / HELD)
+    held = claim(path / f"{HELD}.new")
+    os.rename(path / f"{HELD}.new", path / HELD)
+    return path, Claim(path / HELD, held.fd)
 
 
 def remove(path: Path, held: Claim) -> None:
