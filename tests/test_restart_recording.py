@@ -43,9 +43,10 @@ def test_a_restarted_leader_is_a_restart_in_the_analysis_not_a_contest(tmp_path)
             time.sleep(max(0.0, epoch + KILL_AT - time.time()))
             procs.procs["r1"].terminate()
             first_exit = procs.wait("r1", 15)
-            procs.start("r1-again", "robot", str(config_file), "--id", "r1", "--connect", ep)
-            wait_alive(starter, ["r1"])
-            _announce(starter, epoch, time.time() + 1.0)  # it hears the run's epoch, late
+            # Told the run's epoch as an operator would: a start signal is taken only within
+            # 5 s of its epoch, and a new process may take longer than that to come up.
+            procs.start("r1-again", "robot", str(config_file), "--id", "r1", "--connect", ep,
+                        "--epoch", repr(epoch))
         codes = {n: procs.wait(n, DURATION + 30) for n in ("r1-again", "r2")}
         time.sleep(0.5)
         procs.procs["recorder"].terminate()

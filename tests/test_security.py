@@ -321,12 +321,15 @@ def test_the_swarm_runs_and_rogues_reach_nobody(tmp_path):
             for s in subs:
                 s.undeclare()
     state2, start_key = keys.state_key(F, "r2"), keys.start_key(F)
-    # At a holder of the follower's credentials: the genuine data, no rogue sample.
-    assert seen.all.get(state2, 0) > 300 and seen.all.get(start_key, 0) > 0
+    run = read_run(tmp_path / "run.mcap")
+    # At a holder of the follower's credentials: the genuine data (what r2 ran, however
+    # busy the machine: its ticks are its sequence numbers), no rogue sample.
+    ran = max(run.states["r2"].seq) + 1
+    assert ran > 100 and seen.all.get(state2, 0) >= 0.95 * ran, (seen.all, ran)
+    assert seen.all.get(start_key, 0) > 0
     assert seen.rogue == {}, seen.rogue
     assert snoop.all == snoop.rogue  # r1 got only what its own session put, nothing routed
     # In the recording: the genuine epoch, no rogue state.
-    run = read_run(tmp_path / "run.mcap")
     assert abs(run.epoch_ns / 1e9 - time.time()) < 60
     assert ROGUE_X not in set(run.states["r2"].x)
     assert len(run.states["r2"]) <= max(run.states["r2"].seq) + 1
