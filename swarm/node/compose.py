@@ -30,7 +30,10 @@ from typing import Any
 
 from swarm import __version__
 from swarm import config as cfg
-from swarm.net.acl import RECORDER, ROUTER, STARTER
+from swarm.net.acl import RECORDER, ROUTER
+from swarm.node import plan
+from swarm.node.plan import RECORD_BOUND as RECORD_BOUND  # compose's constants, as before
+from swarm.node.plan import RECORD_MARGIN
 from swarm.node.start import ALIVE_TIMEOUT, RESEND_UNTIL
 
 IMAGE = f"swarm:{__version__}"
@@ -38,12 +41,6 @@ IMAGE = f"swarm:{__version__}"
 # clients (a test holds them equal).
 ROUTER_IMAGE = "eclipse/zenoh:1.10.2"
 ANALYZE = "analyze"
-# The recorder stops RECORD_MARGIN s of run time after the run's end (its --until counts from
-# the epoch, however long the start took): the starter's last repeat is 2 s after the epoch,
-# the robots' last states arrive within milliseconds of the end. Its --duration, counted from
-# its own start, only bounds a run that never starts: the starter's wait and the run, and more.
-RECORD_MARGIN = 2.0  # s
-RECORD_BOUND = ALIVE_TIMEOUT + 60.0  # s beyond the duration
 ROUTER_IDLE = 3  # s with no client connected, after one has been, before the router stops
 ROUTER_WAIT = int(ALIVE_TIMEOUT + 60)  # s the router waits for its first client
 USER = "${SWARM_UID:-1000}:${SWARM_GID:-1000}"
@@ -111,12 +108,13 @@ def _connected(port: int) -> list[str]:
             "/proc/net/tcp6"]
 
 
-def _credentials(layout: Layout, name: str) -> list[str]:
-    """The bind mounts of one party's own secrets, read-only."""
-    files = [f"{name}.json5"]
+def _credentials(layout: Layout, proc: plan.Process) -> list[str]:
+    """The bind mounts of one process's own secrets, read-only."""
+    files = [proc.credential]
     if layout.tls:
+        name = proc.credential.removesuffix(".json5")
         files += ["ca.pem", f"{name}.key", f"{name}.pem"]
-    elif name == ROUTER:
+    elif proc.role == plan.ROUTER_ROLE:
         files += ["users.txt"]
     return [f"{_host(layout.secrets)}/{f}:/secrets/{f}:ro" for f in files]
 
@@ -127,11 +125,13 @@ def inside(config: cfg.Config) -> str:
 
 
 def services(config: cfg.Config, layout: Layout) -> dict[str, Any]:
-    """The ``services`` mapping of the compose file of ``config``."""
+    """The ``services`` mapping of the compose file of ``config``: the run's process plan
+    (:mod:`swarm.node.plan`), one service each, then the analysis."""
     conf = inside(config)
     config_mount = f"{_host(layout.config)}:/app/{conf}:ro"
     out_mount = f"{_host(layout.out)}:/app/out/compose"
     record = "out/compose/run.mcap"
+    # Up, for a router: it listens; for a client: it is connected to the router.
     health = {"test": _connected(layout.port), **HEALTH}
 
     def swarm(command: list[str], volumes: list[str], depends: dict[str, str],
@@ -140,36 +140,35 @@ def services(config: cfg.Config, layout: Layout) -> dict[str, Any]:
                 "volumes": volumes,
                 "depends_on": {s: {"condition": c} for s, c in depends.items()}, **extra}
 
-    script = ROUTER_SCRIPT.replace("@PORT@", f"{layout.port:04X}").replace(
-        "@IDLE@", str(ROUTER_IDLE)).replace("@WAIT@", str(ROUTER_WAIT))
-    out: dict[str, Any] = {ROUTER: {
-        "image": ROUTER_IMAGE, "user": USER,
-        "entrypoint": ["/bin/sh", "-c", script.replace("$", "$$"), ROUTER],
-        "command": ["/zenohd", "-c", f"/secrets/{ROUTER}.json5"],
-        "volumes": _credentials(layout, ROUTER),
-        "healthcheck": {"test": _listening(layout.port), **HEALTH},
-    }}
-    up = {ROUTER: "service_healthy"}
-    out[RECORDER] = swarm(
-        ["record", "--formation", config.name, "--zenoh-config", f"/secrets/{RECORDER}.json5",
-         "--config", conf, "--out", record, "--until", f"{config.duration + RECORD_MARGIN:g}",
-         "--duration", f"{config.duration + RECORD_BOUND:g}"],
-        [config_mount, out_mount, *_credentials(layout, RECORDER)], up,
-        healthcheck=health, stop_signal="SIGINT")
-    for r in config.robots:
-        out[r.id] = swarm(
-            ["robot", conf, "--id", r.id, "--zenoh-config", f"/secrets/{r.id}.json5"],
-            [config_mount, *_credentials(layout, r.id)], up,
-            healthcheck=health, stop_signal="SIGINT")
-    out[STARTER] = swarm(
-        ["start", conf, "--zenoh-config", f"/secrets/{STARTER}.json5"],
-        [config_mount, *_credentials(layout, STARTER)],
-        {s: "service_healthy" for s in (RECORDER, *(r.id for r in config.robots))},
-        restart="no", stop_signal="SIGINT")
+    out: dict[str, Any] = {}
+    for proc in plan.plan(config, conf, record, ends_itself=True):
+        if proc.role == plan.ROUTER_ROLE:
+            out[proc.name] = _router(layout, proc)
+            continue
+        command = proc.argv(["--zenoh-config", f"/secrets/{proc.credential}"])
+        mounts = [config_mount, *([out_mount] if proc.role == plan.RECORDER_ROLE else []),
+                  *_credentials(layout, proc)]
+        up = {w: "service_healthy" for w in proc.waits_for}
+        # Nobody waits for the starter to be up; it ends once its window is closed.
+        extra = {"restart": "no"} if proc.role == plan.STARTER_ROLE else {"healthcheck": health}
+        out[proc.name] = swarm(command, mounts, up, **extra, stop_signal="SIGINT")
     out[ANALYZE] = swarm(
         ["analyze", record, "--out", "out/compose", "--quiet"], [out_mount],
         {RECORDER: "service_completed_successfully"}, restart="no")
     return out
+
+
+def _router(layout: Layout, proc: plan.Process) -> dict[str, Any]:
+    """The router's service: the official image, stopped once its last client has gone."""
+    script = ROUTER_SCRIPT.replace("@PORT@", f"{layout.port:04X}").replace(
+        "@IDLE@", str(ROUTER_IDLE)).replace("@WAIT@", str(ROUTER_WAIT))
+    return {
+        "image": ROUTER_IMAGE, "user": USER,
+        "entrypoint": ["/bin/sh", "-c", script.replace("$", "$$"), proc.name],
+        "command": ["/zenohd", "-c", f"/secrets/{proc.credential}"],
+        "volumes": _credentials(layout, proc),
+        "healthcheck": {"test": _listening(layout.port), **HEALTH},
+    }
 
 
 def secrets_command(config_path: str, layout: Layout) -> str:
