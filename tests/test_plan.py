@@ -58,15 +58,16 @@ def test_the_connection_goes_between_head_and_tail():
 
 
 def test_a_recorder_that_ends_itself_stops_after_the_run_or_after_a_bound():
-    rec = plan.recorder(CHAIN5, CONF, "x.mcap", ends_itself=True).argv()
-    assert float(rec[rec.index("--until") + 1]) == CHAIN5.duration + plan.RECORD_MARGIN
-    assert float(rec[rec.index("--duration") + 1]) == CHAIN5.duration + plan.RECORD_BOUND
-    assert "--until" not in plan.recorder(CHAIN5, CONF, "x.mcap").argv()
+    rec = plan.recorder(CHAIN5, CONF, "out/run.mcap", until=22.5, bound=200.0).argv()
+    assert rec[-4:] == ["--until", "22.5", "--duration", "200"]
+    assert _plan(record_until=22.5, record_bound=200.0)[1].argv() == rec
+    alone = plan.recorder(CHAIN5, CONF, "x.mcap").argv()
+    assert "--until" not in alone and "--duration" not in alone
 
 
 def test_every_command_parses_as_the_swarm_command_line_reads_it():
     parser = _parser()
-    for p in _plan(duration=3.0, ends_itself=True):
+    for p in _plan(duration=3.0, record_until=5.0, record_bound=9.0):
         args = parser.parse_args(p.argv(["--zenoh-config", f"/s/{p.credential}",
                                          "--connect", "tcp/127.0.0.1:7447"]))
         assert args.command == p.head[0] and args.zenoh_config == f"/s/{p.credential}", p.name

@@ -32,8 +32,6 @@ from swarm import __version__
 from swarm import config as cfg
 from swarm.net.acl import RECORDER, ROUTER
 from swarm.node import plan
-from swarm.node.plan import RECORD_BOUND as RECORD_BOUND  # compose's constants, as before
-from swarm.node.plan import RECORD_MARGIN
 from swarm.node.start import ALIVE_TIMEOUT, RESEND_UNTIL
 
 IMAGE = f"swarm:{__version__}"
@@ -41,6 +39,12 @@ IMAGE = f"swarm:{__version__}"
 # clients (a test holds them equal).
 ROUTER_IMAGE = "eclipse/zenoh:1.10.2"
 ANALYZE = "analyze"
+# The recorder stops RECORD_MARGIN s of run time after the run's end (its --until counts from
+# the epoch, however long the start took): the starter's last repeat is 2 s after the epoch,
+# the robots' last states arrive within milliseconds of the end. Its --duration, counted from
+# its own start, only bounds a run that never starts: the starter's wait and the run, and more.
+RECORD_MARGIN = 2.0  # s
+RECORD_BOUND = ALIVE_TIMEOUT + 60.0  # s beyond the duration
 ROUTER_IDLE = 3  # s with no client connected, after one has been, before the router stops
 ROUTER_WAIT = int(ALIVE_TIMEOUT + 60)  # s the router waits for its first client
 USER = "${SWARM_UID:-1000}:${SWARM_GID:-1000}"
@@ -141,7 +145,9 @@ def services(config: cfg.Config, layout: Layout) -> dict[str, Any]:
                 "depends_on": {s: {"condition": c} for s, c in depends.items()}, **extra}
 
     out: dict[str, Any] = {}
-    for proc in plan.plan(config, conf, record, ends_itself=True):
+    run = plan.plan(config, conf, record, record_until=config.duration + RECORD_MARGIN,
+                    record_bound=config.duration + RECORD_BOUND)
+    for proc in run:
         if proc.role == plan.ROUTER_ROLE:
             out[proc.name] = _router(layout, proc)
             continue

@@ -21,10 +21,9 @@ from typing import TypeVar
 
 from swarm import config as cfg
 from swarm.net.acl import RECORDER, ROUTER, STARTER
-from swarm.node.start import ALIVE_TIMEOUT
 
 __all__ = ["ROBOT", "RECORDER_ROLE", "STARTER_ROLE", "ROUTER_ROLE", "STOP_RANK", "STOP_GRACE",
-           "RECORD_MARGIN", "RECORD_BOUND", "Process", "router", "recorder", "robot", "starter",
+           "Process", "router", "recorder", "robot", "starter",
            "plan", "stop_groups"]
 
 ROBOT, RECORDER_ROLE, STARTER_ROLE, ROUTER_ROLE = "robot", "recorder", "starter", "router"
@@ -32,14 +31,6 @@ ROBOT, RECORDER_ROLE, STARTER_ROLE, ROUTER_ROLE = "robot", "recorder", "starter"
 # the starter; the routers last, so every client leaves while its router is still there.
 STOP_RANK = {ROBOT: 0, RECORDER_ROLE: 1, STARTER_ROLE: 1, ROUTER_ROLE: 2}
 STOP_GRACE = 10.0  # s a stop group has between SIGINT and SIGKILL
-
-# A recorder that ends by itself stops RECORD_MARGIN s of run time after the run's end (its
-# --until counts from the epoch, however long the start took): the starter's last repeat is
-# 2 s after the epoch, the robots' last states arrive within milliseconds of the end. Its
-# --duration, counted from its own start, only bounds a run that never starts: the starter's
-# wait and the run, and more.
-RECORD_MARGIN = 2.0  # s
-RECORD_BOUND = ALIVE_TIMEOUT + 60.0  # s beyond the duration
 
 T = TypeVar("T")
 
@@ -86,16 +77,18 @@ def router(credential: str = f"{ROUTER}.json5") -> Process:
 
 
 def recorder(config: cfg.Config, config_file: str, recording: str,
-             ends_itself: bool = False) -> Process:
+             until: float | None = None, bound: float | None = None) -> Process:
     """``swarm record`` of the formation into ``recording``, with the config ``config_file``.
 
-    ``ends_itself``: it stops :data:`RECORD_MARGIN` s after the run's end, or
-    :data:`RECORD_BOUND` s beyond the duration if the run never starts (nobody stops it).
+    A recorder that nobody stops ends by itself: ``until`` s of run time after the epoch
+    (``--until``), and ``bound`` s after its own start (``--duration``) if the run never
+    starts. Stopped by a signal otherwise.
     """
     tail = ("--config", config_file, "--out", recording)
-    if ends_itself:
-        tail += ("--until", f"{config.duration + RECORD_MARGIN:g}",
-                 "--duration", f"{config.duration + RECORD_BOUND:g}")
+    if until is not None:
+        tail += ("--until", f"{until:g}")
+    if bound is not None:
+        tail += ("--duration", f"{bound:g}")
     return Process(RECORDER, RECORDER_ROLE, ("record", "--formation", config.name), tail,
                    f"{RECORDER}.json5", (ROUTER,))
 
@@ -119,8 +112,9 @@ def starter(config: cfg.Config, config_file: str) -> Process:
                    (RECORDER, *(r.id for r in config.robots)))
 
 
-def plan(config: cfg.Config, config_file: str, recording: str,
-         duration: float | None = None, ends_itself: bool = False) -> tuple[Process, ...]:
+def plan(config: cfg.Config, config_file: str, recording: str, duration: float | None = None,
+         record_until: float | None = None,
+         record_bound: float | None = None) -> tuple[Process, ...]:
     """Every process of a run of ``config``, in start order.
 
     Parameters
@@ -133,8 +127,9 @@ def plan(config: cfg.Config, config_file: str, recording: str,
         The recording's path as the recorder sees it.
     duration : float, optional
         The robots' run time (s), if not the file's.
-    ends_itself : bool
-        Whether the recorder stops by itself (nobody stops a compose service).
+    record_until, record_bound : float, optional
+        When the recorder stops by itself (s): run time after the epoch, and time after its
+        own start if the run never starts (:func:`recorder`). Nobody stops a compose service.
 
     Returns
     -------
@@ -142,7 +137,7 @@ def plan(config: cfg.Config, config_file: str, recording: str,
         The router, the recorder, the robots in config order, the starter: each after those
         it waits for.
     """
-    return (router(), recorder(config, config_file, recording, ends_itself),
+    return (router(), recorder(config, config_file, recording, record_until, record_bound),
             *(robot(config, r.id, config_file, duration) for r in config.robots),
             starter(config, config_file))
 
