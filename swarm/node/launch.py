@@ -2,7 +2,9 @@
 
 An embedded Zenoh router (this process, no external binary) listens on a free loopback port;
 one ``swarm robot`` process per robot and one ``swarm record`` process connect to it as
-clients. The run starts as every run does (:mod:`swarm.node.start`, shared with ``swarm
+clients: the recorder and the robots of the run's process plan (:mod:`swarm.node.plan`,
+shared with ``swarm compose`` and the network lab), the plan's router and starter being this
+process. The run starts as every run does (:mod:`swarm.node.start`, shared with ``swarm
 start`` and docker compose): once every robot and the recorder hold their liveliness tokens,
 the launcher sends the run's epoch on ``swarm/<formation>/start``, repeating it from its live
 status loop while the resend window is open; that loop draws the live board
@@ -31,7 +33,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -48,7 +49,7 @@ from swarm.net import claim, keys
 from swarm.net.secrets import write_secrets
 from swarm.net.session import free_port, lean_runtime, open_session, zenoh_config
 from swarm.net.stop import StopFlag
-from swarm.node import outcome, secretsdir
+from swarm.node import halt, outcome, plan, secretsdir
 from swarm.node.board import Board, render, take_telemetry, telemetry_feeds
 from swarm.node.outcome import Outcome
 from swarm.node.progress import ProgressLines, interval
@@ -60,18 +61,21 @@ SECURITY = {"insecure": "none (insecure)", "auth": "user/password + access contr
 
 @dataclass
 class Child:
-    """A process the launcher started."""
+    """A process the launcher started: one of the plan's (:mod:`swarm.node.plan`)."""
 
     name: str
+    role: str
     proc: subprocess.Popen
     log: Path
     exit_note: str | None = None
     fault: str | None = None  # why its end makes the run not the run asked for, if it does
 
 
-def _spawn(name: str, args: list[str], logs: Path, held: claim.Claim | None = None) -> Child:
-    """Start ``swarm ARGS`` as ``name``, its output into ``logs``; ``held``: a claim it inherits."""
-    log = logs / f"{name}.log"
+def _spawn(planned: plan.Process, connection: list[str], logs: Path,
+           held: claim.Claim | None = None) -> Child:
+    """Start the planned process with its ``connection`` options, its output into ``logs``;
+    ``held``: a claim it inherits."""
+    log = logs / f"{planned.name}.log"
     env = dict(os.environ, SWARM_WATCH_PARENT="1", PYTHONUNBUFFERED="1")
     env.pop(claim.ENV, None)
     if held is not None:
@@ -81,12 +85,12 @@ def _spawn(name: str, args: list[str], logs: Path, held: claim.Claim | None = No
     # robots first and the recorder last. Children also stop by themselves if the launcher
     # dies (SWARM_WATCH_PARENT), so none outlives it.
     proc = subprocess.Popen(
-        [sys.executable, "-m", "swarm", *args], stdout=handle, stderr=subprocess.STDOUT,
-        stdin=subprocess.DEVNULL, env=env, start_new_session=True,
+        [sys.executable, "-m", "swarm", *planned.argv(connection)], stdout=handle,
+        stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env, start_new_session=True,
         pass_fds=() if held is None else (held.fd,),
     )
     handle.close()
-    return Child(name, proc, log)
+    return Child(planned.name, planned.role, proc, log)
 
 
 def launch(
@@ -194,9 +198,9 @@ def _router_config(endpoint: str, router_file: Path | None) -> zenoh.Config:
     return conf
 
 
-def _zenoh_args(secrets_dir: Path | None, name: str, endpoint: str) -> list[str]:
+def _zenoh_args(secrets_dir: Path | None, planned: plan.Process, endpoint: str) -> list[str]:
     """A child's Zenoh options: its own credentials file, if any, and the router."""
-    own = ["--zenoh-config", str(secrets_dir / f"{name}.json5")] if secrets_dir else []
+    own = ["--zenoh-config", str(secrets_dir / planned.credential)] if secrets_dir else []
     return [*own, "--connect", endpoint]
 
 
@@ -228,7 +232,9 @@ def _launch(config, config_path, out, console, live, ready_timeout, foxglove_por
                 t = time.time() - (run_end[0] - duration)
                 board.events.append(f"t={t:.2f} s: {rid} lost its liveliness token")
 
-    router_file = secrets_dir / "router.json5" if secrets_dir else None
+    # The router and the starter are this process; the recorder and the robots its children.
+    run = plan.plan(config, str(config_path), str(out / "run.mcap"), duration=duration)
+    router_file = secrets_dir / plan.router().credential if secrets_dir else None
     started = False
     with open_session(_router_config(endpoint, router_file)) as router:
         feeds = telemetry_feeds(router, config)
@@ -241,16 +247,10 @@ def _launch(config, config_path, out, console, live, ready_timeout, foxglove_por
             if foxglove_port is not None:  # a port it cannot serve fails before any robot
                 view = _live_view(config, router, foxglove_port)
                 console.print(f"foxglove: live view at {view.url}")
-            children.append(_spawn("recorder", [
-                "record", "--formation", formation,
-                *_zenoh_args(secrets_dir, "recorder", endpoint),
-                "--out", str(out / "run.mcap"), "--config", str(config_path),
-            ], logs, held))
-            for r in config.robots:
-                children.append(_spawn(r.id, [
-                    "robot", str(config_path), "--id", r.id,
-                    *_zenoh_args(secrets_dir, r.id, endpoint), "--duration", repr(duration),
-                ], logs))
+            for p in run:
+                if p.role in (plan.RECORDER_ROLE, plan.ROBOT):
+                    children.append(_spawn(p, _zenoh_args(secrets_dir, p, endpoint), logs,
+                                           held if p.role == plan.RECORDER_ROLE else None))
             started = _wait_ready(config, router, children, ready_timeout, stop, console,
                                   lines)
             if started:
@@ -364,7 +364,7 @@ def _follow(config, board, children, router, start: StartSignal, stop, feeds, sh
     """Watch the processes until the robots are done, a signal or the time is up, calling
     ``show(t)`` after each look; the run time (s) it ends at."""
     duration, epoch = config.duration, start.epoch
-    robots = [c for c in children if c.name != "recorder"]
+    robots = [c for c in children if c.role == plan.ROBOT]
     while True:
         t = time.time() - epoch
         start.pump(router)
@@ -398,21 +398,13 @@ def _exit_codes(children: list[Child]) -> dict[str, int | None]:
 
 
 def _stop_all(children: list[Child], board: Board) -> None:
-    """Robots first, then the recorder, so it records to the end: SIGINT, then SIGKILL."""
-    robots = [c for c in children if c.name != "recorder"]
-    recorder = [c for c in children if c.name == "recorder"]
-    for group in (robots, recorder):
-        for c in group:
-            if c.proc.poll() is None:
-                c.proc.send_signal(signal.SIGINT)
-        deadline = time.monotonic() + 10.0
-        for c in group:
-            try:
-                c.proc.wait(max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                c.proc.kill()
-                c.proc.wait(5)
-                board.events.append(f"{c.name} did not stop on SIGINT; killed")
-                c.fault = c.fault or f"{c.name} did not stop on SIGINT and was killed"
-            if c.exit_note is None:
-                c.exit_note = outcome.describe_exit(c.proc.returncode)
+    """By the plan's stop groups: the robots first, then the recorder, so it records to the
+    end (:func:`swarm.node.halt.halt`: SIGINT, then SIGKILL after the grace)."""
+    groups = plan.stop_groups(children)
+    killed = halt.halt([[c.proc for c in g] for g in groups])
+    for c in (c for g in groups for c in g):
+        if c.proc in killed:
+            board.events.append(f"{c.name} did not stop on SIGINT; killed")
+            c.fault = c.fault or f"{c.name} did not stop on SIGINT and was killed"
+        if c.exit_note is None:
+            c.exit_note = outcome.describe_exit(c.proc.returncode)
