@@ -8,6 +8,10 @@ router --listen tcp/0.0.0.0:7447`` in the router's namespace, ``swarm robot CONF
 operator's namespace. Robots reach their router by its address on the lab's bridge, never by
 loopback. No Zenoh in this process: it only starts commands, waits, and reads their outputs.
 
+The commands are the run's process plan (:mod:`swarm.node.plan`, as ``swarm launch`` and
+``swarm compose`` run it): the lab chooses the nodes, the routers and the endpoints, and stops
+everything by the plan's stop groups (:func:`swarm.node.halt.halt`).
+
 Typical use::
 
     with NetLab() as net:
@@ -33,12 +37,13 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from swarm import config as cfg
 from swarm.lab.netns import NetLab
+from swarm.node import halt, plan
 
 PORT = 7447
 OPS = "ops"  # the operator's node: recorder and starter
@@ -52,6 +57,7 @@ class Proc:
     node: str
     popen: subprocess.Popen
     log: Path
+    role: str  # its role in the plan (swarm.node.plan): robot, recorder, starter, router
     args: tuple[str, ...] = ()  # after ``swarm``
 
     def running(self) -> bool:
@@ -194,20 +200,27 @@ class SwarmLab:
             raise RuntimeError(f"swarm {args[0]}: exit {proc.returncode}: {proc.stderr.strip()}")
         return proc.stderr
 
-    def _zenoh_file(self, who: str, secrets: Path | None = None) -> list[str]:
+    def _zenoh_file(self, credential: str, secrets: Path | None = None) -> list[str]:
+        """``--zenoh-config`` of the credential file, if secure (the secrets written first)."""
         if not self.secure:
             return []
         if secrets is None and self.secrets_dir is None:
             self.write_secrets(next(iter(self.routers), "router"))
-        return ["--zenoh-config", str((secrets or self.secrets_dir) / f"{who}.json5")]
+        return ["--zenoh-config", str((secrets or self.secrets_dir) / credential)]
 
-    def _spawn(self, name: str, node: str, args: Sequence[str],
+    def _client(self, planned: plan.Process, router: str, proto: str | None = None,
+                secrets: Path | None = None) -> list[str]:
+        """A planned client's arguments, with its credential and ``router``'s endpoint."""
+        return planned.argv([*self._zenoh_file(planned.credential, secrets),
+                             "--connect", self.endpoint(router, proto)])
+
+    def _spawn(self, name: str, node: str, role: str, args: Sequence[str],
                stdout: Path | None = None) -> Proc:
         self.node(node)
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         log = self.out / "logs" / f"{name}.log"
         popen = self.net.spawn(node, [sys.executable, "-m", "swarm", *args], log, env, stdout)
-        self.procs[name] = proc = Proc(name, node, popen, log, tuple(args))
+        self.procs[name] = proc = Proc(name, node, popen, log, role, tuple(args))
         return proc
 
     # -- processes --------------------------------------------------------------------------
@@ -219,14 +232,14 @@ class SwarmLab:
         secrets``, ``router-<name>.json5`` of a mesh's, or ``zenoh_file``."""
         self.routers[name] = name
         self.node(name)
-        own = f"router-{name}" if name in self.mesh else "router"
-        args = ["router", *(["--zenoh-config", str(zenoh_file)] if zenoh_file else
-                            self._zenoh_file(own))]
+        planned = plan.router(f"router-{name}.json5") if name in self.mesh else plan.router()
+        options = ["--zenoh-config", str(zenoh_file)] if zenoh_file else \
+            self._zenoh_file(planned.credential)
         for e in listen or [f"{self.proto}/0.0.0.0:{PORT}"]:
-            args += ["--listen", e]
+            options += ["--listen", e]
         for other in connect:
-            args += ["--connect", self.endpoint(other)]
-        return self._spawn(name, name, args)
+            options += ["--connect", self.endpoint(other)]
+        return self._spawn(name, name, planned.role, planned.argv(options))
 
     def restart_router(self, name: str = "router", down: float = 0.0,
                        how: int = signal.SIGKILL) -> Proc:
@@ -241,7 +254,7 @@ class SwarmLab:
         time.sleep(down)
         self.procs[f"{name}-before-restart"] = old
         old.log = old.log.rename(old.log.with_name(f"{name}-before-restart.log"))
-        proc = self._spawn(name, old.node, old.args)
+        proc = self._spawn(name, old.node, old.role, old.args)
         self.mark(f"{name} started")
         self.mark(f"{name} up", proc.wait_listening(PORT))
         return proc
@@ -249,9 +262,10 @@ class SwarmLab:
     def robot(self, rid: str, router: str = "router", proto: str | None = None) -> Proc:
         """``swarm robot CONFIG --id rid`` in node ``rid``, a client of ``router``."""
         self.robot_router[rid] = router
-        return self._spawn(rid, rid, [
-            "robot", str(self.config_path), "--id", rid, *self._zenoh_file(rid),
-            "--connect", self.endpoint(router, proto), *self._duration()])
+        # --duration only if the lab's is not the file's.
+        planned = plan.robot(self.config, rid, str(self.config_path),
+                             self.config.duration if self.duration is not None else None)
+        return self._spawn(rid, rid, planned.role, self._client(planned, router, proto))
 
     def robots(self, where: dict[str, str] | None = None,
                proto: dict[str, str] | None = None) -> list[Proc]:
@@ -267,19 +281,18 @@ class SwarmLab:
         ``out/<file>``. A second one (another ``name``, node and file) records what another
         router sees: across a partition each side has its own view. ``secrets``: a directory
         of credentials other than the lab's (an outsider's)."""
-        return self._spawn(name, node, [
-            "record", "--formation", self.config.name, *self._zenoh_file("recorder", secrets),
-            "--connect", self.endpoint(router), "--out", str(self.out / file),
-            "--config", str(self.config_path)])
+        planned = plan.recorder(self.config, str(self.config_path), str(self.out / file))
+        return self._spawn(name, node, planned.role, self._client(planned, router,
+                                                                  secrets=secrets))
 
     def start(self, router: str = "router", timeout: float = 120.0) -> float:
         """``swarm start`` in the operator's node: waits until every robot and the recorder
         are alive, sends the epoch; returns it (Unix s). ``RuntimeError`` with the logs'
         last lines if it fails or a process died first."""
         started = self.out / "logs" / "start.json"  # what swarm start --json prints
-        proc = self._spawn("start", OPS, [
-            "start", str(self.config_path), *self._zenoh_file("start"),
-            "--connect", self.endpoint(router), "--timeout", repr(timeout), "--json"],
+        planned = plan.starter(self.config, str(self.config_path))
+        proc = self._spawn(planned.name, OPS, planned.role, [
+            *self._client(planned, router), "--timeout", repr(timeout), "--json"],
             stdout=started)
         deadline = time.monotonic() + timeout + 30.0
         while proc.running() and time.monotonic() < deadline:
@@ -293,9 +306,6 @@ class SwarmLab:
                                + " | ".join(proc.text().strip().splitlines()[-3:]))
         self.epoch = float(json.loads(started.read_text())["epoch"])
         return self.epoch
-
-    def _duration(self) -> list[str]:
-        return ["--duration", repr(self.config.duration)] if self.duration is not None else []
 
     # -- the run ----------------------------------------------------------------------------
     def mark(self, what: str, at: float | None = None) -> float:
@@ -329,23 +339,11 @@ class SwarmLab:
         self.stop()
 
     def stop(self) -> None:
-        """Robots first, then the recorder (so it records to the end), then the routers:
-        SIGINT, and SIGKILL for any that does not end within 10 s."""
-        groups: Iterable[list[Proc]] = (
-            self.robot_procs(), [p for p in self.procs.values()
-                                 if p.name.startswith("recorder") or p.name == "start"],
-            [self.procs[r] for r in self.routers if r in self.procs])
-        for group in groups:
-            live = [p for p in group if p.running()]
-            for p in live:
-                os.killpg(p.popen.pid, signal.SIGINT)
-            deadline = time.monotonic() + 10.0
-            for p in live:
-                try:
-                    p.popen.wait(max(0.1, deadline - time.monotonic()))
-                except subprocess.TimeoutExpired:
-                    os.killpg(p.popen.pid, signal.SIGKILL)
-                    p.popen.wait(5)
+        """By the plan's stop groups: robots first, then the recorders and the starter (so they
+        record to the end), then the routers; SIGINT to each process group, and SIGKILL for
+        any that does not end within :data:`swarm.node.plan.STOP_GRACE` s."""
+        groups = plan.stop_groups(self.procs.values())
+        halt.halt([[p.popen for p in g] for g in groups], halt.to_group)
 
     def exits(self) -> dict[str, int | None]:
         """Exit code of every process (``None`` while running)."""
