@@ -2,7 +2,7 @@
 
 Shows the simulator's Python API: :func:`swarm.config.load_config` reads a TOML formation,
 :func:`swarm.config.with_overrides` shortens it, :func:`swarm.sim.engine.simulate` runs it and
-returns a :class:`~swarm.sim.engine.Trace`, whose ``links`` hold each follower's true errors
+returns a :class:`~swarm.rundata.trace.Trace`, whose ``links`` hold each follower's true errors
 per control tick (m and rad for ``l-phi``, m and m for ``l-l``). Writes ``error-<id>.png``::
 
     python examples/plot_error.py configs/paper/exp1.toml --out out/example --duration 10

@@ -13,7 +13,8 @@ import pytest
 
 from tests.conftest import ROOT
 
-PACKAGES = ("swarm.sim", "swarm.control", "swarm.estimation", "swarm.model", "swarm.agent")
+PACKAGES = ("swarm.rundata", "swarm.sim", "swarm.control", "swarm.estimation", "swarm.model",
+            "swarm.agent")
 MODULES = ("swarm.config", "swarm.wire.messages", "swarm.net.keys", "swarm.record.reader",
            "swarm.analysis.analyze", "swarm.wire.status")
 

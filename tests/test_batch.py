@@ -11,11 +11,11 @@ import pytest
 
 from swarm import config as cfg
 from swarm.agent.phase import tick_offsets
+from swarm.rundata.metrics import trace_document
 from swarm.sim import formations, runs
 from swarm.sim.batch import _Batch, documents, simulate_batch
 from swarm.sim.engine import simulate
 from swarm.sim.grid import with_values
-from swarm.sim.metrics import trace_document
 from tests.conftest import ROOT
 
 PAPER = ROOT / "configs" / "paper"

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from swarm.sim.metrics import link_metrics, settle_time, tail_mask, tolerances
+from swarm.rundata.metrics import link_metrics, settle_time, tail_mask, tolerances
 
 DT = 0.01
 

@@ -11,9 +11,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from swarm import config as cfg
+from swarm.rundata.metrics import trace_document
 from swarm.sim.engine import simulate
 from swarm.sim.execute import run_many
-from swarm.sim.metrics import trace_document
 from swarm.sim.sweep import Distribution, seeds
 from tests.conftest import ROOT
 

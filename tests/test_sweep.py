@@ -13,6 +13,7 @@ import pytest
 
 from swarm import config as cfg
 from swarm.analysis.sweepreport import _rms_scale, rms_scales
+from swarm.rundata.outcome import kept, worst_rms_tail
 from swarm.sim import sweep
 from swarm.sim.execute import chunk_size, plan_tasks
 from swarm.sim.grid import Axis, GridError, make_grid, parse_axis, parse_values, with_values
@@ -202,10 +203,10 @@ def _doc(diverged: bool, links: list[tuple[float | None, list[float]]]) -> dict:
 
 
 def test_kept_and_the_worst_link_of_a_run():
-    assert sweep.kept(_doc(False, [(1.0, [0, 0]), (2.0, [0, 0])]))
-    assert not sweep.kept(_doc(False, [(1.0, [0, 0]), (None, [0, 0])]))  # every link settles
-    assert not sweep.kept(_doc(True, [(1.0, [0, 0])]))
-    assert sweep.worst_rms_tail(_doc(False, [(1.0, [0.1, 0.5]), (1.0, [0.3, 0.2])])) == [0.3, 0.5]
+    assert kept(_doc(False, [(1.0, [0, 0]), (2.0, [0, 0])]))
+    assert not kept(_doc(False, [(1.0, [0, 0]), (None, [0, 0])]))  # every link settles
+    assert not kept(_doc(True, [(1.0, [0, 0])]))
+    assert worst_rms_tail(_doc(False, [(1.0, [0.1, 0.5]), (1.0, [0.3, 0.2])])) == [0.3, 0.5]
 
 
 def test_cell_statistics_over_runs():

@@ -113,9 +113,9 @@ from swarm.net import keys
 from swarm.net.session import free_port, zenoh_config
 from swarm.node.launch import launch
 from swarm.record.reader import read_run
+from swarm.rundata.metrics import trace_document
 from swarm.sim.engine import simulate
 from swarm.sim.formations import triangle_strip
-from swarm.sim.metrics import trace_document
 from swarm.wire.messages import State, encode
 from swarm.wire.status import is_braking
 

@@ -36,12 +36,12 @@ from _stages import Stages  # noqa: E402  (tools/, the script's own directory)
 from matplotlib.colors import TwoSlopeNorm  # noqa: E402
 
 from swarm import config as cfg  # noqa: E402
+from swarm.rundata.metrics import tail_mask, trace_document  # noqa: E402
 from swarm.sim import runs  # noqa: E402
 from swarm.sim.batch import simulate_batch  # noqa: E402
 from swarm.sim.engine import simulate  # noqa: E402
 from swarm.sim.execute import run_many  # noqa: E402
 from swarm.sim.formations import triangle_strip  # noqa: E402
-from swarm.sim.metrics import tail_mask, trace_document  # noqa: E402
 from swarm.wire.status import Status, is_episode  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -54,7 +54,7 @@ LOSSES = (0.0, 0.1, 0.2)  # stationary loss of the Gilbert-Elliott chain
 PREDICT = (False, True)
 P_BG = 0.2  # bad -> good per sample: mean burst 1 / P_BG = 5 samples
 STALE_AFTER = 1.0  # s
-RATE, DURATION = 100.0, 60.0  # Hz, s (tail = last 10 s, swarm.sim.metrics.tail_mask)
+RATE, DURATION = 100.0, 60.0  # Hz, s (tail = last 10 s, swarm.rundata.metrics.tail_mask)
 FIG_CHAIN = 10  # the chain the figures show
 FIG_LATENCY = 0.05  # s, latency of the loss figure
 

@@ -28,11 +28,11 @@ from robustness import keep_maps, like_for_like, mismatch, run_together  # noqa:
 
 from swarm import config as cfg  # noqa: E402
 from swarm.analysis.plots import plot_overview  # noqa: E402
+from swarm.rundata.outcome import kept as _kept  # noqa: E402
 from swarm.sim.batch import documents  # noqa: E402
 from swarm.sim.engine import simulate  # noqa: E402
 from swarm.sim.execute import run_many  # noqa: E402
 from swarm.sim.sweep import Distribution, seeds  # noqa: E402
-from swarm.sim.sweep import kept as _kept  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"

@@ -19,10 +19,11 @@ import numpy as np
 from _background import now  # tools/, the scripts' own directory
 
 from swarm import config as cfg
+from swarm.rundata import outcome
+from swarm.rundata.metrics import trace_document
 from swarm.sim import sweep
 from swarm.sim.engine import simulate
 from swarm.sim.grid import Axis
-from swarm.sim.metrics import trace_document
 
 LATENCIES = (0.0, 0.025, 0.05, 0.1, 0.15, 0.2)  # s, one way
 LOSSES = (0.0, 0.1, 0.2, 0.3, 0.5)  # i.i.d. per sample
@@ -269,7 +270,7 @@ def mismatch(base: cfg.Config, estimators: dict[str, cfg.Observer], n_seeds: int
         cells = []
         for est_label in estimators:
             docs = results[est_label, case]
-            kept = sum(map(sweep.kept, docs)) / len(docs)
+            kept = sum(map(outcome.kept, docs)) / len(docs)
             rms = float(np.median([d["links"][0]["rms_tail"][0] for d in docs]))
             est = float(np.median([(d["links"][0]["est_rms_tail"] or [np.nan, np.nan])[1]
                                    for d in docs]))

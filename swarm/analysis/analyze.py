@@ -47,7 +47,7 @@ from swarm.analysis.loops import loop_notes, loop_stats
 from swarm.analysis.outdir import prepare_out, undo_out
 from swarm.analysis.recording import run_trace
 from swarm.analysis.span import clock_offset, recorded_end
-from swarm.sim.metrics import trace_document
+from swarm.rundata.metrics import trace_document
 
 __all__ = ["Analysis", "analyze", "write_outputs"]
 

@@ -1,6 +1,6 @@
 """Plots of a run: trajectories with the formation's shape, errors, estimates, inputs.
 
-Works on a :class:`swarm.sim.engine.Trace` (time ``t``, ``poses``, ``inputs``, ``links``,
+Works on a :class:`swarm.rundata.trace.Trace` (time ``t``, ``poses``, ``inputs``, ``links``,
 ``targets``), whatever produced it. Figures are PNG files written with matplotlib's Agg backend.
 """
 
@@ -14,7 +14,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from swarm.sim.metrics import ANGLE_TOL, DIST_TOL  # noqa: E402
+from swarm.rundata.metrics import ANGLE_TOL, DIST_TOL  # noqa: E402
 
 
 def plot_trajectories(trace, path: Path, snapshots: int = 7, ax=None) -> None:

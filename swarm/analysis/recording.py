@@ -8,8 +8,8 @@ stepping its latest state at or before ``t_k`` forward by ``t_k - t_s`` with
 missing (NaN) before its first state and once it has sent nothing for ``gap`` seconds (a
 robot that died or froze), and over the intervals where its data is contested (more than
 one sender under its name: :mod:`swarm.analysis.contest`), where its true pose is unknown. The
-result is the simulator's :class:`~swarm.sim.engine.Trace`, so the metrics document and the
-plots come from the same code as for ``swarm sim``.
+result is a :class:`~swarm.rundata.trace.Trace`, as a simulator's run is, so the metrics
+document and the plots come from the same code as for ``swarm sim``.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import numpy as np
 from swarm import config as cfg
 from swarm.model import formation
 from swarm.model.unicycle import Pose, step
-from swarm.sim.engine import LinkTrace, Trace
+from swarm.rundata.trace import LinkTrace, Trace
 
 
 def _hold_index(stamps: np.ndarray, grid: np.ndarray) -> np.ndarray:

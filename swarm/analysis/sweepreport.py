@@ -24,7 +24,7 @@ from rich import box
 from rich.console import Console
 from rich.table import Table
 
-from swarm.sim.sweep import kept
+from swarm.rundata.outcome import kept
 
 MAX_FACETS = 12  # heatmaps for a grid of three axes or more
 MAX_ANNOTATED = 15  # cells per side up to which heatmaps print their values

@@ -13,7 +13,7 @@ from swarm.cli.common import CommandError, add_quiet, load, out_problem, status
 
 if TYPE_CHECKING:
     from swarm import config as cfg
-    from swarm.sim.engine import Trace
+    from swarm.rundata.trace import Trace
 
 
 def add_parser(sub) -> None:
@@ -72,8 +72,8 @@ def run_sim(
     ``runner(config, progress=callback)`` is :func:`swarm.sim.engine.simulate` or a wrapper
     of it (the command line passes one that also records the run to MCAP).
     """
+    from swarm.rundata.metrics import trace_document
     from swarm.sim.engine import simulate
-    from swarm.sim.metrics import trace_document
 
     runner = runner or simulate
     if progress:

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from swarm.sim.metrics import settle_time, tolerances
+from swarm.rundata.metrics import settle_time, tolerances
 from swarm.wire.status import is_braking, is_episode
 
 

@@ -17,7 +17,8 @@ from swarm.net import keys
 from swarm.record import schemas
 from swarm.record.foxglove import FoxgloveTap
 from swarm.record.writer import RunWriter
-from swarm.sim.engine import Trace, simulate
+from swarm.rundata.trace import Trace
+from swarm.sim.engine import simulate
 from swarm.wire.messages import State, Telemetry
 
 

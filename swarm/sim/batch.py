@@ -42,11 +42,11 @@ from swarm.control.saturation import brake
 from swarm.model.plant import actual_inputs
 from swarm.model.unicycle import advance
 from swarm.model.xp import ARRAY
+from swarm.rundata.metrics import trace_document
 from swarm.sim import runs
 from swarm.sim.batchlogs import Logs
 from swarm.sim.engine import simulate
 from swarm.sim.links import Feed, Ring
-from swarm.sim.metrics import trace_document
 from swarm.sim.squad import Member, Squad
 from swarm.sim.streams import NormalStreams, plant_seed
 
@@ -62,7 +62,7 @@ def simulate_batch(configs: Sequence[cfg.Config], trace: bool = False,
     configs : sequence of Config
         The runs, all of one structure.
     trace : bool
-        Return each run's :class:`~swarm.sim.engine.Trace` (poses, inputs, errors, statuses
+        Return each run's :class:`~swarm.rundata.trace.Trace` (poses, inputs, errors, statuses
         per tick) instead of its metrics document; costs memory in proportion to runs times
         ticks times robots.
     progress : callable, optional

@@ -1,7 +1,7 @@
 """What a batch keeps per tick, and the results built from it.
 
 :class:`Logs` holds the errors every batch needs for its metrics (and estimate errors where a
-follower estimates), and with ``trace`` everything :class:`~swarm.sim.engine.Trace` carries:
+follower estimates), and with ``trace`` everything :class:`~swarm.rundata.trace.Trace` carries:
 poses, inputs, saturation, statuses (as int8 codes, :data:`STATUSES`) and the age of the
 leader data used. :meth:`Logs.results` turns them into each run's metrics document or trace.
 Kept apart from :mod:`swarm.sim.batch`, which steps the batch and writes here.
@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from swarm.sim.engine import LinkTrace, Trace
-from swarm.sim.metrics import document, link_metrics
+from swarm.rundata.metrics import document, link_metrics
+from swarm.rundata.trace import LinkTrace, Trace
 from swarm.wire.status import STATUSES
 
 __all__ = ["Logs"]

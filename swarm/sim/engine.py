@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -40,40 +39,11 @@ from swarm.model import formation
 from swarm.model.plant import actual_inputs
 from swarm.model.profile import Tabulated
 from swarm.model.unicycle import Pose, step
+from swarm.rundata.trace import LinkTrace, Trace
 from swarm.sim.streams import plant_seed
 from swarm.wire.messages import State, Telemetry
 
-__all__ = ["LinkTrace", "Trace", "simulate"]
-
-
-@dataclass
-class LinkTrace:
-    """Per-tick record of one follower's formation link (true errors from true states)."""
-
-    follower: str
-    leaders: list[str]
-    scheme: str
-    errors: np.ndarray  # (K, 2): true errors, m and rad (l-phi) or m and m (l-l)
-    est_errors: np.ndarray | None  # (K, 2): estimate minus truth of (l, phi), or None
-    saturated: np.ndarray  # (K,) bool
-    status: list[str] = field(default_factory=list)  # per tick: a Status (its leader not kept)
-    age: np.ndarray | None = None  # (K,) s: its oldest leader sample's age at use (batch engine)
-    loss: float | None = None  # fraction of its leaders' samples its links lost (batch engine)
-
-
-@dataclass
-class Trace:
-    """A whole simulated run, tick by tick."""
-
-    name: str
-    duration: float
-    d: float
-    t: np.ndarray  # (K,) s
-    poses: dict[str, np.ndarray]  # id -> (K, 3)
-    inputs: dict[str, np.ndarray]  # id -> (K, 2) applied (v, w)
-    links: list[LinkTrace]
-    targets: dict[str, tuple[float, float]]
-    diverged: bool = False
+__all__ = ["simulate"]
 
 
 def simulate(

@@ -17,8 +17,9 @@ one cell share a chunk; :mod:`swarm.sim.execute` makes the chunks and runs them.
 
 Cell statistics
 ---------------
-A run *keeps the formation* (:func:`kept`) if it did not diverge and every link settled. A
-run's tail RMS is that of its worst link, component by component (:func:`worst_rms_tail`):
+A run *keeps the formation* (:func:`swarm.rundata.outcome.kept`) if it did not diverge and every
+link settled. A run's tail RMS is that of its worst link, component by component
+(:func:`swarm.rundata.outcome.worst_rms_tail`):
 ``e0`` is the largest distance-error tail RMS over its links (m), ``e1`` the largest second
 component (rad for ``l-phi``, m for ``l-l``; a formation with both mixes units there). Medians
 and 90th percentiles are over all runs of a cell, diverged ones included (a cell is not made
@@ -35,13 +36,14 @@ import msgspec
 import numpy as np
 
 from swarm import config as cfg
+from swarm.rundata.metrics import trace_document
+from swarm.rundata.outcome import kept, worst_rms_tail
 from swarm.sim.batch import documents
 from swarm.sim.engine import simulate
 
 # run_sweep looks execute up here, so a test may replace it here.
 from swarm.sim.execute import execute
 from swarm.sim.grid import Axis, Grid, make_grid
-from swarm.sim.metrics import trace_document
 
 __all__ = [
     "Engine",
@@ -51,8 +53,6 @@ __all__ = [
     "plan",
     "run_sweep",
     "document",
-    "kept",
-    "worst_rms_tail",
     "cell",
     "seeds",
     "Distribution",
@@ -146,16 +146,6 @@ def document(sweep: Plan, docs: Sequence[Document]) -> Document:
             for (i, s), doc in zip(sweep.runs, docs, strict=True)]
     return {"runs": runs,
             "cells": [cell(cells[i], docs[i * n:(i + 1) * n]) for i in range(len(cells))]}
-
-
-def kept(doc: Document) -> bool:
-    """Whether a run kept the formation: it did not diverge and every link settled."""
-    return not doc["diverged"] and all(k["settle_time"] is not None for k in doc["links"])
-
-
-def worst_rms_tail(doc: Document) -> list[float]:
-    """The run's tail RMS ``[e0, e1]``: the largest of its links', component by component."""
-    return [max(k["rms_tail"][j] for k in doc["links"]) for j in (0, 1)]
 
 
 def cell(params: dict[str, Any], docs: Sequence[Document]) -> Document:

@@ -1,6 +1,7 @@
 """The metrics document of docs/design.md section 5, from per-tick true errors.
 
-Pure numpy over arrays, shared by the simulator and by the analysis of recordings.
+Pure numpy over arrays, shared by the simulators and by the analysis of recordings; what a
+document says about its run (kept the formation, worst tail) is :mod:`swarm.rundata.outcome`.
 
 Conventions
 -----------
@@ -15,9 +16,12 @@ Conventions
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from swarm.rundata.trace import Trace
 
 __all__ = [
     "DIST_TOL",
@@ -145,8 +149,8 @@ def document(name: str, duration: float, diverged: bool, links: list[dict]) -> d
     }
 
 
-def trace_document(trace) -> dict[str, Any]:
-    """The metrics document of a simulator :class:`~swarm.sim.engine.Trace`."""
+def trace_document(trace: Trace) -> dict[str, Any]:
+    """The metrics document of a :class:`~swarm.rundata.trace.Trace`."""
     links = []
     for link in trace.links:
         m = link_metrics(trace.t, link.errors, link.scheme, trace.duration, link.est_errors)
