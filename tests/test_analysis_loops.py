@@ -16,9 +16,9 @@ from swarm import config as cfg
 from swarm.analysis.analyze import analyze
 from swarm.analysis.consistency import filter_consistency
 from swarm.analysis.links import follower_report
+from swarm.cli.sim import record_simulation
 from swarm.record.reader import read_run
 from swarm.record.schemas import STATE, TELEMETRY
-from swarm.record.simrun import record_simulation
 from swarm.record.writer import RunWriter
 from tests.conftest import ROOT
 from tests.test_analysis_trust import duo, record

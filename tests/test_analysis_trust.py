@@ -12,7 +12,7 @@ import pytest
 
 from swarm import config as cfg
 from swarm.cli import main
-from swarm.record.simrun import record_simulation
+from swarm.cli.sim import record_simulation
 from tests.conftest import ROOT
 
 DUO = """

@@ -10,10 +10,10 @@ import pytest
 from mcap.reader import make_reader
 
 from swarm import config as cfg
+from swarm.cli.sim import record_simulation
 from swarm.model.geometry import l_phi
 from swarm.model.unicycle import Pose
 from swarm.record.foxglove import SCENE_TOPIC, TF_TOPIC, TRAIL_STEP, FoxgloveTap, desired_slot
-from swarm.record.simrun import record_simulation
 from tests.conftest import ROOT
 
 CHAIN5 = ROOT / "configs" / "chain5.toml"

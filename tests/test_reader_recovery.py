@@ -14,8 +14,8 @@ from mcap.records import Chunk, Message
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from swarm import config as cfg
+from swarm.cli.sim import record_simulation
 from swarm.record.reader import read_run
-from swarm.record.simrun import record_simulation
 from tests.conftest import ROOT
 
 FLIPS = 120  # seeded random single-bit flips per variant, each in a fresh copy

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from swarm import config as cfg
 from swarm.analysis.analyze import analyze
-from swarm.record.simrun import record_simulation
+from swarm.cli.sim import record_simulation
 from swarm.sim.formations import triangle_strip
 
 

@@ -42,8 +42,6 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(problem)
     runner = simulate
     if args.out is not None:
-        from swarm.record.simrun import record_simulation
-
         text = args.config.read_text()
 
         def runner(c, progress=None):
@@ -61,6 +59,22 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"swarm sim: {config.name} diverged\n")
         return 1
     return 0
+
+
+def record_simulation(
+    config: cfg.Config, path: Path, config_text: str | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> Trace:
+    """Simulate ``config`` and record it to ``path`` (MCAP) as a distributed run would be.
+
+    ``config_text`` (the config file's text) goes into the recording's metadata; ``progress``
+    is called with the fraction of the run done. Returns the run's trace.
+    """
+    from swarm.record.simrun import simulation_sink
+    from swarm.sim.engine import simulate
+
+    with simulation_sink(config, path, config_text) as sink:
+        return simulate(config, progress=progress, sink=sink)
 
 
 def run_sim(
