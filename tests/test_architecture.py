@@ -104,15 +104,22 @@ def lint_available():
 def test_the_contracts_hold(lint_available):
     r = _lint(ROOT)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "4 kept, 0 broken" in r.stdout, r.stdout
+    assert "5 kept, 0 broken" in r.stdout, r.stdout
 
 
 @pytest.mark.parametrize("module, line", [
     # A law that reads the config, the simulator that reaches into a robot process, the wire
-    # format that pulls in Zenoh: each one breaks a contract.
+    # format that pulls in Zenoh, the analysis or the recorder that needs the simulator, run
+    # data that needs it, the network layer that knows a message or the config: each one
+    # breaks a contract.
     ("swarm/control/iol.py", "from swarm import config as _cfg  # noqa"),
     ("swarm/sim/engine.py", "import swarm.node.robot  # noqa"),
     ("swarm/wire/messages.py", "import zenoh  # noqa"),
+    ("swarm/analysis/recording.py", "import swarm.sim.engine  # noqa"),
+    ("swarm/record/simrun.py", "from swarm.sim.engine import simulate  # noqa"),
+    ("swarm/rundata/trace.py", "import swarm.sim.streams  # noqa"),
+    ("swarm/net/keys.py", "import swarm.wire.messages  # noqa"),
+    ("swarm/net/session.py", "from swarm import config as _cfg  # noqa"),
 ])
 def test_an_upward_import_breaks_the_contract(tmp_path, lint_available, module, line):
     copy = tmp_path / "repo"
