@@ -13,7 +13,7 @@ from swarm.cli.common import CommandError, add_quiet, load, out_problem, status
 
 if TYPE_CHECKING:
     from swarm import config as cfg
-    from swarm.sim.engine import Trace
+    from swarm.rundata.trace import Trace
 
 
 def add_parser(sub) -> None:
@@ -42,8 +42,6 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(problem)
     runner = simulate
     if args.out is not None:
-        from swarm.record.simrun import record_simulation
-
         text = args.config.read_text()
 
         def runner(c, progress=None):
@@ -63,6 +61,22 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def record_simulation(
+    config: cfg.Config, path: Path, config_text: str | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> Trace:
+    """Simulate ``config`` and record it to ``path`` (MCAP) as a distributed run would be.
+
+    ``config_text`` (the config file's text) goes into the recording's metadata; ``progress``
+    is called with the fraction of the run done. Returns the run's trace.
+    """
+    from swarm.record.simrun import simulation_sink
+    from swarm.sim.engine import simulate
+
+    with simulation_sink(config, path, config_text) as sink:
+        return simulate(config, progress=progress, sink=sink)
+
+
 def run_sim(
     config: cfg.Config, progress: bool = False, out: Path | None = None,
     runner: Callable[..., Trace] | None = None,
@@ -72,8 +86,8 @@ def run_sim(
     ``runner(config, progress=callback)`` is :func:`swarm.sim.engine.simulate` or a wrapper
     of it (the command line passes one that also records the run to MCAP).
     """
+    from swarm.rundata.metrics import trace_document
     from swarm.sim.engine import simulate
-    from swarm.sim.metrics import trace_document
 
     runner = runner or simulate
     if progress:
