@@ -65,7 +65,7 @@ impaired
     in distribution, not sample by sample.
 agreement
     ``configs/chain5.toml`` (60 s, no impairment) launched as processes versus simulated
-    (:func:`swarm.sim.engine.simulate` + :func:`swarm.sim.metrics.trace_document`): per-link
+    (:func:`swarm.sim.engine.simulate` + :func:`swarm.rundata.metrics.trace_document`): per-link
     settle times, their relative difference (target within 5 %), and whether each link settled
     in both; then, per leader -> follower link down the chain, the follower's depth, the phase
     lag of its tick after the leader's, and the age of the leader's data at use with its parts
@@ -696,7 +696,7 @@ def part_agreement(out: Path, cfgdir: Path) -> None:
             ", ".join(f"{x:.2g}" for x in s["rms_tail"]) if s else "-")
     console.print(table)
     console.print(f"  diverged: launch={dist['diverged']}, sim={sim['diverged']}; tolerance "
-                  "0.05 m / 0.05 rad (swarm.sim.metrics)")
+                  "0.05 m / 0.05 rad (swarm.rundata.metrics)")
     console.print(chain_ages(config, read_run(out / "run.mcap")))
 
 

@@ -10,6 +10,6 @@
 - :mod:`~swarm.lab.scenarios`: the named scenarios of ``tools/netlab`` and the tests.
 
 No Zenoh here: the lab drives ``swarm`` commands as processes and reads their outputs. It
-sits at the top of the stack, beside ``cli`` (it imports config, wire, net.keys, sim.metrics,
-record and analysis; nothing in the package imports it, only tools/ and tests/).
+sits at the top of the stack, beside ``cli`` (it imports config, wire, net.keys, node.plan,
+rundata, record and analysis; nothing in the package imports it, only tools/ and tests/).
 """
