@@ -11,6 +11,9 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+# The tools' shared modules (tools/_*.py: the process harness, the flood rig, the benchmarks'
+# samplers) import as top-level modules, as the tools import them from their own directory.
+sys.path.insert(0, str(ROOT / "tools"))
 SCHEMA = ROOT / "docs" / "metrics.schema.json"
 IN_CI = os.environ.get("CI", "").strip().lower() in {"true", "1", "yes"}
 # tools/test --system: the tests that install packages or change the machine's network may run.

@@ -12,6 +12,7 @@ import sys
 import time
 
 import pytest
+from _processes import Procs, wait_alive
 
 from swarm.config import load_config, with_overrides
 from swarm.net import keys
@@ -21,7 +22,6 @@ from swarm.sim.engine import simulate
 from swarm.sim.grid import parse_axis
 from swarm.wire.messages import State, encode
 from tests.conftest import ROOT
-from tests.processes import Procs, wait_alive
 
 EXP1 = ROOT / "configs" / "paper" / "exp1.toml"
 

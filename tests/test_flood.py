@@ -11,12 +11,12 @@ import time
 
 import numpy as np
 import pytest
+from _processes import Procs, wait_alive
 from mcap.reader import make_reader
 
 from swarm.net import keys
 from swarm.net.session import free_port, open_session, zenoh_config
 from swarm.wire.messages import Start, encode
-from tests.processes import Procs, wait_alive
 from tests.test_node_inprocess import PAIR
 
 # Alone on the machine (tools/test runs it after the others): a 10 kHz flood, and a

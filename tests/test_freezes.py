@@ -6,14 +6,10 @@ stop. The interval arithmetic is checked against hand-computed answers."""
 
 from __future__ import annotations
 
-import sys
 import time
-from pathlib import Path
 
 import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
-from _freezes import FreezeProbe, at_freezes, covered, merged  # noqa: E402
+from _freezes import FreezeProbe, at_freezes, covered, merged
 
 DT = 0.01
 

@@ -11,13 +11,13 @@ import time
 
 import numpy as np
 import pytest
+from _processes import Procs, wait_alive
 
 from swarm.net import keys
 from swarm.net.session import free_port, open_session, zenoh_config
 from swarm.wire.messages import Start, State, encode
 from tests.conftest import run_swarm
 from tests.hostile import start_payloads, state_payloads, telemetry_payloads
-from tests.processes import Procs, wait_alive
 from tests.test_hostile import _pair, role_pose
 from tests.test_node_inprocess import PAIR
 

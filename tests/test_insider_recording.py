@@ -12,6 +12,7 @@ import time
 import msgspec
 import numpy as np
 import pytest
+from _processes import Procs, wait_alive
 
 from swarm import config as cfg
 from swarm.analysis.analyze import analyze
@@ -22,7 +23,6 @@ from swarm.net.session import free_port, open_session, zenoh_config
 from swarm.record.columns import RobotStates
 from swarm.record.reader import read_run
 from swarm.wire.messages import Start, decode_state, encode
-from tests.processes import Procs, wait_alive
 from tests.test_node_inprocess import PAIR
 
 DURATION = 8.0

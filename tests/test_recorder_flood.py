@@ -9,10 +9,10 @@ import re
 
 import numpy as np
 import pytest
+from _flood import run_flood, shares
 
 from swarm.analysis.analyze import analyze
 from swarm.record.reader import read_run
-from tests.flooding import run_flood, shares
 
 # Alone on the machine (tools/test runs it after the others): a flood of 10^5 payloads a
 # second, and the recorder's share of the other robots' ticks under it.

@@ -8,13 +8,13 @@ from __future__ import annotations
 import time
 
 import pytest
+from _processes import Procs, wait_alive
 
 from swarm.analysis.analyze import analyze
 from swarm.net import keys
 from swarm.net.session import free_port, open_session, zenoh_config
 from swarm.record.reader import read_run
 from swarm.wire.messages import Start, encode
-from tests.processes import Procs, wait_alive
 from tests.test_node_inprocess import PAIR
 
 DURATION = 10.0

@@ -8,10 +8,10 @@ from __future__ import annotations
 import time
 
 import pytest
+from _processes import Procs
 
 from swarm.net.session import free_port, open_session, zenoh_config
 from tests.conftest import run_swarm
-from tests.processes import Procs
 
 
 def _wait_line(procs: Procs, name: str, needle: str, timeout: float = 60.0) -> None:

@@ -1,11 +1,12 @@
 """A flood on one robot's key at the fastest rate a client can send, beside a live formation
 and its recorder: the scenario of ``tests/test_recorder_flood.py`` and ``tools/bench_flood.py``.
 
-A three-robot chain (``TRIO``: r1 -> r2 -> r3) runs as processes through a router, recorded
-with its config; a separate flooder process holds r2's credentials and, from ``start`` s of
-run time for ``seconds`` s, publishes copies of r2's newest real state in a tight loop (the
-fastest a Python client sends; Zenoh drops what the network cannot take). :func:`shares`
-says what share of each robot's ticks the recording holds.
+A three-robot chain (:data:`TRIO`: r1 -> r2 -> r3, the chain ``tests/test_launch.py``
+launches) runs as processes through a router, recorded with its config; a separate flooder
+process holds r2's credentials and, from ``start`` s of run time for ``seconds`` s, publishes
+copies of r2's newest real state in a tight loop (the fastest a Python client sends; Zenoh
+drops what the network cannot take). :func:`shares` says what share of each robot's ticks the
+recording holds.
 """
 
 from __future__ import annotations
@@ -18,12 +19,49 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from _processes import Procs, wait_alive  # tools/, this module's own directory
 
 from swarm.net import keys
 from swarm.net.session import free_port, open_session, zenoh_config
 from swarm.wire.messages import Start, encode
-from tests.processes import Procs, wait_alive
-from tests.test_launch import TRIO
+
+# The chain flooded: a config whose ``{duration}`` the run fills in.
+TRIO = """
+name = "trio"
+duration = {duration}
+rate = 100.0
+d = 0.1
+seed = 2
+
+[[robots]]
+id = "r1"
+pose = [0.0, 0.0, 0.0]
+[robots.leader]
+v = "0.5"
+omega = "0.15*sin(0.4*t)"
+
+[[robots]]
+id = "r2"
+pose = [-1.2, -0.3, 0.0]
+[robots.follow]
+scheme = "l-phi"
+leader = "r1"
+l = 1.0
+phi = 3.0
+[robots.link]
+stale_after = 0.3
+
+[[robots]]
+id = "r3"
+pose = [-2.3, -0.5, 0.1]
+[robots.follow]
+scheme = "l-phi"
+leader = "r2"
+l = 1.0
+phi = 3.0
+[robots.link]
+stale_after = 0.3
+"""
 
 FLOODER = """
 import sys, time, zenoh

@@ -1,6 +1,7 @@
-"""Real ``swarm`` processes for the tests that run a formation through a live router on
-loopback: each process started as a user would, with its output in a file, and the usual
-set of them (a router, the recorder and every robot) in one call."""
+"""Real ``swarm`` processes for a formation run through a live router on loopback (the tests
+that run one, and the flood rig of :mod:`_flood`): each process started as a user would, with
+its output in a file, and the usual set of them (a router, the recorder and every robot) in
+one call."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from pathlib import Path
 
 import zenoh
 
-from tests.conftest import ROOT
+ROOT = Path(__file__).resolve().parents[1]
 
 
 class Procs:
