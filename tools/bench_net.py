@@ -82,7 +82,10 @@ security
 Outputs go to ``out/bench/<part>/`` (``run.mcap``, ``summary.json``, logs, plots, the config);
 the generated TOML configs are written to a temporary directory for ``launch``.
 
-Usage: ``.venv/bin/python tools/bench_net.py [--part PART] [--out DIR]``
+``--smoke`` runs every part for 2-3 s (the chain of 3 robots, one security round) to check
+that the tool runs; its figures mean nothing.
+
+Usage: ``.venv/bin/python tools/bench_net.py [--part PART] [--out DIR] [--smoke]``
 """
 
 from __future__ import annotations
@@ -99,11 +102,14 @@ import tempfile
 import textwrap
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
+import _report  # tools/, the script's own directory
 import msgspec
 import numpy as np
-from rich.console import Console
+from _configfile import config_toml
+from _proc import CLK_TCK, ProcSampler
 from rich.table import Table
 
 from swarm import config as cfg
@@ -121,23 +127,28 @@ from swarm.wire.status import is_braking
 
 ROOT = Path(__file__).resolve().parents[1]
 RATE = 100.0
-LATENCY_DURATION = 20.0
-CHAIN10_DURATION = 30.0
-IMPAIRED_DURATION = 30.0
-SECURITY_DURATION = 10.0
-SECURITY_ROUNDS = 3
 PARTS = ("latency", "chain10", "impaired", "agreement", "security")
-CLK_TCK = os.sysconf("SC_CLK_TCK")
+LAUNCHER = "launcher (router, this process)"
 
-console = Console(width=None if sys.stdout.isatty() else 150)
+console = _report.console(150)
 
 
-def config_toml(config: cfg.Config) -> str:
-    """TOML text of ``config`` (:func:`swarm.config.dumps`), checked to parse back into it."""
-    text = cfg.dumps(config)
-    if cfg.parse_config(text, "<bench_net>") != config:
-        raise RuntimeError("config did not survive the TOML round trip")
-    return text
+@dataclass(frozen=True)
+class Sizes:
+    """How long (s) and how large each part's runs are."""
+
+    latency: float = 20.0
+    chain: int = 10  # robots
+    chain_duration: float = 30.0
+    impaired: float = 30.0
+    agreement: float | None = None  # None: chain5.toml's own
+    security: float = 10.0
+    security_rounds: int = 3
+
+
+FULL = Sizes()
+SMOKE = Sizes(latency=2.0, chain=3, chain_duration=3.0, impaired=2.0, agreement=2.0,
+              security=2.0, security_rounds=1)
 
 
 def renamed(config: cfg.Config, name: str, description: str = "") -> cfg.Config:
@@ -199,10 +210,8 @@ def pct(a: np.ndarray) -> dict[str, float]:
 
 
 def dist_table(title: str, rows: list[tuple[str, dict]]) -> Table:
-    t = Table(title=title)
-    for col in ("path", "samples", "min", "p50", "p90", "p99", "max", "mean"):
-        t.add_column(col + ("" if col in ("path", "samples") else " (ms)"),
-                     justify="left" if col == "path" else "right")
+    t = _report.table(title, ["path", "samples", *(f"{k} (ms)" for k in ("min", "p50", "p90", "p99",
+                                                                 "max", "mean"))], ["path"])
     for label, s in rows:
         t.add_row(label, str(s["n"]), *(ms(s[k]) for k in ("min", "p50", "p90", "p99", "max",
                                                            "mean")))
@@ -342,10 +351,10 @@ def follower_latency(run) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
     return lat_all[keep], lat_all, age_all, dedupe
 
 
-def part_latency(out: Path, cfgdir: Path) -> None:
+def part_latency(out: Path, cfgdir: Path, sizes: Sizes) -> None:
     import zenoh
 
-    config = renamed(exp2_iol(LATENCY_DURATION), "bench-latency")
+    config = renamed(exp2_iol(sizes.latency), "bench-latency")
     size = state_size(config.name)
     out.mkdir(parents=True, exist_ok=True)
     ping_file, tap_file = out / "ping.txt", out / "tap.txt"
@@ -414,13 +423,12 @@ def part_latency(out: Path, cfgdir: Path) -> None:
         f"{len(lat)} (deduplicated {dedupe});\n  leader states recorded: {len(st)}; ping "
         f"samples in the run window: {len(bare)} (received {len(rows)} of {ping_sent} sent "
         "overall)")
-    rt = Table(title="Ours / bare ping (same machine, same moment)")
     # The subscriber's is two hops like the ping's (the target: p50 <= 1.5x); the follower's
     # and the recorder's are one (leader -> router).
-    for col in ("statistic", "ours: subscriber's (ms)", "ours: follower's (ms)",
+    rt = _report.table("Ours / bare ping (same machine, same moment)",
+               ("statistic", "ours: subscriber's (ms)", "ours: follower's (ms)",
                 "ours: recorder's (ms)", "bare (ms)", "subscriber's / bare",
-                "follower's / bare", "recorder's / bare"):
-        rt.add_column(col, justify="left" if col == "statistic" else "right")
+                "follower's / bare", "recorder's / bare"), ["statistic"])
     for k in ("p50", "p99", "max"):
         rt.add_row(k, ms(s_tap[k]), ms(s_ours[k]), ms(s_rec[k]), ms(s_bare[k]),
                    *(f"{s[k] / s_bare[k]:.2f}x" if s_bare[k] > 0 and math.isfinite(s[k])
@@ -456,76 +464,6 @@ def part_latency(out: Path, cfgdir: Path) -> None:
 # ---- part 2: chain10 ----------------------------------------------------------------------------
 
 
-def _proc_stat(pid: int) -> tuple[int, int] | None:
-    """(ppid, utime + stime in clock ticks) of ``pid``, or None if it is gone."""
-    try:
-        raw = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return None
-    fields = raw[raw.rindex(")") + 2:].split()
-    return int(fields[1]), int(fields[11]) + int(fields[12])
-
-
-def _child_name(pid: int) -> str | None:
-    try:
-        argv = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
-    except OSError:
-        return None
-    argv = [a.decode(errors="replace") for a in argv]
-    if "robot" in argv and "--id" in argv:
-        return argv[argv.index("--id") + 1]
-    if "record" in argv:
-        return "recorder"
-    return None
-
-
-class CpuSampler(threading.Thread):
-    """Samples utime+stime of this process and of its ``swarm`` children every ``period`` s."""
-
-    def __init__(self, period: float = 0.5) -> None:
-        super().__init__(daemon=True)
-        self.period = period
-        self.stop = threading.Event()
-        self.samples: dict[str, list[tuple[float, int]]] = {}
-        self.pids: dict[str, int] = {}
-        self.me = os.getpid()
-
-    def _scan(self) -> None:
-        now = time.time()
-        mine = _proc_stat(self.me)
-        if mine is not None:
-            self.samples.setdefault("launcher (router, this process)", []).append((now, mine[1]))
-        for entry in os.scandir("/proc"):
-            if not entry.name.isdigit():
-                continue
-            pid = int(entry.name)
-            st = _proc_stat(pid)
-            if st is None or st[0] != self.me:
-                continue
-            name = _child_name(pid)
-            if name is None:
-                continue
-            self.pids[name] = pid
-            self.samples.setdefault(name, []).append((now, st[1]))
-
-    def run(self) -> None:
-        while not self.stop.is_set():
-            self._scan()
-            self.stop.wait(self.period)
-
-    def cpu(self, name: str, t0: float, t1: float) -> tuple[float, float]:
-        """(CPU % of one core over the samples nearest [t0, t1], total CPU s last seen)."""
-        s = self.samples.get(name, [])
-        if not s:
-            return math.nan, math.nan
-        a = next((x for x in s if x[0] >= t0), None)
-        b = next((x for x in reversed(s) if x[0] <= t1), None)
-        total = s[-1][1] / CLK_TCK
-        if a is None or b is None or b[0] - a[0] < 1.0:
-            return math.nan, total
-        return 100.0 * (b[1] - a[1]) / CLK_TCK / (b[0] - a[0]), total
-
-
 CHECK = "recorded ticks/missed/late"
 
 
@@ -539,9 +477,10 @@ def recorded_loop(run, rid: str) -> dict | None:
             "loop_hz": last["loop_hz"]}
 
 
-def part_chain10(out: Path, cfgdir: Path) -> None:
-    config = triangle_strip(10, rate=RATE, duration=CHAIN10_DURATION, name="bench-chain10")
-    sampler = CpuSampler()
+def part_chain10(out: Path, cfgdir: Path, sizes: Sizes) -> None:
+    n = sizes.chain
+    config = triangle_strip(n, rate=RATE, duration=sizes.chain_duration, name=f"bench-chain{n}")
+    sampler = ProcSampler(0.5, LAUNCHER)
     sampler.start()
     try:
         run_launch(config, out, cfgdir)
@@ -554,11 +493,11 @@ def part_chain10(out: Path, cfgdir: Path) -> None:
     duration = config.duration
     t0, t1 = epoch + 1.0, epoch + duration - 0.5
     expected = int(round(duration * config.rate))
-    table = Table(title=f"10-robot chain ({config.name}: triangle_strip(10), {RATE:g} Hz, "
-                        f"{duration:g} s), real processes on {os.cpu_count()} cores")
-    for col in ("process", "role", "ticks", "missed", "missed %", "late", "mean Hz",
-                "loop Hz (EWMA)", CHECK, "CPU % of a core", "CPU s total"):
-        table.add_column(col, justify="left" if col in ("process", "role", CHECK) else "right")
+    table = _report.table(
+        f"{n}-robot chain ({config.name}: triangle_strip({n}), {RATE:g} Hz, {duration:g} s), "
+        f"real processes on {os.cpu_count()} cores",
+        ("process", "role", "ticks", "missed", "missed %", "late", "mean Hz", "loop Hz (EWMA)",
+         CHECK, "CPU % of a core", "CPU s total"), ("process", "role", CHECK))
     tot_ticks = tot_missed = tot_late = 0
     for r in config.robots:
         role = "leader" if r.relation is None else r.relation.scheme
@@ -574,7 +513,7 @@ def part_chain10(out: Path, cfgdir: Path) -> None:
         ticks, missed, late = loop["ticks"], loop["missed"], loop["late"]
         tot_ticks, tot_missed, tot_late = tot_ticks + ticks, tot_missed + missed, tot_late + late
         slots = ticks + missed
-        cpu, total = sampler.cpu(r.id, t0, t1)
+        cpu, total = sampler.cpu(r.id, t0, t1), sampler.total(r.id)
         table.add_row(
             r.id, role, str(ticks), str(missed),
             f"{100 * missed / slots:.2f}" if slots else "-", str(late),
@@ -584,10 +523,10 @@ def part_chain10(out: Path, cfgdir: Path) -> None:
     table.add_row("all robots", "", str(tot_ticks), str(tot_missed),
                   f"{100 * tot_missed / slots:.2f}" if slots else "-", str(tot_late),
                   f"{tot_ticks / duration / len(config.robots):.1f} (mean)", "", "",
-                  f"{sum(sampler.cpu(r.id, t0, t1)[0] for r in config.robots):.1f} (sum)", "")
-    for name in ("recorder", "launcher (router, this process)"):
-        cpu, total = sampler.cpu(name, t0, t1)
-        table.add_row(name, "", "", "", "", "", "", "", "", f"{cpu:.1f}", f"{total:.1f}")
+                  f"{sum(sampler.cpu(r.id, t0, t1) for r in config.robots):.1f} (sum)", "")
+    for name in ("recorder", LAUNCHER):
+        table.add_row(name, "", "", "", "", "", "", "", "", f"{sampler.cpu(name, t0, t1):.1f}",
+                      f"{sampler.total(name):.1f}")
     console.print(table)
     console.print(
         f"  CPU % over the steady window epoch+1 s .. epoch+{duration - 0.5:g} s from "
@@ -604,8 +543,8 @@ def part_chain10(out: Path, cfgdir: Path) -> None:
 # ---- part 3: impaired -------------------------------------------------------------------------
 
 
-def part_impaired(out: Path, cfgdir: Path) -> None:
-    base = exp2_iol(IMPAIRED_DURATION)
+def part_impaired(out: Path, cfgdir: Path, sizes: Sizes) -> None:
+    base = exp2_iol(sizes.impaired)
     docs, sims = {}, {}
     impaired_stats = {}
     for predict in (True, False):
@@ -625,11 +564,11 @@ def part_impaired(out: Path, cfgdir: Path) -> None:
                 last["dropped"] / max(1, last["received"]), float(np.median(ages)), stale,
                 len(tel))
     ref = trace_document(simulate(base))["links"][0]
-    table = Table(title=f"Exp 2 at {RATE:g} Hz, IOL k=(2,2), {IMPAIRED_DURATION:g} s, follower "
-                        "link latency 0.1 s, loss 0.2 (distributed run)")
-    for col in ("case", "settle (s)", "tail RMS l (m)", "tail RMS phi (rad)", "max |e| l, phi",
-                "measured loss", "median age (ms)", "braking ticks"):
-        table.add_column(col, justify="left" if col == "case" else "right")
+    table = _report.table(
+        f"Exp 2 at {RATE:g} Hz, IOL k=(2,2), {base.duration:g} s, follower link latency 0.1 s, "
+        "loss 0.2 (distributed run)",
+        ("case", "settle (s)", "tail RMS l (m)", "tail RMS phi (rad)", "max |e| l, phi",
+         "measured loss", "median age (ms)", "braking ticks"), ["case"])
 
     def row(label, link, extra=("", "", "")):
         st = link["settle_time"]
@@ -668,18 +607,20 @@ def part_impaired(out: Path, cfgdir: Path) -> None:
 # ---- part 4: agreement ------------------------------------------------------------------------
 
 
-def part_agreement(out: Path, cfgdir: Path) -> None:
-    path = ROOT / "configs/chain5.toml"
+def part_agreement(out: Path, cfgdir: Path, sizes: Sizes) -> None:
+    path: Path | None = ROOT / "configs/chain5.toml"
     config = cfg.load_config(path)
+    if sizes.agreement is not None:  # the file's config for another duration: written anew
+        config, path = cfg.with_overrides(config, duration=sizes.agreement), None
     t0 = time.monotonic()
     sim = trace_document(simulate(config))
     console.print(f"[cyan]simulated {config.name} in {time.monotonic() - t0:.1f} s[/]")
     dist = run_launch(config, out, cfgdir, path=path)
-    table = Table(title=f"{config.name}: swarm launch vs swarm sim ({config.rate:g} Hz, "
-                        f"{config.duration:g} s, no impairment)")
-    for col in ("link", "scheme", "settle launch (s)", "settle sim (s)", "rel. diff",
-                "within 5 %", "settled in both", "tail RMS launch", "tail RMS sim"):
-        table.add_column(col, justify="left" if col in ("link", "scheme") else "right")
+    table = _report.table(
+        f"{config.name}: swarm launch vs swarm sim ({config.rate:g} Hz, {config.duration:g} s, "
+        "no impairment)",
+        ("link", "scheme", "settle launch (s)", "settle sim (s)", "rel. diff", "within 5 %",
+         "settled in both", "tail RMS launch", "tail RMS sim"), ("link", "scheme"))
     sims = {l["follower"]: l for l in sim["links"]}
     for l in dist["links"]:
         s = sims.get(l["follower"])
@@ -706,10 +647,10 @@ def chain_ages(config: cfg.Config, run) -> Table:
     depth: dict[str, int] = {}
     for rid in config.topological_order():
         depth[rid] = 1 + max((depth[lid] for lid in config.leaders_of(rid)), default=-1)
-    table = Table(title=f"{config.name}: age of leader data at use, down the chain (ms)")
-    for col in ("link", "depth", "lag", "age p50", "age p99", "network p50", "network p99",
-                "queueing p50", "phase p50", "phase p99", "missed"):
-        table.add_column(col, justify="left" if col == "link" else "right")
+    table = _report.table(
+        f"{config.name}: age of leader data at use, down the chain (ms)",
+        ("link", "depth", "lag", "age p50", "age p99", "network p50", "network p99",
+         "queueing p50", "phase p50", "phase p99", "missed"), ["link"])
     for r in config.followers():
         for k in follower_report(run, r.id, config.leaders_of(r), config.dt).links:
             lag = (offsets[r.id] - offsets[k.leader]) % config.dt
@@ -728,15 +669,15 @@ def chain_ages(config: cfg.Config, run) -> Table:
 # ---- part 5: security -------------------------------------------------------------------------
 
 
-def part_security(out: Path, cfgdir: Path) -> None:
+def part_security(out: Path, cfgdir: Path, sizes: Sizes) -> None:
     """Leader -> follower latency without authentication, with user/password + access control
     (launch's default) and with mutual TLS + access control, interleaved in rounds."""
-    config = renamed(exp2_iol(SECURITY_DURATION), "bench-security")
+    config = renamed(exp2_iol(sizes.security), "bench-security")
     modes = ("insecure", "auth", "tls")
     follower: dict[str, list[np.ndarray]] = {m: [] for m in modes}
     recorder: dict[str, list[np.ndarray]] = {m: [] for m in modes}
     settled: dict[str, list[bool]] = {m: [] for m in modes}
-    for k in range(SECURITY_ROUNDS):  # interleaved, so drifting machine load hits all alike
+    for k in range(sizes.security_rounds):  # interleaved, so drifting machine load hits all alike
         for mode in modes:
             doc = run_launch(config, out / f"{mode}-{k}", cfgdir, security=mode)
             run = read_run(out / f"{mode}-{k}" / "run.mcap")
@@ -748,13 +689,12 @@ def part_security(out: Path, cfgdir: Path) -> None:
              for m in modes}
     console.print(dist_table(
         f"Leader -> follower latency by security setup ({config.name}: exp2, {RATE:g} Hz, "
-        f"{SECURITY_ROUNDS} x {SECURITY_DURATION:g} s each, interleaved)",
+        f"{sizes.security_rounds} x {config.duration:g} s each, interleaved)",
         [(f"{m}: leader stamp -> {who}", stats[m][i]) for m in modes
          for i, who in enumerate(("follower", "recorder"))]))
-    t = Table(title="Cost of security: ratio to the insecure setup (same bench run)")
-    for col in ("statistic", "insecure (ms)", "auth+ACL (ms)", "TLS+ACL (ms)", "auth / insecure",
-                "TLS / insecure"):
-        t.add_column(col, justify="left" if col == "statistic" else "right")
+    t = _report.table("Cost of security: ratio to the insecure setup (same bench run)",
+                      ("statistic", "insecure (ms)", "auth+ACL (ms)", "TLS+ACL (ms)",
+                       "auth / insecure", "TLS / insecure"), ["statistic"])
     for path, i in (("follower", 0), ("recorder", 1)):
         for key in ("p50", "p90", "p99", "mean"):
             base, auth, tls = (stats[m][i][key] for m in modes)
@@ -763,8 +703,8 @@ def part_security(out: Path, cfgdir: Path) -> None:
                       f"{tls / base:.2f}x" if base > 0 else "-")
     console.print(t)
     console.print("  converged (settled) per run: " + ", ".join(
-        f"{m} {sum(settled[m])}/{len(settled[m])}" for m in modes) + f"; load: "
-        f"{' '.join(f'{x:.2f}' for x in os.getloadavg())} (1, 5, 15 min)")
+        f"{m} {sum(settled[m])}/{len(settled[m])}" for m in modes)
+        + f"; load: {_report.load()} (1, 5, 15 min)")
     (out / "figures.json").write_text(json.dumps(
         {m: {"follower": stats[m][0], "recorder": stats[m][1], "settled": settled[m]}
          for m in modes}, indent=2) + "\n")
@@ -773,12 +713,16 @@ def part_security(out: Path, cfgdir: Path) -> None:
 # ---- main -------------------------------------------------------------------------------------
 
 
-def main() -> None:
+def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--part", choices=(*PARTS, "all"), default="all")
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "bench")
+    ap.add_argument("--smoke", action="store_true",
+                    help="every part for 2-3 s: checks that the tool runs (figures mean nothing)")
     args = ap.parse_args()
     parts = PARTS if args.part == "all" else (args.part,)
+    sizes = SMOKE if args.smoke else FULL
+    failed = []
     funcs = {"latency": part_latency, "chain10": part_chain10, "impaired": part_impaired,
              "agreement": part_agreement, "security": part_security}
     t_all = time.monotonic()
@@ -787,14 +731,18 @@ def main() -> None:
             console.rule(f"[bold]part {i}/{len(parts)}: {name}")
             t0 = time.monotonic()
             try:
-                funcs[name](args.out / name, Path(tmp))
+                funcs[name](args.out / name, Path(tmp), sizes)
             except Exception as exc:  # noqa: BLE001 - report and go on with the next part
                 console.print_exception()
                 console.print(f"[red]part {name} failed: {exc}[/]")
+                failed.append(name)
             console.print(f"[dim]part {name}: {time.monotonic() - t0:.1f} s wall[/]")
     console.print(f"[bold]bench_net: {', '.join(parts)} in {time.monotonic() - t_all:.1f} s "
                   f"wall; outputs in {args.out}[/]")
+    if failed:  # the other parts' figures stand; the exit status says the run was not whole
+        console.print(f"[red]bench_net: {', '.join(failed)} failed[/]")
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -21,9 +21,12 @@ soak
     missed ticks over time from the recorded telemetry, and each process's RSS growth per hour
     (least-squares slope after the first minute). Target: < 5 MB per hour of chain5.
 
-Usage: ``tools/bench --scale`` or ``.venv/bin/python tools/bench_scale.py [--part scale|soak]
-[--robots 10,20] [--duration S] [--telemetry-batch TICKS] [--soak MINUTES]``. State the
-machine's load beside figures.
+``--smoke`` runs 3 robots for 3 s (scale, without the probes' idle run) or chain5 for 3 s
+(soak) to check that the tool runs; its figures mean nothing.
+
+Usage: ``.venv/bin/python tools/bench_scale.py [--part scale|soak] [--robots 10,20]
+[--duration S] [--telemetry-batch TICKS] [--soak MINUTES] [--smoke]``. State the machine's
+load beside figures.
 """
 
 from __future__ import annotations
@@ -32,118 +35,27 @@ import argparse
 import json
 import math
 import os
-import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
+import _report  # tools/, the script's own directory
 import msgspec
 import numpy as np
-from rich.console import Console
-from rich.table import Table
+from _configfile import config_toml
+from _freezes import FreezeProbe, at_freezes, covered
+from _proc import ProcSampler, steal
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _freezes import FreezeProbe, at_freezes, covered  # noqa: E402
-from bench_net import _child_name, _proc_stat, config_toml  # noqa: E402
-
-from swarm import config as cfg  # noqa: E402
-from swarm.node.launch import launch  # noqa: E402
-from swarm.record.reader import read_run  # noqa: E402
-from swarm.sim.formations import triangle_strip  # noqa: E402
+from swarm import config as cfg
+from swarm.node.launch import launch
+from swarm.record.reader import read_run
+from swarm.sim.formations import triangle_strip
 
 ROOT = Path(__file__).resolve().parents[1]
 RATE = 100.0
-CLK_TCK = os.sysconf("SC_CLK_TCK")
-PAGE = os.sysconf("SC_PAGE_SIZE")
 LAUNCHER = "launcher (router)"
-console = Console(width=None if sys.stdout.isatty() else 150)
-
-
-def _rss(pid: int) -> float | None:
-    """Resident memory of ``pid`` in MiB (``/proc/<pid>/statm``), None if it is gone."""
-    try:
-        return int(Path(f"/proc/{pid}/statm").read_text().split()[1]) * PAGE / 2**20
-    except (OSError, IndexError, ValueError):
-        return None
-
-
-def _within(samples: list, t0: float, t1: float) -> tuple:
-    """The first sample at or after ``t0`` and the last at or before ``t1`` (each timed by
-    its first field), None where there is none."""
-    return (next((x for x in samples if x[0] >= t0), None),
-            next((x for x in reversed(samples) if x[0] <= t1), None))
-
-
-class ProcSampler(threading.Thread):
-    """Samples CPU ticks and RSS of this process and of its ``swarm`` children."""
-
-    def __init__(self, period: float) -> None:
-        super().__init__(daemon=True)
-        self.period = period
-        self.stop = threading.Event()
-        self.samples: dict[str, list[tuple[float, int, float]]] = {}  # name -> (t, ticks, MiB)
-        self.machine: list[tuple[float, float, float]] = []  # (t, busy s, all s)
-        self.me = os.getpid()
-
-    def _take(self, name: str, pid: int, now: float) -> None:
-        st, rss = _proc_stat(pid), _rss(pid)
-        if st is not None and rss is not None:
-            self.samples.setdefault(name, []).append((now, st[1], rss))
-
-    def run(self) -> None:
-        # Each pid is looked at once: a scan that read every process's stat and cmdline each
-        # time took 6 ms of a core in one go at 40 robots, a burst the robots queued behind.
-        known: dict[int, str] = {}
-        foreign: set[int] = set()
-        while not self.stop.is_set():
-            now = time.time()
-            self.machine.append((now, *_cpu_seconds()))
-            self._take(LAUNCHER, self.me, now)
-            for entry in os.scandir("/proc"):
-                if entry.name.isdigit() and (pid := int(entry.name)) not in foreign:
-                    if pid not in known:
-                        st = _proc_stat(pid)
-                        name = _child_name(pid) if st is not None and st[0] == self.me else None
-                        if name is None:
-                            foreign.add(pid)
-                            continue
-                        known[pid] = name
-                    self._take(known[pid], pid, now)
-            self.stop.wait(self.period)
-
-    def busy(self, t0: float, t1: float) -> float:
-        """Share of the machine's CPU time (all CPUs) not idle between the samples nearest
-        ``[t0, t1]``, % (:func:`_cpu_seconds`)."""
-        a, b = _within(self.machine, t0, t1)
-        if a is None or b is None or b[2] <= a[2]:
-            return math.nan
-        return 100.0 * (b[1] - a[1]) / (b[2] - a[2])
-
-    def cpu(self, name: str, t0: float, t1: float) -> float:
-        """CPU % of one core of ``name`` between the samples nearest ``[t0, t1]``."""
-        a, b = _within(self.samples.get(name, []), t0, t1)
-        if a is None or b is None or b[0] - a[0] < 1.0:
-            return math.nan
-        return 100.0 * (b[1] - a[1]) / CLK_TCK / (b[0] - a[0])
-
-    def rss(self, name: str) -> float:
-        """The last RSS sample of ``name``, MiB."""
-        s = self.samples.get(name)
-        return s[-1][2] if s else math.nan
-
-    def rss_between(self, name: str, t0: float, t1: float) -> list[float]:
-        """RSS samples (MiB) of ``name`` taken between times ``t0`` and ``t1``."""
-        return [m for t, _, m in self.samples.get(name, []) if t0 <= t <= t1]
-
-    def growth_per_hour(self, name: str, after: float, before: float = math.inf) -> float:
-        """Least-squares slope of RSS (MiB per hour) over the samples between times ``after``
-        and ``before``."""
-        s = [(t, m) for t, _, m in self.samples.get(name, []) if after <= t <= before]
-        if len(s) < 3:
-            return math.nan
-        t, m = np.array(s).T
-        return float(np.polyfit(t - t[0], m, 1)[0] * 3600.0)
+SMOKE_SECONDS = 3.0  # --smoke: each run's duration
+console = _report.console(150)
 
 
 def miss_events(run, robots: list[str]) -> list[tuple[float, str, int]]:
@@ -174,24 +86,6 @@ def in_stalls(events: list[tuple[float, str, int]], n_robots: int, dt: float) ->
     return total
 
 
-def _cpu_seconds() -> tuple[float, float]:
-    """(busy, all) CPU seconds of every CPU since boot: ``/proc/uptime`` times the CPU count,
-    less its idle time. The idle time is measured (the kernel's tickless idle accounting);
-    the user and system ticks of ``/proc/stat`` are sampled at the timer tick, and here they
-    showed 10 robots (29 % of the machine by their own accounting) as 7 %: loops that wake
-    on a fixed grid hide between the ticks."""
-    with open("/proc/uptime") as f:
-        up, idle = map(float, f.read().split())
-    total = up * (os.cpu_count() or 1)
-    return total - idle, total
-
-
-def _steal() -> float:
-    """CPU time the hypervisor took from this machine so far, s (all CPUs, /proc/stat)."""
-    with open("/proc/stat") as f:
-        return int(f.readline().split()[8]) / CLK_TCK
-
-
 def _stops_text(stops: list[tuple[float, float]]) -> str:
     """``(start, length)`` stops as "N >= 10 ms (longest), M of 3-10 ms"."""
     long = [n for _, n in stops if n >= 0.010]
@@ -214,7 +108,7 @@ def _launch(config: cfg.Config, out: Path, period: float) -> tuple[ProcSampler, 
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / f"{config.name}.toml"
         path.write_text(config_toml(config))
-        sampler = ProcSampler(period)
+        sampler = ProcSampler(period, LAUNCHER)
         sampler.start()
         t0 = time.monotonic()
         console.print(f"[cyan]launching {config.name}: {len(config.robots)} robots, "
@@ -235,16 +129,16 @@ def part_scale(out: Path, sizes: list[int], duration: float, batch: int = 1,
     title = (f"triangle_strip(n) at {RATE:g} Hz for {duration:g} s, telemetry_batch {batch}, "
              f"real processes on {os.cpu_count()} cores (load before: "
              f"{os.getloadavg()[0]:.2f})")
-    slots = Table(title=f"Deadlines: {title}")
-    for col in ("robots", "missed %", "of which in stalls", "machine stops >= 10 ms, 3-10",
-                "idle machine's stops", "missed at stops (their share of the run)",
-                "missed outside stops %", "late", "slowest Hz", "recording ends at (s)",
-                "recorded % of ticks"):
-        slots.add_column(col, justify="right")
-    cost = Table(title="Cost: % of a core over the steady window, MiB at the end")
-    for col in ("robots", "machine busy %", "robot CPU % (mean, max)", "robot RSS MiB",
-                "recorder CPU %", "recorder RSS", "router CPU %"):
-        cost.add_column(col, justify="right")
+    slots = _report.table(
+        f"Deadlines: {title}",
+        ("robots", "missed %", "of which in stalls", "machine stops >= 10 ms, 3-10",
+         "idle machine's stops", "missed at stops (their share of the run)",
+         "missed outside stops %", "late", "slowest Hz", "recording ends at (s)",
+         "recorded % of ticks"))
+    cost = _report.table(
+        "Cost: % of a core over the steady window, MiB at the end",
+        ("robots", "machine busy %", "robot CPU % (mean, max)", "robot RSS MiB",
+         "recorder CPU %", "recorder RSS", "router CPU %"))
     for n in sizes:
         config = msgspec.structs.replace(
             triangle_strip(n, rate=RATE, duration=duration, name=f"scale{n}"),
@@ -309,23 +203,23 @@ def part_scale(out: Path, sizes: list[int], duration: float, batch: int = 1,
                   "'recorded': states, telemetry messages in the file per tick the robots ran.")
 
 
-def part_soak(out: Path, minutes: float) -> None:
+def part_soak(out: Path, minutes: float, period: float = 10.0) -> None:
     base = cfg.load_config(ROOT / "configs" / "chain5.toml")
     config = cfg.with_overrides(msgspec.structs.replace(base, name="soak"),
                                 duration=minutes * 60.0)
-    steal0 = _steal()
-    sampler, procs = _launch(config, out / "soak", 10.0)
-    stolen = _steal() - steal0
+    steal0 = steal()
+    sampler, procs = _launch(config, out / "soak", period)
+    stolen = steal() - steal0
     run = read_run(out / "soak" / "run.mcap")
     # The run's own window: from a minute after the epoch (start-up and the first allocations
     # done) to its end, before the launcher reads the recording back for its analysis (which
     # holds the whole file's columns: a memory peak after the run, not growth during it).
     start, end = run.epoch_ns / 1e9 + 60.0, run.epoch_ns / 1e9 + config.duration
-    table = Table(title=f"chain5 for {minutes:g} min (samples every 10 s; load now "
-                        f"{os.getloadavg()[0]:.2f})")
-    for col in ("process", "RSS at 1 min MiB", "RSS at end MiB", "grew MiB", "growth MiB/h",
-                "CPU % (mean)", "missed", "late", "RSS after analysis"):
-        table.add_column(col, justify="right")
+    table = _report.table(
+        f"chain5 for {minutes:g} min (samples every {period:g} s; load now "
+        f"{os.getloadavg()[0]:.2f})",
+        ("process", "RSS at 1 min MiB", "RSS at end MiB", "grew MiB", "growth MiB/h",
+         "CPU % (mean)", "missed", "late", "RSS after analysis"))
     for name in [r.id for r in config.robots] + ["recorder", LAUNCHER]:
         s = sampler.rss_between(name, start, end)
         loop = procs.get("loops", {}).get(name, {})
@@ -350,10 +244,22 @@ def part_soak(out: Path, minutes: float) -> None:
                   f"hypervisor took during the launch: {stolen:.1f} s")
 
 
+def robot_counts(text: str) -> list[int]:
+    """``"10,20"`` -> ``[10, 20]``: formation sizes of 3 robots or more (argparse type)."""
+    try:
+        counts = [int(n) for n in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not comma-separated integers: {text!r}") from None
+    if min(counts) < 3:
+        raise argparse.ArgumentTypeError(f"a triangle strip needs 3 robots or more: {text!r}")
+    return counts
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--part", choices=("scale", "soak"), default="scale")
-    ap.add_argument("--robots", default="10,20,30,40,60", help="sizes, comma-separated")
+    ap.add_argument("--robots", type=robot_counts, default="10,20,30,40,60",
+                    help="sizes, comma-separated")
     ap.add_argument("--duration", type=float, default=20.0, help="s per scale run")
     ap.add_argument("--soak", type=float, default=10.0, metavar="MINUTES")
     ap.add_argument("--telemetry-batch", type=int, default=1, metavar="TICKS",
@@ -361,10 +267,16 @@ def main() -> None:
     ap.add_argument("--no-baseline", action="store_true",
                     help="scale part: skip the probes' idle run before each size")
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "bench")
+    ap.add_argument("--smoke", action="store_true",
+                    help=f"{SMOKE_SECONDS:g} s runs, 3 robots: checks that the tool runs")
     args = ap.parse_args()
-    if args.part == "scale":
-        part_scale(args.out, [int(n) for n in args.robots.split(",")], args.duration,
-                   args.telemetry_batch, not args.no_baseline)
+    if args.part == "scale" and args.smoke:
+        part_scale(args.out, [3], SMOKE_SECONDS, args.telemetry_batch, baseline=False)
+    elif args.part == "scale":
+        part_scale(args.out, args.robots, args.duration, args.telemetry_batch,
+                   not args.no_baseline)
+    elif args.smoke:
+        part_soak(args.out, SMOKE_SECONDS / 60.0, period=1.0)
     else:
         part_soak(args.out, args.soak)
 

@@ -14,12 +14,7 @@ import os
 import sys
 import time
 
-
-def _cpu() -> tuple[int, int]:
-    """(idle, total) jiffies of all CPUs so far."""
-    with open("/proc/stat") as f:
-        fields = [int(x) for x in f.readline().split()[1:]]
-    return fields[3] + fields[4], sum(fields)  # idle + iowait
+from _proc import jiffies  # tools/, the script's own directory
 
 
 def main() -> int:
@@ -34,9 +29,9 @@ def main() -> int:
     t0 = time.monotonic()
     os.sync()
     while True:
-        idle0, total0 = _cpu()
+        idle0, total0 = jiffies()
         time.sleep(1.0)
-        idle1, total1 = _cpu()
+        idle1, total1 = jiffies()
         busy = 1.0 - (idle1 - idle0) / max(total1 - total0, 1)
         if busy < limit or time.monotonic() - t0 >= args.within:
             break
