@@ -4,7 +4,8 @@ Records the 10-robot triangle strip with the simulator (the same topics and sche
 distributed run, Foxglove channels included), then times the analysis with and without
 writing plots and the report. Prints messages per second, the ratio to real time and the
 machine's load average; asserts nothing. Peak memory: tools/bench_analyze_memory.py.
-Usage: .venv/bin/python tools/bench_analyze.py [--robots N] [--duration S]
+``--smoke``: 3 robots for 2 s (checks that the tool runs; its figures mean nothing).
+Usage: .venv/bin/python tools/bench_analyze.py [--robots N] [--duration S] [--smoke]
 """
 
 from __future__ import annotations
@@ -25,7 +26,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--robots", type=int, default=10)
     ap.add_argument("--duration", type=float, default=60.0)
+    ap.add_argument("--smoke", action="store_true",
+                    help="3 robots for 2 s: checks that the tool runs")
     args = ap.parse_args()
+    if args.smoke:
+        args.robots, args.duration = 3, 2.0
+    if args.robots < 3 or args.duration <= 0:
+        ap.error(f"--robots must be 3 or more and --duration positive, not {args.robots} and "
+                 f"{args.duration:g}")
     config = triangle_strip(args.robots, duration=args.duration)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "run.mcap"

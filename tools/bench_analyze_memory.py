@@ -8,7 +8,10 @@ not mask each other), wall time and messages per second, with the machine's load
 ``--old DIR`` measures another checkout too (``git worktree add /tmp/old REV``), for a
 before/after figure. Asserts nothing.
 
+``--smoke``: a 5 s recording (checks that the tool runs; its figures mean nothing).
+
 Usage: .venv/bin/python tools/bench_analyze_memory.py [--recording RUN.mcap] [--old DIR]
+[--duration S] [--smoke]
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+import _report  # tools/, the script's own directory
 from mcap.reader import make_reader
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -48,8 +52,16 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--recording", type=Path, help="analyse this file instead of recording one")
     ap.add_argument("--old", type=Path, help="another checkout to measure (before)")
-    ap.add_argument("--duration", type=float, default=600.0)
+    ap.add_argument("--duration", type=float, default=600.0, help="s recorded (default 600)")
+    ap.add_argument("--smoke", action="store_true",
+                    help="a 5 s recording: checks that the tool runs")
     args = ap.parse_args()
+    if args.smoke:
+        args.duration = 5.0
+    if args.duration <= 0:
+        ap.error(f"--duration must be positive, not {args.duration:g}")
+    if args.recording is not None and not args.recording.is_file():
+        ap.error(f"--recording: no such file: {args.recording}")
     with tempfile.TemporaryDirectory() as tmp:
         path = args.recording
         if path is None:
@@ -66,11 +78,11 @@ def main() -> None:
         for label, root in (("before", args.old), ("after", ROOT)):
             if root is None:
                 continue
-            load = os.getloadavg()
+            load = _report.load()
             m = measure(root, path)
             print(f"{label:6s} ({root}): peak RSS {m['rss_mb']:.0f} MB, {m['wall']:.2f} s = "
-                  f"{n / m['wall']:,.0f} msg/s (exit {m['rc']}; load average "
-                  f"{load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} cores)")
+                  f"{n / m['wall']:,.0f} msg/s (exit {m['rc']}; load average {load} on "
+                  f"{os.cpu_count()} cores)")
 
 
 if __name__ == "__main__":

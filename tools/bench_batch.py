@@ -11,17 +11,18 @@ runs, and prints both rates and their ratio:
   reference engine's 100 seeds on all cores (today's Monte Carlo): wall time, runs that keep
   the formation, and median tail RMS and settle time (same within Monte-Carlo error).
 
-Printed, never asserted. Usage: .venv/bin/python tools/bench_batch.py [--quick]
+Printed, never asserted. ``--quick``: a tenth of the runs and durations; ``--smoke``: a
+hundredth, the Monte Carlo's durations too (checks that the tool runs; its figures mean nothing).
+Usage: .venv/bin/python tools/bench_batch.py [--quick | --smoke]
 """
 
 from __future__ import annotations
 
 import argparse
-import os
-import sys
 import time
 from pathlib import Path
 
+import _report  # tools/, the script's own directory
 import msgspec
 from rich.console import Console
 from rich.table import Table
@@ -52,10 +53,6 @@ def timed(fn, *args):
     return out, time.perf_counter() - t0
 
 
-def load() -> str:
-    return ", ".join(f"{x:.2f}" for x in os.getloadavg())
-
-
 # A fixed yardstick for Exp 2 with IOL: a run-by-run simulator's robot-steps/s on this machine
 # (one interleaved run, low load). The reference engine measured in the same run is faster
 # than it, so the ratio to the reference engine is the smaller one.
@@ -71,42 +68,48 @@ def throughput(table: Table, label: str, config: cfg.Config, runs: int,
     table.add_row(label, f"{runs}", f"{ref_rate / 1e6:.3f}", f"{rate / 1e6:.2f}",
                   f"{rate / ref_rate:.0f}x",
                   "-" if filed is None else f"{rate / filed[1]:.0f}-{rate / filed[0]:.0f}x",
-                  f"{wall:.1f}", f"{diverged}", load())
+                  f"{wall:.1f}", f"{diverged}", _report.load())
 
 
-def monte_carlo(console: Console, runs: int, ref_runs: int) -> None:
+def monte_carlo(console: Console, runs: int, ref_runs: int, scale: float = 1.0) -> None:
+    """Exp 3 with the EKF over ``runs`` seeds in one batch against ``ref_runs`` on the
+    reference engine, for its duration divided by ``scale``."""
     config = cfg.load_config(PAPER / "exp3-ekf.toml")
+    config = cfg.with_overrides(config, duration=config.duration / scale)
     docs, wall = timed(simulate_batch, seeded(config, runs))
     # The reference engine run by run on every core: the Monte Carlo as it was made before.
     ref_docs, ref_wall = timed(lambda: run_many(seeded(config, ref_runs), progress=False,
                                                 engine=one_by_one))
-    table = Table(title=f"Exp 3, IOL + EKF ({config.rate:g} Hz, {config.duration:g} s), "
-                        "Monte Carlo over seeds")
-    for col in ("engine", "seeds", "wall (s)", "kept", "median tail RMS (m, rad)",
-                "p90 tail RMS", "median settle (s)", "load (1, 5, 15 min)"):
-        table.add_column(col, justify="right")
+    table = _report.table(
+        f"Exp 3, IOL + EKF ({config.rate:g} Hz, {config.duration:g} s), Monte Carlo over seeds",
+        ("engine", "seeds", "wall (s)", "kept", "median tail RMS (m, rad)", "p90 tail RMS",
+         "median settle (s)", "load (1, 5, 15 min)"))
     for name, ds, w in (("reference, all cores", ref_docs, ref_wall),
                         ("batch, one process", docs, wall)):
         d = Distribution.of(ds, "r2")
         table.add_row(name, f"{d.runs}", f"{w:.1f}", f"{d.kept} ({100 * d.kept / d.runs:.1f} %)",
                       f"{d.rms_median[0]:.4f}, {d.rms_median[1]:.4f}",
                       f"{d.rms_p90[0]:.4f}, {d.rms_p90[1]:.4f}",
-                      f"{d.settle_median:.2f}" if d.settle_median is not None else "-", load())
+                      f"{d.settle_median:.2f}" if d.settle_median is not None else "-",
+                      _report.load())
     console.print(table)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--quick", action="store_true", help="a tenth of the runs and durations")
+    size = ap.add_mutually_exclusive_group()
+    size.add_argument("--quick", action="store_true", help="a tenth of the runs and durations")
+    size.add_argument("--smoke", action="store_true",
+                      help="a hundredth of the runs and durations: checks that the tool runs")
     args = ap.parse_args()
-    scale = 10 if args.quick else 1
-    console = Console(width=None if sys.stdout.isatty() else 140)
-    print(f"{os.cpu_count()} cores, load average {load()} (1, 5, 15 min) at the start")
-    table = Table(title="Batch engine against the reference engine (one process each)")
-    for col in ("case", "runs", "reference M steps/s", "batch M steps/s", "ratio",
-                "ratio to the filed 22-28k", "batch wall (s)", "diverged", "load (1, 5, 15 min)"):
-        table.add_column(col, justify="right")
+    scale = 100 if args.smoke else 10 if args.quick else 1
+    console = _report.console(140)
+    print(f"{_report.machine()} at the start")
+    table = _report.table(
+        "Batch engine against the reference engine (one process each)",
+        ("case", "runs", "reference M steps/s", "batch M steps/s", "ratio",
+         "ratio to the filed 22-28k", "batch wall (s)", "diverged", "load (1, 5, 15 min)"))
     exp2 = with_values(cfg.load_config(PAPER / "exp2.toml"),
                        {"robots.r2.controller.kind": "iol"})
     exp2 = cfg.with_overrides(exp2, duration=exp2.duration / scale)
@@ -114,8 +117,8 @@ def main() -> None:
     strip = triangle_strip(10, duration=60.0 / scale)
     throughput(table, "triangle_strip(10)", strip, 100 // scale)
     console.print(table)
-    monte_carlo(console, 1000 // scale, 100 // scale)
-    print(f"load average {load()} (1, 5, 15 min) at the end")
+    monte_carlo(console, 1000 // scale, 100 // scale, 10 if args.smoke else 1)
+    print(f"load average {_report.load()} (1, 5, 15 min) at the end")
 
 
 if __name__ == "__main__":

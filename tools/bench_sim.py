@@ -2,19 +2,18 @@
 
 Runs chained triangle strips (configs like chain5.toml; 10 robots by default) and the paper's
 experiments with each controller and estimator, and prints robot-steps per second, the wall
-time, and the peak memory of the process. Usage: tools/bench [--robots N] [--repeat K]
+time, and the peak memory of the process. ``--smoke``: 3 robots, a tenth of each duration,
+once (checks that the tool runs). Usage: tools/bench [--robots N] [--repeat K] [--smoke]
 """
 
 from __future__ import annotations
 
 import argparse
 import resource
-import sys
 import time
 from pathlib import Path
 
-from rich.console import Console
-from rich.table import Table
+import _report  # tools/, the script's own directory
 
 from swarm import config as cfg
 from swarm.sim.engine import simulate
@@ -38,11 +37,20 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--robots", type=int, default=10)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--smoke", action="store_true",
+                    help="3 robots, a tenth of each duration, once: checks that the tool runs")
     args = ap.parse_args()
+    if args.smoke:
+        args.robots, args.repeat = 3, 1
+    if args.robots < 3 or args.repeat < 1:
+        ap.error(f"--robots must be 3 or more and --repeat 1 or more, not {args.robots} and "
+                 f"{args.repeat}")
     exp2 = cfg.load_config(ROOT / "configs/paper/exp2.toml")
     exp3 = cfg.load_config(ROOT / "configs/paper/exp3-ekf.toml")
+    scale = 10 if args.smoke else 1
+    strip = triangle_strip(args.robots, duration=60.0 / scale)
     cases = {
-        f"chain of {args.robots} (iol, l-l), 100 Hz, 60 s": triangle_strip(args.robots),
+        f"chain of {args.robots} (iol, l-l), 100 Hz, {strip.duration:g} s": strip,
         "exp2, linearized, 100 Hz": cfg.with_overrides(exp2, rate=100.0),
         "exp2, iol, 100 Hz": cfg.with_overrides(cfg.with_robot(exp2, "r2", controller=cfg.IOL()),
                                                 rate=100.0),
@@ -51,16 +59,18 @@ def main() -> None:
         "exp3, iol + ekf, 100 Hz": exp3,
         "exp3, iol + luenberger, 100 Hz": cfg.with_robot(exp3, "r2", observer=cfg.Luenberger()),
     }
-    table = Table(title=f"swarm simulator speed (best of {args.repeat})")
-    for col in ("case", "robots", "ticks", "wall (s)", "robot-steps/s", "x real time"):
-        table.add_column(col, justify="right" if col != "case" else "left")
+    if args.smoke:
+        cases = {label: c if c is strip else cfg.with_overrides(c, duration=c.duration / scale)
+                 for label, c in cases.items()}
+    table = _report.table(f"swarm simulator speed (best of {args.repeat})",
+                          ("case", "robots", "ticks", "wall (s)", "robot-steps/s",
+                           "x real time"), ["case"])
     for label, c in cases.items():
         wall, rate = measure(c, args.repeat)
         ticks = int(round(c.duration * c.rate)) + 1
         table.add_row(label, str(len(c.robots)), str(ticks), f"{wall:.3f}", f"{rate:,.0f}",
                       f"{c.duration / wall:,.1f}")
-    # Through a pipe rich assumes 80 columns and would fold every row: give it the room it needs.
-    Console(width=None if sys.stdout.isatty() else 120).print(table)
+    _report.console(120).print(table)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak resident memory: {peak:.0f} MiB")
 

@@ -12,15 +12,15 @@ own defaults, nothing else of Exp 2 changed), 1,000 seeds. Each round times
 and prints each one's rate, its ratio to the engine's (in total, and per worker), its CPU time
 (all the command's processes), and the load average beside it. Rounds interleave the three,
 so that the machine's load falls on all of them alike; the spread over rounds is printed.
-Printed, never asserted.
-Usage: .venv/bin/python tools/bench_sweep.py [--seeds N] [--workers 1,2] [--rounds K]
+Printed, never asserted. ``--smoke``: 4 seeds for 12 s, one worker, one round (checks that the
+tool runs; its figures mean nothing).
+Usage: .venv/bin/python tools/bench_sweep.py [--seeds N] [--workers 1,2] [--rounds K] [--smoke]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import resource
 import statistics
 import subprocess
@@ -28,8 +28,7 @@ import sys
 import time
 from pathlib import Path
 
-from rich.console import Console
-from rich.table import Table
+import _report  # tools/, the script's own directory
 
 from swarm import config as cfg
 from swarm.sim import sweep
@@ -39,11 +38,8 @@ from swarm.sim.grid import parse_axis
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = "configs/paper/exp2.toml"
 AXES = ("robots.r2.controller.kind=iol", "rate=100", "duration=120")
+SMOKE_AXES = (*AXES[:2], "duration=12")
 SWARM = Path(sys.executable).with_name("swarm")  # the console script of this environment
-
-
-def load() -> str:
-    return ", ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
 def engine(configs: list[cfg.Config]) -> tuple[float, float, bool]:
@@ -61,11 +57,11 @@ def children_cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def command(seeds: int, workers: int) -> tuple[float, float, bool]:
+def command(seeds: int, workers: int, axes: tuple[str, ...] = AXES) -> tuple[float, float, bool]:
     """Wall and CPU time (s) of the real ``swarm sweep`` in a subprocess, its workers
     included, and whether every run kept on (a diverged run stops early, which would
     overstate the rate)."""
-    args = [str(SWARM), "sweep", CONFIG, *(x for a in AXES for x in ("--set", a)),
+    args = [str(SWARM), "sweep", CONFIG, *(x for a in axes for x in ("--set", a)),
             "--seeds", str(seeds), "--quiet", "--json", "--workers", str(workers)]
     t0, c0 = time.perf_counter(), children_cpu()
     r = subprocess.run(args, capture_output=True, text=True, cwd=ROOT)
@@ -83,15 +79,23 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=1000, help="runs (seeds) (default 1000)")
     ap.add_argument("--workers", default="1,2", help="worker counts of the command (default 1,2)")
     ap.add_argument("--rounds", type=int, default=2, help="rounds of all three (default 2)")
+    ap.add_argument("--smoke", action="store_true",
+                    help="4 seeds for 12 s, one worker, one round: checks that the tool runs")
     args = ap.parse_args()
-    workers = [int(w) for w in args.workers.split(",")]
-    plan = sweep.plan(cfg.load_config(ROOT / CONFIG), [parse_axis(a) for a in AXES], args.seeds)
+    axes = SMOKE_AXES if args.smoke else AXES
+    if args.smoke:
+        args.seeds, args.workers, args.rounds = 4, "1", 1
+    try:
+        workers = [int(w) for w in args.workers.split(",")]
+    except ValueError:
+        ap.error(f"--workers: not comma-separated integers: {args.workers!r}")
+    plan = sweep.plan(cfg.load_config(ROOT / CONFIG), [parse_axis(a) for a in axes], args.seeds)
     configs = plan.configs()
     c0 = configs[0]
     steps = len(configs) * (int(round(c0.duration * c0.rate)) + 1) * len(c0.robots)
-    print(f"{os.cpu_count()} cores, load average {load()} (1, 5, 15 min) at the start")
+    print(f"{_report.machine()} at the start")
     cases = [("engine: one batch, here", 1, lambda: engine(configs))]
-    cases += [(f"swarm sweep --workers {w}", w, lambda w=w: command(args.seeds, w))
+    cases += [(f"swarm sweep --workers {w}", w, lambda w=w: command(args.seeds, w, axes))
               for w in workers]
     walls: dict[str, list[float]] = {name: [] for name, _, _ in cases}
     cpus: dict[str, list[float]] = {name: [] for name, _, _ in cases}
@@ -102,13 +106,14 @@ def main() -> None:
             wall, cpu, ok = run()
             walls[name].append(wall)
             cpus[name].append(cpu)
-            loads[name].append(load().split(",")[0])
+            loads[name].append(_report.load().split(",")[0])
             kept &= ok
-    table = Table(title=f"Exp 2, IOL at {c0.rate:g} Hz for {c0.duration:g} s, {len(configs)} "
-                        f"seeds: {steps / 1e6:.1f} M robot-steps; {args.rounds} round(s)")
-    for col in ("case", "wall s, each round", "M steps/s best", "worst", "/ engine",
-                "/ engine / worker", "CPU s, least", "1-min load, each"):
-        table.add_column(col, justify="right", no_wrap=col == "case")
+    table = _report.table(
+        f"Exp 2, IOL at {c0.rate:g} Hz for {c0.duration:g} s, {len(configs)} seeds: "
+        f"{steps / 1e6:.1f} M robot-steps; {args.rounds} round(s)",
+        ("case", "wall s, each round", "M steps/s best", "worst", "/ engine",
+         "/ engine / worker", "CPU s, least", "1-min load, each"))
+    table.columns[0].no_wrap = True
     best_engine = steps / min(walls[cases[0][0]])
     for name, w, _ in cases:
         best = steps / min(walls[name])
@@ -116,7 +121,7 @@ def main() -> None:
                       f"{steps / max(walls[name]) / 1e6:.2f}",
                       f"{best / best_engine:.2f}", f"{best / best_engine / w:.2f}",
                       f"{min(cpus[name]):.2f}", ", ".join(loads[name]))
-    Console(width=None if sys.stdout.isatty() else 140).print(table)
+    _report.console(140).print(table)
     med = {name: statistics.median(v) for name, v in walls.items()}
     print("median wall (s): " + "; ".join(f"{k}: {v:.2f}" for k, v in med.items()))
     print("/ engine: the best rate over the engine's best (in total, and per worker); CPU: "
@@ -124,7 +129,7 @@ def main() -> None:
           "inflate as it does the wall time")
     if not kept:
         print("note: some runs diverged (they stop early, so the rates are overstated)")
-    print(f"{os.cpu_count()} cores, load average {load()} (1, 5, 15 min) at the end")
+    print(f"{_report.machine()} at the end")
 
 
 if __name__ == "__main__":

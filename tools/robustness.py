@@ -6,11 +6,15 @@
   are comparable: under the same input limits, and along each law's gain at equal peak input.
 
 Each returns the report's Markdown lines and writes its figure; every number comes from runs
-made when it is called.
+made when it is called. ``python tools/robustness.py --smoke [--out DIR]`` runs the three on
+tiny sizes (one seed a cell, a tenth of each duration, 100 Hz, two gains a law) in this process
+and prints their Markdown: a check that they run (tools/reproduce runs them in full).
 """
 
 from __future__ import annotations
 
+import argparse
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -20,6 +24,7 @@ from _background import now  # tools/, the scripts' own directory
 
 from swarm import config as cfg
 from swarm.sim import sweep
+from swarm.sim.batch import documents
 from swarm.sim.engine import simulate
 from swarm.sim.grid import Axis
 from swarm.sim.metrics import trace_document
@@ -312,3 +317,49 @@ def _mismatch_figure(table, estimators, path: Path) -> None:
         ax.grid(True, axis="y", which="both", alpha=0.3)
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def _in_process(configs: list[cfg.Config], label: str, fn: Callable | None = None) -> list:
+    """The studies' ``run``, here and now: ``fn`` of each config, or its metrics document."""
+    return [fn(c) for c in configs] if fn is not None else documents(configs)
+
+
+def smoke(out: Path) -> list[str]:
+    """The three studies on tiny sizes (their figures into ``out``): their Markdown lines."""
+    paper = Path(__file__).resolve().parents[1] / "configs" / "paper"
+
+    def exp(n: int, **robot: object) -> cfg.Config:
+        c = cfg.load_config(paper / f"exp{n}.toml")
+        c = cfg.with_robot(c, "r2", **robot) if robot else c
+        return cfg.with_overrides(c, rate=100.0, duration=c.duration / 10)
+
+    laws = {"linearized a=12 (paper)": cfg.Linearized(a=12.0),
+            "iol k=(2, 2)": cfg.IOL(k=(2.0, 2.0)), "lqr, discrete (ours)": cfg.LQR()}
+    gains = {"linearized": [cfg.Linearized(a=a) for a in (5.0, 20.0)],
+             "iol": [cfg.IOL(k=(k, k)) for k in (1.0, 4.0)],
+             "lqr": [cfg.LQR(r=(r, 0.01 * r)) for r in (0.1, 10.0)]}
+    estimators = {"bearing measured (no estimator)": cfg.NoObserver(),
+                  "luenberger h1=10 (paper)": cfg.Luenberger(h1=10.0), "ekf (filterpy)": cfg.EKF()}
+    return [*keep_maps(exp(2), laws, 1, _in_process, out / "keep-maps.png"),
+            *like_for_like(exp(1), laws, gains, _in_process, out / "like-for-like.png"),
+            *mismatch(exp(3, controller=cfg.IOL(k=(2.0, 2.0))), estimators, 1, _in_process,
+                      out / "mismatch.png")]
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--smoke", action="store_true",
+                    help="the three studies on tiny sizes, their Markdown printed")
+    ap.add_argument("--out", type=Path, help="directory for the figures (default: a temporary one)")
+    args = ap.parse_args()
+    if not args.smoke:
+        ap.error("the studies run in full from tools/reproduce; --smoke runs them on tiny sizes")
+    with tempfile.TemporaryDirectory() as tmp:
+        out = args.out or Path(tmp)
+        out.mkdir(parents=True, exist_ok=True)
+        print("\n".join(smoke(out)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
