@@ -78,9 +78,9 @@ def test_bench_analyze_memory_smoke():
                   "messages, 5 s", "after ", "peak RSS", "msg/s", "(exit 0;")
 
 
-# A flood of a second: alone, as the flood test is (it would starve the others' robots).
+# A flood of a second, beside the other tests (which stand a busy machine); it asserts no
+# real-time figure, so unlike tests/test_recorder_flood.py it need not run alone.
 @pytest.mark.slow
-@pytest.mark.serial
 def test_bench_flood_smoke():
     assert_prints(run_tool("bench_flood.py", "--smoke"), "flood:", "payloads in 1 s",
                   "r1: states", "r2: states", "r3: states", "% of its ticks recorded")
