@@ -97,18 +97,6 @@ class Proc:
             time.sleep(0.01)
         return before
 
-    def wait_for(self, needle: str, timeout: float = 30.0) -> float:
-        """Until its log holds ``needle``; returns the Unix time it was seen (polled every
-        20 ms). ``RuntimeError`` if the process ends first or ``timeout`` s pass."""
-        deadline = time.monotonic() + timeout
-        while needle not in self.text():
-            if not self.running() or time.monotonic() > deadline:
-                raise RuntimeError(f"{self.name}: no {needle!r} in its log "
-                                   f"({'exited' if not self.running() else 'timed out'}): "
-                                   + " | ".join(self.text().strip().splitlines()[-3:]))
-            time.sleep(0.02)
-        return time.time()
-
 
 @dataclass
 class SwarmLab:
