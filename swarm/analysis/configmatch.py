@@ -21,7 +21,7 @@ MAX_LISTED = 8  # differences listed in a note
 def _role(r: cfg.Robot, config: cfg.Config) -> str:
     if r.follow is None:
         return "leader"
-    return f"follower of {', '.join(config.leaders_of(r))} ({r.relation.scheme})"
+    return f"follower of {', '.join(config.leaders_of(r))} ({r.follow.relation.scheme})"
 
 
 def _who(config: cfg.Config) -> str:

@@ -29,14 +29,15 @@ def plot_delays(reports, path: Path) -> None:
     fig, ax = plt.subplots(figsize=(8, 4.5))
     hi = max([np.percentile(k.delays, 99.5) for k in links if len(k.delays)] + [1e-3])
     bins = np.linspace(0, 1000 * hi * 1.05, 60)
+    # bins is an array: matplotlib takes one, though its stub asks for a Sequence[float].
     for k in links:
         if len(k.delays):
-            ax.hist(1000 * k.delays, bins=bins, histtype="step", lw=1.3,
+            ax.hist(1000 * k.delays, bins=bins, histtype="step", lw=1.3,  # type: ignore[arg-type]
                     label=f"{k.leader} -> {k.follower}: delivery "
                           f"(p50 {1000 * np.median(k.delays):.1f} ms)")
     for k in links[:1]:
         if len(k.latencies):
-            ax.hist(1000 * k.latencies, bins=bins, histtype="stepfilled", alpha=0.25,
+            ax.hist(1000 * k.latencies, bins=bins, histtype="stepfilled", alpha=0.25,  # type: ignore[arg-type]
                     label=f"{k.leader} -> {k.follower}: network latency "
                           f"(p50 {1000 * np.median(k.latencies):.2f} ms)")
     _finish(fig, ax, path, "delay (ms): tick time minus leader stamp, at first use", "samples",

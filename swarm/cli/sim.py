@@ -40,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
     config = load(args.config, duration=args.duration, rate=args.rate, seed=args.seed)
     if args.out is not None and (problem := out_problem(args.out)):
         raise CommandError(problem)
-    runner = simulate
+    runner: Callable[..., Any] = simulate
     if args.out is not None:
         text = args.config.read_text()
 

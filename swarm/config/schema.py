@@ -45,19 +45,19 @@ class Table(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=Tru
     """A config table: unknown keys are errors; immutable once decoded."""
 
 
-class IOL(Table, tag_field="kind", tag="iol"):
+class IOL(Table, tag_field="kind", tag="iol", frozen=True):
     """Input-output linearization (Desai/Kumar); gains ``k = (k1, k2)``, 1/s, both > 0."""
 
     k: tuple[Pos, Pos] = (2.0, 2.0)
 
 
-class Linearized(Table, tag_field="kind", tag="linearized"):
+class Linearized(Table, tag_field="kind", tag="linearized", frozen=True):
     """The paper's linearization-based law; gain schedule ``k1 = a cos g0``, ``a`` 1/s > 0."""
 
     a: Pos = 10.0
 
 
-class LQR(Table, tag_field="kind", tag="lqr"):
+class LQR(Table, tag_field="kind", tag="lqr", frozen=True):
     """Scheduled LQR on the linearized ``(A, B)``; diagonal weights ``q`` (state), ``r`` (input)."""
 
     q: tuple[Pos, Pos] = (400.0, 400.0)
@@ -65,17 +65,17 @@ class LQR(Table, tag_field="kind", tag="lqr"):
     discrete: bool = True
 
 
-class NoObserver(Table, tag_field="kind", tag="none"):
+class NoObserver(Table, tag_field="kind", tag="none", frozen=True):
     """No observer: the bearing ``phi`` is measured."""
 
 
-class Luenberger(Table, tag_field="kind", tag="luenberger"):
+class Luenberger(Table, tag_field="kind", tag="luenberger", frozen=True):
     """The paper's Luenberger observer; ``h1`` 1/s > 0 (``h2 = omega1 / l_d``)."""
 
     h1: Pos = 10.0
 
 
-class EKF(Table, tag_field="kind", tag="ekf"):
+class EKF(Table, tag_field="kind", tag="ekf", frozen=True):
     """EKF on Eq. 3: process-noise densities ``q`` (m^2/s, rad^2/s, >= 0) and initial variances
     ``p0`` (m^2, rad^2, > 0) of ``(l, phi)``."""
 
@@ -83,13 +83,13 @@ class EKF(Table, tag_field="kind", tag="ekf"):
     p0: tuple[Pos, Pos] = (0.2, 1.0)
 
 
-class Sensor(Table):
+class Sensor(Table, frozen=True):
     """Range sensor; ``range_noise_var`` (m^2) of Gaussian noise drawn once per control step."""
 
     range_noise_var: NonNeg = 0.0
 
 
-class Limits(Table):
+class Limits(Table, frozen=True):
     """Input bounds ``v_max`` (m/s), ``omega_max`` (rad/s), may be ``inf``; saturation mode;
     and the decelerations used to brake to a stop when leader data is stale or lost:
     ``brake_decel`` (m/s^2) and ``brake_alpha`` (rad/s^2)."""
@@ -101,7 +101,7 @@ class Limits(Table):
     brake_alpha: Pos = 8.0
 
 
-class GilbertElliott(Table):
+class GilbertElliott(Table, frozen=True):
     """Bursty loss: per-sample transition probabilities good->bad ``p_gb``, bad->good ``p_bg``,
     and the loss probability in each state."""
 
@@ -111,7 +111,7 @@ class GilbertElliott(Table):
     loss_bad: Prob = 1.0
 
 
-class Link(Table):
+class Link(Table, frozen=True):
     """The path leader data takes to this follower: ``latency``, ``jitter`` (s; jitter's
     distribution is swarm.net's), i.i.d. ``loss`` probability or a ``burst`` model (not both),
     whether to ``predict`` the leader forward to now, and ``stale_after`` (s) without data."""
@@ -128,7 +128,7 @@ class Link(Table):
             raise ValueError(f"set either loss ({self.loss:g}) or burst, not both")
 
 
-class Plant(Table):
+class Plant(Table, frozen=True):
     """How this robot's body departs from the model every law and estimator assumes (for
     model-mismatch studies; any robot, leader or follower): each input it applies is scaled,
     ``scale = (s_v, s_w)`` (wheel slip as a scale error on ``v`` and ``omega``), and
@@ -140,7 +140,7 @@ class Plant(Table):
     noise: tuple[NonNeg, NonNeg] = (0.0, 0.0)
 
 
-class Leader(Table):
+class Leader(Table, frozen=True):
     """Leader profile: ``v`` (m/s) of ``t``, ``omega`` (rad/s) of ``t`` and ``v``; a number is a
     constant."""
 
@@ -159,7 +159,7 @@ def _check_targets(targets: tuple[float, ...], keys: tuple[str, ...]) -> None:
                              "closer than a follower can measure and act on")
 
 
-class LPhi(Table, tag_field="scheme", tag="l-phi"):
+class LPhi(Table, tag_field="scheme", tag="l-phi", frozen=True):
     """Keep distance ``l`` (m, >= :data:`MIN_TARGET`) and bearing ``phi`` (rad) to robot
     ``leader``."""
 
@@ -180,7 +180,7 @@ class LPhi(Table, tag_field="scheme", tag="l-phi"):
         _check_targets((self.l,), ("l",))
 
 
-class LL(Table, tag_field="scheme", tag="l-l"):
+class LL(Table, tag_field="scheme", tag="l-l", frozen=True):
     """Keep distances ``l = (l1, l2)`` (m, >= :data:`MIN_TARGET`) to the two different robots
     ``leaders``."""
 
@@ -206,7 +206,7 @@ Controller = IOL | Linearized | LQR
 Observer = NoObserver | Luenberger | EKF
 
 
-class Robot(Table):
+class Robot(Table, frozen=True):
     """One robot: ``id`` (``[A-Za-z0-9_-]+``), initial ``pose = (x m, y m, theta rad)`` of its
     reference point, exactly one of ``leader`` / ``follow``, and, for a follower only, the
     settings tables of :data:`FOLLOWER_DEFAULTS`."""
@@ -253,7 +253,7 @@ PHASE_STEP = 0.002  # s: why this much, see swarm.agent.phase
 TELEMETRY_BATCH_MAX = 50  # ticks per telemetry message (swarm.wire.messages.MAX_BATCH)
 
 
-class Config(Table):
+class Config(Table, frozen=True):
     """A formation: ``duration`` (s), control ``rate`` (Hz), offset ``d`` (m), RNG ``seed``,
     and ``phase_step`` (s, >= 0): how long after its leaders a follower ticks within the
     period (:mod:`swarm.agent.phase`; capped at half a period). The default, 2 ms, lets a
@@ -313,18 +313,15 @@ class Config(Table):
         return order
 
 
+DEFAULT_CONTROLLER: Controller = IOL()  # k = (2, 2)
+DEFAULT_OBSERVER: Observer = NoObserver()  # the bearing is measured
+DEFAULT_SENSOR = Sensor()  # noise-free range
+DEFAULT_LIMITS = Limits()  # unbounded, curvature-preserving
+DEFAULT_LINK = Link()  # ideal, prediction on
 FOLLOWER_DEFAULTS: Mapping[str, Table] = MappingProxyType({
-    "controller": IOL(),  # k = (2, 2)
-    "observer": NoObserver(),  # the bearing is measured
-    "sensor": Sensor(),  # noise-free range
-    "limits": Limits(),  # unbounded, curvature-preserving
-    "link": Link(),  # ideal, prediction on
+    "controller": DEFAULT_CONTROLLER, "observer": DEFAULT_OBSERVER, "sensor": DEFAULT_SENSOR,
+    "limits": DEFAULT_LIMITS, "link": DEFAULT_LINK,
 })
-DEFAULT_CONTROLLER = FOLLOWER_DEFAULTS["controller"]
-DEFAULT_OBSERVER = FOLLOWER_DEFAULTS["observer"]
-DEFAULT_SENSOR = FOLLOWER_DEFAULTS["sensor"]
-DEFAULT_LIMITS = FOLLOWER_DEFAULTS["limits"]
-DEFAULT_LINK = FOLLOWER_DEFAULTS["link"]
 
 
 @functools.lru_cache(maxsize=256)

@@ -33,6 +33,8 @@ _H = np.array([[1.0, 0.0]])
 class _PairEKF(ExtendedKalmanFilter):
     """filterpy's EKF with the exact nonlinear state propagation of :func:`propagate`."""
 
+    x: np.ndarray  # filterpy's state (2x1), which its untyped base class sets
+
     def predict_x(self, u: np.ndarray) -> None:  # noqa: D102 - filterpy's hook
         th12, v1, w1, v2, w2, dt, d = u
         l1, phi1, _ = propagate(self.x[0, 0], self.x[1, 0], th12, v1, w1, v2, w2, dt, d)

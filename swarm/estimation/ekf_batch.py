@@ -53,12 +53,12 @@ class BatchEKF:
         self.q = (q[0] * dt, q[1] * dt)
         self.r = xp.maximum(r, 1e-9)
         self.p0 = p0
-        self.x = None  # (l, phi)
+        self.x: tuple | None = None  # (l, phi)
         self.p = (p0[0] + 0.0 * self.r, 0.0 * self.r, p0[1] + 0.0 * self.r)  # p11, p12, p22
         self._started = False
-        self._held = None  # theta12, v1, w1 of the last update
+        self._held: tuple | None = None  # theta12, v1, w1 of the last update
         self._u = (0.0, 0.0)
-        self.innovation = None  # (y m, NIS) of the last correction
+        self.innovation: tuple | None = None  # (y m, NIS) of the last correction
 
     def update(self, z, theta12, v1, w1, active=True) -> tuple:
         """Predict over the last period (where started), then correct with the range ``z``."""

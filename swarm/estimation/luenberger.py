@@ -55,7 +55,7 @@ class Luenberger:
     def __init__(self, h1, target: Target, d: float, dt: float, xp: Namespace = SCALAR) -> None:
         self.h1, self.target, self.d, self.dt, self.xp = h1, target, d, dt, xp
         self.e_hat = None  # (e1, e2): m, rad; indexable
-        self._held = None  # y, theta12, v1, w1 of the last update
+        self._held: tuple | None = None  # y, theta12, v1, w1 of the last update
         self._started = False  # per run with arrays
         self._u0 = (0.0, 0.0)
         self.innovation: tuple[float, float | None] | None = None  # (y - C e_hat m, no NIS)

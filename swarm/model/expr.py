@@ -225,7 +225,7 @@ class _Builder:
         if isinstance(node, ast.Call):
             return self._call(node, depth)
         kind = type(node).__name__
-        if kind == "BoolOp":
+        if isinstance(node, ast.BoolOp):
             kind = f"boolean operator {'and' if isinstance(node.op, ast.And) else 'or'!r}"
         else:
             kind = _NODE_NAMES.get(kind, kind)

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from types import ModuleType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 __all__ = ["ARRAY", "SCALAR", "Namespace", "namespace_of"]
 
@@ -67,6 +67,10 @@ class _Scalar:
             hypot=math.hypot, sqrt=math.sqrt, fmod=math.fmod, floor=_floor, copysign=math.copysign,
             isfinite=math.isfinite, abs=abs, where=_where, maximum=_maximum, minimum=_minimum,
             logical_and=_and, logical_or=_or, logical_not=_not, any=bool, all=bool)
+
+    if TYPE_CHECKING:
+        # The names are set in __init__, out of the checker's sight: each is typed Any.
+        def __getattr__(self, name: str) -> Any: ...
 
     def __repr__(self) -> str:
         return "SCALAR"

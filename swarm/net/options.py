@@ -64,7 +64,10 @@ def add_zenoh_args(p: argparse.ArgumentParser, router: bool = False) -> None:
 
 def waiting_notice(who: str) -> Callable[[str], None]:
     """A callback for :func:`swarm.net.session.open_session` that says ``who`` is waiting."""
-    return lambda line: sys.stderr.write(f"{who}: {line}\n")
+    def notice(line: str) -> None:
+        sys.stderr.write(f"{who}: {line}\n")
+
+    return notice
 
 
 def watch_parent(stop: StopFlag) -> None:

@@ -60,7 +60,7 @@ def credential_name(conf_json: str) -> str | None:
     return user if isinstance(user, str) and user else None
 
 
-def _base(mode: str, endpoints: dict[str, list[str]]) -> dict[str, Any]:
+def _base(mode: str, endpoints: dict[str, Any]) -> dict[str, Any]:
     return {"mode": mode, **endpoints, "scouting": {"multicast": {"enabled": False}}}
 
 

@@ -15,6 +15,7 @@ Pure: no Zenoh, no processes, no files.
 
 from __future__ import annotations
 
+import operator
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import TypeVar
@@ -84,7 +85,7 @@ def recorder(config: cfg.Config, config_file: str, recording: str,
     (``--until``), and ``bound`` s after its own start (``--duration``) if the run never
     starts. Stopped by a signal otherwise.
     """
-    tail = ("--config", config_file, "--out", recording)
+    tail: tuple[str, ...] = ("--config", config_file, "--out", recording)
     if until is not None:
         tail += ("--until", f"{until:g}")
     if bound is not None:
@@ -142,7 +143,7 @@ def plan(config: cfg.Config, config_file: str, recording: str, duration: float |
             starter(config, config_file))
 
 
-def stop_groups(items: Iterable[T], role: Callable[[T], str] = lambda p: p.role) \
+def stop_groups(items: Iterable[T], role: Callable[[T], str] = operator.attrgetter("role")) \
         -> list[list[T]]:
     """``items`` (processes, or anything with a ``role``) grouped by stop order, first first:
     robots, then the recorder and the starter, then the routers; empty groups left out.

@@ -18,7 +18,7 @@ newer version still read.
 from __future__ import annotations
 
 import math
-from typing import Annotated
+from typing import Annotated, Any
 
 import msgspec
 
@@ -106,7 +106,7 @@ class REvent(msgspec.Struct, frozen=True):
     detail: Detail = ""
 
 
-DECODERS = {
+DECODERS: dict[str, msgspec.json.Decoder[Any]] = {
     "state": msgspec.json.Decoder(RState),
     "telemetry": msgspec.json.Decoder(RTelemetry),
     "event": msgspec.json.Decoder(REvent),

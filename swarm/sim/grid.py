@@ -92,7 +92,9 @@ def parse_values(text: str) -> tuple[Value, ...]:
 
 def _range(start: str, stop: str, count: str) -> tuple[Value, ...]:
     a, b, n = _value(start), _value(stop), _value(count)
-    if not all(isinstance(x, int | float) and not isinstance(x, bool) for x in (a, b)):
+    # Written out (not all(...) over both) so that the checker narrows a and b to numbers.
+    if isinstance(a, bool) or isinstance(b, bool) or not isinstance(a, int | float) \
+            or not isinstance(b, int | float):
         raise GridError(f"range {start}:{stop}:{count}: start and stop must be numbers")
     if not isinstance(n, int) or isinstance(n, bool) or n < 1:
         raise GridError(f"range {start}:{stop}:{count}: count must be an integer >= 1")
@@ -107,7 +109,9 @@ def _range(start: str, stop: str, count: str) -> tuple[Value, ...]:
 
 def _split(text: str) -> list[str]:
     """Split on commas outside brackets, braces, parentheses and quotes."""
-    parts, depth, quote, cur = [], 0, "", []
+    parts: list[str] = []
+    cur: list[str] = []
+    depth, quote = 0, ""
     for ch in text:
         if quote:
             quote = "" if ch == quote else quote

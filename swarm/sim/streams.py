@@ -42,7 +42,7 @@ class NormalStreams:
         self.pos = np.full(n, BLOCK)  # every run empty: filled on first use
         self._cols = np.arange(n)
 
-    def draw(self, take: np.ndarray) -> np.ndarray:
+    def draw(self, take: np.ndarray) -> np.ndarray | float:
         """The next normal of every run where ``take`` (a bool array over runs); 0 elsewhere,
         and those runs' streams do not advance (``0.0`` itself when no run takes one)."""
         if not take.any():

@@ -31,6 +31,10 @@ class LossModel(Protocol):
         """Whether the sample now being offered is lost (advances the model's state)."""
         ...
 
+    def lost_many(self, n: int) -> np.ndarray:
+        """:meth:`lost` for the next ``n`` samples at once, as a bool array."""
+        ...
+
 
 class Bernoulli:
     """I.i.d. loss: every sample is lost with probability ``p``, independently.

@@ -149,8 +149,8 @@ _batch_decoder = msgspec.msgpack.Decoder(
     Telemetry | Annotated[list[Telemetry], msgspec.Meta(min_length=1, max_length=MAX_BATCH)])
 
 
-def encode(msg: State | Telemetry | list[Telemetry]) -> bytes:
-    """msgpack bytes of a message (or of a batch of telemetry messages)."""
+def encode(msg: State | Telemetry | list[Telemetry] | Start) -> bytes:
+    """msgpack bytes of a message (or of a batch of telemetry messages, or a start signal)."""
     return _encoder.encode(msg)
 
 
