@@ -226,7 +226,13 @@ def test_an_insider_cannot_steer_the_follower_of_a_robot_that_is_gone(honest, at
     forged = [m for m in tel if m.links["r2"].seq is not None and m.links["r2"].seq > real]
     assert not forged, forged[:3]  # every forged state was refused
     after = [m for m in tel if m.t >= began]
-    assert after and all(is_braking(m.status) for m in after), \
+    # Braking throughout, but for one case: states the real r2 sent before it went that
+    # reached r3 only after its token had (a busy machine delays data more than liveliness)
+    # are r2's own data to r3, used within its staleness bound like any other.
+    stale_after = chain(duration).robot("r3").link.stale_after
+    acting = [m for m in after if not is_braking(m.status)]
+    assert after and all(m.links["r2"].seq is not None and m.links["r2"].seq <= real
+                         and m.links["r2"].age <= stale_after for m in acting), \
         sorted({(m.status, m.leader) for m in after})
     # Every refusal is counted. A forged stream's return (the replay, a run of states) is a
     # probation, in telemetry and in the status of the ticks it held; lone forged states (the

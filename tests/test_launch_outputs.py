@@ -164,7 +164,11 @@ def test_a_second_launch_into_one_directory_is_refused_and_the_first_goes_as_ask
     assert first.returncode == 0, "".join(line for _, line in lines)
     run = read_run(out / "run.mcap")
     assert not run.truncated
-    assert all(len(run.states[r].t) >= 0.95 * duration * 100 for r in ("r1", "r2", "r3"))
+    # Whole: every state each robot ran is in it (its ticks are its sequence numbers; a busy
+    # machine decides how many it ran).
+    for r in ("r1", "r2", "r3"):
+        seq = run.states[r].seq
+        assert len(set(seq.tolist())) == int(seq.max()) + 1 > 0.5 * duration * 100, r
     doc = json.loads((out / "summary.json").read_text())
     jsonschema.validate(doc, metrics_schema)
     assert doc["verdict"] == {"as_asked": True, "problems": []}
