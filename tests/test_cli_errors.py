@@ -24,7 +24,9 @@ BAD = {
     "analyze": (["analyze", "{tmp}/no-such.mcap"], "no-such.mcap"),
     "secrets": (["secrets", CHAIN5, "--out", "{tmp}/s", "--files-at", "rel"], "--files-at"),
     "compose": (["compose", CHAIN5, "--port", "0"], "--port 0"),
+    "study": (["study", "reproduce", "--seeds", "0", "--out", "{tmp}/r"], "--seeds"),
 }
+PROG = {"study": "swarm study reproduce"}  # a command of subcommands: the one that refused
 
 
 def test_every_command_has_a_case():
@@ -37,7 +39,7 @@ def test_bad_input_is_one_line_with_the_commands_prefix_and_exit_2(capsys, tmp_p
     code, out, err = in_process(capsys, *[a.replace("{tmp}", str(tmp_path)) for a in args])
     assert code == 2, err
     assert out == "" and len(err.splitlines()) == 1 and err.endswith("\n"), err
-    assert err.startswith(f"swarm {name}: error: ") and needle in err, err
+    assert err.startswith(f"{PROG.get(name, f'swarm {name}')}: error: ") and needle in err, err
 
 
 @pytest.mark.parametrize("args", [["sim", CHAIN5], ["router"], ["start", CHAIN5]])

@@ -32,7 +32,6 @@ import matplotlib  # noqa: E402
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from _stages import Stages  # noqa: E402  (tools/, the script's own directory)
 from matplotlib.colors import TwoSlopeNorm  # noqa: E402
 
 from swarm import config as cfg  # noqa: E402
@@ -42,6 +41,7 @@ from swarm.sim.batch import simulate_batch  # noqa: E402
 from swarm.sim.engine import simulate  # noqa: E402
 from swarm.sim.execute import run_many  # noqa: E402
 from swarm.sim.formations import triangle_strip  # noqa: E402
+from swarm.study.stages import Stages  # noqa: E402
 from swarm.wire.status import Status, is_episode  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -671,7 +671,9 @@ def main() -> int:
     ap.add_argument("--raw", type=Path, help=argparse.SUPPRESS)  # dev: cache of run results
     args = ap.parse_args()
     n_seeds = 2 if args.quick else args.seeds
-    stage = Stages("tools/chain-study", "docs/chain-study.md and docs/figures/chain-*.png",
+    stage = Stages("tools/chain-study", "docs/chain-study.md and docs/figures/chain-*.png "
+                   "(tracked files: `git diff` shows what changed, `git checkout -- docs` "
+                   "undoes it)",
                    "about 1 min with 2 workers (--quick: 2 seeds a scenario)")
     FIGS.mkdir(parents=True, exist_ok=True)
 

@@ -11,12 +11,24 @@ import os
 import sys
 
 from swarm import __version__
-from swarm.cli import analyze, compose, launch, record, robot, router, secrets, sim, start, sweep
+from swarm.cli import (
+    analyze,
+    compose,
+    launch,
+    record,
+    robot,
+    router,
+    secrets,
+    sim,
+    start,
+    study,
+    sweep,
+)
 from swarm.cli.common import CommandError, Parser, fail
 from swarm.cli.stdio import forgive_lost_output
 from swarm.net import teardown  # no Zenoh in it
 
-COMMANDS = (sim, sweep, launch, robot, record, router, start, analyze, secrets, compose)
+COMMANDS = (sim, sweep, study, launch, robot, record, router, start, analyze, secrets, compose)
 
 
 def parser() -> argparse.ArgumentParser:

@@ -127,8 +127,20 @@ def markdown(root: argparse.ArgumentParser | None = None) -> str:
     table += [f"| [`swarm {name}`](#swarm-{name}) | {summary} |"
               for name, (summary, _) in subs.items()]
     parts = [HEADER, section("swarm", "", root), *table, ""]
-    parts += [section(f"swarm {name}", summary, p) for name, (summary, p) in subs.items()]
+    parts += [section(prog, summary, p) for name, (summary, p) in subs.items()
+              for prog, summary, p in _with_subcommands(f"swarm {name}", summary, p)]
     return "\n".join(parts).rstrip() + "\n"
+
+
+def _with_subcommands(prog: str, summary: str, p: argparse.ArgumentParser
+                      ) -> list[tuple[str, str, argparse.ArgumentParser]]:
+    """``(prog, summary, parser)`` of a command, then of each of its subcommands, depth first
+    (``swarm study``, ``swarm study reproduce``)."""
+    found = [(prog, summary, p)]
+    if any(isinstance(a, argparse._SubParsersAction) for a in p._actions):
+        for name, (text, sub) in commands(p).items():
+            found += _with_subcommands(f"{prog} {name}", text, sub)
+    return found
 
 
 if __name__ == "__main__":

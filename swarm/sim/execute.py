@@ -222,7 +222,7 @@ def _ignore(_: int) -> None:
     pass
 
 
-# ---- many configs, one function each (tools/reproduce.py, tools/chain_study.py) ---------------
+# ---- many configs, one function each (swarm.study, tools/chain_study.py) --------------------
 
 
 def run_many(

@@ -156,7 +156,7 @@ def cell(params: dict[str, Any], docs: Sequence[Document]) -> Document:
             "rms_tail_p90": [float(x) for x in np.percentile(rms, 90, axis=0)]}
 
 
-# ---- many runs of one config (tools/reproduce.py, tools/robustness.py) ----------------------
+# ---- many runs of one config (swarm.study) ---------------------------------------------------
 
 
 def seeds(config: cfg.Config, n: int, **overrides: Any) -> list[cfg.Config]:

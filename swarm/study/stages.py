@@ -1,5 +1,5 @@
-"""What a long tool says on stderr, a line at a time so that a pipe or a log shows it too:
-at the start, which tracked files it rewrites and about how long it takes; then each stage as
+"""What a long study says on stderr, a line at a time so that a pipe or a log shows it too:
+at the start, what it writes and about how long it takes; then each stage as
 it begins, with the time so far; at the end, what it wrote and how long it took."""
 
 from __future__ import annotations
@@ -14,19 +14,18 @@ class Stages:
     Parameters
     ----------
     tool : str
-        The command, e.g. ``"tools/reproduce"``.
-    rewrites : str
-        The tracked files it overwrites, e.g. ``"docs/reproduction.md and docs/figures/*.png"``.
+        The command, e.g. ``"swarm study reproduce"``.
+    writes : str
+        What it writes, e.g. ``"/tmp/q/reproduction.md and /tmp/q/figures/*.png"``.
     about : str
         How long a full run takes here, e.g. ``"about 4 min on 2 cores"``.
     """
 
-    def __init__(self, tool: str, rewrites: str, about: str) -> None:
+    def __init__(self, tool: str, writes: str, about: str) -> None:
         self.tool = tool
         self.t0 = time.monotonic()
         self.n = 0
-        self._say(f"rewrites {rewrites} (tracked files: `git diff` shows what changed, "
-                  f"`git checkout -- docs` undoes it); {about}")
+        self._say(f"writes {writes}; {about}")
 
     def _say(self, line: str) -> None:
         sys.stderr.write(f"{self.tool}: {line}\n")

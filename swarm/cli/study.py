@@ -1,0 +1,81 @@
+"""``swarm study``: a study's many simulator runs made into a report (Markdown and figures)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from swarm.cli.common import CommandError, Parser, add_quiet, out_problem
+
+DESCRIPTION = (
+    "Run one of the project's studies on local cores and write its report: Markdown and PNG "
+    "figures, every number computed from runs made now. A study runs in a child process with "
+    "the floating-point code paths pinned (swarm.study.pinned), so that its report is the "
+    "same bits on every x86-64 machine with the same packages. Exit code 0 when the report is "
+    "written; 2 on bad usage or an output directory that cannot be made."
+)
+WHO = "swarm study reproduce"  # the prefix of its errors (the command alone is "study")
+REPRODUCE = (
+    "The paper's three experiments, the control rate and input limits, where the formation "
+    "holds under latency and loss, the laws compared like for like, Exp 3's Monte Carlo over "
+    "controller + estimator pairs and the estimators under model mismatch: DIR/reproduction.md "
+    "and DIR/figures/*.png (tools/reproduce writes them to docs/). About a minute on 2 cores "
+    "(--quick: about 40 s)."
+)
+
+
+def add_parser(sub) -> None:
+    s = sub.add_parser("study", help="run a study and write its report", description=DESCRIPTION)
+    studies = s.add_subparsers(dest="study", required=True, parser_class=Parser)
+    r = studies.add_parser("reproduce", help="reproduce the paper's experiments",
+                           description=REPRODUCE)
+    r.add_argument("--quick", action="store_true",
+                   help="a smoke run: 20 Monte-Carlo seeds and 2 per keep-map cell")
+    r.add_argument("--seeds", type=int, default=1000, metavar="N",
+                   help="Monte-Carlo seeds per controller + estimator pair of Exp 3 "
+                        "(default 1000; --quick: 20)")
+    r.add_argument("--map-seeds", type=int, default=10, metavar="N",
+                   help="seeds per latency x loss cell of the keep maps (default 10; "
+                        "--quick: 2)")
+    r.add_argument("--out", type=Path, default=Path("reproduction"), metavar="DIR",
+                   help="directory for reproduction.md and figures/ (default: ./reproduction)")
+    r.add_argument("--unpinned", action="store_true",
+                   help="keep this shell's libm, numpy and BLAS code paths (to see what moves "
+                        "on a machine)")
+    add_quiet(r)
+    r.set_defaults(func=run_reproduce)
+
+
+def run_reproduce(args: argparse.Namespace) -> int:
+    """Execute ``swarm study reproduce`` from parsed arguments; returns the exit code."""
+    from swarm.study import pinned
+
+    for name, value in (("--seeds", args.seeds), ("--map-seeds", args.map_seeds)):
+        if value < 1:
+            raise CommandError(f"{name}: must be >= 1, got {value}", who=WHO)
+    if problem := out_problem(args.out):
+        raise CommandError(problem, who=WHO)
+    if not args.unpinned and pinned.needed():
+        return pinned.in_child(_argv(args))
+    from swarm.study.reproduce import DOCS, QUICK_MAP_SEEDS, QUICK_SEEDS, reproduce
+    from swarm.study.stages import Stages
+
+    n_seeds = QUICK_SEEDS if args.quick else args.seeds
+    map_seeds = QUICK_MAP_SEEDS if args.quick else args.map_seeds
+    if args.quiet:
+        reproduce(args.out, n_seeds, map_seeds)
+        return 0
+    tracked = args.out.resolve() == DOCS  # tools/reproduce: the committed report
+    stage = Stages(WHO, f"{args.out}/reproduction.md and {args.out}/figures/*.png" + (
+        " (tracked files: `git diff` shows what changed, `git checkout -- docs` undoes it)"
+        if tracked else ""), "about 1 min on 2 cores (--quick: about 40 s)")
+    report = reproduce(args.out, n_seeds, map_seeds, stage)
+    stage.done(f"{report} and {len(list((args.out / 'figures').glob('*.png')))} figures")
+    return 0
+
+
+def _argv(args: argparse.Namespace) -> list[str]:
+    """The command line of ``args`` again, for the pinned child."""
+    argv = ["study", "reproduce", "--seeds", str(args.seeds), "--map-seeds",
+            str(args.map_seeds), "--out", str(args.out)]
+    return argv + [flag for flag, on in (("--quick", args.quick), ("--quiet", args.quiet)) if on]
