@@ -172,3 +172,68 @@ def test_an_out_that_is_a_file_is_refused(capsys, tmp_path):
     (tmp_path / "f").write_text("")
     assert main(["study", "reproduce", "--out", str(tmp_path / "f")]) == 2
     assert "exists and is not a directory" in capsys.readouterr().err
+
+
+# ---- the chain study ------------------------------------------------------------------------
+
+
+def test_geo_amp_is_the_geometric_mean_of_consecutive_ratios():
+    from swarm.study.chain import geo_amp
+
+    assert geo_amp(np.array([1.0, 2.0, 8.0])) == pytest.approx(math.sqrt(2.0 * 4.0))
+    assert geo_amp(np.array([3.0, 3.0])) == pytest.approx(1.0)
+    for bad in ([1.0], [1.0, 0.0], [1.0, np.nan]):
+        assert math.isnan(geo_amp(np.array(bad)))
+
+
+def test_burst_has_the_stationary_loss_it_is_made_for():
+    from swarm.study.chain import P_BG, burst
+
+    assert burst(0.0) is None
+    g = burst(0.2)
+    assert g.p_bg == P_BG
+    assert g.p_gb / (g.p_gb + g.p_bg) == pytest.approx(0.2)  # time in the bad state, loss 1
+
+
+def test_records_and_scenario_of_short_chain_runs():
+    from swarm.study.chain import Scenario, geo_amp, ripple, scenario_config, study_batch
+    from swarm.study.chaintables import depth_table, link_table
+
+    key = (5, 0.05, 0.2, True)
+    configs = [cfg.with_overrides(scenario_config(*key, seed=s), duration=12.0) for s in (0, 1)]
+    records = study_batch(configs)
+    assert [r["depth"] for r in records[0]["robots"]] == [1, 2, 3, 4]
+    assert [r["scheme"] for r in records[0]["robots"]] == ["l-phi", "l-l", "l-l", "l-l"]
+    for robot in records[0]["robots"]:
+        assert 0.05 < robot["loss"] < 0.5  # bursty 20 % over 1200 samples
+        assert robot["max_age"] >= 0.05  # never fresher than the latency
+        assert robot["peak"] >= robot["peak_tail"] and robot["rms"] <= robot["peak_tail"]
+    s = Scenario(key, records)
+    assert s.rms.shape == (2, 4) and list(s.depths) == [1, 2, 3, 4]
+    assert s.amp[1] == geo_amp(s.rms[1])
+    assert s.label == "chain 5, 50 ms, loss 20 %, prediction on"
+    table = depth_table([s], "rms", "m")
+    assert table[2].startswith("| 50 ms | 20 % | on | ")
+    assert link_table([s])[2].startswith("| 5 | 50 ms | 20 % | on | ")
+    from swarm.sim.engine import simulate
+
+    fast = ripple(simulate(configs[0]))
+    assert fast.shape == (4,) and np.all(fast >= 0)
+
+
+def test_chain_words_and_formats():
+    from swarm.study.chainfindings import ratio_word
+    from swarm.study.chaintables import famp
+    from swarm.study.chaintables import fmt as chain_fmt
+
+    assert ratio_word(1.2) == "grow by a factor 1.200 per depth"
+    assert ratio_word(1.001).startswith("stay about level")
+    assert ratio_word(0.5).endswith("(grow by 2.000 towards the leader)")
+    assert famp(np.array([1.1, 1.1])) == "1.100"
+    assert famp(np.array([1.0, 1.2, np.nan])) == "1.100 [1.000, 1.200]"
+    assert chain_fmt(np.nan) == "-" and chain_fmt(0.5) == "0.5000"
+
+
+def test_chain_bad_counts_are_one_line_errors(capsys, tmp_path):
+    assert main(["study", "chain", "--workers", "0", "--out", str(tmp_path)]) == 2
+    assert capsys.readouterr().err == "swarm study chain: error: --workers: must be >= 1, got 0\n"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 from swarm.cli.common import CommandError, Parser, add_quiet, out_problem
@@ -15,6 +16,12 @@ DESCRIPTION = (
     "written; 2 on bad usage or an output directory that cannot be made."
 )
 WHO = "swarm study reproduce"  # the prefix of its errors (the command alone is "study")
+CHAIN = (
+    "How formation errors grow with depth along a chained triangle strip (5 and 10 robots), "
+    "over latency, bursty loss and leader prediction on and off: DIR/chain-study.md and "
+    "DIR/figures/chain-*.png (tools/chain-study writes them to docs/). About a minute with 2 "
+    "workers."
+)
 REPRODUCE = (
     "The paper's three experiments, the control rate and input limits, where the formation "
     "holds under latency and loss, the laws compared like for like, Exp 3's Monte Carlo over "
@@ -44,6 +51,19 @@ def add_parser(sub) -> None:
                         "on a machine)")
     add_quiet(r)
     r.set_defaults(func=run_reproduce)
+    c = studies.add_parser("chain", help="how formation errors grow along a chain",
+                           description=CHAIN)
+    c.add_argument("--quick", action="store_true", help="a smoke run: 2 seeds a scenario")
+    c.add_argument("--seeds", type=int, default=5, metavar="N",
+                   help="seeds per scenario (default 5; --quick: 2)")
+    c.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), metavar="N",
+                   help="local processes for the runs (default: 2, or 1 on one core)")
+    c.add_argument("--out", type=Path, default=Path("chain-study"), metavar="DIR",
+                   help="directory for chain-study.md and figures/ (default: ./chain-study)")
+    c.add_argument("--unpinned", action="store_true",
+                   help="keep this shell's libm, numpy and BLAS code paths")
+    add_quiet(c)
+    c.set_defaults(func=run_chain)
 
 
 def run_reproduce(args: argparse.Namespace) -> int:
@@ -56,7 +76,7 @@ def run_reproduce(args: argparse.Namespace) -> int:
     if problem := out_problem(args.out):
         raise CommandError(problem, who=WHO)
     if not args.unpinned and pinned.needed():
-        return pinned.in_child(_argv(args))
+        return pinned.in_child(_argv(args, "reproduce", "--seeds", "--map-seeds"))
     from swarm.study.reproduce import DOCS, QUICK_MAP_SEEDS, QUICK_SEEDS, reproduce
     from swarm.study.stages import Stages
 
@@ -74,8 +94,43 @@ def run_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
-def _argv(args: argparse.Namespace) -> list[str]:
-    """The command line of ``args`` again, for the pinned child."""
-    argv = ["study", "reproduce", "--seeds", str(args.seeds), "--map-seeds",
-            str(args.map_seeds), "--out", str(args.out)]
+def run_chain(args: argparse.Namespace) -> int:
+    """Execute ``swarm study chain`` from parsed arguments; returns the exit code."""
+    from swarm.study import pinned
+
+    who = "swarm study chain"
+    for name, value in (("--seeds", args.seeds), ("--workers", args.workers)):
+        if value < 1:
+            raise CommandError(f"{name}: must be >= 1, got {value}", who=who)
+    if problem := out_problem(args.out):
+        raise CommandError(problem, who=who)
+    if not args.unpinned and pinned.needed():
+        return pinned.in_child(_argv(args, "chain", "--seeds", "--workers"))
+    from swarm.study.chainstudy import QUICK_SEEDS, chain_study
+    from swarm.study.reproduce import DOCS
+    from swarm.study.stages import Stages
+
+    n_seeds = QUICK_SEEDS if args.quick else args.seeds
+    if args.quiet:
+        chain_study(args.out, n_seeds, args.workers)
+        return 0
+    tracked = args.out.resolve() == DOCS  # tools/chain-study: the committed report
+    stage = Stages(who, f"{args.out}/chain-study.md and {args.out}/figures/chain-*.png" + (
+        " (tracked files: `git diff` shows what changed, `git checkout -- docs` undoes it)"
+        if tracked else ""), "about 1 min with 2 workers (--quick: 2 seeds a scenario)")
+    ran = chain_study(args.out, n_seeds, args.workers, stage)
+    # Times go to stderr, not into the report, which would change with the load.
+    stage.done(f"{ran.report} and 5 figures ({args.out}/figures/chain-*.png); {ran.runs} runs "
+               f"in {ran.seconds:.0f} s with {args.workers} worker(s); one 10-robot run alone "
+               f"{ran.single:.1f} s")
+    return 0
+
+
+def _argv(args: argparse.Namespace, study: str, *counts: str) -> list[str]:
+    """The command line of ``args`` again, for the pinned child: the ``study``, its options
+    ``counts`` (``--seeds``), ``--out``, ``--quick`` and ``--quiet``."""
+    argv = ["study", study]
+    for option in counts:
+        argv += [option, str(getattr(args, option[2:].replace("-", "_")))]
+    argv += ["--out", str(args.out)]
     return argv + [flag for flag, on in (("--quick", args.quick), ("--quiet", args.quiet)) if on]
