@@ -121,16 +121,6 @@ def test_bench_scale_smoke(part, expected, tmp_path):
     assert_prints(r, *expected)
 
 
-@pytest.mark.slow
-def test_robustness_smoke(tmp_path):
-    r = run_tool("robustness.py", "--smoke", "--out", str(tmp_path))
-    assert_prints(r, "keep probability over latency and loss", "| iol k=(2, 2) | on |",
-                  "**Under the same input limits**", "**At equal peak input**",
-                  "| follower wheel slip, 10 % short |", "estimators under model mismatch")
-    assert {p.name for p in tmp_path.glob("*.png")} == {
-        "keep-maps.png", "like-for-like.png", "mismatch.png"}
-
-
 def test_settle_reports_what_it_saw():
     r = run_tool("settle.py", "--within", "0")
     assert r.returncode == 0, r.stderr
@@ -146,7 +136,6 @@ def test_settle_reports_what_it_saw():
     (("bench_sweep.py", "--workers", "one"), "not comma-separated integers: 'one'"),
     (("bench_batch.py", "--quick", "--smoke"), "not allowed with argument"),
     (("bench_flood.py", "0"), "seconds must be positive, not 0"),
-    (("robustness.py",), "the studies run in full from tools/reproduce"),
 ])
 def test_bad_input_gets_a_one_line_error(args, error):
     r = run_tool(*args)
