@@ -14,6 +14,7 @@ router cannot be reached: exit 1.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import re
 import sys
 import threading
@@ -118,13 +119,16 @@ def _record(args: argparse.Namespace, config_text: str | None, conf) -> int:
         timer = threading.Timer(args.duration, stop.set)
         timer.daemon = True
     try:
-        with zenoh_failures("swarm record"), open_session(
+        # Each robot's keys over sessions of their own (swarm.record.drain), closed with the
+        # recorder's once the file is finished.
+        with zenoh_failures("swarm record"), contextlib.ExitStack() as more, open_session(
                 conf, waiting_notice("swarm record")) as session:
             if timer is not None:
                 timer.start()
             stats = record(
                 session, args.formation, args.out, stop, config_text=config_text,
                 flush_every=args.flush_every, epoch_ns=args.epoch_ns, until=args.until,
+                more=lambda: more.enter_context(open_session(conf)),
             )
     except OSError as exc:
         raise CommandError(f"--out {args.out}: {exc}", 1) from None

@@ -13,14 +13,19 @@ Fair intake: given the formation's robots (its config), the inbox subscribes to 
 state and telemetry key apart, each into its own Zenoh ring buffer, and takes from each at
 most its budget (:class:`~swarm.record.admission.Budget`) a drain: a flood on one robot's key
 fills that robot's ring (Zenoh drops its oldest samples there, in Rust, without the recorder
-spending anything on them) while every other robot's samples wait in their own. Without the
-robots' names, one queue takes everything, and a flood delays every robot alike.
+spending anything on them) while every other robot's samples wait in their own. Given a way
+to open sessions too, each robot's state key and telemetry key come over a session of their
+own (up to :data:`SESSIONS_MAX` keys): the router's link to the recorder is per session, and
+a flood that fills one key's link leaves the others alone (with one session, the router
+dropped other robots' samples on the shared link: 0.2 % of their ticks under a 15 s flood). Without
+the robots' names, one queue takes everything, and a flood delays every robot alike.
 """
 
 from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 import zenoh
@@ -32,6 +37,7 @@ from swarm.record.admission import Budget
 DRAIN_MAX = 20_000  # samples per drain: the writer's flush deadline is checked between drains
 OTHER = 1_000  # ring of the samples on the formation's other keys (start signal, strangers)
 DATA, ALIVE, GONE = 0, 1, 2
+SESSIONS_MAX = 64  # keys given a session of their own (32 robots); the rest share the recorder's
 
 
 class Inbox:
@@ -46,7 +52,8 @@ class Inbox:
     """
 
     def __init__(self, session: zenoh.Session, formation: str, capacity: int,
-                 robots: list[str] | None = None, budget: Budget | None = None) -> None:
+                 robots: list[str] | None = None, budget: Budget | None = None,
+                 more: Callable[[], zenoh.Session] | None = None) -> None:
         self.capacity = capacity
         self._items: list[tuple[int, int, str, bytes]] = []
         self._lock = threading.Lock()
@@ -64,11 +71,15 @@ class Inbox:
                                                    zenoh.handlers.FifoChannel(capacity))
             self.routes.append((self.data, None))
             return
+        opened = 0
         for rid in robots:
             for kind, key in (("state", keys.state_key(formation, rid)),
                               ("telemetry", keys.telemetry_key(formation, rid))):
+                own = session
+                if more is not None and opened < SESSIONS_MAX:
+                    own, opened = more(), opened + 1
                 self._own[key] = (rid, kind)
-                self.routes.append((session.declare_subscriber(
+                self.routes.append((own.declare_subscriber(
                     key, zenoh.handlers.RingChannel(ring)), (rid, kind)))
         # The start signal in a ring of its own (a flood elsewhere cannot push it out), and
         # the rest of the formation's keys: what strangers send (the robots' keys and the

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import time
 from collections import deque
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +44,7 @@ def record(
     session: zenoh.Session, formation: str, path: str | Path, stop: StopFlag,
     config_text: str | None = None, flush_every: float = 0.5, epoch_ns: int = 0,
     *, until: float | None = None, capacity: int = 100_000,
+    more: Callable[[], zenoh.Session] | None = None,
 ) -> RecordStats:
     """Record ``swarm/<formation>/**`` and its liveliness tokens into the MCAP file ``path``.
 
@@ -71,6 +73,11 @@ def record(
     until : float, optional
         End once the run is this many seconds past its epoch (wall clock), however late the
         start came: a run's duration plus a margin for the last messages in flight.
+    more : callable, optional
+        Opens another session like ``session`` (the caller closes them all, after this
+        returns): with the config's robots, each robot's state and telemetry keys come over a
+        session of their own (:mod:`swarm.record.drain`), so that a flood on one key's link
+        costs the others nothing.
     capacity : int
         Receive queue size (samples, and liveliness changes apart); liveliness changes
         beyond it are counted in ``overflow`` and dropped, samples beyond it wait in Zenoh
@@ -90,7 +97,8 @@ def record(
             sink = _Sink(writer, formation, epoch_ns, stats, config_text)
             known = sink.names.known  # the config's robots: each gets its own intake
             inbox = Inbox(session, formation, capacity,
-                          sorted(known) if known is not None else None, Budget(sink.budget.rate))
+                          sorted(known) if known is not None else None, Budget(sink.budget.rate),
+                          more)
             declared.append(("data subscriber", inbox))
             declared.append(("liveliness subscriber", session.liveliness().declare_subscriber(
                 keys.alive_glob(formation), inbox.on_liveliness, history=True,
