@@ -14,45 +14,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+# The chain r1 -> r2 -> r3 the flood rig runs too: one definition.
+from _flood import TRIO  # noqa: E402
+
 from swarm.record.reader import read_run
 from tests.conftest import ROOT
-
-TRIO = """
-name = "trio"
-duration = {duration}
-rate = 100.0
-d = 0.1
-seed = 2
-
-[[robots]]
-id = "r1"
-pose = [0.0, 0.0, 0.0]
-[robots.leader]
-v = "0.5"
-omega = "0.15*sin(0.4*t)"
-
-[[robots]]
-id = "r2"
-pose = [-1.2, -0.3, 0.0]
-[robots.follow]
-scheme = "l-phi"
-leader = "r1"
-l = 1.0
-phi = 3.0
-[robots.link]
-stale_after = 0.3
-
-[[robots]]
-id = "r3"
-pose = [-2.3, -0.5, 0.1]
-[robots.follow]
-scheme = "l-phi"
-leader = "r2"
-l = 1.0
-phi = 3.0
-[robots.link]
-stale_after = 0.3
-"""
 
 
 def _procs() -> dict[int, tuple[int, str]]:

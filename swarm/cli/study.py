@@ -68,27 +68,17 @@ def add_parser(sub) -> None:
 
 def run_reproduce(args: argparse.Namespace) -> int:
     """Execute ``swarm study reproduce`` from parsed arguments; returns the exit code."""
-    from swarm.study import pinned
-
-    for name, value in (("--seeds", args.seeds), ("--map-seeds", args.map_seeds)):
-        if value < 1:
-            raise CommandError(f"{name}: must be >= 1, got {value}", who=WHO)
-    if problem := out_problem(args.out):
-        raise CommandError(problem, who=WHO)
-    if not args.unpinned and pinned.needed():
-        return pinned.in_child(_argv(args, "reproduce", "--seeds", "--map-seeds"))
-    from swarm.study.reproduce import DOCS, QUICK_MAP_SEEDS, QUICK_SEEDS, reproduce
-    from swarm.study.stages import Stages
+    if (code := _checked(args, WHO, "reproduce", "--seeds", "--map-seeds")) is not None:
+        return code
+    from swarm.study.reproduce import QUICK_MAP_SEEDS, QUICK_SEEDS, reproduce
 
     n_seeds = QUICK_SEEDS if args.quick else args.seeds
     map_seeds = QUICK_MAP_SEEDS if args.quick else args.map_seeds
     if args.quiet:
         reproduce(args.out, n_seeds, map_seeds)
         return 0
-    tracked = args.out.resolve() == DOCS  # tools/reproduce: the committed report
-    stage = Stages(WHO, f"{args.out}/reproduction.md and {args.out}/figures/*.png" + (
-        " (tracked files: `git diff` shows what changed, `git checkout -- docs` undoes it)"
-        if tracked else ""), "about 1 min on 2 cores (--quick: about 40 s)")
+    stage = _stages(args, WHO, f"{args.out}/reproduction.md and {args.out}/figures/*.png",
+                    "about 1 min on 2 cores (--quick: about 40 s)")
     report = reproduce(args.out, n_seeds, map_seeds, stage)
     stage.done(f"{report} and {len(list((args.out / 'figures').glob('*.png')))} figures")
     return 0
@@ -96,34 +86,51 @@ def run_reproduce(args: argparse.Namespace) -> int:
 
 def run_chain(args: argparse.Namespace) -> int:
     """Execute ``swarm study chain`` from parsed arguments; returns the exit code."""
-    from swarm.study import pinned
-
     who = "swarm study chain"
-    for name, value in (("--seeds", args.seeds), ("--workers", args.workers)):
-        if value < 1:
-            raise CommandError(f"{name}: must be >= 1, got {value}", who=who)
-    if problem := out_problem(args.out):
-        raise CommandError(problem, who=who)
-    if not args.unpinned and pinned.needed():
-        return pinned.in_child(_argv(args, "chain", "--seeds", "--workers"))
+    if (code := _checked(args, who, "chain", "--seeds", "--workers")) is not None:
+        return code
     from swarm.study.chainstudy import QUICK_SEEDS, chain_study
-    from swarm.study.reproduce import DOCS
-    from swarm.study.stages import Stages
 
     n_seeds = QUICK_SEEDS if args.quick else args.seeds
     if args.quiet:
         chain_study(args.out, n_seeds, args.workers)
         return 0
-    tracked = args.out.resolve() == DOCS  # tools/chain-study: the committed report
-    stage = Stages(who, f"{args.out}/chain-study.md and {args.out}/figures/chain-*.png" + (
-        " (tracked files: `git diff` shows what changed, `git checkout -- docs` undoes it)"
-        if tracked else ""), "about 1 min with 2 workers (--quick: 2 seeds a scenario)")
+    stage = _stages(args, who, f"{args.out}/chain-study.md and {args.out}/figures/chain-*.png",
+                    "about 1 min with 2 workers (--quick: 2 seeds a scenario)")
     ran = chain_study(args.out, n_seeds, args.workers, stage)
     # Times go to stderr, not into the report, which would change with the load.
     stage.done(f"{ran.report} and 5 figures ({args.out}/figures/chain-*.png); {ran.runs} runs "
                f"in {ran.seconds:.0f} s with {args.workers} worker(s); one 10-robot run alone "
                f"{ran.single:.1f} s")
     return 0
+
+
+def _checked(args: argparse.Namespace, who: str, study: str, *counts: str) -> int | None:
+    """Check the ``counts`` options (each >= 1) and ``--out``; run the study again in a pinned
+    child when it must be pinned (its exit code), else ``None``: run it here."""
+    from swarm.study import pinned
+
+    for option in counts:
+        value = getattr(args, option[2:].replace("-", "_"))
+        if value < 1:
+            raise CommandError(f"{option}: must be >= 1, got {value}", who=who)
+    if problem := out_problem(args.out):
+        raise CommandError(problem, who=who)
+    if not args.unpinned and pinned.needed():
+        return pinned.in_child(_argv(args, study, *counts))
+    return None
+
+
+def _stages(args: argparse.Namespace, who: str, writes: str, takes: str):
+    """The study's progress lines; where ``--out`` is the repository's docs/, it says the
+    files written are tracked ones."""
+    from swarm.study.reproduce import DOCS
+    from swarm.study.stages import Stages
+
+    tracked = args.out.resolve() == DOCS  # tools/reproduce and tools/chain-study
+    return Stages(who, writes + (
+        " (tracked files: `git diff` shows what changed, `git checkout -- docs` undoes it)"
+        if tracked else ""), takes)
 
 
 def _argv(args: argparse.Namespace, study: str, *counts: str) -> list[str]:
